@@ -1,0 +1,2 @@
+//! `comet`: the core on the command line.
+fn main() {}

@@ -1,0 +1,203 @@
+//! Motion: a joint hierarchy with rest offsets and per-frame local transforms, in metres and radians, Z-up.
+//!
+//! Every importer (BVH, ASF/AMC) produces a [`Motion`] and every exporter consumes one. Units and axes are
+//! converted once, at parse time: inside the crate a motion is always right-handed, Z-up, in metres, with
+//! rotations as unit quaternions (`parent_from_joint`).
+
+use glam::{Quat, Vec3};
+
+/// One joint of a hierarchy. Joints are stored parents-first, so a single forward pass does kinematics.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Joint {
+    pub name: String,
+    /// Index of the parent joint, `None` for the root. Always smaller than this joint's own index.
+    pub parent: Option<usize>,
+    /// Rest translation of this joint in its parent's frame, metres.
+    pub offset_in_parent_m: Vec3,
+}
+
+/// A motion clip: a hierarchy and `frame_count` frames of local transforms.
+///
+/// `local_rotations[frame * joint_count + joint]` is `parent_from_joint` for that frame;
+/// `local_translations` likewise holds the joint's translation in its parent's frame (the rest offset for joints
+/// without animated position channels; the world position for the root).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Motion {
+    pub joints: Vec<Joint>,
+    pub frame_time_secs: f32,
+    pub frame_count: usize,
+    pub local_rotations: Vec<Quat>,
+    pub local_translations: Vec<Vec3>,
+}
+
+impl Motion {
+    pub fn joint_count(&self) -> usize {
+        self.joints.len()
+    }
+
+    pub fn fps(&self) -> f32 {
+        1.0 / self.frame_time_secs
+    }
+
+    pub fn duration_secs(&self) -> f32 {
+        self.frame_count as f32 * self.frame_time_secs
+    }
+
+    pub fn joint_index(&self, name: &str) -> Option<usize> {
+        self.joints.iter().position(|j| j.name == name)
+    }
+
+    pub fn frame_rotations(&self, frame: usize) -> &[Quat] {
+        let n = self.joint_count();
+        &self.local_rotations[frame * n..(frame + 1) * n]
+    }
+
+    pub fn frame_translations(&self, frame: usize) -> &[Vec3] {
+        let n = self.joint_count();
+        &self.local_translations[frame * n..(frame + 1) * n]
+    }
+
+    /// World-space joint positions and rotations of one frame (forward kinematics). Outputs first, sized
+    /// `joint_count`; nothing is allocated.
+    pub fn world_pose(&self, frame: usize, positions_in_world: &mut [Vec3], rotations_in_world: &mut [Quat]) {
+        forward_kinematics(
+            &self.joints,
+            self.frame_rotations(frame),
+            self.frame_translations(frame),
+            positions_in_world,
+            rotations_in_world,
+        );
+    }
+
+    /// World-space joint positions of every frame, `frame_count * joint_count` entries.
+    pub fn world_positions(&self) -> Vec<Vec3> {
+        let n = self.joint_count();
+        let mut out = vec![Vec3::ZERO; self.frame_count * n];
+        let mut rotations = vec![Quat::IDENTITY; n];
+        for frame in 0..self.frame_count {
+            self.world_pose(frame, &mut out[frame * n..(frame + 1) * n], &mut rotations);
+        }
+        out
+    }
+
+    /// Resamples to `fps` by interpolating between neighbouring frames: translations linearly, rotations by slerp.
+    pub fn resampled(&self, fps: f32) -> Motion {
+        let n = self.joint_count();
+        if self.frame_count == 0 || (self.fps() - fps).abs() < 1e-3 {
+            return self.clone();
+        }
+        let duration_secs = (self.frame_count - 1) as f32 * self.frame_time_secs;
+        let new_count = (duration_secs * fps).floor() as usize + 1;
+        let mut local_rotations = Vec::with_capacity(new_count * n);
+        let mut local_translations = Vec::with_capacity(new_count * n);
+        for i in 0..new_count {
+            let source_frame = (i as f32 / fps) / self.frame_time_secs;
+            let a = (source_frame.floor() as usize).min(self.frame_count - 1);
+            let b = (a + 1).min(self.frame_count - 1);
+            let t = (source_frame - a as f32).clamp(0.0, 1.0);
+            for j in 0..n {
+                let (qa, qb) = (self.local_rotations[a * n + j], self.local_rotations[b * n + j]);
+                local_rotations.push(qa.slerp(qb, t).normalize());
+                let (pa, pb) = (self.local_translations[a * n + j], self.local_translations[b * n + j]);
+                local_translations.push(pa.lerp(pb, t));
+            }
+        }
+        Motion {
+            joints: self.joints.clone(),
+            frame_time_secs: 1.0 / fps,
+            frame_count: new_count,
+            local_rotations,
+            local_translations,
+        }
+    }
+
+    /// Frames `[start, end)` as a new motion.
+    pub fn slice(&self, start: usize, end: usize) -> Motion {
+        let n = self.joint_count();
+        let end = end.min(self.frame_count);
+        let start = start.min(end);
+        Motion {
+            joints: self.joints.clone(),
+            frame_time_secs: self.frame_time_secs,
+            frame_count: end - start,
+            local_rotations: self.local_rotations[start * n..end * n].to_vec(),
+            local_translations: self.local_translations[start * n..end * n].to_vec(),
+        }
+    }
+}
+
+/// Forward kinematics over a parents-first hierarchy. Outputs first; all slices have `joints.len()` entries.
+pub fn forward_kinematics(
+    joints: &[Joint],
+    local_rotations: &[Quat],
+    local_translations: &[Vec3],
+    positions_in_world: &mut [Vec3],
+    rotations_in_world: &mut [Quat],
+) {
+    for (j, joint) in joints.iter().enumerate() {
+        match joint.parent {
+            None => {
+                positions_in_world[j] = local_translations[j];
+                rotations_in_world[j] = local_rotations[j];
+            }
+            Some(p) => {
+                debug_assert!(p < j, "joints must be stored parents-first");
+                let world_from_parent = rotations_in_world[p];
+                positions_in_world[j] = positions_in_world[p] + world_from_parent * local_translations[j];
+                rotations_in_world[j] = world_from_parent * local_rotations[j];
+            }
+        }
+    }
+}
+
+/// Rotation that takes a Y-up right-handed frame to the Z-up one used everywhere in the crate
+/// (+90° about X: Y-up's +Y becomes +Z, its +Z becomes −Y).
+pub fn zup_from_yup() -> Quat {
+    Quat::from_rotation_x(std::f32::consts::FRAC_PI_2)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn chain() -> Motion {
+        let joints = vec![
+            Joint { name: "root".into(), parent: None, offset_in_parent_m: Vec3::ZERO },
+            Joint { name: "a".into(), parent: Some(0), offset_in_parent_m: Vec3::X },
+            Joint { name: "b".into(), parent: Some(1), offset_in_parent_m: Vec3::X },
+        ];
+        let q = Quat::from_rotation_z(std::f32::consts::FRAC_PI_2);
+        Motion {
+            joints,
+            frame_time_secs: 1.0 / 30.0,
+            frame_count: 2,
+            local_rotations: vec![Quat::IDENTITY, Quat::IDENTITY, Quat::IDENTITY, q, Quat::IDENTITY, Quat::IDENTITY],
+            local_translations: vec![Vec3::ZERO, Vec3::X, Vec3::X, Vec3::Z, Vec3::X, Vec3::X],
+        }
+    }
+
+    #[test]
+    fn forward_kinematics_composes_parent_rotations() {
+        let m = chain();
+        let p = m.world_positions();
+        assert!((p[2] - Vec3::new(2.0, 0.0, 0.0)).length() < 1e-6);
+        // Frame 1: the root turns 90° about Z, so the chain points along +Y, lifted by 1 m.
+        assert!((p[5] - Vec3::new(0.0, 2.0, 1.0)).length() < 1e-5);
+    }
+
+    #[test]
+    fn resampling_keeps_duration_and_endpoints() {
+        let m = chain();
+        let r = m.resampled(120.0);
+        assert_eq!(r.frame_count, 5);
+        let p = r.world_positions();
+        assert!((p[4 * 3 + 2] - Vec3::new(0.0, 2.0, 1.0)).length() < 1e-5);
+    }
+
+    #[test]
+    fn zup_from_yup_maps_up_to_up() {
+        let q = zup_from_yup();
+        assert!((q * Vec3::Y - Vec3::Z).length() < 1e-6);
+        assert!((q * Vec3::Z + Vec3::Y).length() < 1e-6);
+    }
+}
