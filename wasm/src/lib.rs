@@ -4,4 +4,5 @@
 
 pub mod features;
 pub mod motion;
+pub mod npy;
 pub mod skeleton;

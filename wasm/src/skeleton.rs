@@ -151,28 +151,28 @@ pub const FOOT_JOINTS: [CanonicalJoint; 4] =
 pub fn rest_offsets_m() -> [Vec3; JOINT_COUNT] {
     let toes = Vec3::new(0.1010, 0.0, -0.0600);
     [
-        Vec3::ZERO,                        // pelvis
-        Vec3::new(0.0, 0.0647, -0.0219),   // left_hip
-        Vec3::new(0.0, -0.0647, -0.0219),  // right_hip
-        Vec3::new(0.0, 0.0, 0.1574),       // spine1
-        Vec3::new(0.0, 0.0, -0.3908),      // left_knee
-        Vec3::new(0.0, 0.0, -0.3908),      // right_knee
-        Vec3::new(0.0, 0.0, 0.0898),       // spine2
-        Vec3::new(0.0, 0.0, -0.4099),      // left_ankle
-        Vec3::new(0.0, 0.0, -0.4099),      // right_ankle
-        Vec3::new(0.0, 0.0, 0.0655),       // spine3
-        toes,                              // left_foot
-        toes,                              // right_foot
-        Vec3::new(0.0, 0.0, 0.0983),       // neck
-        Vec3::new(0.0, 0.0498, 0.0644),    // left_collar
-        Vec3::new(0.0, -0.0498, 0.0644),   // right_collar
-        Vec3::new(0.0, 0.0, 0.0646),       // head
-        Vec3::new(0.0, 0.0535, 0.0),       // left_shoulder
-        Vec3::new(0.0, -0.0535, 0.0),      // right_shoulder
-        Vec3::new(0.0, 0.2433, 0.0),       // left_elbow
-        Vec3::new(0.0, -0.2433, 0.0),      // right_elbow
-        Vec3::new(0.0, 0.2229, 0.0),       // left_wrist
-        Vec3::new(0.0, -0.2229, 0.0),      // right_wrist
+        Vec3::ZERO,                       // pelvis
+        Vec3::new(0.0, 0.0647, -0.0219),  // left_hip
+        Vec3::new(0.0, -0.0647, -0.0219), // right_hip
+        Vec3::new(0.0, 0.0, 0.1574),      // spine1
+        Vec3::new(0.0, 0.0, -0.3908),     // left_knee
+        Vec3::new(0.0, 0.0, -0.3908),     // right_knee
+        Vec3::new(0.0, 0.0, 0.0898),      // spine2
+        Vec3::new(0.0, 0.0, -0.4099),     // left_ankle
+        Vec3::new(0.0, 0.0, -0.4099),     // right_ankle
+        Vec3::new(0.0, 0.0, 0.0655),      // spine3
+        toes,                             // left_foot
+        toes,                             // right_foot
+        Vec3::new(0.0, 0.0, 0.0983),      // neck
+        Vec3::new(0.0, 0.0498, 0.0644),   // left_collar
+        Vec3::new(0.0, -0.0498, 0.0644),  // right_collar
+        Vec3::new(0.0, 0.0, 0.0646),      // head
+        Vec3::new(0.0, 0.0535, 0.0),      // left_shoulder
+        Vec3::new(0.0, -0.0535, 0.0),     // right_shoulder
+        Vec3::new(0.0, 0.2433, 0.0),      // left_elbow
+        Vec3::new(0.0, -0.2433, 0.0),     // right_elbow
+        Vec3::new(0.0, 0.2229, 0.0),      // left_wrist
+        Vec3::new(0.0, -0.2229, 0.0),     // right_wrist
     ]
 }
 

@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# Builds the core for the browser (web/pkg, ES module) and for Node tests (pkg/node, CommonJS).
+# Usage: build-wasm.sh [web|node|all] [--debug]
+set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
+target=${1:-all}
+profile=release
+[ "${2:-}" = "--debug" ] && profile=dev
+bash "$root/scripts/ensure-tools.sh" wasm
+cd "$root/wasm"
+cargo build --lib --target wasm32-unknown-unknown --no-default-features --profile "$profile"
+dir=$([ "$profile" = dev ] && echo debug || echo release)
+module="$root/wasm/target/wasm32-unknown-unknown/$dir/comet.wasm"
+if [ "$target" = web ] || [ "$target" = all ]; then
+  wasm-bindgen --target web --out-dir "$root/web/pkg" "$module"
+fi
+if [ "$target" = node ] || [ "$target" = all ]; then
+  wasm-bindgen --target nodejs --out-dir "$root/pkg/node" "$module"
+fi
+echo "[wasm] $(du -h "$module" | cut -f1) raw, $(gzip -9c "$module" | wc -c | awk '{printf "%.0f KB", $1/1024}') gzipped"
