@@ -2,5 +2,6 @@
 //!
 //! Everything here runs headless (native `cargo test`, the `comet` CLI, Node); only `web.rs` knows the browser.
 
+pub mod bvh;
 pub mod motion;
 pub mod skeleton;
