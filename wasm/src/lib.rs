@@ -2,6 +2,7 @@
 //!
 //! Everything here runs headless (native `cargo test`, the `comet` CLI, Node); only `web.rs` knows the browser.
 
+pub mod bvh;
 pub mod features;
 pub mod motion;
 pub mod npy;
