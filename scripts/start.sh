@@ -4,4 +4,4 @@ set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 bash "$root/scripts/ensure-tools.sh" wasm node
 bash "$root/scripts/build-wasm.sh" web
-cd "$root/web" && exec npx vite --host 127.0.0.1 --port "${PORT:-5173}" --strictPort
+cd "$root" && exec npx vite web --host 127.0.0.1 --port "${PORT:-5173}" --strictPort

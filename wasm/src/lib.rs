@@ -4,6 +4,7 @@
 
 pub mod bvh;
 pub mod features;
+pub mod intention;
 pub mod motion;
 pub mod npy;
 pub mod skeleton;
