@@ -2,5 +2,7 @@
 //!
 //! Everything here runs headless (native `cargo test`, the `comet` CLI, Node); only `web.rs` knows the browser.
 
+pub mod gmm;
 pub mod motion;
+pub mod rng;
 pub mod skeleton;
