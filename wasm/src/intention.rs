@@ -63,10 +63,9 @@ impl GoalSet {
 
     /// Goals still pulling at `frame`, as (token, goal).
     pub fn active(&self, frame: u64) -> impl Iterator<Item = (usize, &Goal)> {
-        self.goals
-            .iter()
-            .enumerate()
-            .filter_map(move |(t, g)| g.as_ref().filter(|g| g.deadline_frame.is_none_or(|d| frame <= d)).map(|g| (t, g)))
+        self.goals.iter().enumerate().filter_map(move |(t, g)| {
+            g.as_ref().filter(|g| g.deadline_frame.is_none_or(|d| frame <= d)).map(|g| (t, g))
+        })
     }
 
     /// Mean XY of the active goals (G_avg of Algorithm 1, line 11); `None` without goals.
@@ -184,13 +183,14 @@ impl InbetweenTarget {
     pub fn goals(&self) -> GoalSet {
         let mut goals = GoalSet::default();
         for (t, j) in CONTROLLABLE_JOINTS.iter().enumerate() {
-            goals.goals[t] =
-                Some(Goal { position_in_world: self.pose.positions_in_world[j.index()], deadline_frame: Some(self.frame) });
+            goals.goals[t] = Some(Goal {
+                position_in_world: self.pose.positions_in_world[j.index()],
+                deadline_frame: Some(self.frame),
+            });
         }
         goals
     }
 }
-
 
 #[cfg(test)]
 mod tests {
@@ -207,8 +207,10 @@ mod tests {
     fn a_goal_ahead_points_forward_in_the_heading_frame() {
         // Facing +Y (yaw 90°); the pelvis goal is 3 m further along +Y at pelvis height.
         let state = standing(std::f32::consts::FRAC_PI_2, Vec3::new(1.0, 2.0, 0.9));
-        let goals = GoalSet::default()
-            .with_goal(CanonicalJoint::Pelvis, Goal { position_in_world: Vec3::new(1.0, 5.0, 0.9), deadline_frame: None });
+        let goals = GoalSet::default().with_goal(
+            CanonicalJoint::Pelvis,
+            Goal { position_in_world: Vec3::new(1.0, 5.0, 0.9), deadline_frame: None },
+        );
         let mut i = Intention::default();
         compute(&mut i, &state, &goals, 0);
         assert_eq!(i.mask, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
@@ -235,8 +237,14 @@ mod tests {
     fn expired_and_non_finite_goals_are_masked_out() {
         let state = standing(0.0, Vec3::new(0.0, 0.0, 0.9));
         let goals = GoalSet::default()
-            .with_goal(CanonicalJoint::Head, Goal { position_in_world: Vec3::new(1.0, 0.0, 1.5), deadline_frame: Some(10) })
-            .with_goal(CanonicalJoint::LeftWrist, Goal { position_in_world: Vec3::splat(f32::NAN), deadline_frame: None });
+            .with_goal(
+                CanonicalJoint::Head,
+                Goal { position_in_world: Vec3::new(1.0, 0.0, 1.5), deadline_frame: Some(10) },
+            )
+            .with_goal(
+                CanonicalJoint::LeftWrist,
+                Goal { position_in_world: Vec3::splat(f32::NAN), deadline_frame: None },
+            );
         let mut i = Intention::default();
         compute(&mut i, &state, &goals, 11);
         assert_eq!(i.mask[3], 0.0);
@@ -249,8 +257,10 @@ mod tests {
     fn a_sequence_advances_when_a_waypoint_is_reached() {
         let state = standing(0.0, Vec3::new(0.0, 0.0, 0.9));
         let pelvis_goal = |x: f32| {
-            GoalSet::default()
-                .with_goal(CanonicalJoint::Pelvis, Goal { position_in_world: Vec3::new(x, 0.0, 0.9), deadline_frame: None })
+            GoalSet::default().with_goal(
+                CanonicalJoint::Pelvis,
+                Goal { position_in_world: Vec3::new(x, 0.0, 0.9), deadline_frame: None },
+            )
         };
         let mut seq = GoalSequence::new(vec![
             Waypoint { goals: pelvis_goal(0.05), radius_m: 0.2 },

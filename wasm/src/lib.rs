@@ -5,7 +5,9 @@
 pub mod bvh;
 pub mod eval;
 pub mod features;
+pub mod gmm;
 pub mod intention;
 pub mod motion;
 pub mod npy;
+pub mod rng;
 pub mod skeleton;

@@ -31,7 +31,12 @@ fn case(rng: &mut Lcg, index: usize) -> (PoseState, [f32; DELTA_DIM]) {
     for q in local_next.iter_mut() {
         *q = Quat::from_euler(EulerRot::XYZ, rng.next_f32() * 0.05, rng.next_f32() * 0.05, rng.next_f32() * 0.05) * *q;
     }
-    let state = PoseState::from_local(&local_next, pelvis + Vec3::new(0.03, 0.01, 0.0), Some(&previous.positions_in_world), FPS);
+    let state = PoseState::from_local(
+        &local_next,
+        pelvis + Vec3::new(0.03, 0.01, 0.0),
+        Some(&previous.positions_in_world),
+        FPS,
+    );
     let mut delta = [0.0f32; DELTA_DIM];
     for (i, d) in delta.iter_mut().enumerate() {
         let scale = if i < DELTA_ROT6D { 0.04 } else { 0.03 };
