@@ -204,6 +204,45 @@ impl PoseState {
         self.write_positions_and_velocities(&previous_positions, fps);
     }
 
+    /// World positions of the previous frame, recovered from this frame's velocities (exact inverse of
+    /// `write_positions_and_velocities`).
+    pub fn previous_positions_in_world(&self, fps: f32) -> [Vec3; JOINT_COUNT] {
+        let world_from_heading = Quat::from_rotation_z(self.root.yaw);
+        let mut out = self.positions_in_world;
+        for (j, p) in out.iter_mut().enumerate() {
+            let v = Vec3::from_slice(&self.pose[POSE_VELOCITIES + j * 3..POSE_VELOCITIES + j * 3 + 3]);
+            *p -= world_from_heading * v / fps;
+        }
+        out
+    }
+
+    /// Replaces the RGF features f = p[0..133] (pelvis height and 6D rotations) and re-runs the update's steps
+    /// 3–5 (re-orthonormalise, re-split the pelvis yaw, forward kinematics, positions and velocities), as
+    /// Algorithm 1's line 10 "update pose with corrected features".
+    pub fn set_rgf_features(&mut self, features: &[f32; RGF_DIM], fps: f32) {
+        let previous = self.previous_positions_in_world(fps);
+        let pelvis_xy = self.root.pelvis_xy_in_world;
+        self.pose[..RGF_DIM].copy_from_slice(features);
+        let mut local_rotations = [Quat::IDENTITY; JOINT_COUNT];
+        for (j, q) in local_rotations.iter_mut().enumerate() {
+            *q = quat_from_rot6d_in_place(&mut self.pose[POSE_ROT6D + j * ROT6D..POSE_ROT6D + (j + 1) * ROT6D]);
+        }
+        let world_from_pelvis = Quat::from_rotation_z(self.root.yaw) * local_rotations[0];
+        let yaw = heading_yaw(world_from_pelvis);
+        rot6d_from_quat(heading_from_world(yaw) * world_from_pelvis, &mut self.pose[POSE_ROT6D..POSE_ROT6D + ROT6D]);
+        local_rotations[0] = world_from_pelvis;
+        self.root.yaw = yaw;
+        let pelvis = Vec3::new(pelvis_xy.x, pelvis_xy.y, self.pose[POSE_HEIGHT]);
+        skeleton::forward_kinematics(
+            &mut self.positions_in_world,
+            &mut self.rotations_in_world,
+            pelvis,
+            &local_rotations,
+            &skeleton::rest_offsets_m(),
+        );
+        self.write_positions_and_velocities(&previous, fps);
+    }
+
     /// The delta that takes `self` to `next` (ground truth for training; `apply_delta` inverts it up to the
     /// 6D re-orthonormalisation, which is exact for valid rotations).
     pub fn delta_to(&self, next: &PoseState, out: &mut [f32; DELTA_DIM]) {
@@ -346,6 +385,28 @@ mod tests {
         for j in 0..JOINT_COUNT {
             assert!((s.positions_in_world[j] - s2.positions_in_world[j]).length() < 1e-5);
         }
+    }
+
+    #[test]
+    fn setting_unchanged_rgf_features_changes_nothing() {
+        let fps = 30.0;
+        let (l0, p0) = random_pose(11);
+        let (l1, p1) = random_pose(12);
+        let s0 = PoseState::from_local(&l0, p0, None, fps);
+        let s1 = PoseState::from_local(&l1, p1, Some(&s0.positions_in_world), fps);
+        let mut s = s1.clone();
+        let mut f = [0.0; RGF_DIM];
+        f.copy_from_slice(&s1.pose[..RGF_DIM]);
+        s.set_rgf_features(&f, fps);
+        for i in 0..POSE_DIM {
+            assert!((s.pose[i] - s1.pose[i]).abs() < 1e-4, "channel {i}");
+        }
+        // A raised pelvis moves every joint up and shows as upward velocity.
+        f[POSE_HEIGHT] += 0.1;
+        s.set_rgf_features(&f, fps);
+        assert!((s.positions_in_world[15].z - s1.positions_in_world[15].z - 0.1).abs() < 1e-5);
+        let vz = s.pose[POSE_VELOCITIES + 2] - s1.pose[POSE_VELOCITIES + 2];
+        assert!((vz - 3.0).abs() < 1e-3, "{vz}");
     }
 
     #[test]

@@ -5,6 +5,7 @@
 pub mod bvh;
 pub mod eval;
 pub mod features;
+pub mod feedback;
 pub mod gmm;
 pub mod intention;
 pub mod motion;

@@ -1,0 +1,218 @@
+//! Reference-Guided Feedback (supplementary C, Algorithm 1 lines 6–13): after each step, pull the RGF features
+//! toward the nearest GMM component mean, `f ← f + α(μ_k* − f)`, until the pelvis is within d_goal of the mean
+//! goal XY. A style GMM, or a fixed keyframe for in-betweening (α = 0.05, C.2), can be swapped in.
+
+use glam::Vec2;
+
+use crate::features::{PoseState, RGF_DIM};
+use crate::gmm::{Gmm, GmmError, GmmScratch};
+
+/// C.2: α = 0.01 for control, 0.05 for in-betweening toward a fixed keyframe.
+pub const DEFAULT_ALPHA: f32 = 0.01;
+pub const INBETWEEN_ALPHA: f32 = 0.05;
+/// C.3: feedback stops within 1 m of the mean goal.
+pub const DEFAULT_STOP_DISTANCE_M: f32 = 1.0;
+
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FeedbackConfig {
+    pub enabled: bool,
+    pub alpha: f32,
+    pub stop_distance_m: f32,
+}
+
+impl Default for FeedbackConfig {
+    fn default() -> Self {
+        FeedbackConfig { enabled: true, alpha: DEFAULT_ALPHA, stop_distance_m: DEFAULT_STOP_DISTANCE_M }
+    }
+}
+
+/// What the features are pulled toward.
+#[derive(Clone, Debug)]
+pub enum Reference {
+    /// A pose prior: the nearest component (by Mahalanobis distance) each frame.
+    Mixture(Gmm),
+    /// A single target pose's features (in-betweening).
+    Keyframe(Box<[f32; RGF_DIM]>),
+}
+
+/// What happened this frame, for the teaching overlays.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct FeedbackReport {
+    pub active: bool,
+    pub component: Option<usize>,
+    /// Mahalanobis distance to the chosen component before the correction (NaN when not computed).
+    pub mahalanobis: f32,
+}
+
+impl FeedbackReport {
+    const OFF: FeedbackReport = FeedbackReport { active: false, component: None, mahalanobis: f32::NAN };
+}
+
+pub struct Feedback {
+    pub config: FeedbackConfig,
+    reference: Option<Reference>,
+    scratch: GmmScratch,
+    features: [f32; RGF_DIM],
+    /// Algorithm 1's `feedback_active`: set on reset (new goals), cleared near the goal.
+    active: bool,
+    /// Frames on which the mixture refused the features (wrong width, non-finite): counted, not fatal.
+    pub rejected_frames: u64,
+}
+
+impl Feedback {
+    pub fn new(config: FeedbackConfig, reference: Option<Reference>) -> Result<Feedback, GmmError> {
+        let scratch = match &reference {
+            Some(Reference::Mixture(gmm)) => {
+                if gmm.dim() != RGF_DIM {
+                    return Err(GmmError::ShapeMismatch {
+                        what: "RGF feature width",
+                        expected: RGF_DIM,
+                        got: gmm.dim(),
+                    });
+                }
+                gmm.scratch()
+            }
+            _ => GmmScratch::default(),
+        };
+        Ok(Feedback { config, reference, scratch, features: [0.0; RGF_DIM], active: true, rejected_frames: 0 })
+    }
+
+    /// Swaps the reference (a style GMM, a keyframe, or none) and re-arms the feedback.
+    pub fn set_reference(&mut self, reference: Option<Reference>) -> Result<(), GmmError> {
+        *self = Feedback::new(self.config, reference)?;
+        Ok(())
+    }
+
+    pub fn reference(&self) -> Option<&Reference> {
+        self.reference.as_ref()
+    }
+
+    /// Re-arms the feedback (Algorithm 1, line 1): call when the goals change.
+    pub fn reset(&mut self) {
+        self.active = true;
+    }
+
+    pub fn is_active(&self) -> bool {
+        self.active && self.config.enabled && self.reference.is_some()
+    }
+
+    /// Lines 6–13 of Algorithm 1 on the freshly updated `state`. `mean_goal_xy` is G_avg (None without goals:
+    /// the feedback then never switches off). Allocates nothing.
+    pub fn apply(&mut self, state: &mut PoseState, mean_goal_xy: Option<Vec2>, fps: f32) -> FeedbackReport {
+        if !self.is_active() {
+            return FeedbackReport::OFF;
+        }
+        let alpha = self.config.alpha.clamp(0.0, 1.0);
+        self.features.copy_from_slice(&state.pose[..RGF_DIM]);
+        let (component, mahalanobis) = match &self.reference {
+            Some(Reference::Mixture(gmm)) => match gmm.nearest(&self.features, &mut self.scratch) {
+                Ok((k, distance)) => {
+                    let Some(mean) = gmm.mean(k) else { return FeedbackReport::OFF };
+                    for (f, &m) in self.features.iter_mut().zip(mean) {
+                        *f += alpha * (m - *f);
+                    }
+                    (Some(k), distance)
+                }
+                Err(_) => {
+                    self.rejected_frames += 1;
+                    return FeedbackReport::OFF;
+                }
+            },
+            Some(Reference::Keyframe(target)) => {
+                for (f, &m) in self.features.iter_mut().zip(target.iter()) {
+                    *f += alpha * (m - *f);
+                }
+                (None, f32::NAN)
+            }
+            None => return FeedbackReport::OFF,
+        };
+        if self.features.iter().all(|x| x.is_finite()) {
+            state.set_rgf_features(&self.features, fps);
+        } else {
+            self.rejected_frames += 1;
+        }
+        if let Some(goal) = mean_goal_xy {
+            if state.root.pelvis_xy_in_world.distance(goal) < self.config.stop_distance_m {
+                self.active = false;
+            }
+        }
+        FeedbackReport { active: true, component, mahalanobis }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gmm::GmmParams;
+    use crate::skeleton::JOINT_COUNT;
+    use glam::{Quat, Vec3};
+
+    fn state_at(x: f32, height: f32) -> PoseState {
+        let local = [Quat::IDENTITY; JOINT_COUNT];
+        PoseState::from_local(&local, Vec3::new(x, 0.0, height), None, 30.0)
+    }
+
+    fn one_component_prior(mean_height: f32) -> Gmm {
+        let rest = state_at(0.0, mean_height);
+        let mut covariance = vec![0.0f64; RGF_DIM * RGF_DIM];
+        for i in 0..RGF_DIM {
+            covariance[i * RGF_DIM + i] = 0.01;
+        }
+        Gmm::from_params(&GmmParams {
+            weights: vec![1.0],
+            means: rest.pose[..RGF_DIM].iter().map(|&x| x as f64).collect(),
+            covariances: covariance,
+            dim: RGF_DIM,
+        })
+        .expect("valid prior")
+    }
+
+    #[test]
+    fn feedback_pulls_alpha_of_the_way_toward_the_mean() {
+        let mut fb =
+            Feedback::new(FeedbackConfig::default(), Some(Reference::Mixture(one_component_prior(1.0)))).unwrap();
+        let mut s = state_at(5.0, 0.8);
+        let report = fb.apply(&mut s, None, 30.0);
+        assert!(report.active && report.component == Some(0));
+        assert!((report.mahalanobis - 2.0).abs() < 1e-3, "{}", report.mahalanobis); // 0.2 m over σ = 0.1 m
+        assert!((s.pose[0] - (0.8 + 0.01 * 0.2)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn feedback_switches_off_near_the_goal_and_rearms_on_reset() {
+        let mut fb =
+            Feedback::new(FeedbackConfig::default(), Some(Reference::Mixture(one_component_prior(1.0)))).unwrap();
+        let mut s = state_at(0.0, 0.8);
+        assert!(fb.apply(&mut s, Some(Vec2::new(3.0, 0.0)), 30.0).active);
+        assert!(fb.is_active());
+        assert!(fb.apply(&mut s, Some(Vec2::new(0.5, 0.0)), 30.0).active);
+        assert!(!fb.is_active());
+        assert!(!fb.apply(&mut s, Some(Vec2::new(0.5, 0.0)), 30.0).active);
+        fb.reset();
+        assert!(fb.is_active());
+    }
+
+    #[test]
+    fn a_keyframe_reference_pulls_toward_that_pose() {
+        let target = state_at(0.0, 0.5);
+        let mut key = [0.0; RGF_DIM];
+        key.copy_from_slice(&target.pose[..RGF_DIM]);
+        let config = FeedbackConfig { alpha: INBETWEEN_ALPHA, ..FeedbackConfig::default() };
+        let mut fb = Feedback::new(config, Some(Reference::Keyframe(Box::new(key)))).unwrap();
+        let mut s = state_at(0.0, 1.0);
+        fb.apply(&mut s, None, 30.0);
+        assert!((s.pose[0] - (1.0 - 0.05 * 0.5)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_mixture_of_the_wrong_width_is_refused() {
+        let gmm = Gmm::from_params(&GmmParams {
+            weights: vec![1.0],
+            means: vec![0.0; 2],
+            covariances: vec![1.0, 0.0, 0.0, 1.0],
+            dim: 2,
+        })
+        .unwrap();
+        assert!(Feedback::new(FeedbackConfig::default(), Some(Reference::Mixture(gmm))).is_err());
+    }
+}
