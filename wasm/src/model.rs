@@ -1,0 +1,355 @@
+//! The COMET decoder step p(δ | p, I, z) (supplementary B.1, Table 1), wired from the kernels in `nn/` with the
+//! weights of the exported ONNX file and the metadata in `comet.json` (`models/FORMAT.md`, "Model file").
+//!
+//! Exact shortcuts (no approximation): inactive intention tokens are never keys, so their rows are never
+//! computed; the last layer computes only the z row that the head reads.
+
+use std::collections::HashMap;
+
+use serde::Deserialize;
+
+use crate::features::{DELTA_DIM, POSE_DIM};
+use crate::intention::{Intention, TOKEN_COUNT, TOKEN_DIM};
+use crate::nn::{self, Dense, LayerNorm};
+use crate::onnx::{self, OnnxError, Tensor};
+
+pub const LATENT_DIM: usize = 64;
+/// Token slots: z, pose, 6 joints, orientation.
+pub const SLOTS: usize = 2 + TOKEN_COUNT;
+const LAYER_NORM_EPS: f32 = 1e-5;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error("{0}")]
+    Onnx(#[from] OnnxError),
+    #[error("comet.json: {0}")]
+    Metadata(String),
+    #[error("the model file lacks the weight `{0}`")]
+    MissingWeight(String),
+    #[error("weight `{name}` has shape {got:?}, expected {expected:?}")]
+    WeightShape { name: String, expected: Vec<usize>, got: Vec<usize> },
+    #[error("unsupported architecture: {0}")]
+    Architecture(String),
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct Architecture {
+    pub pose_dim: usize,
+    pub delta_dim: usize,
+    pub latent_dim: usize,
+    pub d_model: usize,
+    pub heads: usize,
+    pub ffn: usize,
+    pub transformer_layers: usize,
+    pub mlp_layers: usize,
+    pub mlp_width: usize,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct Stats {
+    pub pose_mean: Vec<f32>,
+    pub pose_std: Vec<f32>,
+    pub delta_mean: Vec<f32>,
+    pub delta_std: Vec<f32>,
+}
+
+/// The parts of `comet.json` the runtime needs.
+#[derive(Clone, Debug, Deserialize)]
+pub struct Metadata {
+    pub feature_layout_version: u32,
+    pub fps: f32,
+    pub architecture: Architecture,
+    pub slot_encoding: Vec<Vec<f32>>,
+    pub stats: Stats,
+}
+
+struct Block {
+    norm: LayerNorm,
+    fc1: Dense,
+    fc2: Dense,
+}
+
+struct Layer {
+    norm1: LayerNorm,
+    q: Dense,
+    k: Dense,
+    v: Dense,
+    out: Dense,
+    norm2: LayerNorm,
+    ffn1: Dense,
+    ffn2: Dense,
+}
+
+/// Preallocated activations: one decoder step touches only these.
+struct Scratch {
+    mlp_x: Vec<f32>,
+    mlp_h: Vec<f32>,
+    mlp_g: Vec<f32>,
+    x: Vec<f32>,
+    n: Vec<f32>,
+    q: Vec<f32>,
+    k: Vec<f32>,
+    v: Vec<f32>,
+    attended: Vec<f32>,
+    scores: Vec<f32>,
+    ffn: Vec<f32>,
+    row: Vec<f32>,
+    active_slots: [usize; SLOTS],
+}
+
+pub struct Decoder {
+    pub arch: Architecture,
+    z_embed: Dense,
+    mlp_input: Dense,
+    blocks: Vec<Block>,
+    mlp_norm: LayerNorm,
+    mlp_output: Dense,
+    intention: Dense,
+    layers: Vec<Layer>,
+    final_norm: LayerNorm,
+    head: Dense,
+    slot_encoding: Vec<f32>,
+    scratch: Scratch,
+}
+
+struct Weights(HashMap<String, Tensor>);
+
+impl Weights {
+    fn take(&mut self, name: &str, expected: &[usize]) -> Result<Vec<f32>, ModelError> {
+        let t = self.0.remove(name).ok_or_else(|| ModelError::MissingWeight(name.to_string()))?;
+        if t.dims != expected {
+            return Err(ModelError::WeightShape { name: name.into(), expected: expected.to_vec(), got: t.dims });
+        }
+        Ok(t.data)
+    }
+
+    fn dense(&mut self, prefix: &str, inputs: usize, outputs: usize) -> Result<Dense, ModelError> {
+        Ok(Dense {
+            inputs,
+            outputs,
+            weight: self.take(&format!("{prefix}.weight"), &[outputs, inputs])?,
+            bias: self.take(&format!("{prefix}.bias"), &[outputs])?,
+        })
+    }
+
+    fn norm(&mut self, prefix: &str, width: usize) -> Result<LayerNorm, ModelError> {
+        Ok(LayerNorm {
+            gamma: self.take(&format!("{prefix}.weight"), &[width])?,
+            beta: self.take(&format!("{prefix}.bias"), &[width])?,
+            eps: LAYER_NORM_EPS,
+        })
+    }
+}
+
+impl Decoder {
+    pub fn from_onnx(onnx_bytes: &[u8], meta: &Metadata) -> Result<Decoder, ModelError> {
+        let a = meta.architecture.clone();
+        if a.pose_dim != POSE_DIM || a.delta_dim != DELTA_DIM || a.latent_dim != LATENT_DIM {
+            return Err(ModelError::Architecture(format!(
+                "feature widths {}/{}/{} differ from this runtime's {POSE_DIM}/{DELTA_DIM}/{LATENT_DIM}",
+                a.pose_dim, a.delta_dim, a.latent_dim
+            )));
+        }
+        if a.heads == 0 || a.d_model % a.heads != 0 || a.mlp_layers < 2 || a.mlp_layers % 2 != 0 {
+            return Err(ModelError::Architecture(format!(
+                "heads {} / d_model {} / mlp_layers {}",
+                a.heads, a.d_model, a.mlp_layers
+            )));
+        }
+        let (d, w) = (a.d_model, a.mlp_width);
+        let mut weights = Weights(onnx::initializers(onnx_bytes)?);
+        let z_embed = weights.dense("z_embed", a.latent_dim, d)?;
+        let mlp_input = weights.dense("pose_mlp.input", a.pose_dim, w)?;
+        let blocks = (0..(a.mlp_layers - 2) / 2)
+            .map(|i| {
+                Ok(Block {
+                    norm: weights.norm(&format!("pose_mlp.blocks.{i}.norm"), w)?,
+                    fc1: weights.dense(&format!("pose_mlp.blocks.{i}.fc1"), w, w)?,
+                    fc2: weights.dense(&format!("pose_mlp.blocks.{i}.fc2"), w, w)?,
+                })
+            })
+            .collect::<Result<Vec<_>, ModelError>>()?;
+        let mlp_norm = weights.norm("pose_mlp.norm", w)?;
+        let mlp_output = weights.dense("pose_mlp.output", w, d)?;
+        let intention = weights.dense("transformer.intention", TOKEN_DIM, d)?;
+        let layers = (0..a.transformer_layers)
+            .map(|l| {
+                let p = format!("transformer.layers.{l}");
+                Ok(Layer {
+                    norm1: weights.norm(&format!("{p}.norm1"), d)?,
+                    q: weights.dense(&format!("{p}.attn.q"), d, d)?,
+                    k: weights.dense(&format!("{p}.attn.k"), d, d)?,
+                    v: weights.dense(&format!("{p}.attn.v"), d, d)?,
+                    out: weights.dense(&format!("{p}.attn.out"), d, d)?,
+                    norm2: weights.norm(&format!("{p}.norm2"), d)?,
+                    ffn1: weights.dense(&format!("{p}.ffn1"), d, a.ffn)?,
+                    ffn2: weights.dense(&format!("{p}.ffn2"), a.ffn, d)?,
+                })
+            })
+            .collect::<Result<Vec<_>, ModelError>>()?;
+        let final_norm = weights.norm("transformer.norm", d)?;
+        let head = weights.dense("head", d, a.delta_dim)?;
+        if meta.slot_encoding.len() != SLOTS || meta.slot_encoding.iter().any(|r| r.len() != d) {
+            return Err(ModelError::Metadata(format!("slot_encoding must be {SLOTS} × {d}")));
+        }
+        let slot_encoding = meta.slot_encoding.iter().flatten().copied().collect();
+        let scratch = Scratch {
+            mlp_x: vec![0.0; w],
+            mlp_h: vec![0.0; w],
+            mlp_g: vec![0.0; w],
+            x: vec![0.0; SLOTS * d],
+            n: vec![0.0; SLOTS * d],
+            q: vec![0.0; SLOTS * d],
+            k: vec![0.0; SLOTS * d],
+            v: vec![0.0; SLOTS * d],
+            attended: vec![0.0; SLOTS * d],
+            scores: vec![0.0; SLOTS],
+            ffn: vec![0.0; a.ffn],
+            row: vec![0.0; d],
+            active_slots: [0; SLOTS],
+        };
+        Ok(Decoder {
+            arch: a,
+            z_embed,
+            mlp_input,
+            blocks,
+            mlp_norm,
+            mlp_output,
+            intention,
+            layers,
+            final_norm,
+            head,
+            slot_encoding,
+            scratch,
+        })
+    }
+
+    /// Multiply-adds of one step with every intention token active (the worst case).
+    pub fn flops_per_step(&self) -> usize {
+        let a = &self.arch;
+        let (d, w) = (a.d_model, a.mlp_width);
+        let mlp = a.pose_dim * w + (a.mlp_layers - 2) * w * w + w * d;
+        let per_layer_rows = |rows: usize| rows * (3 * d * d) + rows * (d * d + 2 * d * a.ffn);
+        let layers =
+            (a.transformer_layers - 1) * per_layer_rows(SLOTS) + SLOTS * 2 * d * d + (d * d + 2 * d * a.ffn) + d * d;
+        2 * (mlp + layers + a.latent_dim * d + TOKEN_COUNT * TOKEN_DIM * d + d * a.delta_dim)
+    }
+
+    /// One decoder step on standardised inputs; writes the standardised δ. Allocates nothing.
+    pub fn step(&mut self, delta_std: &mut [f32], pose_std: &[f32], intention: &Intention, z: &[f32]) {
+        let d = self.arch.d_model;
+        let s = &mut self.scratch;
+
+        // Pose MLP: input projection, residual pairs, final norm and projection → slot 1.
+        self.mlp_input.forward(&mut s.mlp_x, pose_std);
+        for b in &self.blocks {
+            b.norm.forward(&mut s.mlp_h, &s.mlp_x);
+            b.fc1.forward(&mut s.mlp_g, &s.mlp_h);
+            nn::gelu_in_place(&mut s.mlp_g);
+            b.fc2.forward_add(&mut s.mlp_x, &s.mlp_g);
+        }
+        self.mlp_norm.forward(&mut s.mlp_h, &s.mlp_x);
+
+        // Active slots only: z, pose, and the intention tokens whose mask is set.
+        let mut active = 0;
+        for slot in 0..SLOTS {
+            if slot < 2 || intention.mask[slot - 2] > 0.5 {
+                s.active_slots[active] = slot;
+                active += 1;
+            }
+        }
+        for (r, &slot) in s.active_slots[..active].iter().enumerate() {
+            let x = &mut s.x[r * d..(r + 1) * d];
+            match slot {
+                0 => self.z_embed.forward(x, z),
+                1 => self.mlp_output.forward(x, &s.mlp_h),
+                t => self.intention.forward(x, &intention.tokens[t - 2]),
+            }
+            for (v, e) in x.iter_mut().zip(&self.slot_encoding[slot * d..(slot + 1) * d]) {
+                *v += e;
+            }
+        }
+
+        let heads = self.arch.heads;
+        let head_dim = d / heads;
+        let scale = 1.0 / (head_dim as f32).sqrt();
+        let last = self.layers.len().saturating_sub(1);
+        for (l, layer) in self.layers.iter().enumerate() {
+            let query_rows = if l == last { 1 } else { active };
+            for r in 0..active {
+                layer.norm1.forward(&mut s.n[r * d..(r + 1) * d], &s.x[r * d..(r + 1) * d]);
+                let n = &s.n[r * d..(r + 1) * d];
+                layer.k.forward(&mut s.k[r * d..(r + 1) * d], n);
+                layer.v.forward(&mut s.v[r * d..(r + 1) * d], n);
+                if r < query_rows {
+                    layer.q.forward(&mut s.q[r * d..(r + 1) * d], n);
+                }
+            }
+            for r in 0..query_rows {
+                for h in 0..heads {
+                    let c0 = h * head_dim;
+                    let q = &s.q[r * d + c0..r * d + c0 + head_dim];
+                    for c in 0..active {
+                        s.scores[c] = nn::scalar::dot(q, &s.k[c * d + c0..c * d + c0 + head_dim]) * scale;
+                    }
+                    nn::softmax_in_place(&mut s.scores[..active]);
+                    let out = &mut s.attended[r * d + c0..r * d + c0 + head_dim];
+                    out.fill(0.0);
+                    for c in 0..active {
+                        let a = s.scores[c];
+                        for (o, v) in out.iter_mut().zip(&s.v[c * d + c0..c * d + c0 + head_dim]) {
+                            *o += a * v;
+                        }
+                    }
+                }
+                let x = &mut s.x[r * d..(r + 1) * d];
+                layer.out.forward_add(x, &s.attended[r * d..(r + 1) * d]);
+                layer.norm2.forward(&mut s.row, x);
+                layer.ffn1.forward(&mut s.ffn, &s.row);
+                nn::gelu_in_place(&mut s.ffn);
+                layer.ffn2.forward_add(x, &s.ffn);
+            }
+        }
+        self.final_norm.forward(&mut s.row, &s.x[..d]);
+        self.head.forward(delta_std, &s.row);
+    }
+}
+
+/// The decoder with its standardisation: raw features in, raw δ out.
+pub struct Model {
+    pub decoder: Decoder,
+    pub meta: Metadata,
+    pose_std: Vec<f32>,
+    delta_std: Vec<f32>,
+}
+
+impl Model {
+    pub fn load(onnx_bytes: &[u8], metadata_json: &str) -> Result<Model, ModelError> {
+        let meta: Metadata = serde_json::from_str(metadata_json).map_err(|e| ModelError::Metadata(e.to_string()))?;
+        let st = &meta.stats;
+        if st.pose_mean.len() != POSE_DIM
+            || st.pose_std.len() != POSE_DIM
+            || st.delta_mean.len() != DELTA_DIM
+            || st.delta_std.len() != DELTA_DIM
+        {
+            return Err(ModelError::Metadata("stats have the wrong widths".into()));
+        }
+        if st.pose_std.iter().chain(&st.delta_std).any(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(ModelError::Metadata("stats hold a non-positive or non-finite std".into()));
+        }
+        let decoder = Decoder::from_onnx(onnx_bytes, &meta)?;
+        Ok(Model { decoder, meta, pose_std: vec![0.0; POSE_DIM], delta_std: vec![0.0; DELTA_DIM] })
+    }
+
+    /// δ for the raw pose `pose`, the intention and the latent `z`, written into `delta` (raw units).
+    pub fn predict(&mut self, delta: &mut [f32; DELTA_DIM], pose: &[f32; POSE_DIM], intention: &Intention, z: &[f32]) {
+        let st = &self.meta.stats;
+        for i in 0..POSE_DIM {
+            self.pose_std[i] = (pose[i] - st.pose_mean[i]) / st.pose_std[i];
+        }
+        self.decoder.step(&mut self.delta_std, &self.pose_std, intention, z);
+        for i in 0..DELTA_DIM {
+            delta[i] = self.delta_std[i] * st.delta_std[i] + st.delta_mean[i];
+        }
+    }
+}
