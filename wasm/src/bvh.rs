@@ -740,12 +740,17 @@ fn finish(h: Hierarchy, raw: RawMotion, options: &ImportOptions) -> BvhImport {
     BvhImport { motion, info }
 }
 
-/// Per-frame extent (max − min along each file axis) of joints and End Sites, for up to
+/// Per-frame extent (max − min along each file axis) of non-root joints and End Sites, for up to
 /// [`DETECTION_FRAMES`] evenly spaced frames; the rest pose when there are no frames.
 fn body_extents(motion: &Motion, end_sites: &[FileEndSite]) -> Vec<Vec3> {
     let n = motion.joint_count();
     let mut positions = vec![Vec3::ZERO; n];
     let mut rotations = vec![Quat::IDENTITY; n];
+    // Roots with children are left out: a dummy root (Bandai's `joint_Root`) stays at the origin while the
+    // body walks away from it, and a real root (the hips) lies inside the body's extent anyway.
+    let skipped: Vec<bool> = (0..n)
+        .map(|j| motion.joints[j].parent.is_none() && motion.joints.iter().any(|c| c.parent == Some(j)))
+        .collect();
     let mut extent_of = |rotations_local: &[Quat], translations_local: &[Vec3]| {
         crate::motion::forward_kinematics(
             &motion.joints,
@@ -756,9 +761,11 @@ fn body_extents(motion: &Motion, end_sites: &[FileEndSite]) -> Vec<Vec3> {
         );
         let mut lo = Vec3::splat(f32::INFINITY);
         let mut hi = Vec3::splat(f32::NEG_INFINITY);
-        for &p in &positions {
-            lo = lo.min(p);
-            hi = hi.max(p);
+        for (&p, &skip) in positions.iter().zip(&skipped) {
+            if !skip {
+                lo = lo.min(p);
+                hi = hi.max(p);
+            }
         }
         for site in end_sites {
             if let (Some(&p), Some(&q)) = (positions.get(site.parent), rotations.get(site.parent)) {
