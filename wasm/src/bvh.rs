@@ -27,6 +27,9 @@ pub const MAX_INPUT_BYTES: usize = 512 * 1024 * 1024;
 pub const MAX_JOINTS: usize = 1024;
 /// Most channels one joint may have (three positions and three rotations).
 pub const MAX_CHANNELS_PER_JOINT: usize = 6;
+/// Largest accepted magnitude of any number: far beyond any real offset, position or angle, and small enough
+/// that unit scaling, axis conversion and kinematics over [`MAX_JOINTS`] joints stay finite in `f32`.
+pub const MAX_ABS_VALUE: f32 = 1e9;
 /// Frames sampled (evenly spaced) to detect units and the up axis.
 const DETECTION_FRAMES: usize = 64;
 
@@ -183,6 +186,8 @@ pub enum BvhError {
     Syntax { line: usize, message: String },
     #[error("line {line}: non-finite value `{token}`")]
     NonFinite { line: usize, token: String },
+    #[error("line {line}: value `{token}` is out of range (magnitude above {max})")]
+    OutOfRange { line: usize, token: String, max: f32 },
     #[error("line {line}: more than {max} joints")]
     TooManyJoints { line: usize, max: usize },
     #[error("line {line}: frame {frame} has {found} values, expected {expected}")]
@@ -326,10 +331,12 @@ fn shorten(token: &str) -> String {
 
 fn parse_float(token: &str, line: usize, what: &str) -> Result<f32, BvhError> {
     let value: f32 = token.parse().map_err(|_| syntax(line, format!("expected {what}, found `{}`", shorten(token))))?;
-    if value.is_finite() {
-        Ok(value)
-    } else {
+    if !value.is_finite() {
         Err(BvhError::NonFinite { line, token: shorten(token) })
+    } else if value.abs() > MAX_ABS_VALUE {
+        Err(BvhError::OutOfRange { line, token: shorten(token), max: MAX_ABS_VALUE })
+    } else {
+        Ok(value)
     }
 }
 
@@ -1207,6 +1214,10 @@ mod tests {
         );
         assert_eq!(err(&ok.replace("1 2 3 0 0 0 1 2 3", "1 2 NaN 0 0 0 1 2 3")), "line 24: non-finite value `NaN`");
         assert_eq!(err(&ok.replace("0 0 0 1 2 3", "0 0 0 1 2 1e39")), "line 24: non-finite value `1e39`");
+        assert_eq!(
+            err(&ok.replace("0 0 0 1 2 3", "0 0 0 1 2 -2e9")),
+            "line 24: value `-2e9` is out of range (magnitude above 1000000000)"
+        );
         assert_eq!(
             err(&ok.replace("Frames: 1", "Frames: 1000000000")),
             "line 25: file ends after 1 frames, but `Frames: 1000000000` was declared"
