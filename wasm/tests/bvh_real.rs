@@ -136,6 +136,22 @@ fn head_height_and_floor(m: &Motion) -> (f32, f32) {
     (best, floor)
 }
 
+/// Writes a parsed clip and reads it back: the same joints, and the same world positions within 0.1 mm.
+fn assert_round_trip(import: &bvh::BvhImport, what: &str) {
+    let options = bvh::ExportOptions { end_sites: import.info.end_sites.clone(), ..Default::default() };
+    let text = bvh::write(&import.motion, &options);
+    let back = bvh::parse_str(&text, &ImportOptions::default()).unwrap_or_else(|e| panic!("{what} written: {e}"));
+    assert_eq!(back.info.units, Units::Centimetres, "{what} written");
+    let (a, b) = (&import.motion, &back.motion);
+    assert_eq!(
+        a.joints.iter().map(|j| &j.name).collect::<Vec<_>>(),
+        b.joints.iter().map(|j| &j.name).collect::<Vec<_>>()
+    );
+    let (pa, pb) = (a.world_positions(), b.world_positions());
+    let worst = pa.iter().zip(&pb).map(|(x, y)| x.distance(*y)).fold(0.0, f32::max);
+    assert!(worst < 1e-4, "{what}: round trip moved a joint by {worst} m");
+}
+
 #[test]
 fn every_real_bvh_parses_with_manifest_timing_and_human_size() {
     let Some(root) = mocap_dir() else {
@@ -155,6 +171,7 @@ fn every_real_bvh_parses_with_manifest_timing_and_human_size() {
         let options = ImportOptions { root_offset_added: folder.root_offset_added, ..ImportOptions::default() };
         let (mut min_head, mut max_head, mut frames) = (f32::INFINITY, f32::NEG_INFINITY, 0);
         let (mut min_floor, mut max_floor) = (f32::INFINITY, f32::NEG_INFINITY);
+        let started = std::time::Instant::now();
         for row in &rows {
             let bytes = std::fs::read(dir.join(&row.path)).expect("readable file");
             let import = match bvh::parse(&bytes, &options) {
@@ -168,7 +185,12 @@ fn every_real_bvh_parses_with_manifest_timing_and_human_size() {
             assert_eq!(m.joint_count(), row.joints, "{what}: joints");
             assert_eq!(info.units, (folder.units)(row), "{what}: units (body {} m)", info.body_height_m);
             assert_eq!(info.up, bvh::UpAxis::Y, "{what}: up axis");
+            if row.path == rows[0].path {
+                assert_round_trip(&import, &what);
+            }
             let (head, floor) = head_height_and_floor(m);
+            // 1.1 rather than 1.2: the Bandai dataset-1 dash clips lean into the sprint throughout (head at most
+            // 1.197 m above the toes in dash_normal_001).
             assert!((1.1..=2.1).contains(&head), "{what}: head {head} m above the lowest joint");
             // Feet reach the floor somewhere in the clip (this is what `root_offset_added` fixes for iClone).
             if folder.floor_at_origin {
@@ -181,14 +203,15 @@ fn every_real_bvh_parses_with_manifest_timing_and_human_size() {
             frames += m.frame_count;
         }
         eprintln!(
-            "{}: {} files, {} frames, head above lowest joint {:.2}..{:.2} m, clip floor {:.2}..{:.2} m",
+            "{}: {} files, {} frames, head above lowest joint {:.2}..{:.2} m, clip floor {:.2}..{:.2} m, {:.2} s",
             folder.name,
             rows.len(),
             frames,
             min_head,
             max_head,
             min_floor,
-            max_floor
+            max_floor,
+            started.elapsed().as_secs_f32()
         );
         total += rows.len();
     }
