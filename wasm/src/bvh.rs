@@ -755,9 +755,14 @@ fn body_extents(motion: &Motion, end_sites: &[FileEndSite]) -> Vec<Vec3> {
     let mut rotations = vec![Quat::IDENTITY; n];
     // Roots with children are left out: a dummy root (Bandai's `joint_Root`) stays at the origin while the
     // body walks away from it, and a real root (the hips) lies inside the body's extent anyway.
-    let skipped: Vec<bool> = (0..n)
-        .map(|j| motion.joints[j].parent.is_none() && motion.joints.iter().any(|c| c.parent == Some(j)))
-        .collect();
+    let mut skipped = vec![false; n];
+    for joint in &motion.joints {
+        if let Some(p) = joint.parent {
+            if let (Some(flag), Some(parent)) = (skipped.get_mut(p), motion.joints.get(p)) {
+                *flag = parent.parent.is_none();
+            }
+        }
+    }
     let mut extent_of = |rotations_local: &[Quat], translations_local: &[Vec3]| {
         crate::motion::forward_kinematics(
             &motion.joints,
