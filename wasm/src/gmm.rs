@@ -171,7 +171,7 @@ impl GmmParams {
         check_finite("means", &self.means)?;
         check_finite("covariances", &self.covariances)?;
         let sum: f64 = self.weights.iter().sum();
-        if self.weights.iter().any(|&w| w < 0.0) || !(sum > 0.0) {
+        if self.weights.iter().any(|&w| w < 0.0) || sum <= 0.0 {
             return Err(GmmError::InvalidWeights);
         }
         Ok(())

@@ -223,7 +223,18 @@ mod tests {
     #[test]
     fn portable_ln_matches_std_ln() {
         for &x in &[
-            1e-300, 5e-324, 1e-10, 0.1, 0.5, 0.7071, 1.0, 1.4142, 2.0, 10.0, 1e10, 1e300,
+            1e-300,
+            5e-324,
+            1e-10,
+            0.1,
+            0.5,
+            std::f64::consts::FRAC_1_SQRT_2,
+            1.0,
+            std::f64::consts::SQRT_2,
+            2.0,
+            10.0,
+            1e10,
+            1e300,
         ] {
             let (ours, reference) = (portable_ln(x), f64::ln(x));
             assert!(
