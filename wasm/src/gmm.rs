@@ -1336,25 +1336,37 @@ mod tests {
         );
         assert!(report.final_log_likelihood.is_finite());
         let config = FitConfig {
-            min_frames_per_component: Some(30),
+            min_frames_per_component: Some(60),
             ..FitConfig::default()
         };
         let started = std::time::Instant::now();
-        let (gmm10, report) = Gmm::fit(&data, d, &config).unwrap();
+        let (gmm5, report) = Gmm::fit(&data, d, &config).unwrap();
         println!(
-            "  with min_frames_per_component = 30: {:?}, {report:?}",
-            started.elapsed()
+            "  with min_frames_per_component = 60: {:?}, {} iterations, {} components",
+            started.elapsed(),
+            report.iterations,
+            report.components_used
         );
         assert_eq!(report.components_requested, 50);
         assert!(
-            report.components_used <= 10 && report.components_used >= 2,
+            (2..=5).contains(&report.components_used),
             "{}",
             report.components_used
         );
         assert!(report.final_log_likelihood.is_finite());
-        let mut scratch = gmm10.scratch();
-        let (k, distance) = gmm10.nearest(&data[..d], &mut scratch).unwrap();
-        assert!(k < gmm10.components() && distance.is_finite());
+        let mut scratch = gmm5.scratch();
+        let started = std::time::Instant::now();
+        let mut checksum = 0usize;
+        for frame in data.chunks_exact(d) {
+            let (k, distance) = gmm5.nearest(frame, &mut scratch).unwrap();
+            assert!(k < gmm5.components() && distance.is_finite());
+            checksum += k;
+        }
+        println!(
+            "  nearest over {n} frames at K = {}: {:?} (checksum {checksum})",
+            gmm5.components(),
+            started.elapsed()
+        );
         assert!(gmm
             .nearest(&data[..d], &mut gmm.scratch())
             .unwrap()
