@@ -167,7 +167,7 @@ impl GmmParams {
         check_finite("means", &self.means)?;
         check_finite("covariances", &self.covariances)?;
         let sum: f64 = self.weights.iter().sum();
-        if self.weights.iter().any(|&w| w < 0.0) || !(sum > 0.0) {
+        if self.weights.iter().any(|&w| w < 0.0) || sum <= 0.0 {
             return Err(GmmError::InvalidWeights);
         }
         Ok(())
@@ -1153,16 +1153,31 @@ mod tests {
         assert!(report.short_clip && report.shrinkage);
         assert_eq!((report.components_used, report.min_frames_per_component), (1, 268));
         assert!(report.final_log_likelihood.is_finite());
-        let config = FitConfig { min_frames_per_component: Some(30), ..FitConfig::default() };
+        let config = FitConfig { min_frames_per_component: Some(60), ..FitConfig::default() };
         let started = std::time::Instant::now();
-        let (gmm10, report) = Gmm::fit(&data, d, &config).unwrap();
-        println!("  with min_frames_per_component = 30: {:?}, {report:?}", started.elapsed());
+        let (gmm5, report) = Gmm::fit(&data, d, &config).unwrap();
+        println!(
+            "  with min_frames_per_component = 60: {:?}, {} iterations, {} components",
+            started.elapsed(),
+            report.iterations,
+            report.components_used
+        );
         assert_eq!(report.components_requested, 50);
-        assert!(report.components_used <= 10 && report.components_used >= 2, "{}", report.components_used);
+        assert!((2..=5).contains(&report.components_used), "{}", report.components_used);
         assert!(report.final_log_likelihood.is_finite());
-        let mut scratch = gmm10.scratch();
-        let (k, distance) = gmm10.nearest(&data[..d], &mut scratch).unwrap();
-        assert!(k < gmm10.components() && distance.is_finite());
+        let mut scratch = gmm5.scratch();
+        let started = std::time::Instant::now();
+        let mut checksum = 0usize;
+        for frame in data.chunks_exact(d) {
+            let (k, distance) = gmm5.nearest(frame, &mut scratch).unwrap();
+            assert!(k < gmm5.components() && distance.is_finite());
+            checksum += k;
+        }
+        println!(
+            "  nearest over {n} frames at K = {}: {:?} (checksum {checksum})",
+            gmm5.components(),
+            started.elapsed()
+        );
         assert!(gmm.nearest(&data[..d], &mut gmm.scratch()).unwrap().1.is_finite());
     }
 
