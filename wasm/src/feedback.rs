@@ -83,6 +83,13 @@ impl Feedback {
         Ok(())
     }
 
+    /// Swaps the reference and returns the previous one.
+    pub fn replace_reference(&mut self, reference: Option<Reference>) -> Result<Option<Reference>, GmmError> {
+        let mut next = Feedback::new(self.config, reference)?;
+        std::mem::swap(self, &mut next);
+        Ok(next.reference)
+    }
+
     pub fn reference(&self) -> Option<&Reference> {
         self.reference.as_ref()
     }

@@ -3,6 +3,7 @@
 //! Everything here runs headless (native `cargo test`, the `comet` CLI, Node); only `web.rs` knows the browser.
 
 pub mod bvh;
+pub mod engine;
 pub mod eval;
 pub mod features;
 pub mod feedback;

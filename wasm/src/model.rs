@@ -143,6 +143,10 @@ impl Weights {
 
 impl Decoder {
     pub fn from_onnx(onnx_bytes: &[u8], meta: &Metadata) -> Result<Decoder, ModelError> {
+        Decoder::from_initializers(onnx::initializers(onnx_bytes)?, meta)
+    }
+
+    pub fn from_initializers(initializers: HashMap<String, Tensor>, meta: &Metadata) -> Result<Decoder, ModelError> {
         let a = meta.architecture.clone();
         if a.pose_dim != POSE_DIM || a.delta_dim != DELTA_DIM || a.latent_dim != LATENT_DIM {
             return Err(ModelError::Architecture(format!(
@@ -157,7 +161,7 @@ impl Decoder {
             )));
         }
         let (d, w) = (a.d_model, a.mlp_width);
-        let mut weights = Weights(onnx::initializers(onnx_bytes)?);
+        let mut weights = Weights(initializers);
         let z_embed = weights.dense("z_embed", a.latent_dim, d)?;
         let mlp_input = weights.dense("pose_mlp.input", a.pose_dim, w)?;
         let blocks = (0..(a.mlp_layers - 2) / 2)
@@ -326,6 +330,89 @@ pub struct Model {
 impl Model {
     pub fn load(onnx_bytes: &[u8], metadata_json: &str) -> Result<Model, ModelError> {
         let meta: Metadata = serde_json::from_str(metadata_json).map_err(|e| ModelError::Metadata(e.to_string()))?;
+        Model::from_parts(onnx::initializers(onnx_bytes)?, meta)
+    }
+
+    /// An untrained model with Table 1's architecture and seeded random weights (small, so rollouts stay
+    /// tame): for benchmarks and tests of the machinery, never for motion.
+    pub fn untrained(seed: u64) -> Model {
+        let arch = Architecture {
+            pose_dim: POSE_DIM,
+            delta_dim: DELTA_DIM,
+            latent_dim: LATENT_DIM,
+            d_model: 64,
+            heads: 8,
+            ffn: 64,
+            transformer_layers: 4,
+            mlp_layers: 16,
+            mlp_width: 256,
+        };
+        let mut rng = crate::rng::Rng::new(seed);
+        let mut weights = HashMap::new();
+        let mut add = |name: String, dims: Vec<usize>, scale: f32, offset: f32| {
+            let n: usize = dims.iter().product();
+            let mut data = vec![0.0; n];
+            rng.fill_normal(&mut data);
+            data.iter_mut().for_each(|v| *v = *v * scale + offset);
+            weights.insert(name, Tensor { dims, data });
+        };
+        let dense = |add: &mut dyn FnMut(String, Vec<usize>, f32, f32), p: &str, i: usize, o: usize| {
+            add(format!("{p}.weight"), vec![o, i], 0.5 / (i as f32).sqrt(), 0.0);
+            add(format!("{p}.bias"), vec![o], 0.01, 0.0);
+        };
+        let norm = |add: &mut dyn FnMut(String, Vec<usize>, f32, f32), p: &str, w: usize| {
+            add(format!("{p}.weight"), vec![w], 0.05, 1.0);
+            add(format!("{p}.bias"), vec![w], 0.01, 0.0);
+        };
+        let (d, w) = (arch.d_model, arch.mlp_width);
+        dense(&mut add, "z_embed", LATENT_DIM, d);
+        dense(&mut add, "pose_mlp.input", POSE_DIM, w);
+        for i in 0..(arch.mlp_layers - 2) / 2 {
+            norm(&mut add, &format!("pose_mlp.blocks.{i}.norm"), w);
+            dense(&mut add, &format!("pose_mlp.blocks.{i}.fc1"), w, w);
+            dense(&mut add, &format!("pose_mlp.blocks.{i}.fc2"), w, w);
+        }
+        norm(&mut add, "pose_mlp.norm", w);
+        dense(&mut add, "pose_mlp.output", w, d);
+        dense(&mut add, "transformer.intention", TOKEN_DIM, d);
+        for l in 0..arch.transformer_layers {
+            let p = format!("transformer.layers.{l}");
+            norm(&mut add, &format!("{p}.norm1"), d);
+            for m in ["q", "k", "v", "out"] {
+                dense(&mut add, &format!("{p}.attn.{m}"), d, d);
+            }
+            norm(&mut add, &format!("{p}.norm2"), d);
+            dense(&mut add, &format!("{p}.ffn1"), d, arch.ffn);
+            dense(&mut add, &format!("{p}.ffn2"), arch.ffn, d);
+        }
+        norm(&mut add, "transformer.norm", d);
+        dense(&mut add, "head", d, DELTA_DIM);
+        let slot_encoding = (0..SLOTS)
+            .map(|s| {
+                (0..d)
+                    .map(|c| {
+                        let rate = (-(10000f64.ln()) * (c - c % 2) as f64 / d as f64).exp();
+                        let a = s as f64 * rate;
+                        (if c % 2 == 0 { a.sin() } else { a.cos() }) as f32
+                    })
+                    .collect()
+            })
+            .collect();
+        // Tiny δ spread keeps an untrained rollout near its start pose.
+        let stats = Stats {
+            pose_mean: vec![0.0; POSE_DIM],
+            pose_std: vec![1.0; POSE_DIM],
+            delta_mean: vec![0.0; DELTA_DIM],
+            delta_std: vec![1e-3; DELTA_DIM],
+        };
+        let meta = Metadata { feature_layout_version: 1, fps: 30.0, architecture: arch, slot_encoding, stats };
+        match Model::from_parts(weights, meta) {
+            Ok(m) => m,
+            Err(e) => unreachable!("the untrained model is built to match its own architecture: {e}"),
+        }
+    }
+
+    fn from_parts(initializers: HashMap<String, Tensor>, meta: Metadata) -> Result<Model, ModelError> {
         let st = &meta.stats;
         if st.pose_mean.len() != POSE_DIM
             || st.pose_std.len() != POSE_DIM
@@ -337,7 +424,7 @@ impl Model {
         if st.pose_std.iter().chain(&st.delta_std).any(|s| !(s.is_finite() && *s > 0.0)) {
             return Err(ModelError::Metadata("stats hold a non-positive or non-finite std".into()));
         }
-        let decoder = Decoder::from_onnx(onnx_bytes, &meta)?;
+        let decoder = Decoder::from_initializers(initializers, &meta)?;
         Ok(Model { decoder, meta, pose_std: vec![0.0; POSE_DIM], delta_std: vec![0.0; DELTA_DIM] })
     }
 

@@ -1,0 +1,309 @@
+//! The per-frame loop of Algorithm 1 (supplementary C): intention → decoder → pose update → Reference-Guided
+//! Feedback, seeded so the same seed gives the same motion bit for bit on one build.
+
+use glam::{Quat, Vec3};
+
+use crate::features::{PoseState, DELTA_DIM, RGF_DIM};
+use crate::feedback::{Feedback, FeedbackConfig, FeedbackReport, Reference, INBETWEEN_ALPHA};
+use crate::gmm::GmmError;
+use crate::intention::{self, GoalSequence, GoalSet, InbetweenTarget, Intention, JOINT_TOKENS};
+use crate::model::{Model, LATENT_DIM};
+use crate::rng::Rng;
+use crate::skeleton::{CONTROLLABLE_JOINTS, JOINT_COUNT};
+
+/// What the renderer and the UI read each frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Pose {
+    pub frame: u64,
+    pub positions_in_world: [Vec3; JOINT_COUNT],
+    pub rotations_in_world: [Quat; JOINT_COUNT],
+}
+
+/// Teaching diagnostics of the last step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Diagnostics {
+    pub intention: Intention,
+    pub feedback: FeedbackReport,
+    /// Distance of each controllable joint to its goal, metres (NaN without a goal).
+    pub goal_distances_m: [f32; JOINT_TOKENS],
+    /// Index of the current waypoint of a goal sequence.
+    pub waypoint: usize,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EngineConfig {
+    pub seed: u64,
+    pub feedback: FeedbackConfig,
+    /// Scale of the latent sample z ~ N(0, s²I); 1 is the model's prior, 0 its mean motion.
+    pub latent_scale: f32,
+}
+
+impl Default for EngineConfig {
+    fn default() -> Self {
+        EngineConfig { seed: 1, feedback: FeedbackConfig::default(), latent_scale: 1.0 }
+    }
+}
+
+enum Control {
+    Goals(GoalSet),
+    Sequence(GoalSequence),
+    Inbetween(InbetweenTarget),
+}
+
+pub struct Engine {
+    model: Model,
+    config: EngineConfig,
+    state: PoseState,
+    previous_state: PoseState,
+    control: Control,
+    feedback: Feedback,
+    rng: Rng,
+    frame: u64,
+    z: [f32; LATENT_DIM],
+    delta: [f32; DELTA_DIM],
+    pose: Pose,
+    diagnostics: Diagnostics,
+    /// The reference and α to restore when in-betweening ends.
+    saved_reference: Option<(Option<Reference>, f32)>,
+    /// Steps whose result was non-finite and were replaced by the previous pose (should stay 0).
+    pub recovered_steps: u64,
+}
+
+impl Engine {
+    pub fn new(
+        model: Model,
+        initial: PoseState,
+        config: EngineConfig,
+        reference: Option<Reference>,
+    ) -> Result<Engine, GmmError> {
+        let feedback = Feedback::new(config.feedback, reference)?;
+        let pose = Pose {
+            frame: 0,
+            positions_in_world: initial.positions_in_world,
+            rotations_in_world: initial.rotations_in_world,
+        };
+        Ok(Engine {
+            model,
+            config,
+            previous_state: initial.clone(),
+            state: initial,
+            control: Control::Goals(GoalSet::default()),
+            feedback,
+            rng: Rng::new(config.seed),
+            frame: 0,
+            z: [0.0; LATENT_DIM],
+            delta: [0.0; DELTA_DIM],
+            pose,
+            diagnostics: Diagnostics {
+                intention: Intention::default(),
+                feedback: FeedbackReport { active: false, component: None, mahalanobis: f32::NAN },
+                goal_distances_m: [f32::NAN; JOINT_TOKENS],
+                waypoint: 0,
+            },
+            saved_reference: None,
+            recovered_steps: 0,
+        })
+    }
+
+    /// Restarts from `initial` with a new seed; goals and the reference are kept, feedback re-armed.
+    pub fn reset(&mut self, initial: PoseState, seed: u64) {
+        self.config.seed = seed;
+        self.rng = Rng::new(seed);
+        self.frame = 0;
+        self.previous_state = initial.clone();
+        self.state = initial;
+        self.feedback.reset();
+        self.publish();
+    }
+
+    pub fn config(&self) -> &EngineConfig {
+        &self.config
+    }
+
+    pub fn set_feedback_config(&mut self, config: FeedbackConfig) {
+        self.config.feedback = config;
+        self.feedback.config = config;
+    }
+
+    pub fn set_latent_scale(&mut self, scale: f32) {
+        self.config.latent_scale = if scale.is_finite() { scale.clamp(0.0, 4.0) } else { 1.0 };
+    }
+
+    /// Swaps the feedback reference (a style GMM, a keyframe or none).
+    pub fn set_reference(&mut self, reference: Option<Reference>) -> Result<(), GmmError> {
+        self.feedback.set_reference(reference)
+    }
+
+    /// New goals for any subset of the controllable joints (Algorithm 1 restarts its feedback).
+    pub fn set_goals(&mut self, goals: GoalSet) {
+        self.end_inbetween();
+        self.control = Control::Goals(goals);
+        self.feedback.reset();
+    }
+
+    pub fn set_sequence(&mut self, sequence: GoalSequence) {
+        self.end_inbetween();
+        self.control = Control::Sequence(sequence);
+        self.feedback.reset();
+    }
+
+    /// In-betweening toward a full target pose at a frame (supplementary C.2): its six controllable joints
+    /// become goals with that deadline, and the feedback pulls toward the target's own features with α = 0.05.
+    /// The previous reference and α come back with the next `set_goals` / `set_sequence`.
+    pub fn set_inbetween(&mut self, target: InbetweenTarget) {
+        let mut key = Box::new([0.0f32; RGF_DIM]);
+        key.copy_from_slice(&target.pose.pose[..RGF_DIM]);
+        let alpha = self.feedback.config.alpha;
+        self.feedback.config.alpha = INBETWEEN_ALPHA;
+        // A keyframe reference is always valid, so the swap cannot fail.
+        if let Ok(previous) = self.feedback.replace_reference(Some(Reference::Keyframe(key))) {
+            if self.saved_reference.is_none() {
+                self.saved_reference = Some((previous, alpha));
+            }
+        }
+        self.control = Control::Inbetween(target);
+        self.feedback.reset();
+    }
+
+    fn end_inbetween(&mut self) {
+        if let Some((reference, alpha)) = self.saved_reference.take() {
+            self.feedback.config.alpha = alpha;
+            let _ = self.feedback.replace_reference(reference);
+        }
+    }
+
+    pub fn frame(&self) -> u64 {
+        self.frame
+    }
+
+    pub fn state(&self) -> &PoseState {
+        &self.state
+    }
+
+    pub fn pose(&self) -> &Pose {
+        &self.pose
+    }
+
+    pub fn diagnostics(&self) -> &Diagnostics {
+        &self.diagnostics
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    fn current_goals(&mut self) -> GoalSet {
+        match &mut self.control {
+            Control::Goals(g) => *g,
+            Control::Sequence(s) => {
+                let g = s.update(&self.state, self.frame);
+                self.diagnostics.waypoint = s.current_index();
+                g
+            }
+            Control::Inbetween(t) => t.goals(),
+        }
+    }
+
+    /// Advances one frame (Algorithm 1, lines 3–15) and returns the new pose. Allocates nothing.
+    pub fn step(&mut self) -> &Pose {
+        let fps = self.model.meta.fps;
+        let goals = self.current_goals();
+        intention::compute(&mut self.diagnostics.intention, &self.state, &goals, self.frame);
+        self.rng.fill_normal(&mut self.z);
+        let scale = self.config.latent_scale;
+        for v in self.z.iter_mut() {
+            *v *= scale;
+        }
+        self.model.predict(&mut self.delta, &self.state.pose, &self.diagnostics.intention, &self.z);
+        self.previous_state.clone_from(&self.state);
+        self.state.apply_delta(&self.delta, fps);
+        self.diagnostics.feedback = self.feedback.apply(&mut self.state, goals.mean_goal_xy(self.frame), fps);
+        if !self.state.pose.iter().all(|x| x.is_finite()) || !self.state.root.pelvis_xy_in_world.is_finite() {
+            // A bug or a broken model; hold the last good pose rather than poison every later frame.
+            self.state.clone_from(&self.previous_state);
+            self.recovered_steps += 1;
+        }
+        self.frame += 1;
+        for (t, j) in CONTROLLABLE_JOINTS.iter().enumerate() {
+            self.diagnostics.goal_distances_m[t] = match goals.goals[t] {
+                Some(g) => self.state.positions_in_world[j.index()].distance(g.position_in_world),
+                None => f32::NAN,
+            };
+        }
+        self.publish();
+        &self.pose
+    }
+
+    fn publish(&mut self) {
+        self.pose.frame = self.frame;
+        self.pose.positions_in_world = self.state.positions_in_world;
+        self.pose.rotations_in_world = self.state.rotations_in_world;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::intention::Goal;
+    use crate::skeleton::CanonicalJoint;
+
+    fn standing() -> PoseState {
+        PoseState::from_local(&[Quat::IDENTITY; JOINT_COUNT], Vec3::new(0.0, 0.0, 0.93), None, 30.0)
+    }
+
+    fn engine(seed: u64) -> Engine {
+        let config = EngineConfig { seed, ..EngineConfig::default() };
+        Engine::new(Model::untrained(7), standing(), config, None).unwrap()
+    }
+
+    fn rollout(e: &mut Engine, frames: usize) -> Vec<[Vec3; JOINT_COUNT]> {
+        (0..frames).map(|_| e.step().positions_in_world).collect()
+    }
+
+    #[test]
+    fn the_same_seed_gives_the_same_motion_bit_for_bit() {
+        let goals = GoalSet::default().with_goal(
+            CanonicalJoint::Pelvis,
+            Goal { position_in_world: Vec3::new(3.0, 0.0, 0.9), deadline_frame: None },
+        );
+        let (mut a, mut b, mut c) = (engine(3), engine(3), engine(4));
+        for e in [&mut a, &mut b, &mut c] {
+            e.set_goals(goals);
+        }
+        let (ra, rb, rc) = (rollout(&mut a, 120), rollout(&mut b, 120), rollout(&mut c, 120));
+        assert_eq!(ra, rb);
+        assert_ne!(ra, rc);
+        // Reset replays the same stream.
+        a.reset(standing(), 3);
+        assert_eq!(rollout(&mut a, 120), ra);
+    }
+
+    #[test]
+    fn diagnostics_report_the_intention_and_goal_distances() {
+        let mut e = engine(1);
+        let goal = Vec3::new(0.0, 2.0, 1.2);
+        e.set_goals(
+            GoalSet::default()
+                .with_goal(CanonicalJoint::RightWrist, Goal { position_in_world: goal, deadline_frame: None }),
+        );
+        e.step();
+        let d = e.diagnostics();
+        assert_eq!(d.intention.mask, [0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0]);
+        let wrist = e.pose().positions_in_world[CanonicalJoint::RightWrist.index()];
+        assert!((d.goal_distances_m[5] - wrist.distance(goal)).abs() < 1e-6);
+        assert!(d.goal_distances_m[0].is_nan());
+        assert!(e.state().pose.iter().all(|x| x.is_finite()));
+    }
+
+    #[test]
+    fn inbetweening_swaps_the_reference_and_restores_it() {
+        let mut e = engine(1);
+        e.set_inbetween(InbetweenTarget { pose: standing(), frame: 30 });
+        assert!(matches!(e.feedback.reference(), Some(Reference::Keyframe(_))));
+        assert_eq!(e.feedback.config.alpha, INBETWEEN_ALPHA);
+        e.step();
+        e.set_goals(GoalSet::default());
+        assert!(e.feedback.reference().is_none());
+        assert_eq!(e.feedback.config.alpha, crate::feedback::DEFAULT_ALPHA);
+    }
+}
