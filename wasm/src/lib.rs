@@ -2,5 +2,6 @@
 //!
 //! Everything here runs headless (native `cargo test`, the `comet` CLI, Node); only `web.rs` knows the browser.
 
+pub mod asf;
 pub mod motion;
 pub mod skeleton;
