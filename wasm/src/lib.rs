@@ -3,5 +3,6 @@
 //! Everything here runs headless (native `cargo test`, the `comet` CLI, Node); only `web.rs` knows the browser.
 
 pub mod asf;
+pub mod bvh;
 pub mod motion;
 pub mod skeleton;
