@@ -5,4 +5,5 @@
 pub mod asf;
 pub mod bvh;
 pub mod motion;
+pub mod retarget;
 pub mod skeleton;

@@ -1,0 +1,835 @@
+//! Retargeting: maps any humanoid rig onto the canonical 22-joint rig (supplementary A, "a unified
+//! representation") by joint names, then solves canonical rotations that reproduce the source's joint positions.
+//!
+//! Detection normalises names (case, `mixamorig:`/`CC_Base_`/`DEF-` prefixes, separators, side markers such as
+//! `Left`, `.L`, `_l`, `L_`, a leading `l`/`r`) and looks each canonical joint up in a synonym list. The pelvis is
+//! the lowest common ancestor of both hips and the neck; `spine1..3` are points at the canonical arc-length
+//! fractions along the source chain from the pelvis to the neck; a missing toe joint is synthesised as a point
+//! fixed in the ankle's frame, ahead of and below the ankle in the rest pose (canonical foot shape, scaled).
+//!
+//! The solve is position based, so rest poses (T-pose, A-pose, Bandai's bones along local X) do not matter: the
+//! source is scaled so that its leg + torso length matches the canonical rig's, the pelvis and upper-chest
+//! frames come from the hips / shoulders and the spine, and every other joint turns by the shortest arc from its
+//! parent's frame that points its bone at the target (so twist is inherited from the parent and stays smooth).
+
+use glam::{Mat3, Quat, Vec3};
+use thiserror::Error;
+
+use crate::motion::{Joint, Motion};
+use crate::skeleton::{self, CanonicalJoint as C, JOINT_COUNT, PARENTS};
+
+#[derive(Debug, Error, PartialEq)]
+pub enum RetargetError {
+    #[error("unknown rig: could not map canonical joints {}", .0.join(", "))]
+    Unmapped(Vec<String>),
+    #[error("the mapping was detected on a different skeleton")]
+    MappingMismatch,
+    #[error("the motion has no frames")]
+    NoFrames,
+    #[error("frame {0}: a joint position is not finite")]
+    NonFinite(usize),
+    #[error("degenerate skeleton: {0}")]
+    Degenerate(String),
+}
+
+/// Where a canonical joint is on the source skeleton.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SourcePoint {
+    Joint(usize),
+    /// A point on the segment from joint `from` to joint `to`, at fraction `t`.
+    Between {
+        from: usize,
+        to: usize,
+        t: f32,
+    },
+    /// A point fixed in `joint`'s frame (a synthesised joint).
+    Fixed {
+        joint: usize,
+        offset_in_joint_m: Vec3,
+    },
+}
+
+/// The result of [`detect`]: a rig name and, per canonical joint, where it is on the source.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RigMapping {
+    /// "bandai-namco", "cmu-przestr", "cmu-asf", "cmu-motionbuilder", "cmu-bvh11", "mixamo",
+    /// "character-creator", "100style", "rigify", "unreal" or "generic".
+    pub rig: String,
+    /// Per canonical joint, in canonical order.
+    pub points: Vec<SourcePoint>,
+    /// Source joint names, to check that a mapping is used on the skeleton it was made for.
+    pub source_joint_names: Vec<String>,
+    /// Scale applied to source positions so the source's height matches the canonical one.
+    pub scale: f32,
+    /// Source joints whose rotations carry the pelvis (the hips' common ancestor) and the upper chest (the
+    /// shoulders' common ancestor): the canonical pelvis and `spine3` turn rigidly with them, so the hips,
+    /// collars and neck stay where the source has them.
+    pub pelvis_frame_joint: usize,
+    pub chest_frame_joint: usize,
+}
+
+impl RigMapping {
+    /// Names of the source joints a canonical joint is taken from.
+    pub fn source_joints(&self, joint: C) -> Vec<&str> {
+        let name = |i: usize| {
+            self.source_joint_names
+                .get(i)
+                .map(String::as_str)
+                .unwrap_or("?")
+        };
+        match self.points.get(joint.index()) {
+            Some(SourcePoint::Joint(i)) => vec![name(*i)],
+            Some(SourcePoint::Between { from, to, .. }) => vec![name(*from), name(*to)],
+            Some(SourcePoint::Fixed { joint, .. }) => vec![name(*joint)],
+            None => Vec::new(),
+        }
+    }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Side {
+    Left,
+    Right,
+}
+
+/// Synonyms per sided canonical joint, most specific first.
+const HIP: &[&str] = &["thigh", "upleg", "upperleg", "femur", "hip"];
+const KNEE: &[&str] = &["knee", "shin", "calf", "tibia", "lowerleg", "leg", "loleg"];
+const ANKLE: &[&str] = &["ankle", "foot", "talus"];
+const TOE: &[&str] = &["toebase", "toe", "toes", "ball"];
+const SHOULDER: &[&str] = &["upperarm", "humerus", "shldr", "arm", "uparm", "shoulder"];
+const COLLAR: &[&str] = &["collar", "clavicle", "shoulder"];
+const ELBOW: &[&str] = &["forearm", "elbow", "lowerarm", "radius", "loarm"];
+const WRIST: &[&str] = &["wrist", "hand"];
+const NECK: &[&str] = &["lowerneck", "neck", "neck01", "neck1", "necktwist01"];
+const HEAD: &[&str] = &["head"];
+
+fn is_sided_core(core: &str) -> bool {
+    [HIP, KNEE, ANKLE, TOE, SHOULDER, COLLAR, ELBOW, WRIST]
+        .iter()
+        .any(|list| list.contains(&core))
+}
+
+/// (side, core) of a joint name: lowercased, prefixes and separators removed, the side marker taken out.
+fn name_key(name: &str) -> (Option<Side>, String) {
+    let mut s = name.to_ascii_lowercase();
+    if let Some(i) = s.rfind(':') {
+        s = s[i + 1..].to_string();
+    }
+    for prefix in [
+        "mixamorig",
+        "cc_base_",
+        "def-",
+        "def_",
+        "bip001",
+        "bip01",
+        "valvebiped.",
+    ] {
+        if let Some(rest) = s.strip_prefix(prefix) {
+            s = rest.to_string();
+        }
+    }
+    let mut side = None;
+    let mut core = String::new();
+    for token in s
+        .split(|c: char| !c.is_ascii_alphanumeric())
+        .filter(|t| !t.is_empty())
+    {
+        match token {
+            "l" | "left" if side.is_none() => side = Some(Side::Left),
+            "r" | "right" if side.is_none() => side = Some(Side::Right),
+            t => core.push_str(t),
+        }
+    }
+    if side.is_none() {
+        if let Some(rest) = core.strip_prefix("left") {
+            return (Some(Side::Left), rest.to_string());
+        }
+        if let Some(rest) = core.strip_prefix("right") {
+            return (Some(Side::Right), rest.to_string());
+        }
+        for (letter, s) in [("l", Side::Left), ("r", Side::Right)] {
+            if let Some(rest) = core.strip_prefix(letter) {
+                if is_sided_core(rest) {
+                    return (Some(s), rest.to_string());
+                }
+            }
+        }
+    }
+    (side, core)
+}
+
+fn rig_name(names: &[String]) -> &'static str {
+    let has = |f: &dyn Fn(&str) -> bool| names.iter().any(|n| f(n));
+    if has(&|n| n.to_ascii_lowercase().starts_with("mixamorig")) {
+        "mixamo"
+    } else if has(&|n| n.starts_with("CC_Base_")) {
+        "character-creator"
+    } else if has(&|n| n == "joint_Root") && has(&|n| n == "UpperArm_L") {
+        "bandai-namco"
+    } else if has(&|n| n == "lShldr") {
+        "cmu-przestr"
+    } else if has(&|n| n == "lfemur") {
+        "cmu-asf"
+    } else if has(&|n| n == "LeftUpLeg") && has(&|n| n == "LHipJoint" || n == "LowerBack") {
+        "cmu-motionbuilder"
+    } else if has(&|n| n == "LeftHip") && has(&|n| n == "lowerback") {
+        "cmu-bvh11"
+    } else if has(&|n| n == "Chest4") && has(&|n| n == "LeftToe") {
+        "100style"
+    } else if has(&|n| n.to_ascii_lowercase().ends_with(".l")) {
+        "rigify"
+    } else if has(&|n| n == "upperarm_l" || n == "calf_l") {
+        "unreal"
+    } else if has(&|n| n == "LeftUpLeg") {
+        "mixamo"
+    } else {
+        "generic"
+    }
+}
+
+fn is_ancestor(joints: &[Joint], ancestor: usize, mut j: usize) -> bool {
+    while let Some(p) = joints.get(j).and_then(|x| x.parent) {
+        if p == ancestor {
+            return true;
+        }
+        j = p;
+    }
+    false
+}
+
+/// The deepest joint that is `a` or above it and also `b` or above it.
+fn common_ancestor(joints: &[Joint], a: usize, b: usize) -> Option<usize> {
+    let mut cur = Some(a);
+    while let Some(x) = cur {
+        if x == b || is_ancestor(joints, x, b) {
+            return Some(x);
+        }
+        cur = joints.get(x).and_then(|j| j.parent);
+    }
+    None
+}
+
+/// Joint chain from `ancestor` down to `j`, both included; `None` when `ancestor` is not above `j`.
+fn chain(joints: &[Joint], ancestor: usize, j: usize) -> Option<Vec<usize>> {
+    let mut out = vec![j];
+    let mut cur = j;
+    while cur != ancestor {
+        cur = joints.get(cur)?.parent?;
+        out.push(cur);
+    }
+    out.reverse();
+    Some(out)
+}
+
+/// Rest-pose world positions (all local rotations identity).
+fn rest_positions(joints: &[Joint]) -> Vec<Vec3> {
+    let mut p = vec![Vec3::ZERO; joints.len()];
+    for (j, joint) in joints.iter().enumerate() {
+        p[j] =
+            joint.parent.filter(|&q| q < j).map_or(Vec3::ZERO, |q| p[q]) + joint.offset_in_parent_m;
+    }
+    p
+}
+
+fn chain_length(rest: &[Vec3], chain: &[usize]) -> f32 {
+    chain
+        .windows(2)
+        .map(|w| (rest[w[1]] - rest[w[0]]).length())
+        .sum()
+}
+
+/// Canonical arc-length fractions of spine1, spine2, spine3 between the pelvis and the neck.
+fn canonical_spine_fractions() -> [f32; 3] {
+    let o = skeleton::rest_offsets_m();
+    let lengths = [
+        o[C::Spine1.index()].length(),
+        o[C::Spine2.index()].length(),
+        o[C::Spine3.index()].length(),
+    ];
+    let total = lengths.iter().sum::<f32>() + o[C::Neck.index()].length();
+    [
+        lengths[0] / total,
+        (lengths[0] + lengths[1]) / total,
+        (lengths[0] + lengths[1] + lengths[2]) / total,
+    ]
+}
+
+/// Leg (thigh + shin) + torso (pelvis → neck → head) length, the height measure matched by scaling.
+fn canonical_height_measure() -> f32 {
+    let o = skeleton::rest_offsets_m();
+    let l = |j: C| o[j.index()].length();
+    l(C::LeftKnee)
+        + l(C::LeftAnkle)
+        + l(C::Spine1)
+        + l(C::Spine2)
+        + l(C::Spine3)
+        + l(C::Neck)
+        + l(C::Head)
+}
+
+/// Finds where each canonical joint is on `motion`'s skeleton.
+pub fn detect(motion: &Motion) -> Result<RigMapping, RetargetError> {
+    let joints = &motion.joints;
+    let keys: Vec<(Option<Side>, String)> = joints.iter().map(|j| name_key(&j.name)).collect();
+    let mut used = vec![false; joints.len()];
+    let mut find = |side: Option<Side>, synonyms: &[&str], below: Option<usize>| -> Option<usize> {
+        for syn in synonyms {
+            let hit = keys.iter().enumerate().position(|(i, (s, core))| {
+                !used[i]
+                    && *s == side
+                    && core == syn
+                    && below.is_none_or(|b| is_ancestor(joints, b, i))
+            });
+            if let Some(i) = hit {
+                used[i] = true;
+                return Some(i);
+            }
+        }
+        None
+    };
+    let mut found: [Option<usize>; JOINT_COUNT] = [None; JOINT_COUNT];
+    for (side, hip, knee, ankle, toe, collar, shoulder, elbow, wrist) in [
+        (
+            Side::Left,
+            C::LeftHip,
+            C::LeftKnee,
+            C::LeftAnkle,
+            C::LeftFoot,
+            C::LeftCollar,
+            C::LeftShoulder,
+            C::LeftElbow,
+            C::LeftWrist,
+        ),
+        (
+            Side::Right,
+            C::RightHip,
+            C::RightKnee,
+            C::RightAnkle,
+            C::RightFoot,
+            C::RightCollar,
+            C::RightShoulder,
+            C::RightElbow,
+            C::RightWrist,
+        ),
+    ] {
+        let s = Some(side);
+        found[hip.index()] = find(s, HIP, None);
+        found[knee.index()] = find(s, KNEE, found[hip.index()]);
+        found[ankle.index()] = find(s, ANKLE, found[knee.index()]);
+        found[toe.index()] = find(s, TOE, found[ankle.index()]);
+        found[shoulder.index()] = find(s, SHOULDER, None);
+        found[elbow.index()] = find(s, ELBOW, found[shoulder.index()]);
+        found[wrist.index()] = find(s, WRIST, found[elbow.index()]);
+        // The collar must sit above the shoulder: `LeftShoulder` is the collar when `LeftArm` exists.
+        found[collar.index()] = found[shoulder.index()].and_then(|sh| {
+            COLLAR.iter().find_map(|syn| {
+                keys.iter().enumerate().position(|(i, (ks, core))| {
+                    *ks == s && core == syn && i != sh && is_ancestor(joints, i, sh)
+                })
+            })
+        });
+    }
+    found[C::Neck.index()] = find(None, NECK, None);
+    found[C::Head.index()] = find(None, HEAD, found[C::Neck.index()]);
+
+    let required = [
+        C::LeftHip,
+        C::RightHip,
+        C::LeftKnee,
+        C::RightKnee,
+        C::LeftAnkle,
+        C::RightAnkle,
+        C::Neck,
+        C::Head,
+        C::LeftShoulder,
+        C::RightShoulder,
+        C::LeftElbow,
+        C::RightElbow,
+        C::LeftWrist,
+        C::RightWrist,
+    ];
+    let missing: Vec<String> = required
+        .iter()
+        .filter(|j| found[j.index()].is_none())
+        .map(|j| j.name().to_string())
+        .collect();
+    if !missing.is_empty() {
+        return Err(RetargetError::Unmapped(missing));
+    }
+    let get = |j: C| found[j.index()].unwrap_or(0);
+    // Pelvis: the deepest joint above both hips and the neck.
+    let (lhip, rhip, neck) = (get(C::LeftHip), get(C::RightHip), get(C::Neck));
+    let pelvis = chain(joints, 0, lhip)
+        .unwrap_or_default()
+        .into_iter()
+        .rev()
+        .find(|&a| {
+            (a == rhip || is_ancestor(joints, a, rhip)) && is_ancestor(joints, a, neck) && a != lhip
+        })
+        .ok_or_else(|| RetargetError::Unmapped(vec!["pelvis".into()]))?;
+    let rest = rest_positions(joints);
+    let spine = chain(joints, pelvis, neck)
+        .ok_or_else(|| RetargetError::Unmapped(vec!["spine1".into()]))?;
+    let spine_length = chain_length(&rest, &spine);
+    let mut points: Vec<SourcePoint> = (0..JOINT_COUNT)
+        .map(|j| SourcePoint::Joint(found[j].unwrap_or(0)))
+        .collect();
+    points[C::Pelvis.index()] = SourcePoint::Joint(pelvis);
+    for (k, fraction) in canonical_spine_fractions().into_iter().enumerate() {
+        let target = fraction * spine_length;
+        let mut walked = 0.0;
+        let mut point = SourcePoint::Between {
+            from: pelvis,
+            to: neck,
+            t: fraction,
+        };
+        for w in spine.windows(2) {
+            let len = (rest[w[1]] - rest[w[0]]).length();
+            if len > 1e-6 && walked + len >= target {
+                point = SourcePoint::Between {
+                    from: w[0],
+                    to: w[1],
+                    t: ((target - walked) / len).clamp(0.0, 1.0),
+                };
+                break;
+            }
+            walked += len;
+        }
+        points[[C::Spine1, C::Spine2, C::Spine3][k].index()] = point;
+    }
+
+    // Height measure: thigh + shin (mean of both legs) + pelvis→neck arc + neck→head.
+    let leg = |hip: C, knee: C, ankle: C| {
+        (rest[get(knee)] - rest[get(hip)]).length() + (rest[get(ankle)] - rest[get(knee)]).length()
+    };
+    let legs = 0.5
+        * (leg(C::LeftHip, C::LeftKnee, C::LeftAnkle)
+            + leg(C::RightHip, C::RightKnee, C::RightAnkle));
+    let measure = legs + spine_length + (rest[get(C::Head)] - rest[neck]).length();
+    if !(measure.is_finite() && measure > 1e-4) {
+        return Err(RetargetError::Degenerate(format!(
+            "leg + torso length is {measure}"
+        )));
+    }
+    let scale = canonical_height_measure() / measure;
+
+    // Missing toes: a point fixed in the ankle's frame, placed ahead of and below the ankle in the rest pose
+    // with the canonical foot's shape scaled to this leg (the rest pose stands with the feet forward).
+    let left = (rest[lhip] - rest[rhip]).try_normalize().unwrap_or(Vec3::Y);
+    let forward = left.cross(Vec3::Z).try_normalize().unwrap_or(Vec3::X);
+    let canonical_toe = skeleton::rest_offsets_m()[C::LeftFoot.index()];
+    let toe_in_world = (forward * canonical_toe.x + Vec3::Z * canonical_toe.z) / scale;
+    for (toe, ankle) in [(C::LeftFoot, C::LeftAnkle), (C::RightFoot, C::RightAnkle)] {
+        if found[toe.index()].is_none() {
+            points[toe.index()] = SourcePoint::Fixed {
+                joint: get(ankle),
+                offset_in_joint_m: toe_in_world,
+            };
+        }
+    }
+    // Missing collars: 30% of the way from the neck base to the shoulder.
+    for (collar, shoulder) in [
+        (C::LeftCollar, C::LeftShoulder),
+        (C::RightCollar, C::RightShoulder),
+    ] {
+        if found[collar.index()].is_none() {
+            points[collar.index()] = SourcePoint::Between {
+                from: neck,
+                to: get(shoulder),
+                t: 0.3,
+            };
+        }
+    }
+    let pelvis_frame_joint = common_ancestor(joints, lhip, rhip).unwrap_or(pelvis);
+    let chest_frame_joint =
+        common_ancestor(joints, get(C::LeftShoulder), get(C::RightShoulder)).unwrap_or(neck);
+    let source_joint_names: Vec<String> = joints.iter().map(|j| j.name.clone()).collect();
+    Ok(RigMapping {
+        rig: rig_name(&source_joint_names).to_string(),
+        points,
+        source_joint_names,
+        scale,
+        pelvis_frame_joint,
+        chest_frame_joint,
+    })
+}
+
+fn point_position(point: &SourcePoint, positions: &[Vec3], rotations: &[Quat]) -> Vec3 {
+    let at = |i: usize| positions.get(i).copied().unwrap_or(Vec3::NAN);
+    match *point {
+        SourcePoint::Joint(i) => at(i),
+        SourcePoint::Between { from, to, t } => at(from).lerp(at(to), t),
+        SourcePoint::Fixed {
+            joint,
+            offset_in_joint_m,
+        } => at(joint) + rotations.get(joint).copied().unwrap_or(Quat::NAN) * offset_in_joint_m,
+    }
+}
+
+/// Canonical joint target positions of every frame (`frame_count * 22`): the mapped source points, scaled by
+/// `mapping.scale`, before re-grounding.
+pub fn source_targets(motion: &Motion, mapping: &RigMapping) -> Result<Vec<Vec3>, RetargetError> {
+    Ok(sample(motion, mapping)?.0)
+}
+
+/// Targets (as [`source_targets`]) and the world rotations of the pelvis and chest frame joints per frame.
+fn sample(
+    motion: &Motion,
+    mapping: &RigMapping,
+) -> Result<(Vec<Vec3>, Vec<[Quat; 2]>), RetargetError> {
+    if mapping.points.len() != JOINT_COUNT
+        || mapping.source_joint_names.len() != motion.joint_count()
+        || motion
+            .joints
+            .iter()
+            .zip(&mapping.source_joint_names)
+            .any(|(j, n)| &j.name != n)
+    {
+        return Err(RetargetError::MappingMismatch);
+    }
+    let n = motion.joint_count();
+    if motion.local_rotations.len() < motion.frame_count * n
+        || motion.local_translations.len() < motion.frame_count * n
+    {
+        return Err(RetargetError::Degenerate(
+            "fewer transforms than frames × joints".into(),
+        ));
+    }
+    if motion
+        .joints
+        .iter()
+        .enumerate()
+        .any(|(j, joint)| joint.parent.is_some_and(|p| p >= j))
+    {
+        return Err(RetargetError::Degenerate(
+            "joints are not stored parents-first".into(),
+        ));
+    }
+    let mut positions = vec![Vec3::ZERO; n];
+    let mut rotations = vec![Quat::IDENTITY; n];
+    let mut out = Vec::with_capacity(motion.frame_count * JOINT_COUNT);
+    let mut frames = Vec::with_capacity(motion.frame_count);
+    let rotation = |rotations: &[Quat], j: usize| rotations.get(j).copied().unwrap_or(Quat::NAN);
+    for frame in 0..motion.frame_count {
+        motion.world_pose(frame, &mut positions, &mut rotations);
+        let pair = [
+            rotation(&rotations, mapping.pelvis_frame_joint),
+            rotation(&rotations, mapping.chest_frame_joint),
+        ];
+        if !pair.iter().all(|q| q.is_finite()) {
+            return Err(RetargetError::NonFinite(frame));
+        }
+        frames.push(pair);
+        for point in &mapping.points {
+            let p = point_position(point, &positions, &rotations) * mapping.scale;
+            if !p.is_finite() {
+                return Err(RetargetError::NonFinite(frame));
+            }
+            out.push(p);
+        }
+    }
+    Ok((out, frames))
+}
+
+/// Rotation whose X, Y, Z axes are forward, `left` and up, with up taken from `up_hint` made orthogonal to
+/// `left`; `None` when the two are degenerate.
+fn frame_from_left_up(left: Vec3, up_hint: Vec3) -> Option<Quat> {
+    let y = left.try_normalize()?;
+    let z = (up_hint - y * y.dot(up_hint)).try_normalize()?;
+    let x = y.cross(z);
+    Some(Quat::from_mat3(&Mat3::from_cols(x, y, z)).normalize())
+}
+
+/// The canonical child whose direction a single-child joint's rotation follows.
+fn primary_child(j: usize) -> Option<usize> {
+    match j {
+        j if j == C::Pelvis.index() || j == C::Spine3.index() => None,
+        _ => (0..JOINT_COUNT).find(|&c| PARENTS[c] == Some(j)),
+    }
+}
+
+/// Solves one frame's world rotations from its targets; `world_rotations` holds the previous frame's and is
+/// the fallback for degenerate directions. `branch_frames` (pelvis, spine3), when given, replace the frames
+/// built from the hips / shoulders and the spine. Without `offsets` each bone aims from its parent's target;
+/// with them it aims from the joint's forward-kinematics position, so an error at a branch point does not carry
+/// down the limb (each bone only keeps the error along itself).
+fn solve_frame(
+    world_rotations: &mut [Quat; JOINT_COUNT],
+    targets: &[Vec3],
+    rest_directions: &[Vec3; JOINT_COUNT],
+    branch_frames: Option<[Quat; 2]>,
+    offsets: Option<&[Vec3; JOINT_COUNT]>,
+) {
+    let t = |j: C| targets[j.index()];
+    world_rotations[0] = match branch_frames {
+        Some([pelvis, _]) => pelvis,
+        None => frame_from_left_up(t(C::LeftHip) - t(C::RightHip), t(C::Spine1) - t(C::Pelvis))
+            .unwrap_or(world_rotations[0]),
+    };
+    let mut positions = [Vec3::ZERO; JOINT_COUNT];
+    positions[0] = targets[0];
+    for j in 1..JOINT_COUNT {
+        let p = PARENTS[j].unwrap_or(0);
+        let parent = world_rotations[p];
+        positions[j] = match offsets {
+            Some(o) => positions[p] + parent * o[j],
+            None => targets[j],
+        };
+        world_rotations[j] = if j == C::Spine3.index() {
+            match branch_frames {
+                Some([_, chest]) => chest,
+                None => frame_from_left_up(
+                    t(C::LeftShoulder) - t(C::RightShoulder),
+                    t(C::Neck) - t(C::Spine3),
+                )
+                .unwrap_or(parent),
+            }
+        } else if let Some(c) = primary_child(j) {
+            let from = parent * rest_directions[c];
+            let aim = match offsets {
+                // Two-bone solve over spine1 → spine2 → spine3: spine3 lands on its target even when the
+                // source bends below spine1 (which the rigid pelvis cannot follow); spine2 bends towards its own
+                // target.
+                Some(o) if j == C::Spine1.index() => spine_knee(
+                    positions[j],
+                    t(C::Spine3),
+                    t(C::Spine2),
+                    o[C::Spine2.index()].length(),
+                    o[C::Spine3.index()].length(),
+                ),
+                _ => targets[c],
+            };
+            match (aim - positions[j]).try_normalize() {
+                // Shortest arc from the parent's frame: the twist is the parent's.
+                Some(to) => (Quat::from_rotation_arc(from, to) * parent).normalize(),
+                None => parent,
+            }
+        } else {
+            parent
+        };
+    }
+}
+
+/// Middle joint of a two-bone chain from `start` (bone lengths `l1`, `l2`) reaching for `end`, bending towards
+/// `pole`; the reach is clamped when `end` is out of range.
+fn spine_knee(start: Vec3, end: Vec3, pole: Vec3, l1: f32, l2: f32) -> Vec3 {
+    let Some(u) = (end - start).try_normalize() else {
+        return pole;
+    };
+    let d = (end - start)
+        .length()
+        .clamp((l1 - l2).abs() + 1e-6, (l1 + l2 - 1e-6).max(1e-6));
+    let cos_a = ((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d).max(1e-9)).clamp(-1.0, 1.0);
+    let sin_a = (1.0 - cos_a * cos_a).max(0.0).sqrt();
+    let to_pole = pole - start;
+    let v = (to_pole - u * u.dot(to_pole))
+        .try_normalize()
+        .unwrap_or_else(|| u.any_orthonormal_vector());
+    start + l1 * (cos_a * u + sin_a * v)
+}
+
+/// Mean of unit quaternions (signs aligned to the first), identity when degenerate.
+fn mean_rotation(rotations: impl Iterator<Item = Quat>) -> Quat {
+    let mut first: Option<Quat> = None;
+    let mut sum = glam::Vec4::ZERO;
+    for q in rotations {
+        let reference = *first.get_or_insert(q);
+        let v = glam::Vec4::from(q);
+        sum += if v.dot(glam::Vec4::from(reference)) < 0.0 {
+            -v
+        } else {
+            v
+        };
+    }
+    match sum.try_normalize() {
+        Some(v) => Quat::from_vec4(v),
+        None => Quat::IDENTITY,
+    }
+}
+
+/// Retargets `motion` onto the canonical topology with the source's (scaled) bone lengths, re-grounded so the
+/// feet stand on z = 0 (see [`reground`]).
+pub fn retarget(motion: &Motion, mapping: &RigMapping) -> Result<Motion, RetargetError> {
+    if motion.frame_count == 0 {
+        return Err(RetargetError::NoFrames);
+    }
+    let (targets, source_frames) = sample(motion, mapping)?;
+    let frames = motion.frame_count;
+    let rest = skeleton::rest_offsets_m();
+    let mut rest_directions = [Vec3::ZERO; JOINT_COUNT];
+    for j in 0..JOINT_COUNT {
+        rest_directions[j] = rest[j].try_normalize().unwrap_or(Vec3::Z);
+    }
+    // Pass 1: frames from target directions alone. The pelvis and chest frames then become the source's
+    // pelvis / chest rotations times a constant calibration (their mean offset from the pass-1 frames), so they
+    // turn rigidly with the bones that carry the hips and collars.
+    let mut world = vec![Quat::IDENTITY; frames * JOINT_COUNT];
+    let mut current = [Quat::IDENTITY; JOINT_COUNT];
+    for frame in 0..frames {
+        let range = frame * JOINT_COUNT..(frame + 1) * JOINT_COUNT;
+        solve_frame(
+            &mut current,
+            &targets[range.clone()],
+            &rest_directions,
+            None,
+            None,
+        );
+        world[range].copy_from_slice(&current);
+    }
+    let calibration =
+        |k: usize, j: usize| {
+            mean_rotation((0..frames).map(|f| {
+                (source_frames[f][k].conjugate() * world[f * JOINT_COUNT + j]).normalize()
+            }))
+        };
+    let (pelvis_calibration, chest_calibration) =
+        (calibration(0, 0), calibration(1, C::Spine3.index()));
+    let branch_frames: Vec<[Quat; 2]> = source_frames
+        .iter()
+        .map(|[p, c]| {
+            [
+                (*p * pelvis_calibration).normalize(),
+                (*c * chest_calibration).normalize(),
+            ]
+        })
+        .collect();
+    for (f, b) in branch_frames.iter().enumerate() {
+        world[f * JOINT_COUNT] = b[0];
+        world[f * JOINT_COUNT + C::Spine3.index()] = b[1];
+    }
+    // Offsets: chain bones get their mean length along the canonical rest direction; the branches of the
+    // pelvis and the upper chest keep their mean vector in the parent's frame.
+    let mut offsets = [Vec3::ZERO; JOINT_COUNT];
+    for j in 1..JOINT_COUNT {
+        let p = PARENTS[j].unwrap_or(0);
+        let mut sum = Vec3::ZERO;
+        let mut length = 0.0;
+        for frame in 0..frames {
+            let d = targets[frame * JOINT_COUNT + j] - targets[frame * JOINT_COUNT + p];
+            sum += world[frame * JOINT_COUNT + p].conjugate() * d;
+            length += d.length();
+        }
+        offsets[j] = if primary_child(p) == Some(j) {
+            rest_directions[j] * (length / frames as f32)
+        } else {
+            sum / frames as f32
+        };
+    }
+    // Pass 2: aim every bone from where forward kinematics puts its joint.
+    for frame in 0..frames {
+        let range = frame * JOINT_COUNT..(frame + 1) * JOINT_COUNT;
+        let b = Some(branch_frames[frame]);
+        solve_frame(
+            &mut current,
+            &targets[range.clone()],
+            &rest_directions,
+            b,
+            Some(&offsets),
+        );
+        world[range].copy_from_slice(&current);
+    }
+    let mut joints = skeleton::canonical_joints();
+    for (joint, offset) in joints.iter_mut().zip(offsets) {
+        joint.offset_in_parent_m = offset;
+    }
+    let mut local_rotations = Vec::with_capacity(frames * JOINT_COUNT);
+    let mut local_translations = Vec::with_capacity(frames * JOINT_COUNT);
+    for frame in 0..frames {
+        let w = &world[frame * JOINT_COUNT..(frame + 1) * JOINT_COUNT];
+        for j in 0..JOINT_COUNT {
+            match PARENTS[j] {
+                None => {
+                    local_rotations.push(w[j]);
+                    local_translations.push(targets[frame * JOINT_COUNT]);
+                }
+                Some(p) => {
+                    local_rotations.push((w[p].conjugate() * w[j]).normalize());
+                    local_translations.push(offsets[j]);
+                }
+            }
+        }
+    }
+    let mut out = Motion {
+        joints,
+        frame_time_secs: motion.frame_time_secs,
+        frame_count: frames,
+        local_rotations,
+        local_translations,
+    };
+    reground(&mut out);
+    Ok(out)
+}
+
+/// Shifts the pelvis vertically so the feet stand on z = 0: the floor is the 5th percentile of each frame's
+/// lowest foot joint, so a single frame with a toe dipping through the floor (marker noise) does not lift the
+/// whole clip.
+fn reground(motion: &mut Motion) {
+    let n = motion.joint_count();
+    if n != JOINT_COUNT || motion.frame_count == 0 {
+        return;
+    }
+    let positions = motion.world_positions();
+    let mut lowest: Vec<f32> = (0..motion.frame_count)
+        .map(|f| {
+            skeleton::FOOT_JOINTS
+                .iter()
+                .filter_map(|j| positions.get(f * n + j.index()).map(|p| p.z))
+                .fold(f32::INFINITY, f32::min)
+        })
+        .filter(|z| z.is_finite())
+        .collect();
+    if lowest.is_empty() {
+        return;
+    }
+    lowest.sort_by(f32::total_cmp);
+    let floor = lowest[(lowest.len() - 1) * 5 / 100];
+    for f in 0..motion.frame_count {
+        motion.local_translations[f * n].z -= floor;
+    }
+}
+
+fn leg_length(offsets: impl Fn(C) -> Vec3) -> f32 {
+    0.5 * (offsets(C::LeftKnee).length()
+        + offsets(C::LeftAnkle).length()
+        + offsets(C::RightKnee).length()
+        + offsets(C::RightAnkle).length())
+}
+
+/// The same rotations on the canonical rest offsets ([`skeleton::rest_offsets_m`]), the pelvis trajectory scaled
+/// by the ratio of leg lengths and re-grounded: what the model trains on. Expects a [`retarget`] output; a
+/// motion on another topology is returned unchanged.
+pub fn with_canonical_proportions(motion: &Motion) -> Motion {
+    let n = motion.joint_count();
+    let canonical_topology = n == JOINT_COUNT
+        && motion
+            .joints
+            .iter()
+            .zip(skeleton::JOINT_NAMES)
+            .all(|(j, name)| j.name == name)
+        && motion.local_translations.len() >= motion.frame_count * n;
+    if !canonical_topology {
+        return motion.clone();
+    }
+    let rest = skeleton::rest_offsets_m();
+    let source_leg = leg_length(|j| motion.joints[j.index()].offset_in_parent_m);
+    let ratio = if source_leg > 1e-6 {
+        leg_length(|j| rest[j.index()]) / source_leg
+    } else {
+        1.0
+    };
+    let mut out = motion.clone();
+    out.joints = skeleton::canonical_joints();
+    for f in 0..motion.frame_count {
+        for j in 0..JOINT_COUNT {
+            let i = f * n + j;
+            out.local_translations[i] = if j == 0 {
+                motion.local_translations[i] * ratio
+            } else {
+                rest[j]
+            };
+        }
+    }
+    reground(&mut out);
+    out
+}
