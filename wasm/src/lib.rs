@@ -2,6 +2,7 @@
 //!
 //! Everything here runs headless (native `cargo test`, the `comet` CLI, Node); only `web.rs` knows the browser.
 
+pub mod asf;
 pub mod bvh;
 pub mod engine;
 pub mod eval;
@@ -14,5 +15,6 @@ pub mod motion;
 pub mod nn;
 pub mod npy;
 pub mod onnx;
+pub mod retarget;
 pub mod rng;
 pub mod skeleton;
