@@ -9,12 +9,16 @@ pub mod eval;
 pub mod features;
 pub mod feedback;
 pub mod gmm;
+pub mod import;
 pub mod intention;
 pub mod model;
 pub mod motion;
 pub mod nn;
 pub mod npy;
 pub mod onnx;
+pub mod prep;
 pub mod retarget;
 pub mod rng;
 pub mod skeleton;
+#[cfg(target_arch = "wasm32")]
+pub mod web;

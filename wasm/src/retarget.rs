@@ -53,7 +53,7 @@ pub enum SourcePoint {
 #[derive(Clone, Debug, PartialEq)]
 pub struct RigMapping {
     /// "bandai-namco", "cmu-przestr", "cmu-asf", "cmu-motionbuilder", "cmu-bvh11", "mixamo",
-    /// "character-creator", "100style", "rigify", "unreal" or "generic".
+    /// "character-creator", "100style", "rigify", "unreal", "canonical" (our own export) or "generic".
     pub rig: String,
     /// Per canonical joint, in canonical order.
     pub points: Vec<SourcePoint>,
@@ -161,7 +161,10 @@ fn name_key(name: &str) -> (Option<Side>, String) {
 
 fn rig_name(names: &[String]) -> &'static str {
     let has = |f: &dyn Fn(&str) -> bool| names.iter().any(|n| f(n));
-    if has(&|n| n.to_ascii_lowercase().starts_with("mixamorig")) {
+    if crate::skeleton::JOINT_NAMES.iter().all(|c| names.iter().any(|n| n == c)) {
+        // Our own export (`comet retarget`, the app's BVH export).
+        "canonical"
+    } else if has(&|n| n.to_ascii_lowercase().starts_with("mixamorig")) {
         "mixamo"
     } else if has(&|n| n.starts_with("CC_Base_")) {
         "character-creator"

@@ -1,0 +1,491 @@
+//! The dataset builder behind `comet prep` (supplementary A.3): resample to 30 fps, re-ground, drop clips with
+//! excessive foot lifting, cut 8-s windows, per-channel statistics and an 80/10/10 split by clip.
+//!
+//! Output layout: `models/FORMAT.md`, "Dataset". The builder only reads the data folder; it never writes there.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+use serde::Serialize;
+
+use crate::features::{self, Standardisation, DELTA_DIM, POSE_DIM};
+use crate::import;
+use crate::npy;
+use crate::skeleton::{FOOT_JOINTS, JOINT_COUNT};
+
+pub const FPS: f32 = 30.0;
+/// Window length: the 8-s receptive field of the paper's Transformer (A.3).
+pub const WINDOW_FRAMES: usize = 240;
+pub const WINDOW_STRIDE: usize = 120;
+/// Clips (and trailing pieces) shorter than this are not worth a window.
+pub const MIN_CLIP_FRAMES: usize = 30;
+/// A frame "lifts" when even the lowest foot joint is this high above the floor.
+pub const LIFT_HEIGHT_M: f32 = 0.15;
+/// Clips lifting their feet in more than this fraction of frames are dropped (A.1: "excessive foot lifting").
+pub const MAX_LIFT_FRACTION: f32 = 0.25;
+
+/// Sources of the shipped default dataset (HDM05's share-alike licence keeps it out: `../shared/mocap/README.md`).
+pub const DEFAULT_SOURCES: [&str; 4] = ["bandai-namco-2", "cmu-przestr", "cmu-iclone", "cmu-una-dinosauria-readfile"];
+pub const HDM05_SOURCE: &str = "hdm05-jointlearning";
+
+#[derive(Debug, thiserror::Error)]
+pub enum PrepError {
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("data folder {0} holds none of the sources {1:?} (each needs a MANIFEST.csv)")]
+    NoSources(PathBuf, Vec<String>),
+    #[error("{path}: line {line}: {problem}")]
+    Manifest { path: PathBuf, line: usize, problem: String },
+    #[error("no clip survived preprocessing")]
+    Empty,
+}
+
+pub struct PrepOptions {
+    pub data_dir: PathBuf,
+    pub out_dir: PathBuf,
+    pub sources: Vec<String>,
+    pub seed: u64,
+    pub threads: usize,
+}
+
+/// One row of a source folder's MANIFEST.csv.
+#[derive(Clone, Debug)]
+struct ManifestRow {
+    source: String,
+    path: String,
+    category: String,
+    style: String,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct ClipRecord {
+    pub name: String,
+    pub source: String,
+    pub licence: String,
+    pub category: String,
+    pub style: String,
+    pub split: String,
+    pub first_row: usize,
+    pub frames: usize,
+    pub seconds: f32,
+    pub rig: String,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct DroppedClip {
+    pub name: String,
+    pub source: String,
+    pub reason: String,
+}
+
+#[derive(Debug, Default, Serialize)]
+pub struct SourceSummary {
+    pub kept_clips: usize,
+    pub dropped_clips: usize,
+    pub kept_minutes: f32,
+    pub dropped_minutes: f32,
+}
+
+#[derive(Debug, Serialize)]
+pub struct Manifest {
+    pub fps: f32,
+    pub window_frames: usize,
+    pub window_stride: usize,
+    pub rows: usize,
+    pub windows: BTreeMap<String, usize>,
+    pub per_source: BTreeMap<String, SourceSummary>,
+    pub minutes_per_category: BTreeMap<String, f32>,
+    pub minutes_per_split: BTreeMap<String, f32>,
+    pub dropped: Vec<DroppedClip>,
+    pub rules: BTreeMap<String, String>,
+}
+
+/// Licence of each source (`../shared/mocap/README.md`).
+pub fn licence_of(source: &str) -> &'static str {
+    if source.starts_with("bandai-namco") {
+        "CC BY-NC 4.0 (Bandai Namco Research Motion Dataset)"
+    } else if source.starts_with("cmu") || source.contains("cmu-") {
+        "CMU Graphics Lab Motion Capture Database terms (mocap.cs.cmu.edu)"
+    } else if source.starts_with("hdm05") {
+        "CC BY-SA 3.0 (HDM05)"
+    } else if source.contains("100style") {
+        "CC BY 4.0 (100STYLE)"
+    } else {
+        "unknown"
+    }
+}
+
+/// A clip after preprocessing: its frames' features.
+struct PreparedClip {
+    poses: Vec<f32>,
+    deltas: Vec<f32>,
+    roots: Vec<f32>,
+    positions: Vec<f32>,
+    frames: usize,
+    rig: String,
+}
+
+enum ClipOutcome {
+    Kept(PreparedClip),
+    Dropped { reason: String, seconds: f32 },
+}
+
+fn prepare_clip(path: &Path) -> ClipOutcome {
+    let loaded = match import::load_canonical_file(path) {
+        Ok(l) => l,
+        Err(e) => return ClipOutcome::Dropped { reason: format!("import failed: {e}"), seconds: 0.0 },
+    };
+    let source_seconds = loaded.motion.duration_secs();
+    let motion = crate::retarget::with_canonical_proportions(&loaded.motion).resampled(FPS);
+    let motion = import::reground(motion);
+    let frames_all = motion.frame_count;
+    if frames_all < MIN_CLIP_FRAMES + 1 {
+        return ClipOutcome::Dropped {
+            reason: format!("too short ({frames_all} frames at 30 fps)"),
+            seconds: source_seconds,
+        };
+    }
+    let states = features::states_from_motion(&motion);
+    let lifted = states
+        .iter()
+        .filter(|s| FOOT_JOINTS.iter().map(|j| s.positions_in_world[j.index()].z).fold(f32::INFINITY, f32::min) > LIFT_HEIGHT_M)
+        .count();
+    let lift_fraction = lifted as f32 / states.len() as f32;
+    if lift_fraction > MAX_LIFT_FRACTION {
+        return ClipOutcome::Dropped {
+            reason: format!("excessive foot lifting ({:.0} % of frames above {LIFT_HEIGHT_M} m)", lift_fraction * 100.0),
+            seconds: source_seconds,
+        };
+    }
+    if states.iter().any(|s| s.pose.iter().any(|x| !x.is_finite())) {
+        return ClipOutcome::Dropped { reason: "non-finite features".into(), seconds: source_seconds };
+    }
+    // Frame 0 has no velocity: rows start at frame 1.
+    let rows = &states[1..];
+    let frames = rows.len();
+    let mut clip = PreparedClip {
+        poses: Vec::with_capacity(frames * POSE_DIM),
+        deltas: Vec::with_capacity(frames * DELTA_DIM),
+        roots: Vec::with_capacity(frames * 3),
+        positions: Vec::with_capacity(frames * JOINT_COUNT * 3),
+        frames,
+        rig: loaded.rig,
+    };
+    let mut delta = [0.0f32; DELTA_DIM];
+    for (i, s) in rows.iter().enumerate() {
+        clip.poses.extend_from_slice(&s.pose);
+        match rows.get(i + 1) {
+            Some(next) => s.delta_to(next, &mut delta),
+            None => delta = [0.0; DELTA_DIM],
+        }
+        clip.deltas.extend_from_slice(&delta);
+        clip.roots.extend_from_slice(&[s.root.pelvis_xy_in_world.x, s.root.pelvis_xy_in_world.y, s.root.yaw]);
+        for p in &s.positions_in_world {
+            clip.positions.extend_from_slice(&p.to_array());
+        }
+    }
+    ClipOutcome::Kept(clip)
+}
+
+/// Minimal CSV reader for the manifests (quoted fields may hold commas).
+fn parse_csv_line(line: &str) -> Vec<String> {
+    let mut fields = Vec::new();
+    let mut field = String::new();
+    let mut quoted = false;
+    let mut chars = line.chars().peekable();
+    while let Some(c) = chars.next() {
+        match c {
+            '"' if quoted && chars.peek() == Some(&'"') => {
+                field.push('"');
+                chars.next();
+            }
+            '"' => quoted = !quoted,
+            ',' if !quoted => fields.push(std::mem::take(&mut field)),
+            _ => field.push(c),
+        }
+    }
+    fields.push(field);
+    fields
+}
+
+fn read_manifest(data_dir: &Path, source: &str) -> Result<Vec<ManifestRow>, PrepError> {
+    let path = data_dir.join(source).join("MANIFEST.csv");
+    let text = std::fs::read_to_string(&path).map_err(|e| PrepError::Io { path: path.clone(), source: e })?;
+    let mut lines = text.lines();
+    let header = parse_csv_line(lines.next().unwrap_or(""));
+    let column = |name: &str| header.iter().position(|h| h == name);
+    let (Some(c_path), Some(c_category), Some(c_style)) = (column("path"), column("category"), column("style")) else {
+        return Err(PrepError::Manifest { path, line: 1, problem: "header lacks path/category/style".into() });
+    };
+    let mut rows = Vec::new();
+    for (i, line) in lines.enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let f = parse_csv_line(line);
+        let get = |c: usize| f.get(c).cloned();
+        let (Some(p), Some(category), Some(style)) = (get(c_path), get(c_category), get(c_style)) else {
+            return Err(PrepError::Manifest { path: path.clone(), line: i + 2, problem: "too few fields".into() });
+        };
+        let lower = p.to_ascii_lowercase();
+        if lower.ends_with(".bvh") || lower.ends_with(".amc") {
+            rows.push(ManifestRow { source: source.to_string(), path: p, category, style });
+        }
+    }
+    Ok(rows)
+}
+
+/// Deterministic 80/10/10 split by clip, stratified by source and category so every split sees every kind of
+/// motion. Returns 0 (train), 1 (val) or 2 (test) per row.
+fn split_clips(rows: &[ManifestRow], seed: u64) -> Vec<u8> {
+    let mut groups: BTreeMap<(String, String), Vec<usize>> = BTreeMap::new();
+    for (i, r) in rows.iter().enumerate() {
+        groups.entry((r.source.clone(), r.category.clone())).or_default().push(i);
+    }
+    let mut split = vec![0u8; rows.len()];
+    let mut state = seed ^ 0x9E37_79B9_7F4A_7C15;
+    let mut next = move || {
+        // splitmix64
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    };
+    for members in groups.values_mut() {
+        for i in (1..members.len()).rev() {
+            let j = (next() % (i as u64 + 1)) as usize;
+            members.swap(i, j);
+        }
+        let n = members.len();
+        let n_test = (n as f32 * 0.1).round() as usize;
+        let n_val = (n as f32 * 0.1).round() as usize;
+        for (k, &m) in members.iter().enumerate() {
+            split[m] = if k < n_test {
+                2
+            } else if k < n_test + n_val {
+                1
+            } else {
+                0
+            };
+        }
+    }
+    split
+}
+
+const SPLIT_NAMES: [&str; 3] = ["train", "val", "test"];
+
+/// Window starts for a clip of `frames` rows: 8-s windows every 4 s; a shorter clip is one window, and a trailing
+/// piece long enough for training gets a window that ends at the clip's end.
+pub fn window_starts(frames: usize) -> Vec<(usize, usize)> {
+    if frames <= WINDOW_FRAMES {
+        return vec![(0, frames)];
+    }
+    let mut out = Vec::new();
+    let mut start = 0;
+    while start + WINDOW_FRAMES <= frames {
+        out.push((start, WINDOW_FRAMES));
+        start += WINDOW_STRIDE;
+    }
+    let last_end = out.last().map(|(s, l)| s + l).unwrap_or(0);
+    if frames - last_end >= MIN_CLIP_FRAMES {
+        out.push((frames - WINDOW_FRAMES, WINDOW_FRAMES));
+    }
+    out
+}
+
+/// Builds the dataset. `progress` receives human-readable lines.
+pub fn run(options: &PrepOptions, progress: &mut (dyn FnMut(&str) + Send)) -> Result<Manifest, PrepError> {
+    let mut rows = Vec::new();
+    for source in &options.sources {
+        if options.data_dir.join(source).join("MANIFEST.csv").is_file() {
+            rows.extend(read_manifest(&options.data_dir, source)?);
+        } else {
+            progress(&format!("source {source}: not found under the data folder, skipped"));
+        }
+    }
+    if rows.is_empty() {
+        return Err(PrepError::NoSources(options.data_dir.clone(), options.sources.clone()));
+    }
+    progress(&format!("{} clips listed in {} sources", rows.len(), options.sources.len()));
+    let splits = split_clips(&rows, options.seed);
+
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let outcomes: Vec<Mutex<Option<ClipOutcome>>> = (0..rows.len()).map(|_| Mutex::new(None)).collect();
+    let progress_lock = Mutex::new(progress);
+    std::thread::scope(|scope| {
+        for _ in 0..options.threads.max(1) {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(row) = rows.get(i) else { break };
+                let outcome = prepare_clip(&options.data_dir.join(&row.source).join(&row.path));
+                if let Ok(mut slot) = outcomes[i].lock() {
+                    *slot = Some(outcome);
+                }
+                let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+                if n % 250 == 0 || n == rows.len() {
+                    if let Ok(mut p) = progress_lock.lock() {
+                        (*p)(&format!("  {n}/{} clips processed", rows.len()));
+                    }
+                }
+            });
+        }
+    });
+    let progress = progress_lock.into_inner().unwrap_or_else(|e| e.into_inner());
+
+    let mut poses = Vec::new();
+    let mut deltas = Vec::new();
+    let mut roots = Vec::new();
+    let mut positions = Vec::new();
+    let mut windows: Vec<i64> = Vec::new();
+    let mut clips = Vec::new();
+    let mut manifest = Manifest {
+        fps: FPS,
+        window_frames: WINDOW_FRAMES,
+        window_stride: WINDOW_STRIDE,
+        rows: 0,
+        windows: BTreeMap::new(),
+        per_source: BTreeMap::new(),
+        minutes_per_category: BTreeMap::new(),
+        minutes_per_split: BTreeMap::new(),
+        dropped: Vec::new(),
+        rules: BTreeMap::from([
+            ("fps".into(), "resampled to 30 fps (slerp/lerp)".into()),
+            ("ground".into(), "lowest joint of the clip at z = 0".into()),
+            (
+                "foot_lifting".into(),
+                format!("dropped when the lowest foot joint is above {LIFT_HEIGHT_M} m in more than {:.0} % of frames", MAX_LIFT_FRACTION * 100.0),
+            ),
+            ("min_length".into(), format!("at least {MIN_CLIP_FRAMES} frames after resampling")),
+            ("split".into(), "80/10/10 by clip, stratified by source and category, seeded".into()),
+        ]),
+    };
+    for ((row, slot), &split) in rows.iter().zip(outcomes).zip(&splits) {
+        let name = format!("{}/{}", row.source, row.path);
+        let summary = manifest.per_source.entry(row.source.clone()).or_default();
+        match slot.into_inner().ok().flatten() {
+            Some(ClipOutcome::Kept(clip)) => {
+                let first_row = poses.len() / POSE_DIM;
+                let seconds = clip.frames as f32 / FPS;
+                summary.kept_clips += 1;
+                summary.kept_minutes += seconds / 60.0;
+                *manifest.minutes_per_category.entry(row.category.clone()).or_default() += seconds / 60.0;
+                *manifest.minutes_per_split.entry(SPLIT_NAMES[split as usize].into()).or_default() += seconds / 60.0;
+                for (start, len) in window_starts(clip.frames) {
+                    windows.extend_from_slice(&[(first_row + start) as i64, len as i64, split as i64]);
+                    *manifest.windows.entry(SPLIT_NAMES[split as usize].into()).or_default() += 1;
+                }
+                poses.extend_from_slice(&clip.poses);
+                deltas.extend_from_slice(&clip.deltas);
+                roots.extend_from_slice(&clip.roots);
+                positions.extend_from_slice(&clip.positions);
+                clips.push(ClipRecord {
+                    name,
+                    source: row.source.clone(),
+                    licence: licence_of(&row.source).into(),
+                    category: row.category.clone(),
+                    style: row.style.clone(),
+                    split: SPLIT_NAMES[split as usize].into(),
+                    first_row,
+                    frames: clip.frames,
+                    seconds,
+                    rig: clip.rig,
+                });
+            }
+            Some(ClipOutcome::Dropped { reason, seconds }) => {
+                summary.dropped_clips += 1;
+                summary.dropped_minutes += seconds / 60.0;
+                manifest.dropped.push(DroppedClip { name, source: row.source.clone(), reason });
+            }
+            None => {
+                summary.dropped_clips += 1;
+                manifest.dropped.push(DroppedClip { name, source: row.source.clone(), reason: "worker failed".into() });
+            }
+        }
+    }
+    if clips.is_empty() {
+        return Err(PrepError::Empty);
+    }
+    let n_rows = poses.len() / POSE_DIM;
+    manifest.rows = n_rows;
+
+    // Statistics over the training split's rows only; the last row of each clip has no delta.
+    let mut train_poses = Vec::new();
+    let mut train_deltas = Vec::new();
+    for c in clips.iter().filter(|c| c.split == "train") {
+        train_poses.extend_from_slice(&poses[c.first_row * POSE_DIM..(c.first_row + c.frames) * POSE_DIM]);
+        train_deltas.extend_from_slice(&deltas[c.first_row * DELTA_DIM..(c.first_row + c.frames - 1) * DELTA_DIM]);
+    }
+    let pose_stats = Standardisation::from_rows(&train_poses, POSE_DIM);
+    let delta_stats = Standardisation::from_rows(&train_deltas, DELTA_DIM);
+
+    let out = &options.out_dir;
+    std::fs::create_dir_all(out).map_err(|e| PrepError::Io { path: out.clone(), source: e })?;
+    let write = |name: &str, bytes: Vec<u8>| -> Result<(), PrepError> {
+        let path = out.join(name);
+        std::fs::write(&path, bytes).map_err(|e| PrepError::Io { path, source: e })
+    };
+    write("poses.npy", npy::to_bytes(&poses, &[n_rows, POSE_DIM]))?;
+    write("deltas.npy", npy::to_bytes(&deltas, &[n_rows, DELTA_DIM]))?;
+    write("roots.npy", npy::to_bytes(&roots, &[n_rows, 3]))?;
+    write("positions.npy", npy::to_bytes(&positions, &[n_rows, JOINT_COUNT, 3]))?;
+    write("windows.npy", npy::to_bytes(&windows, &[windows.len() / 3, 3]))?;
+    write("clips.json", json(&clips).into_bytes())?;
+    let stats = serde_json::json!({
+        "pose_mean": pose_stats.mean, "pose_std": pose_stats.std,
+        "delta_mean": delta_stats.mean, "delta_std": delta_stats.std,
+        "rows": train_poses.len() / POSE_DIM,
+    });
+    write("stats.json", stats.to_string().into_bytes())?;
+    write("manifest.json", json(&manifest).into_bytes())?;
+
+    for (source, s) in &manifest.per_source {
+        progress(&format!(
+            "{source}: kept {} clips ({:.1} min), dropped {} ({:.1} min)",
+            s.kept_clips, s.kept_minutes, s.dropped_clips, s.dropped_minutes
+        ));
+    }
+    for (category, minutes) in &manifest.minutes_per_category {
+        progress(&format!("  {category}: {minutes:.1} min"));
+    }
+    Ok(manifest)
+}
+
+fn json<T: Serialize>(value: &T) -> String {
+    serde_json::to_string_pretty(value).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_fields_may_hold_quoted_commas() {
+        let f = parse_csv_line(r#"a.amc,241,"bend, reach: ""low""",x"#);
+        assert_eq!(f, vec!["a.amc", "241", "bend, reach: \"low\"", "x"]);
+    }
+
+    #[test]
+    fn windows_cover_short_and_long_clips() {
+        assert_eq!(window_starts(100), vec![(0, 100)]);
+        assert_eq!(window_starts(240), vec![(0, 240)]);
+        // 400 rows: windows end at 240 and 360; the 40 trailing rows get a window ending at the clip's end.
+        assert_eq!(window_starts(400), vec![(0, 240), (120, 240), (160, 240)]);
+        assert_eq!(window_starts(370), vec![(0, 240), (120, 240)]);
+    }
+
+    #[test]
+    fn split_is_roughly_80_10_10_per_group_and_deterministic() {
+        let rows: Vec<ManifestRow> = (0..100)
+            .map(|i| ManifestRow { source: "s".into(), path: format!("{i}.bvh"), category: "walk".into(), style: "n".into() })
+            .collect();
+        let a = split_clips(&rows, 7);
+        assert_eq!(a, split_clips(&rows, 7));
+        assert_eq!(a.iter().filter(|&&s| s == 0).count(), 80);
+        assert_eq!(a.iter().filter(|&&s| s == 2).count(), 10);
+        assert_ne!(a, split_clips(&rows, 8));
+    }
+}
