@@ -16,5 +16,7 @@ if [ "$target" = web ] || [ "$target" = all ]; then
 fi
 if [ "$target" = node ] || [ "$target" = all ]; then
   wasm-bindgen --target nodejs --out-dir "$root/pkg/node" "$module"
+  # The root package is an ES module; the nodejs target is CommonJS.
+  echo '{"type": "commonjs"}' > "$root/pkg/node/package.json"
 fi
 echo "[wasm] $(du -h "$module" | cut -f1) raw, $(gzip -9c "$module" | wc -c | awk '{printf "%.0f KB", $1/1024}') gzipped"

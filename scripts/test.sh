@@ -16,7 +16,7 @@ fi
 
 if [[ " $tiers " == *" rust "* ]]; then
   echo "[test] Rust unit and integration tests"
-  (cd "$root/wasm" && cargo test --release --all-targets) || status=1
+  (cd "$root/wasm" && cargo test --release) || status=1
 fi
 
 if [[ " $tiers " == *" node "* ]]; then

@@ -55,7 +55,7 @@ test('a Mixamo BVH imports, retargets and crosses as a Float32Array', () => {
   const info = JSON.parse(clip.info());
   assert.equal(info.rig, 'mixamo');
   assert.equal(info.units, 'Centimetres');
-  assert.equal(clip.fps, 30);
+  assert.ok(Math.abs(clip.fps - 30) < 1e-3, `fps ${clip.fps}`);
   const p = clip.positions();
   assert.ok(p instanceof Float32Array);
   assert.equal(p.length, clip.frameCount * 22 * 3);

@@ -84,7 +84,9 @@ impl Motion {
     pub fn resampled(&self, fps: f32) -> Motion {
         let n = self.joint_count();
         if self.frame_count == 0 || (self.fps() - fps).abs() < 1e-3 {
-            return self.clone();
+            // Already at that rate up to the file's rounding (BVH writes 1/30 s as 0.0333333): keep the frames,
+            // state the rate exactly.
+            return Motion { frame_time_secs: 1.0 / fps, ..self.clone() };
         }
         let duration_secs = (self.frame_count - 1) as f32 * self.frame_time_secs;
         let new_count = (duration_secs * fps).floor() as usize + 1;
