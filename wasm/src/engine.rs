@@ -241,6 +241,87 @@ impl Engine {
     }
 }
 
+/// The recent frames of a run, for scrubbing, export and "record the live motion as a style": local rotations
+/// (joint 0 = pelvis in the world) and the pelvis position, in a ring buffer allocated once.
+pub struct History {
+    capacity: usize,
+    len: usize,
+    next: usize,
+    local_rotations: Vec<[Quat; JOINT_COUNT]>,
+    pelvis_in_world: Vec<Vec3>,
+    scratch: [Quat; JOINT_COUNT],
+}
+
+impl History {
+    pub fn new(capacity_frames: usize) -> History {
+        let capacity = capacity_frames.max(1);
+        History {
+            capacity,
+            len: 0,
+            next: 0,
+            local_rotations: vec![[Quat::IDENTITY; JOINT_COUNT]; capacity],
+            pelvis_in_world: vec![Vec3::ZERO; capacity],
+            scratch: [Quat::IDENTITY; JOINT_COUNT],
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    pub fn clear(&mut self) {
+        self.len = 0;
+        self.next = 0;
+    }
+
+    /// Appends a frame, dropping the oldest when full. Allocates nothing.
+    pub fn push(&mut self, state: &PoseState) {
+        state.local_rotations(&mut self.scratch);
+        self.local_rotations[self.next] = self.scratch;
+        self.pelvis_in_world[self.next] = state.pelvis_in_world();
+        self.next = (self.next + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+    }
+
+    /// Index into the ring of the frame `back` frames before the newest (0 = newest).
+    fn slot(&self, back: usize) -> Option<usize> {
+        (back < self.len).then(|| (self.next + self.capacity - 1 - back) % self.capacity)
+    }
+
+    /// World joint positions of the frame `back` frames before the newest.
+    pub fn positions(&self, back: usize, out: &mut [Vec3; JOINT_COUNT]) -> bool {
+        let Some(i) = self.slot(back) else { return false };
+        let mut rotations = [Quat::IDENTITY; JOINT_COUNT];
+        crate::skeleton::forward_kinematics(
+            out,
+            &mut rotations,
+            self.pelvis_in_world[i],
+            &self.local_rotations[i],
+            &crate::skeleton::rest_offsets_m(),
+        );
+        true
+    }
+
+    /// The last `frames` frames (oldest first) as a canonical-rig motion at `fps`.
+    pub fn to_motion(&self, frames: usize, fps: f32) -> crate::motion::Motion {
+        let n = frames.min(self.len);
+        let mut motion = crate::skeleton::empty_motion(fps);
+        let offsets = crate::skeleton::rest_offsets_m();
+        for back in (0..n).rev() {
+            let Some(i) = self.slot(back) else { continue };
+            motion.local_rotations.extend_from_slice(&self.local_rotations[i]);
+            motion.local_translations.push(self.pelvis_in_world[i]);
+            motion.local_translations.extend_from_slice(&offsets[1..]);
+            motion.frame_count += 1;
+        }
+        motion
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -293,6 +374,27 @@ mod tests {
         assert!((d.goal_distances_m[5] - wrist.distance(goal)).abs() < 1e-6);
         assert!(d.goal_distances_m[0].is_nan());
         assert!(e.state().pose.iter().all(|x| x.is_finite()));
+    }
+
+    #[test]
+    fn history_keeps_the_newest_frames_and_exports_them() {
+        let mut e = engine(2);
+        let mut h = History::new(50);
+        for _ in 0..80 {
+            e.step();
+            h.push(e.state());
+        }
+        assert_eq!(h.len(), 50);
+        let mut p = [Vec3::ZERO; JOINT_COUNT];
+        assert!(h.positions(0, &mut p));
+        for (a, b) in p.iter().zip(&e.pose().positions_in_world) {
+            assert!(a.distance(*b) < 1e-4);
+        }
+        assert!(!h.positions(50, &mut p));
+        let m = h.to_motion(30, 30.0);
+        assert_eq!(m.frame_count, 30);
+        let last = m.world_positions()[29 * JOINT_COUNT + 15];
+        assert!(last.distance(e.pose().positions_in_world[15]) < 1e-4);
     }
 
     #[test]

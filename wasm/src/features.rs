@@ -136,6 +136,28 @@ impl PoseState {
         state
     }
 
+    /// Rebuilds a state from stored features and root (a dataset row, a saved keyframe): rotations are decoded
+    /// and positions recomputed by forward kinematics; the stored velocities are kept.
+    pub fn from_pose_and_root(pose: &[f32; POSE_DIM], root: Root) -> PoseState {
+        let mut state = PoseState {
+            pose: *pose,
+            root,
+            positions_in_world: [Vec3::ZERO; JOINT_COUNT],
+            rotations_in_world: [Quat::IDENTITY; JOINT_COUNT],
+        };
+        let mut local = [Quat::IDENTITY; JOINT_COUNT];
+        state.local_rotations(&mut local);
+        let pelvis = state.pelvis_in_world();
+        skeleton::forward_kinematics(
+            &mut state.positions_in_world,
+            &mut state.rotations_in_world,
+            pelvis,
+            &local,
+            &skeleton::rest_offsets_m(),
+        );
+        state
+    }
+
     /// Local rotations of this state (joint 0 = pelvis rotation in the world).
     pub fn local_rotations(&self, out: &mut [Quat; JOINT_COUNT]) {
         let mut r6 = [0.0f32; ROT6D];

@@ -115,7 +115,7 @@ impl Default for FitConfig {
 }
 
 /// What a fit did.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct FitReport {
     pub rows_used: usize,
     /// Rows skipped because they held NaN or infinity.

@@ -150,12 +150,17 @@ fn prepare_clip(path: &Path) -> ClipOutcome {
     let states = features::states_from_motion(&motion);
     let lifted = states
         .iter()
-        .filter(|s| FOOT_JOINTS.iter().map(|j| s.positions_in_world[j.index()].z).fold(f32::INFINITY, f32::min) > LIFT_HEIGHT_M)
+        .filter(|s| {
+            FOOT_JOINTS.iter().map(|j| s.positions_in_world[j.index()].z).fold(f32::INFINITY, f32::min) > LIFT_HEIGHT_M
+        })
         .count();
     let lift_fraction = lifted as f32 / states.len() as f32;
     if lift_fraction > MAX_LIFT_FRACTION {
         return ClipOutcome::Dropped {
-            reason: format!("excessive foot lifting ({:.0} % of frames above {LIFT_HEIGHT_M} m)", lift_fraction * 100.0),
+            reason: format!(
+                "excessive foot lifting ({:.0} % of frames above {LIFT_HEIGHT_M} m)",
+                lift_fraction * 100.0
+            ),
             seconds: source_seconds,
         };
     }
@@ -357,7 +362,10 @@ pub fn run(options: &PrepOptions, progress: &mut (dyn FnMut(&str) + Send)) -> Re
             ("ground".into(), "lowest joint of the clip at z = 0".into()),
             (
                 "foot_lifting".into(),
-                format!("dropped when the lowest foot joint is above {LIFT_HEIGHT_M} m in more than {:.0} % of frames", MAX_LIFT_FRACTION * 100.0),
+                format!(
+                    "dropped when the lowest foot joint is above {LIFT_HEIGHT_M} m in more than {:.0} % of frames",
+                    MAX_LIFT_FRACTION * 100.0
+                ),
             ),
             ("min_length".into(), format!("at least {MIN_CLIP_FRAMES} frames after resampling")),
             ("split".into(), "80/10/10 by clip, stratified by source and category, seeded".into()),
@@ -480,7 +488,12 @@ mod tests {
     #[test]
     fn split_is_roughly_80_10_10_per_group_and_deterministic() {
         let rows: Vec<ManifestRow> = (0..100)
-            .map(|i| ManifestRow { source: "s".into(), path: format!("{i}.bvh"), category: "walk".into(), style: "n".into() })
+            .map(|i| ManifestRow {
+                source: "s".into(),
+                path: format!("{i}.bvh"),
+                category: "walk".into(),
+                style: "n".into(),
+            })
             .collect();
         let a = split_clips(&rows, 7);
         assert_eq!(a, split_clips(&rows, 7));

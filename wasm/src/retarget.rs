@@ -71,12 +71,7 @@ pub struct RigMapping {
 impl RigMapping {
     /// Names of the source joints a canonical joint is taken from.
     pub fn source_joints(&self, joint: C) -> Vec<&str> {
-        let name = |i: usize| {
-            self.source_joint_names
-                .get(i)
-                .map(String::as_str)
-                .unwrap_or("?")
-        };
+        let name = |i: usize| self.source_joint_names.get(i).map(String::as_str).unwrap_or("?");
         match self.points.get(joint.index()) {
             Some(SourcePoint::Joint(i)) => vec![name(*i)],
             Some(SourcePoint::Between { from, to, .. }) => vec![name(*from), name(*to)],
@@ -105,9 +100,7 @@ const NECK: &[&str] = &["lowerneck", "neck", "neck01", "neck1", "necktwist01"];
 const HEAD: &[&str] = &["head"];
 
 fn is_sided_core(core: &str) -> bool {
-    [HIP, KNEE, ANKLE, TOE, SHOULDER, COLLAR, ELBOW, WRIST]
-        .iter()
-        .any(|list| list.contains(&core))
+    [HIP, KNEE, ANKLE, TOE, SHOULDER, COLLAR, ELBOW, WRIST].iter().any(|list| list.contains(&core))
 }
 
 /// (side, core) of a joint name: lowercased, prefixes and separators removed, the side marker taken out.
@@ -116,25 +109,14 @@ fn name_key(name: &str) -> (Option<Side>, String) {
     if let Some(i) = s.rfind(':') {
         s = s[i + 1..].to_string();
     }
-    for prefix in [
-        "mixamorig",
-        "cc_base_",
-        "def-",
-        "def_",
-        "bip001",
-        "bip01",
-        "valvebiped.",
-    ] {
+    for prefix in ["mixamorig", "cc_base_", "def-", "def_", "bip001", "bip01", "valvebiped."] {
         if let Some(rest) = s.strip_prefix(prefix) {
             s = rest.to_string();
         }
     }
     let mut side = None;
     let mut core = String::new();
-    for token in s
-        .split(|c: char| !c.is_ascii_alphanumeric())
-        .filter(|t| !t.is_empty())
-    {
+    for token in s.split(|c: char| !c.is_ascii_alphanumeric()).filter(|t| !t.is_empty()) {
         match token {
             "l" | "left" if side.is_none() => side = Some(Side::Left),
             "r" | "right" if side.is_none() => side = Some(Side::Right),
@@ -229,46 +211,28 @@ fn chain(joints: &[Joint], ancestor: usize, j: usize) -> Option<Vec<usize>> {
 fn rest_positions(joints: &[Joint]) -> Vec<Vec3> {
     let mut p = vec![Vec3::ZERO; joints.len()];
     for (j, joint) in joints.iter().enumerate() {
-        p[j] =
-            joint.parent.filter(|&q| q < j).map_or(Vec3::ZERO, |q| p[q]) + joint.offset_in_parent_m;
+        p[j] = joint.parent.filter(|&q| q < j).map_or(Vec3::ZERO, |q| p[q]) + joint.offset_in_parent_m;
     }
     p
 }
 
 fn chain_length(rest: &[Vec3], chain: &[usize]) -> f32 {
-    chain
-        .windows(2)
-        .map(|w| (rest[w[1]] - rest[w[0]]).length())
-        .sum()
+    chain.windows(2).map(|w| (rest[w[1]] - rest[w[0]]).length()).sum()
 }
 
 /// Canonical arc-length fractions of spine1, spine2, spine3 between the pelvis and the neck.
 fn canonical_spine_fractions() -> [f32; 3] {
     let o = skeleton::rest_offsets_m();
-    let lengths = [
-        o[C::Spine1.index()].length(),
-        o[C::Spine2.index()].length(),
-        o[C::Spine3.index()].length(),
-    ];
+    let lengths = [o[C::Spine1.index()].length(), o[C::Spine2.index()].length(), o[C::Spine3.index()].length()];
     let total = lengths.iter().sum::<f32>() + o[C::Neck.index()].length();
-    [
-        lengths[0] / total,
-        (lengths[0] + lengths[1]) / total,
-        (lengths[0] + lengths[1] + lengths[2]) / total,
-    ]
+    [lengths[0] / total, (lengths[0] + lengths[1]) / total, (lengths[0] + lengths[1] + lengths[2]) / total]
 }
 
 /// Leg (thigh + shin) + torso (pelvis → neck → head) length, the height measure matched by scaling.
 fn canonical_height_measure() -> f32 {
     let o = skeleton::rest_offsets_m();
     let l = |j: C| o[j.index()].length();
-    l(C::LeftKnee)
-        + l(C::LeftAnkle)
-        + l(C::Spine1)
-        + l(C::Spine2)
-        + l(C::Spine3)
-        + l(C::Neck)
-        + l(C::Head)
+    l(C::LeftKnee) + l(C::LeftAnkle) + l(C::Spine1) + l(C::Spine2) + l(C::Spine3) + l(C::Neck) + l(C::Head)
 }
 
 /// Finds where each canonical joint is on `motion`'s skeleton.
@@ -279,10 +243,7 @@ pub fn detect(motion: &Motion) -> Result<RigMapping, RetargetError> {
     let mut find = |side: Option<Side>, synonyms: &[&str], below: Option<usize>| -> Option<usize> {
         for syn in synonyms {
             let hit = keys.iter().enumerate().position(|(i, (s, core))| {
-                !used[i]
-                    && *s == side
-                    && core == syn
-                    && below.is_none_or(|b| is_ancestor(joints, b, i))
+                !used[i] && *s == side && core == syn && below.is_none_or(|b| is_ancestor(joints, b, i))
             });
             if let Some(i) = hit {
                 used[i] = true;
@@ -327,9 +288,9 @@ pub fn detect(motion: &Motion) -> Result<RigMapping, RetargetError> {
         // The collar must sit above the shoulder: `LeftShoulder` is the collar when `LeftArm` exists.
         found[collar.index()] = found[shoulder.index()].and_then(|sh| {
             COLLAR.iter().find_map(|syn| {
-                keys.iter().enumerate().position(|(i, (ks, core))| {
-                    *ks == s && core == syn && i != sh && is_ancestor(joints, i, sh)
-                })
+                keys.iter()
+                    .enumerate()
+                    .position(|(i, (ks, core))| *ks == s && core == syn && i != sh && is_ancestor(joints, i, sh))
             })
         });
     }
@@ -352,11 +313,8 @@ pub fn detect(motion: &Motion) -> Result<RigMapping, RetargetError> {
         C::LeftWrist,
         C::RightWrist,
     ];
-    let missing: Vec<String> = required
-        .iter()
-        .filter(|j| found[j.index()].is_none())
-        .map(|j| j.name().to_string())
-        .collect();
+    let missing: Vec<String> =
+        required.iter().filter(|j| found[j.index()].is_none()).map(|j| j.name().to_string()).collect();
     if !missing.is_empty() {
         return Err(RetargetError::Unmapped(missing));
     }
@@ -367,34 +325,21 @@ pub fn detect(motion: &Motion) -> Result<RigMapping, RetargetError> {
         .unwrap_or_default()
         .into_iter()
         .rev()
-        .find(|&a| {
-            (a == rhip || is_ancestor(joints, a, rhip)) && is_ancestor(joints, a, neck) && a != lhip
-        })
+        .find(|&a| (a == rhip || is_ancestor(joints, a, rhip)) && is_ancestor(joints, a, neck) && a != lhip)
         .ok_or_else(|| RetargetError::Unmapped(vec!["pelvis".into()]))?;
     let rest = rest_positions(joints);
-    let spine = chain(joints, pelvis, neck)
-        .ok_or_else(|| RetargetError::Unmapped(vec!["spine1".into()]))?;
+    let spine = chain(joints, pelvis, neck).ok_or_else(|| RetargetError::Unmapped(vec!["spine1".into()]))?;
     let spine_length = chain_length(&rest, &spine);
-    let mut points: Vec<SourcePoint> = (0..JOINT_COUNT)
-        .map(|j| SourcePoint::Joint(found[j].unwrap_or(0)))
-        .collect();
+    let mut points: Vec<SourcePoint> = (0..JOINT_COUNT).map(|j| SourcePoint::Joint(found[j].unwrap_or(0))).collect();
     points[C::Pelvis.index()] = SourcePoint::Joint(pelvis);
     for (k, fraction) in canonical_spine_fractions().into_iter().enumerate() {
         let target = fraction * spine_length;
         let mut walked = 0.0;
-        let mut point = SourcePoint::Between {
-            from: pelvis,
-            to: neck,
-            t: fraction,
-        };
+        let mut point = SourcePoint::Between { from: pelvis, to: neck, t: fraction };
         for w in spine.windows(2) {
             let len = (rest[w[1]] - rest[w[0]]).length();
             if len > 1e-6 && walked + len >= target {
-                point = SourcePoint::Between {
-                    from: w[0],
-                    to: w[1],
-                    t: ((target - walked) / len).clamp(0.0, 1.0),
-                };
+                point = SourcePoint::Between { from: w[0], to: w[1], t: ((target - walked) / len).clamp(0.0, 1.0) };
                 break;
             }
             walked += len;
@@ -406,14 +351,10 @@ pub fn detect(motion: &Motion) -> Result<RigMapping, RetargetError> {
     let leg = |hip: C, knee: C, ankle: C| {
         (rest[get(knee)] - rest[get(hip)]).length() + (rest[get(ankle)] - rest[get(knee)]).length()
     };
-    let legs = 0.5
-        * (leg(C::LeftHip, C::LeftKnee, C::LeftAnkle)
-            + leg(C::RightHip, C::RightKnee, C::RightAnkle));
+    let legs = 0.5 * (leg(C::LeftHip, C::LeftKnee, C::LeftAnkle) + leg(C::RightHip, C::RightKnee, C::RightAnkle));
     let measure = legs + spine_length + (rest[get(C::Head)] - rest[neck]).length();
     if !(measure.is_finite() && measure > 1e-4) {
-        return Err(RetargetError::Degenerate(format!(
-            "leg + torso length is {measure}"
-        )));
+        return Err(RetargetError::Degenerate(format!("leg + torso length is {measure}")));
     }
     let scale = canonical_height_measure() / measure;
 
@@ -425,28 +366,17 @@ pub fn detect(motion: &Motion) -> Result<RigMapping, RetargetError> {
     let toe_in_world = (forward * canonical_toe.x + Vec3::Z * canonical_toe.z) / scale;
     for (toe, ankle) in [(C::LeftFoot, C::LeftAnkle), (C::RightFoot, C::RightAnkle)] {
         if found[toe.index()].is_none() {
-            points[toe.index()] = SourcePoint::Fixed {
-                joint: get(ankle),
-                offset_in_joint_m: toe_in_world,
-            };
+            points[toe.index()] = SourcePoint::Fixed { joint: get(ankle), offset_in_joint_m: toe_in_world };
         }
     }
     // Missing collars: 30% of the way from the neck base to the shoulder.
-    for (collar, shoulder) in [
-        (C::LeftCollar, C::LeftShoulder),
-        (C::RightCollar, C::RightShoulder),
-    ] {
+    for (collar, shoulder) in [(C::LeftCollar, C::LeftShoulder), (C::RightCollar, C::RightShoulder)] {
         if found[collar.index()].is_none() {
-            points[collar.index()] = SourcePoint::Between {
-                from: neck,
-                to: get(shoulder),
-                t: 0.3,
-            };
+            points[collar.index()] = SourcePoint::Between { from: neck, to: get(shoulder), t: 0.3 };
         }
     }
     let pelvis_frame_joint = common_ancestor(joints, lhip, rhip).unwrap_or(pelvis);
-    let chest_frame_joint =
-        common_ancestor(joints, get(C::LeftShoulder), get(C::RightShoulder)).unwrap_or(neck);
+    let chest_frame_joint = common_ancestor(joints, get(C::LeftShoulder), get(C::RightShoulder)).unwrap_or(neck);
     let source_joint_names: Vec<String> = joints.iter().map(|j| j.name.clone()).collect();
     Ok(RigMapping {
         rig: rig_name(&source_joint_names).to_string(),
@@ -463,10 +393,9 @@ fn point_position(point: &SourcePoint, positions: &[Vec3], rotations: &[Quat]) -
     match *point {
         SourcePoint::Joint(i) => at(i),
         SourcePoint::Between { from, to, t } => at(from).lerp(at(to), t),
-        SourcePoint::Fixed {
-            joint,
-            offset_in_joint_m,
-        } => at(joint) + rotations.get(joint).copied().unwrap_or(Quat::NAN) * offset_in_joint_m,
+        SourcePoint::Fixed { joint, offset_in_joint_m } => {
+            at(joint) + rotations.get(joint).copied().unwrap_or(Quat::NAN) * offset_in_joint_m
+        }
     }
 }
 
@@ -477,37 +406,20 @@ pub fn source_targets(motion: &Motion, mapping: &RigMapping) -> Result<Vec<Vec3>
 }
 
 /// Targets (as [`source_targets`]) and the world rotations of the pelvis and chest frame joints per frame.
-fn sample(
-    motion: &Motion,
-    mapping: &RigMapping,
-) -> Result<(Vec<Vec3>, Vec<[Quat; 2]>), RetargetError> {
+fn sample(motion: &Motion, mapping: &RigMapping) -> Result<(Vec<Vec3>, Vec<[Quat; 2]>), RetargetError> {
     if mapping.points.len() != JOINT_COUNT
         || mapping.source_joint_names.len() != motion.joint_count()
-        || motion
-            .joints
-            .iter()
-            .zip(&mapping.source_joint_names)
-            .any(|(j, n)| &j.name != n)
+        || motion.joints.iter().zip(&mapping.source_joint_names).any(|(j, n)| &j.name != n)
     {
         return Err(RetargetError::MappingMismatch);
     }
     let n = motion.joint_count();
-    if motion.local_rotations.len() < motion.frame_count * n
-        || motion.local_translations.len() < motion.frame_count * n
+    if motion.local_rotations.len() < motion.frame_count * n || motion.local_translations.len() < motion.frame_count * n
     {
-        return Err(RetargetError::Degenerate(
-            "fewer transforms than frames × joints".into(),
-        ));
+        return Err(RetargetError::Degenerate("fewer transforms than frames × joints".into()));
     }
-    if motion
-        .joints
-        .iter()
-        .enumerate()
-        .any(|(j, joint)| joint.parent.is_some_and(|p| p >= j))
-    {
-        return Err(RetargetError::Degenerate(
-            "joints are not stored parents-first".into(),
-        ));
+    if motion.joints.iter().enumerate().any(|(j, joint)| joint.parent.is_some_and(|p| p >= j)) {
+        return Err(RetargetError::Degenerate("joints are not stored parents-first".into()));
     }
     let mut positions = vec![Vec3::ZERO; n];
     let mut rotations = vec![Quat::IDENTITY; n];
@@ -516,10 +428,7 @@ fn sample(
     let rotation = |rotations: &[Quat], j: usize| rotations.get(j).copied().unwrap_or(Quat::NAN);
     for frame in 0..motion.frame_count {
         motion.world_pose(frame, &mut positions, &mut rotations);
-        let pair = [
-            rotation(&rotations, mapping.pelvis_frame_joint),
-            rotation(&rotations, mapping.chest_frame_joint),
-        ];
+        let pair = [rotation(&rotations, mapping.pelvis_frame_joint), rotation(&rotations, mapping.chest_frame_joint)];
         if !pair.iter().all(|q| q.is_finite()) {
             return Err(RetargetError::NonFinite(frame));
         }
@@ -582,11 +491,8 @@ fn solve_frame(
         world_rotations[j] = if j == C::Spine3.index() {
             match branch_frames {
                 Some([_, chest]) => chest,
-                None => frame_from_left_up(
-                    t(C::LeftShoulder) - t(C::RightShoulder),
-                    t(C::Neck) - t(C::Spine3),
-                )
-                .unwrap_or(parent),
+                None => frame_from_left_up(t(C::LeftShoulder) - t(C::RightShoulder), t(C::Neck) - t(C::Spine3))
+                    .unwrap_or(parent),
             }
         } else if let Some(c) = primary_child(j) {
             let from = parent * rest_directions[c];
@@ -620,15 +526,11 @@ fn spine_knee(start: Vec3, end: Vec3, pole: Vec3, l1: f32, l2: f32) -> Vec3 {
     let Some(u) = (end - start).try_normalize() else {
         return pole;
     };
-    let d = (end - start)
-        .length()
-        .clamp((l1 - l2).abs() + 1e-6, (l1 + l2 - 1e-6).max(1e-6));
+    let d = (end - start).length().clamp((l1 - l2).abs() + 1e-6, (l1 + l2 - 1e-6).max(1e-6));
     let cos_a = ((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d).max(1e-9)).clamp(-1.0, 1.0);
     let sin_a = (1.0 - cos_a * cos_a).max(0.0).sqrt();
     let to_pole = pole - start;
-    let v = (to_pole - u * u.dot(to_pole))
-        .try_normalize()
-        .unwrap_or_else(|| u.any_orthonormal_vector());
+    let v = (to_pole - u * u.dot(to_pole)).try_normalize().unwrap_or_else(|| u.any_orthonormal_vector());
     start + l1 * (cos_a * u + sin_a * v)
 }
 
@@ -639,11 +541,7 @@ fn mean_rotation(rotations: impl Iterator<Item = Quat>) -> Quat {
     for q in rotations {
         let reference = *first.get_or_insert(q);
         let v = glam::Vec4::from(q);
-        sum += if v.dot(glam::Vec4::from(reference)) < 0.0 {
-            -v
-        } else {
-            v
-        };
+        sum += if v.dot(glam::Vec4::from(reference)) < 0.0 { -v } else { v };
     }
     match sum.try_normalize() {
         Some(v) => Quat::from_vec4(v),
@@ -671,31 +569,16 @@ pub fn retarget(motion: &Motion, mapping: &RigMapping) -> Result<Motion, Retarge
     let mut current = [Quat::IDENTITY; JOINT_COUNT];
     for frame in 0..frames {
         let range = frame * JOINT_COUNT..(frame + 1) * JOINT_COUNT;
-        solve_frame(
-            &mut current,
-            &targets[range.clone()],
-            &rest_directions,
-            None,
-            None,
-        );
+        solve_frame(&mut current, &targets[range.clone()], &rest_directions, None, None);
         world[range].copy_from_slice(&current);
     }
-    let calibration =
-        |k: usize, j: usize| {
-            mean_rotation((0..frames).map(|f| {
-                (source_frames[f][k].conjugate() * world[f * JOINT_COUNT + j]).normalize()
-            }))
-        };
-    let (pelvis_calibration, chest_calibration) =
-        (calibration(0, 0), calibration(1, C::Spine3.index()));
+    let calibration = |k: usize, j: usize| {
+        mean_rotation((0..frames).map(|f| (source_frames[f][k].conjugate() * world[f * JOINT_COUNT + j]).normalize()))
+    };
+    let (pelvis_calibration, chest_calibration) = (calibration(0, 0), calibration(1, C::Spine3.index()));
     let branch_frames: Vec<[Quat; 2]> = source_frames
         .iter()
-        .map(|[p, c]| {
-            [
-                (*p * pelvis_calibration).normalize(),
-                (*c * chest_calibration).normalize(),
-            ]
-        })
+        .map(|[p, c]| [(*p * pelvis_calibration).normalize(), (*c * chest_calibration).normalize()])
         .collect();
     for (f, b) in branch_frames.iter().enumerate() {
         world[f * JOINT_COUNT] = b[0];
@@ -723,13 +606,7 @@ pub fn retarget(motion: &Motion, mapping: &RigMapping) -> Result<Motion, Retarge
     for frame in 0..frames {
         let range = frame * JOINT_COUNT..(frame + 1) * JOINT_COUNT;
         let b = Some(branch_frames[frame]);
-        solve_frame(
-            &mut current,
-            &targets[range.clone()],
-            &rest_directions,
-            b,
-            Some(&offsets),
-        );
+        solve_frame(&mut current, &targets[range.clone()], &rest_directions, b, Some(&offsets));
         world[range].copy_from_slice(&current);
     }
     let mut joints = skeleton::canonical_joints();
@@ -805,32 +682,20 @@ fn leg_length(offsets: impl Fn(C) -> Vec3) -> f32 {
 pub fn with_canonical_proportions(motion: &Motion) -> Motion {
     let n = motion.joint_count();
     let canonical_topology = n == JOINT_COUNT
-        && motion
-            .joints
-            .iter()
-            .zip(skeleton::JOINT_NAMES)
-            .all(|(j, name)| j.name == name)
+        && motion.joints.iter().zip(skeleton::JOINT_NAMES).all(|(j, name)| j.name == name)
         && motion.local_translations.len() >= motion.frame_count * n;
     if !canonical_topology {
         return motion.clone();
     }
     let rest = skeleton::rest_offsets_m();
     let source_leg = leg_length(|j| motion.joints[j.index()].offset_in_parent_m);
-    let ratio = if source_leg > 1e-6 {
-        leg_length(|j| rest[j.index()]) / source_leg
-    } else {
-        1.0
-    };
+    let ratio = if source_leg > 1e-6 { leg_length(|j| rest[j.index()]) / source_leg } else { 1.0 };
     let mut out = motion.clone();
     out.joints = skeleton::canonical_joints();
     for f in 0..motion.frame_count {
         for j in 0..JOINT_COUNT {
             let i = f * n + j;
-            out.local_translations[i] = if j == 0 {
-                motion.local_translations[i] * ratio
-            } else {
-                rest[j]
-            };
+            out.local_translations[i] = if j == 0 { motion.local_translations[i] * ratio } else { rest[j] };
         }
     }
     reground(&mut out);
@@ -843,79 +708,34 @@ mod tests {
 
     /// Role names in storage order: pelvis, spine joints…, neck, head, then per side collar, shoulder, elbow,
     /// wrist, hip, knee, ankle, toe. Positions are an A-pose (arms 45° down), Z-up, metres.
-    fn rig(
-        pelvis: &str,
-        spine: &[&str],
-        neck: &str,
-        head: &str,
-        side: impl Fn(&str, bool) -> String,
-    ) -> Motion {
+    fn rig(pelvis: &str, spine: &[&str], neck: &str, head: &str, side: impl Fn(&str, bool) -> String) -> Motion {
         let mut joints: Vec<Joint> = Vec::new();
         let mut world: Vec<Vec3> = Vec::new();
         let mut add = |name: String, parent: Option<usize>, at: Vec3| {
             let offset = parent.map_or(at, |p| at - world[p]);
-            joints.push(Joint {
-                name,
-                parent,
-                offset_in_parent_m: offset,
-            });
+            joints.push(Joint { name, parent, offset_in_parent_m: offset });
             world.push(at);
             joints.len() - 1
         };
         let root = add(pelvis.to_string(), None, Vec3::new(0.0, 0.0, 0.95));
         let mut top = root;
         for (k, s) in spine.iter().enumerate() {
-            top = add(
-                s.to_string(),
-                Some(top),
-                Vec3::new(0.0, 0.0, 1.05 + 0.1 * k as f32),
-            );
+            top = add(s.to_string(), Some(top), Vec3::new(0.0, 0.0, 1.05 + 0.1 * k as f32));
         }
         let neck_j = add(neck.to_string(), Some(top), Vec3::new(0.0, 0.0, 1.45));
         add(head.to_string(), Some(neck_j), Vec3::new(0.0, 0.0, 1.55));
         let a = std::f32::consts::FRAC_1_SQRT_2;
         for left in [true, false] {
             let y = if left { 1.0 } else { -1.0 };
-            let collar = add(
-                side("collar", left),
-                Some(top),
-                Vec3::new(0.0, 0.03 * y, 1.42),
-            );
-            let shoulder = add(
-                side("shoulder", left),
-                Some(collar),
-                Vec3::new(0.0, 0.18 * y, 1.40),
-            );
-            let elbow = add(
-                side("elbow", left),
-                Some(shoulder),
-                Vec3::new(0.0, (0.18 + 0.28 * a) * y, 1.40 - 0.28 * a),
-            );
-            add(
-                side("wrist", left),
-                Some(elbow),
-                Vec3::new(0.0, (0.18 + 0.53 * a) * y, 1.40 - 0.53 * a),
-            );
-            let hip = add(
-                side("hip", left),
-                Some(root),
-                Vec3::new(0.0, 0.09 * y, 0.88),
-            );
-            let knee = add(
-                side("knee", left),
-                Some(hip),
-                Vec3::new(0.01, 0.1 * y, 0.47),
-            );
-            let ankle = add(
-                side("ankle", left),
-                Some(knee),
-                Vec3::new(0.0, 0.1 * y, 0.08),
-            );
-            add(
-                side("toe", left),
-                Some(ankle),
-                Vec3::new(0.13, 0.1 * y, 0.02),
-            );
+            let collar = add(side("collar", left), Some(top), Vec3::new(0.0, 0.03 * y, 1.42));
+            let shoulder = add(side("shoulder", left), Some(collar), Vec3::new(0.0, 0.18 * y, 1.40));
+            let elbow =
+                add(side("elbow", left), Some(shoulder), Vec3::new(0.0, (0.18 + 0.28 * a) * y, 1.40 - 0.28 * a));
+            add(side("wrist", left), Some(elbow), Vec3::new(0.0, (0.18 + 0.53 * a) * y, 1.40 - 0.53 * a));
+            let hip = add(side("hip", left), Some(root), Vec3::new(0.0, 0.09 * y, 0.88));
+            let knee = add(side("knee", left), Some(hip), Vec3::new(0.01, 0.1 * y, 0.47));
+            let ankle = add(side("ankle", left), Some(knee), Vec3::new(0.0, 0.1 * y, 0.08));
+            add(side("toe", left), Some(ankle), Vec3::new(0.13, 0.1 * y, 0.02));
         }
         animate(joints)
     }
@@ -933,29 +753,14 @@ mod tests {
                 let axis = Vec3::new(phase.sin(), (1.3 * phase).cos(), 0.5).normalize();
                 // Spine joints bend less each, as in a real back.
                 let lower = joint.name.to_ascii_lowercase();
-                let spine = ["spine", "chest", "abdomen"]
-                    .iter()
-                    .any(|s| lower.contains(s));
+                let spine = ["spine", "chest", "abdomen"].iter().any(|s| lower.contains(s));
                 let amplitude = if spine { 0.12 } else { 0.35 };
-                local_rotations.push(Quat::from_axis_angle(
-                    axis,
-                    amplitude * (2.0 * t + j as f32).sin(),
-                ));
-                let moving = if joint.parent.is_none() {
-                    Vec3::new(1.2 * t, 0.0, 0.0)
-                } else {
-                    Vec3::ZERO
-                };
+                local_rotations.push(Quat::from_axis_angle(axis, amplitude * (2.0 * t + j as f32).sin()));
+                let moving = if joint.parent.is_none() { Vec3::new(1.2 * t, 0.0, 0.0) } else { Vec3::ZERO };
                 local_translations.push(joint.offset_in_parent_m + moving);
             }
         }
-        Motion {
-            joints,
-            frame_time_secs: 1.0 / 30.0,
-            frame_count: frames,
-            local_rotations,
-            local_translations,
-        }
+        Motion { joints, frame_time_secs: 1.0 / 30.0, frame_count: frames, local_rotations, local_translations }
     }
 
     /// Max distance between retargeted joints and the scaled source points, after the vertical re-grounding.
@@ -969,9 +774,7 @@ mod tests {
             .iter()
             .zip(&targets)
             .enumerate()
-            .filter(|(i, _)| {
-                !matches!(mapping.points[i % JOINT_COUNT], SourcePoint::Between { .. })
-            })
+            .filter(|(i, _)| !matches!(mapping.points[i % JOINT_COUNT], SourcePoint::Between { .. }))
             .map(|(_, (a, b))| (*a - *b - shift).length())
             .fold(0.0, f32::max);
         (mapping.rig, error)
@@ -979,30 +782,15 @@ mod tests {
 
     #[test]
     fn names_normalise_to_side_and_core() {
-        assert_eq!(
-            name_key("mixamorig:LeftUpLeg"),
-            (Some(Side::Left), "upleg".into())
-        );
-        assert_eq!(
-            name_key("upper_arm.L"),
-            (Some(Side::Left), "upperarm".into())
-        );
-        assert_eq!(
-            name_key("CC_Base_R_Forearm"),
-            (Some(Side::Right), "forearm".into())
-        );
-        assert_eq!(
-            name_key("clavicle_l"),
-            (Some(Side::Left), "clavicle".into())
-        );
+        assert_eq!(name_key("mixamorig:LeftUpLeg"), (Some(Side::Left), "upleg".into()));
+        assert_eq!(name_key("upper_arm.L"), (Some(Side::Left), "upperarm".into()));
+        assert_eq!(name_key("CC_Base_R_Forearm"), (Some(Side::Right), "forearm".into()));
+        assert_eq!(name_key("clavicle_l"), (Some(Side::Left), "clavicle".into()));
         assert_eq!(name_key("lShldr"), (Some(Side::Left), "shldr".into()));
         assert_eq!(name_key("rtibia"), (Some(Side::Right), "tibia".into()));
         assert_eq!(name_key("lowerback"), (None, "lowerback".into()));
         assert_eq!(name_key("Toes_L"), (Some(Side::Left), "toes".into()));
-        assert_eq!(
-            name_key("thigh_twist_01_l"),
-            (Some(Side::Left), "thightwist01".into())
-        );
+        assert_eq!(name_key("thigh_twist_01_l"), (Some(Side::Left), "thightwist01".into()));
     }
 
     #[test]
@@ -1086,56 +874,38 @@ mod tests {
         assert_eq!(canonical.joints, skeleton::canonical_joints());
         let p = &p;
         let lowest = (0..canonical.frame_count)
-            .flat_map(|f| {
-                skeleton::FOOT_JOINTS
-                    .iter()
-                    .map(move |j| p[f * JOINT_COUNT + j.index()].z)
-            })
+            .flat_map(|f| skeleton::FOOT_JOINTS.iter().map(move |j| p[f * JOINT_COUNT + j.index()].z))
             .fold(f32::INFINITY, f32::min);
         assert!(lowest > -0.05 && lowest < 0.01, "lowest foot {lowest}");
     }
 
     #[test]
     fn missing_toes_are_synthesised() {
-        let m = rig(
-            "hip",
-            &["abdomen", "chest"],
-            "neck",
-            "head",
-            |role, left| {
-                let part = match role {
-                    "collar" => "Collar",
-                    "shoulder" => "Shldr",
-                    "elbow" => "ForeArm",
-                    "wrist" => "Hand",
-                    "hip" => "Thigh",
-                    "knee" => "Shin",
-                    "ankle" => "Foot",
-                    _ => "Eye",
-                };
-                format!("{}{part}", if left { "l" } else { "r" })
-            },
-        );
+        let m = rig("hip", &["abdomen", "chest"], "neck", "head", |role, left| {
+            let part = match role {
+                "collar" => "Collar",
+                "shoulder" => "Shldr",
+                "elbow" => "ForeArm",
+                "wrist" => "Hand",
+                "hip" => "Thigh",
+                "knee" => "Shin",
+                "ankle" => "Foot",
+                _ => "Eye",
+            };
+            format!("{}{part}", if left { "l" } else { "r" })
+        });
         let mapping = detect(&m).unwrap();
-        assert!(matches!(
-            mapping.points[C::LeftFoot.index()],
-            SourcePoint::Fixed { .. }
-        ));
+        assert!(matches!(mapping.points[C::LeftFoot.index()], SourcePoint::Fixed { .. }));
         let (_, error) = max_error(&m);
         assert!(error < 0.03, "max error {error}");
     }
 
     #[test]
     fn unknown_rig_lists_missing_joints() {
-        let m = rig("a", &["b"], "c", "d", |role, left| {
-            format!("{role}{}", if left { "A" } else { "B" })
-        });
+        let m = rig("a", &["b"], "c", "d", |role, left| format!("{role}{}", if left { "A" } else { "B" }));
         match detect(&m) {
             Err(RetargetError::Unmapped(missing)) => {
-                assert!(
-                    missing.contains(&"neck".to_string())
-                        && missing.contains(&"left_knee".to_string())
-                );
+                assert!(missing.contains(&"neck".to_string()) && missing.contains(&"left_knee".to_string()));
                 assert!(missing.contains(&"right_wrist".to_string()), "{missing:?}");
             }
             other => panic!("expected an unmapped-joints error, got {other:?}"),
@@ -1169,18 +939,12 @@ mod tests {
         assert_eq!(retarget(&m, &mapping), Err(RetargetError::NonFinite(7)));
         let mut other = m.clone();
         other.joints[0].name = "renamed".into();
-        assert_eq!(
-            retarget(&other, &mapping),
-            Err(RetargetError::MappingMismatch)
-        );
+        assert_eq!(retarget(&other, &mapping), Err(RetargetError::MappingMismatch));
         let mut flat = m.clone();
         for j in &mut flat.joints {
             j.offset_in_parent_m = Vec3::ZERO;
         }
         assert!(matches!(detect(&flat), Err(RetargetError::Degenerate(_))));
-        assert_eq!(
-            retarget(&m.slice(0, 0), &mapping),
-            Err(RetargetError::NoFrames)
-        );
+        assert_eq!(retarget(&m.slice(0, 0), &mapping), Err(RetargetError::NoFrames));
     }
 }

@@ -22,10 +22,7 @@ fn files_with(dir: &Path, ext: &str, out: &mut Vec<PathBuf>) {
     for path in entries {
         if path.is_dir() {
             files_with(&path, ext, out);
-        } else if path
-            .extension()
-            .is_some_and(|e| e.eq_ignore_ascii_case(ext))
-        {
+        } else if path.extension().is_some_and(|e| e.eq_ignore_ascii_case(ext)) {
             out.push(path);
         }
     }
@@ -34,10 +31,7 @@ fn files_with(dir: &Path, ext: &str, out: &mut Vec<PathBuf>) {
 /// Folder of a clip relative to the mocap root, one or two levels (`styles/100style`).
 fn folder_of(root: &Path, path: &Path) -> String {
     let rel = path.strip_prefix(root).unwrap_or(path);
-    let parts: Vec<_> = rel
-        .iter()
-        .map(|p| p.to_string_lossy().to_string())
-        .collect();
+    let parts: Vec<_> = rel.iter().map(|p| p.to_string_lossy().to_string()).collect();
     match parts.first().map(String::as_str) {
         Some("styles") => format!("styles/{}", parts.get(1).cloned().unwrap_or_default()),
         Some(first) => first.to_string(),
@@ -48,33 +42,17 @@ fn folder_of(root: &Path, path: &Path) -> String {
 fn import(root: &Path, path: &Path) -> Motion {
     let bytes = std::fs::read(path).unwrap();
     let folder = folder_of(root, path);
-    if path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("amc"))
-    {
+    if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("amc")) {
         let name = path.file_name().unwrap().to_string_lossy().to_string();
         let actor: Vec<&str> = name.split('_').take(2).collect();
         let asf_path = path.with_file_name(format!("{}.asf", actor.join("_")));
-        return asf::import(
-            &std::fs::read(asf_path).unwrap(),
-            &bytes,
-            asf::AMC_DEFAULT_FPS,
-        )
-        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        return asf::import(&std::fs::read(asf_path).unwrap(), &bytes, asf::AMC_DEFAULT_FPS)
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     }
-    let options = bvh::ImportOptions {
-        root_offset_added: folder == "cmu-iclone",
-        ..Default::default()
-    };
-    let motion = bvh::parse(&bytes, &options)
-        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-        .motion;
+    let options = bvh::ImportOptions { root_offset_added: folder == "cmu-iclone", ..Default::default() };
+    let motion = bvh::parse(&bytes, &options).unwrap_or_else(|e| panic!("{}: {e}", path.display())).motion;
     // These sources prepend a rest / T-pose frame that is not motion.
-    if matches!(
-        folder.as_str(),
-        "cmu-przestr" | "cmu-una-dinosauria-readfile"
-    ) && motion.frame_count > 1
-    {
+    if matches!(folder.as_str(), "cmu-przestr" | "cmu-una-dinosauria-readfile") && motion.frame_count > 1 {
         motion.slice(1, motion.frame_count)
     } else {
         motion
@@ -102,17 +80,11 @@ fn check(source: &Motion, mapping: &retarget::RigMapping, out: &Motion, stats: &
     let fk = out.world_positions();
     // Re-grounding shifts the whole clip vertically; the pelvis follows its target exactly, so frame 0 gives it.
     let shift = fk[0] - targets[0];
-    assert!(
-        shift.truncate().length() < 1e-4,
-        "re-grounding moved the clip sideways: {shift:?}"
-    );
+    assert!(shift.truncate().length() < 1e-4, "re-grounding moved the clip sideways: {shift:?}");
     for (i, (a, b)) in fk.iter().zip(&targets).enumerate() {
         let e = (*a - (*b + shift)).length();
         // spine1..3 are points interpolated along the source spine, not source joints: kept apart.
-        if matches!(
-            mapping.points[i % JOINT_COUNT],
-            retarget::SourcePoint::Between { .. }
-        ) {
+        if matches!(mapping.points[i % JOINT_COUNT], retarget::SourcePoint::Between { .. }) {
             stats.max_spine_error_m = stats.max_spine_error_m.max(e);
             continue;
         }
@@ -124,16 +96,10 @@ fn check(source: &Motion, mapping: &retarget::RigMapping, out: &Motion, stats: &
     let n = JOINT_COUNT;
     let dt = out.frame_time_secs;
     for f in 1..out.frame_count {
-        let speed =
-            |j: CanonicalJoint| (fk[f * n + j.index()] - fk[(f - 1) * n + j.index()]).length() / dt;
-        let lowest = FOOT_JOINTS
-            .iter()
-            .map(|j| fk[f * n + j.index()].z)
-            .fold(f32::INFINITY, f32::min);
+        let speed = |j: CanonicalJoint| (fk[f * n + j.index()] - fk[(f - 1) * n + j.index()]).length() / dt;
+        let lowest = FOOT_JOINTS.iter().map(|j| fk[f * n + j.index()].z).fold(f32::INFINITY, f32::min);
         // A still foot well above the floor is the top of a jump (or a raised leg), not a contact.
-        let still = [CanonicalJoint::LeftFoot, CanonicalJoint::RightFoot]
-            .iter()
-            .any(|&j| speed(j) < 0.2);
+        let still = [CanonicalJoint::LeftFoot, CanonicalJoint::RightFoot].iter().any(|&j| speed(j) < 0.2);
         if still && lowest < 0.15 {
             stats.contact_frames += 1;
             stats.contacts_within_2cm += usize::from(lowest < 0.02);
@@ -141,11 +107,7 @@ fn check(source: &Motion, mapping: &retarget::RigMapping, out: &Motion, stats: &
         }
     }
     let head = CanonicalJoint::Head.index();
-    stats.head_heights.push(
-        (0..out.frame_count)
-            .map(|f| fk[f * n + head].z)
-            .fold(f32::MIN, f32::max),
-    );
+    stats.head_heights.push((0..out.frame_count).map(|f| fk[f * n + head].z).fold(f32::MIN, f32::max));
 }
 
 #[test]
@@ -165,17 +127,11 @@ fn every_real_clip_retargets() {
     let mut per_rig: BTreeMap<String, RigStats> = BTreeMap::new();
     for (i, path) in files.iter().enumerate() {
         let source = import(&root, path);
-        let mapping =
-            retarget::detect(&source).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        let out = retarget::retarget(&source, &mapping)
-            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let mapping = retarget::detect(&source).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let out = retarget::retarget(&source, &mapping).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         assert_eq!(out.frame_count, source.frame_count);
         let canonical = retarget::with_canonical_proportions(&out);
-        assert!(
-            canonical.local_translations.iter().all(|t| t.is_finite()),
-            "{}",
-            path.display()
-        );
+        assert!(canonical.local_translations.iter().all(|t| t.is_finite()), "{}", path.display());
         *per_folder.entry(folder_of(&root, path)).or_default() += 1;
         let stats = per_rig.entry(mapping.rig.clone()).or_default();
         stats.files += 1;
@@ -207,12 +163,7 @@ fn every_real_clip_retargets() {
     }
     for (rig, s) in &mut per_rig {
         s.errors_m.sort_by(f32::total_cmp);
-        let at = |q: usize| {
-            s.errors_m
-                .get(s.errors_m.len() * q / 100)
-                .copied()
-                .unwrap_or(0.0)
-        };
+        let at = |q: usize| s.errors_m.get(s.errors_m.len() * q / 100).copied().unwrap_or(0.0);
         let (p95, p99) = (at(95), at(99));
         println!(
             "{rig}: position error p95 {:.1} mm, p99 {:.1} mm; spine points max {:.1} mm",
@@ -226,21 +177,9 @@ fn every_real_clip_retargets() {
         // HDM05 (cmu-asf) holds lie-down and floor put-down clips whose whole trunk bends at the root: it gets
         // a 4 cm bound until the pelvis/spine solve spreads that bend (known limitation).
         let bound_m = if rig == "cmu-asf" { 0.04 } else { 0.03 };
-        assert!(
-            p95 < bound_m,
-            "{rig}: 95th percentile position error {:.1} mm",
-            1000.0 * p95
-        );
+        assert!(p95 < bound_m, "{rig}: 95th percentile position error {:.1} mm", 1000.0 * p95);
         let within = s.contacts_within_2cm as f32 / s.contact_frames.max(1) as f32;
-        assert!(
-            within > 0.4,
-            "{rig}: only {:.1}% of contact frames have a foot within 2 cm",
-            100.0 * within
-        );
+        assert!(within > 0.4, "{rig}: only {:.1}% of contact frames have a foot within 2 cm", 100.0 * within);
     }
-    assert!(
-        files.len() > 3000,
-        "expected the whole mocap set, found {} clips",
-        files.len()
-    );
+    assert!(files.len() > 3000, "expected the whole mocap set, found {} clips", files.len());
 }
