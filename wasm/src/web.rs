@@ -379,3 +379,42 @@ pub fn fit_style_gmm(
     let config = crate::gmm::FitConfig { components: k.clamp(1, 100), seed, ..crate::gmm::FitConfig::default() };
     crate::gmm::Gmm::fit(&data, crate::features::RGF_DIM, &config).map_err(js)
 }
+
+/// The bare decoder step on standardised inputs (parity checks against onnxruntime, benchmarks).
+#[wasm_bindgen]
+pub struct DecoderStep {
+    model: crate::model::Model,
+    intention: crate::intention::Intention,
+    out: Vec<f32>,
+}
+
+#[wasm_bindgen]
+impl DecoderStep {
+    #[wasm_bindgen(constructor)]
+    pub fn new(onnx: &[u8], metadata_json: &str) -> Result<DecoderStep, JsError> {
+        let model = crate::model::Model::load(onnx, metadata_json).map_err(js)?;
+        Ok(DecoderStep {
+            model,
+            intention: crate::intention::Intention::default(),
+            out: vec![0.0; crate::features::DELTA_DIM],
+        })
+    }
+
+    /// `pose` 265 standardised floats, `intention` 7×3, `mask` 7, `z` 64 → standardised δ (136).
+    pub fn run(&mut self, pose: &[f32], intention: &[f32], mask: &[f32], z: &[f32]) -> Result<Vec<f32>, JsError> {
+        use crate::intention::{TOKEN_COUNT, TOKEN_DIM};
+        if pose.len() != crate::features::POSE_DIM
+            || intention.len() != TOKEN_COUNT * TOKEN_DIM
+            || mask.len() != TOKEN_COUNT
+            || z.len() != crate::model::LATENT_DIM
+        {
+            return Err(JsError::new("decoder inputs must be pose 265, intention 21, mask 7, z 64 floats"));
+        }
+        for t in 0..TOKEN_COUNT {
+            self.intention.tokens[t].copy_from_slice(&intention[t * TOKEN_DIM..(t + 1) * TOKEN_DIM]);
+            self.intention.mask[t] = mask[t];
+        }
+        self.model.decoder.step(&mut self.out, pose, &self.intention, z);
+        Ok(self.out.clone())
+    }
+}

@@ -61,6 +61,14 @@ enum Command {
         #[arg(short, long)]
         output: PathBuf,
     },
+    /// Time the full per-frame step (model + intention + RGF + kinematics) natively; prints JSON.
+    BenchStep {
+        /// Folder with comet.onnx, comet.json, optionally rgf-walk-gmm.json and goldens/decoder.json.
+        #[arg(long, default_value = "models")]
+        model: PathBuf,
+        #[arg(long, default_value_t = 2000)]
+        frames: usize,
+    },
     /// Build the training dataset from an unpacked mocap folder (supplementary A.3).
     Prep {
         /// Folder with one sub-folder per source, each with a MANIFEST.csv.
@@ -130,6 +138,7 @@ fn run(cli: Cli) -> Result<(), String> {
             write_file(&output, &json.to_string())?;
             eprintln!("wrote {} frames of {} joints to {}", frames.len(), JOINT_NAMES.len(), output.display());
         }
+        Command::BenchStep { model, frames } => bench_step(&model, frames)?,
         Command::Prep { data, out, with_hdm05, sources, seed, threads } => {
             let mut sources = sources.unwrap_or_else(|| prep::DEFAULT_SOURCES.iter().map(|s| s.to_string()).collect());
             if with_hdm05 {
@@ -150,6 +159,72 @@ fn run(cli: Cli) -> Result<(), String> {
             );
         }
     }
+    Ok(())
+}
+
+/// The initial pose and root of the decoder goldens (a held-out dataset frame), else a standing rest pose.
+fn bench_initial_state(model_dir: &Path) -> comet::features::PoseState {
+    use comet::features::{PoseState, Root, POSE_DIM};
+    let golden = std::fs::read_to_string(model_dir.join("goldens/decoder.json")).ok();
+    let parsed = golden.and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+    if let Some(v) = parsed {
+        let pose: Vec<f32> = v["initial"]["pose"]
+            .as_array()
+            .map(|a| a.iter().filter_map(|x| x.as_f64()).map(|x| x as f32).collect())
+            .unwrap_or_default();
+        let root: Vec<f32> = v["initial"]["root"]
+            .as_array()
+            .map(|a| a.iter().filter_map(|x| x.as_f64()).map(|x| x as f32).collect())
+            .unwrap_or_default();
+        if let (Ok(pose), 3) = (<[f32; POSE_DIM]>::try_from(pose.as_slice()), root.len()) {
+            return PoseState::from_pose_and_root(
+                &pose,
+                Root { pelvis_xy_in_world: glam::Vec2::new(root[0], root[1]), yaw: root[2] },
+            );
+        }
+    }
+    let local = [glam::Quat::IDENTITY; comet::skeleton::JOINT_COUNT];
+    PoseState::from_local(&local, glam::Vec3::new(0.0, 0.0, 0.93), None, prep::FPS)
+}
+
+fn bench_step(model_dir: &Path, frames: usize) -> Result<(), String> {
+    use comet::engine::{Engine, EngineConfig};
+    use comet::intention::{Goal, GoalSet};
+    let read = |name: &str| {
+        std::fs::read(model_dir.join(name)).map_err(|e| format!("{}: {e}", model_dir.join(name).display()))
+    };
+    let onnx = read("comet.onnx")?;
+    let meta = String::from_utf8(read("comet.json")?).map_err(|e| e.to_string())?;
+    let model = comet::model::Model::load(&onnx, &meta).map_err(|e| e.to_string())?;
+    let reference = match std::fs::read_to_string(model_dir.join("rgf-walk-gmm.json")) {
+        Ok(text) => {
+            Some(comet::feedback::Reference::Mixture(comet::gmm::Gmm::from_json(&text).map_err(|e| e.to_string())?))
+        }
+        Err(_) => None,
+    };
+    let with_rgf = reference.is_some();
+    let mut engine = Engine::new(model, bench_initial_state(model_dir), EngineConfig::default(), reference)
+        .map_err(|e| e.to_string())?;
+    let far = glam::Vec3::new(1000.0, 0.0, 0.9);
+    engine.set_goals(
+        GoalSet::default()
+            .with_goal(comet::skeleton::CanonicalJoint::Pelvis, Goal { position_in_world: far, deadline_frame: None }),
+    );
+    for _ in 0..200 {
+        engine.step();
+    }
+    let mut times_ms = Vec::with_capacity(frames);
+    for _ in 0..frames {
+        let t = std::time::Instant::now();
+        engine.step();
+        times_ms.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    times_ms.sort_by(|a, b| a.total_cmp(b));
+    let median = times_ms[times_ms.len() / 2];
+    println!(
+        "{}",
+        serde_json::json!({ "engine_native_ms": median, "frames": frames, "rgf": with_rgf, "flops_per_step": engine.model().decoder.flops_per_step() })
+    );
     Ok(())
 }
 

@@ -1,0 +1,126 @@
+// Per-frame cost of the full step (model + intention + RGF + forward kinematics) in the WASM build under Node,
+// against onnxruntime-node and onnxruntime-web (wasm backend) running the same ONNX file in this process, and
+// the native engine; plus the style-GMM fit time of a 10-s clip at K = 50 in WASM. Single thread everywhere.
+// Usage: node bench/step.mjs [--model models] [--frames 2000]. The last line printed is one JSON object.
+import { createRequire } from 'node:module';
+import { execFileSync } from 'node:child_process';
+import { existsSync, readFileSync, readdirSync } from 'node:fs';
+import { join, dirname, resolve } from 'node:path';
+import { fileURLToPath } from 'node:url';
+
+const root = join(dirname(fileURLToPath(import.meta.url)), '..');
+const require = createRequire(import.meta.url);
+const args = process.argv.slice(2);
+const arg = (name, fallback) => { const i = args.indexOf(name); return i >= 0 ? args[i + 1] : fallback; };
+const modelDir = resolve(root, arg('--model', 'models'));
+const frames = Number(arg('--frames', '2000'));
+const warmup = 200;
+
+const median = (xs) => { const s = [...xs].sort((a, b) => a - b); return s[Math.floor(s.length / 2)]; };
+const onnxBytes = readFileSync(join(modelDir, 'comet.onnx'));
+const metaJson = readFileSync(join(modelDir, 'comet.json'), 'utf8');
+const gmmPath = join(modelDir, 'rgf-walk-gmm.json');
+const gmmJson = existsSync(gmmPath) ? readFileSync(gmmPath, 'utf8') : undefined;
+const golden = JSON.parse(readFileSync(join(modelDir, 'goldens', 'decoder.json'), 'utf8'));
+
+// --- our engine in WASM ---
+const core = require(join(root, 'pkg', 'node', 'comet.js'));
+const studio = new core.Studio(onnxBytes, metaJson, gmmJson, new Float32Array(golden.initial.pose),
+  new Float32Array(golden.initial.root), 1n);
+studio.setGoal(0, 1000, 0, 0.9, -1); // far away: the feedback stays on for the whole run
+for (let i = 0; i < warmup; i++) studio.step(1);
+const wasmTimes = [];
+for (let i = 0; i < frames; i++) {
+  const t = performance.now();
+  studio.step(1);
+  wasmTimes.push(performance.now() - t);
+}
+const diag = studio.diagnostics();
+
+// --- the bare decoder in WASM, for the model-only comparison ---
+const decoder = new core.DecoderStep(onnxBytes, metaJson);
+const s0 = golden.steps[0];
+const feed = {
+  pose: new Float32Array(s0.pose), intention: new Float32Array(s0.intention.flat()),
+  mask: new Float32Array(s0.mask), z: new Float32Array(s0.z),
+};
+for (let i = 0; i < warmup; i++) decoder.run(feed.pose, feed.intention, feed.mask, feed.z);
+const decoderTimes = [];
+for (let i = 0; i < frames; i++) {
+  const t = performance.now();
+  decoder.run(feed.pose, feed.intention, feed.mask, feed.z);
+  decoderTimes.push(performance.now() - t);
+}
+
+// --- onnxruntime (node and web/wasm), batch 1, one thread ---
+async function ortTimes(ort, options) {
+  const session = await ort.InferenceSession.create(onnxBytes, options);
+  const tensors = {
+    pose: new ort.Tensor('float32', feed.pose, [1, 265]),
+    intention: new ort.Tensor('float32', feed.intention, [1, 7, 3]),
+    mask: new ort.Tensor('float32', feed.mask, [1, 7]),
+    z: new ort.Tensor('float32', feed.z, [1, 64]),
+  };
+  for (let i = 0; i < warmup; i++) await session.run(tensors);
+  const times = [];
+  for (let i = 0; i < frames; i++) {
+    const t = performance.now();
+    await session.run(tensors);
+    times.push(performance.now() - t);
+  }
+  return times;
+}
+const ortNode = require('onnxruntime-node');
+const nodeTimes = await ortTimes(ortNode, { executionProviders: ['cpu'], intraOpNumThreads: 1, interOpNumThreads: 1 });
+const ortWeb = require('onnxruntime-web');
+ortWeb.env.wasm.numThreads = 1;
+const webTimes = await ortTimes(ortWeb, { executionProviders: ['wasm'] });
+
+// --- native engine (the CLI) ---
+let nativeMs = null;
+const cli = join(root, 'wasm', 'target', 'release', 'comet');
+if (existsSync(cli)) {
+  const out = execFileSync(cli, ['bench-step', '--model', modelDir, '--frames', String(frames)], { encoding: 'utf8' });
+  nativeMs = JSON.parse(out.trim().split('\n').pop()).engine_native_ms;
+}
+
+// --- style GMM fit, K = 50, on a 10-s clip (a real one when the mocap is there, else the engine's own) ---
+let clip = null;
+let clipSource = 'generated';
+const mocap = process.env.COMET_MOCAP_DIR;
+const bandai = mocap && join(mocap, 'bandai-namco-2', 'dataset', 'Bandai-Namco-Research-Motiondataset-2', 'data');
+if (bandai && existsSync(bandai)) {
+  const f = readdirSync(bandai).filter((n) => n.includes('_walk_') && n.endsWith('.bvh')).sort()[0];
+  clip = core.MotionClip.fromBvh(readFileSync(join(bandai, f)));
+  clipSource = f;
+}
+if (!clip || clip.frameCount < 300) {
+  for (let i = 0; i < 300; i++) studio.step(1);
+  clip = studio.recentClip(300);
+  clipSource = 'generated';
+}
+const fitFrames = Math.min(300, clip.frameCount);
+const fitTimes = [];
+let fitReport = null;
+for (let i = 0; i < 5; i++) {
+  const t = performance.now();
+  fitReport = JSON.parse(studio.fitStyle(clip, 0, fitFrames, 50, BigInt(i + 1)));
+  fitTimes.push(performance.now() - t);
+}
+
+const result = {
+  engine_wasm_ms: median(wasmTimes),
+  decoder_wasm_ms: median(decoderTimes),
+  engine_native_ms: nativeMs,
+  ort_node_ms: median(nodeTimes),
+  ort_web_ms: median(webTimes),
+  gmm_fit_ms: median(fitTimes),
+  gmm_fit: { frames: fitFrames, clip: clipSource, components_used: fitReport.components_used, iterations: fitReport.iterations },
+  rgf: Boolean(gmmJson),
+  feedback_active_during_bench: diag[28] === 1,
+  frames,
+};
+console.log(`engine (WASM, full step) ${result.engine_wasm_ms.toFixed(3)} ms; decoder only ${result.decoder_wasm_ms.toFixed(3)} ms`);
+console.log(`onnxruntime-node ${result.ort_node_ms.toFixed(3)} ms; onnxruntime-web ${result.ort_web_ms.toFixed(3)} ms; native ${nativeMs?.toFixed(3)} ms`);
+console.log(`style GMM fit (K = 50 requested, ${fitFrames} frames) ${result.gmm_fit_ms.toFixed(1)} ms`);
+console.log(JSON.stringify(result));
