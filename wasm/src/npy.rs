@@ -48,6 +48,48 @@ pub fn write<T: NpyElement, W: Write>(writer: &mut W, data: &[T], shape: &[usize
     writer.write_all(&to_bytes(data, shape))
 }
 
+/// A float32 array read from an `.npy` file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ArrayF32 {
+    pub shape: Vec<usize>,
+    pub data: Vec<f32>,
+}
+
+/// Reads a little-endian float32, C-order `.npy` (the files `comet prep` writes).
+pub fn read_f32(bytes: &[u8]) -> Result<ArrayF32, String> {
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err("not an .npy file".into());
+    }
+    let (major, header_start) = (bytes[6], if bytes[6] == 1 { 10 } else { 12 });
+    let header_len = match major {
+        1 => u16::from_le_bytes([bytes[8], bytes[9]]) as usize,
+        2 | 3 if bytes.len() >= 12 => u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+        _ => return Err(format!("unsupported .npy version {major}")),
+    };
+    let header = bytes
+        .get(header_start..header_start + header_len)
+        .and_then(|h| std::str::from_utf8(h).ok())
+        .ok_or("truncated .npy header")?;
+    if !header.contains("'descr': '<f4'") || header.contains("'fortran_order': True") {
+        return Err(format!("expected a little-endian float32 C-order array, header {header}"));
+    }
+    let shape_text = header.split("'shape': (").nth(1).and_then(|s| s.split(')').next()).ok_or("no shape in header")?;
+    let shape: Vec<usize> = shape_text
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse::<usize>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| e.to_string())?;
+    let count: usize = shape.iter().product();
+    let body = &bytes[header_start + header_len..];
+    if body.len() != count * 4 {
+        return Err(format!("shape {shape:?} needs {} bytes, the file holds {}", count * 4, body.len()));
+    }
+    let data = body.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+    Ok(ArrayF32 { shape, data })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -62,6 +104,18 @@ mod tests {
         assert!(header.contains("'shape': (2, 3)") && header.ends_with('\n'));
         assert_eq!(bytes.len(), 10 + header_len + 24);
         assert_eq!(&bytes[10 + header_len..10 + header_len + 4], &1.0f32.to_le_bytes());
+    }
+
+    #[test]
+    fn float_arrays_round_trip() {
+        let data = [1.5f32, -2.0, 3.25, 0.0, 7.0, 8.0];
+        let back = read_f32(&to_bytes(&data, &[3, 2])).unwrap();
+        assert_eq!(back.shape, vec![3, 2]);
+        assert_eq!(back.data, data.to_vec());
+        assert!(read_f32(b"garbage").is_err());
+        let mut truncated = to_bytes(&data, &[3, 2]);
+        truncated.pop();
+        assert!(read_f32(&truncated).is_err());
     }
 
     #[test]

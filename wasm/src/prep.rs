@@ -13,7 +13,7 @@ use serde::Serialize;
 use crate::features::{self, Standardisation, DELTA_DIM, POSE_DIM};
 use crate::import;
 use crate::npy;
-use crate::skeleton::{FOOT_JOINTS, JOINT_COUNT};
+use crate::skeleton::{CanonicalJoint, FOOT_JOINTS, JOINT_COUNT};
 
 pub const FPS: f32 = 30.0;
 /// Window length: the 8-s receptive field of the paper's Transformer (A.3).
@@ -501,4 +501,85 @@ mod tests {
         assert_eq!(a.iter().filter(|&&s| s == 2).count(), 10);
         assert_ne!(a, split_clips(&rows, 8));
     }
+}
+
+/// A named pose from the held-out test split: an initial pose or an in-betweening target for the app and the
+/// evaluation. The root is moved to the origin facing +X (p is heading-relative, so only the root changes).
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
+pub struct Keyframe {
+    pub name: String,
+    pub category: String,
+    pub clip: String,
+    pub pose: Vec<f32>,
+    pub root: [f32; 3],
+}
+
+/// What to pick: a label, the category it comes from, and which frame of the clip.
+const KEYFRAME_PICKS: [(&str, &str, Pick); 10] = [
+    ("standing", "locomotion:walk", Pick::First),
+    ("walking", "locomotion:walk", Pick::Middle),
+    ("running", "locomotion-run:run", Pick::Middle),
+    ("turning left", "locomotion-turn:walk-turn-left", Pick::Middle),
+    ("both hands up", "reach-up:raise-up-both-hands", Pick::HighestWrists),
+    ("right hand up", "reach-up:raise-up-right-hand", Pick::HighestWrists),
+    ("left hand up", "reach-up:raise-up-left-hand", Pick::HighestWrists),
+    ("waving right hand", "gesture:wave-right-hand", Pick::HighestWrists),
+    ("waving both hands", "gesture:wave-both-hands", Pick::HighestWrists),
+    ("reaching up on tiptoe", "reach-up:jump up to grab", Pick::HighestWrists),
+];
+
+#[derive(Clone, Copy)]
+enum Pick {
+    First,
+    Middle,
+    HighestWrists,
+}
+
+/// Picks [`KEYFRAME_PICKS`] from a dataset built by [`run`] (test split only; the first clip of each category in
+/// name order, so the choice is stable).
+pub fn keyframes(dataset_dir: &Path) -> Result<Vec<Keyframe>, PrepError> {
+    let read = |name: &str| {
+        let path = dataset_dir.join(name);
+        std::fs::read(&path).map_err(|e| PrepError::Io { path, source: e })
+    };
+    let bad = |problem: String| PrepError::Manifest { path: dataset_dir.join("poses.npy"), line: 0, problem };
+    let poses = npy::read_f32(&read("poses.npy")?).map_err(bad)?;
+    let positions = npy::read_f32(&read("positions.npy")?).map_err(bad)?;
+    let clips: Vec<serde_json::Value> = serde_json::from_slice(&read("clips.json")?).map_err(|e| bad(e.to_string()))?;
+    if poses.shape.get(1) != Some(&POSE_DIM) {
+        return Err(bad(format!("poses.npy has shape {:?}", poses.shape)));
+    }
+    let mut out = Vec::new();
+    for (name, category, pick) in KEYFRAME_PICKS {
+        let mut candidates: Vec<&serde_json::Value> = clips
+            .iter()
+            .filter(|c| c["split"] == "test" && c["category"].as_str().is_some_and(|k| k.starts_with(category)))
+            .collect();
+        candidates.sort_by_key(|c| c["name"].as_str().unwrap_or("").to_string());
+        let Some(clip) = candidates.first() else { continue };
+        let (Some(first), Some(frames)) = (clip["first_row"].as_u64(), clip["frames"].as_u64()) else { continue };
+        let (first, frames) = (first as usize, frames as usize);
+        let row = match pick {
+            Pick::First => first,
+            Pick::Middle => first + frames / 2,
+            Pick::HighestWrists => (first..first + frames)
+                .max_by(|&a, &b| {
+                    let h = |r: usize| {
+                        let p = &positions.data[r * JOINT_COUNT * 3..(r + 1) * JOINT_COUNT * 3];
+                        p[CanonicalJoint::LeftWrist.index() * 3 + 2].max(p[CanonicalJoint::RightWrist.index() * 3 + 2])
+                    };
+                    h(a).total_cmp(&h(b))
+                })
+                .unwrap_or(first),
+        };
+        let Some(pose) = poses.data.get(row * POSE_DIM..(row + 1) * POSE_DIM) else { continue };
+        out.push(Keyframe {
+            name: name.into(),
+            category: category.into(),
+            clip: clip["name"].as_str().unwrap_or("").into(),
+            pose: pose.to_vec(),
+            root: [0.0, 0.0, 0.0],
+        });
+    }
+    Ok(out)
 }

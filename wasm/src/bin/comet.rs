@@ -69,6 +69,14 @@ enum Command {
         #[arg(long, default_value_t = 2000)]
         frames: usize,
     },
+    /// Pick named keyframes (initial poses, in-betweening targets) from a built dataset's test split.
+    Keyframes {
+        /// A folder written by `comet prep`.
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(short, long)]
+        output: PathBuf,
+    },
     /// Build the training dataset from an unpacked mocap folder (supplementary A.3).
     Prep {
         /// Folder with one sub-folder per source, each with a MANIFEST.csv.
@@ -139,6 +147,16 @@ fn run(cli: Cli) -> Result<(), String> {
             eprintln!("wrote {} frames of {} joints to {}", frames.len(), JOINT_NAMES.len(), output.display());
         }
         Command::BenchStep { model, frames } => bench_step(&model, frames)?,
+        Command::Keyframes { data, output } => {
+            let keyframes = prep::keyframes(&data).map_err(|e| e.to_string())?;
+            let text = serde_json::to_string(&serde_json::json!({
+                "about": "Poses from the held-out test split of the default dataset (CC BY-NC 4.0 / CMU derived): p (models/FORMAT.md) and root [x, y, yaw].",
+                "keyframes": keyframes,
+            }))
+            .map_err(|e| e.to_string())?;
+            write_file(&output, &text)?;
+            eprintln!("wrote {} keyframes to {}", keyframes.len(), output.display());
+        }
         Command::Prep { data, out, with_hdm05, sources, seed, threads } => {
             let mut sources = sources.unwrap_or_else(|| prep::DEFAULT_SOURCES.iter().map(|s| s.to_string()).collect());
             if with_hdm05 {
