@@ -8,6 +8,7 @@ pub mod engine;
 pub mod eval;
 pub mod features;
 pub mod feedback;
+pub mod generate;
 pub mod gmm;
 pub mod import;
 pub mod intention;
@@ -20,5 +21,6 @@ pub mod prep;
 pub mod retarget;
 pub mod rng;
 pub mod skeleton;
+pub mod style;
 #[cfg(target_arch = "wasm32")]
 pub mod web;

@@ -69,6 +69,49 @@ enum Command {
         #[arg(long, default_value_t = 2000)]
         frames: usize,
     },
+    /// Generate motion with the model: goals, waypoints or random goals, from a keyframe or a clip's frame.
+    Generate {
+        /// Folder with comet.onnx, comet.json, rgf-walk-gmm.json (default reference) and keyframes.json.
+        #[arg(long, default_value = "models")]
+        model: PathBuf,
+        /// `keyframe:NAME` (from keyframes.json) or `FILE.bvh[@FRAME]`.
+        #[arg(long, default_value = "keyframe:standing")]
+        init: String,
+        /// `JOINT=x,y,z[@SECONDS]` (joints: pelvis, left_ankle, right_ankle, head, left_wrist, right_wrist); repeatable.
+        #[arg(long)]
+        goal: Vec<String>,
+        /// Pelvis waypoints `x,y;x,y;...`.
+        #[arg(long)]
+        waypoints: Option<String>,
+        /// A new random pelvis goal (1–4 m away) every this many seconds.
+        #[arg(long)]
+        random_goals_every: Option<f32>,
+        #[arg(long, default_value_t = 10.0)]
+        duration: f32,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Feedback scale α.
+        #[arg(long, default_value_t = comet::feedback::DEFAULT_ALPHA)]
+        alpha: f32,
+        /// Feedback stop distance d_goal, metres.
+        #[arg(long, default_value_t = comet::feedback::DEFAULT_STOP_DISTANCE_M)]
+        d_goal: f32,
+        /// Turn Reference-Guided Feedback off.
+        #[arg(long)]
+        no_rgf: bool,
+        /// A style clip (any supported rig): its GMM replaces the default reference.
+        #[arg(long)]
+        style: Option<PathBuf>,
+        /// Components of the style GMM.
+        #[arg(long, default_value_t = 50)]
+        k: usize,
+        /// Output BVH (canonical rig).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// Output joint positions JSON.
+        #[arg(long)]
+        positions: Option<PathBuf>,
+    },
     /// Pick named keyframes (initial poses, in-betweening targets) from a built dataset's test split.
     Keyframes {
         /// A folder written by `comet prep`.
@@ -121,6 +164,152 @@ fn canonical_30fps(read: &ReadArgs) -> Result<comet::motion::Motion, String> {
     Ok(canonical.motion.resampled(prep::FPS))
 }
 
+/// `{"joints": [...], "fps": 30, "frames": [[[x, y, z] × 22], ...]}`, metres, Z-up.
+fn write_positions(path: &Path, motion: &comet::motion::Motion) -> Result<(), String> {
+    let positions = motion.world_positions();
+    let frames: Vec<Vec<[f32; 3]>> =
+        positions.chunks_exact(JOINT_NAMES.len()).map(|f| f.iter().map(|p| p.to_array()).collect()).collect();
+    let json = serde_json::json!({ "joints": JOINT_NAMES, "fps": prep::FPS, "frames": frames });
+    write_file(path, &json.to_string())?;
+    eprintln!("wrote {} frames of {} joints to {}", frames.len(), JOINT_NAMES.len(), path.display());
+    Ok(())
+}
+
+struct GenerateArgs {
+    init: String,
+    goal: Vec<String>,
+    waypoints: Option<String>,
+    random_goals_every: Option<f32>,
+    duration: f32,
+    seed: u64,
+    alpha: f32,
+    d_goal: f32,
+    no_rgf: bool,
+    style: Option<PathBuf>,
+    k: usize,
+}
+
+fn parse_floats(text: &str, what: &str) -> Result<Vec<f32>, String> {
+    text.split(',')
+        .map(|v| v.trim().parse::<f32>().ok().filter(|x| x.is_finite()))
+        .collect::<Option<Vec<f32>>>()
+        .ok_or_else(|| format!("{what}: `{text}` is not a list of numbers"))
+}
+
+fn parse_goal(text: &str, fps: f32) -> Result<(usize, comet::intention::Goal), String> {
+    let (joint, rest) = text.split_once('=').ok_or_else(|| format!("goal `{text}`: expected JOINT=x,y,z[@SECONDS]"))?;
+    let slot = comet::skeleton::CONTROLLABLE_JOINTS.iter().position(|j| j.name() == joint.trim()).ok_or_else(|| {
+        format!("goal `{text}`: `{joint}` is not one of pelvis, left_ankle, right_ankle, head, left_wrist, right_wrist")
+    })?;
+    let (point, deadline) = match rest.split_once('@') {
+        Some((p, d)) => (p, Some(d.trim().parse::<f32>().map_err(|_| format!("goal `{text}`: bad deadline"))?)),
+        None => (rest, None),
+    };
+    let xyz = parse_floats(point, "goal")?;
+    if xyz.len() != 3 {
+        return Err(format!("goal `{text}`: expected three coordinates"));
+    }
+    let deadline_frame = deadline.map(|s| (s.max(0.0) * fps).round() as u64);
+    Ok((slot, comet::intention::Goal { position_in_world: glam::Vec3::new(xyz[0], xyz[1], xyz[2]), deadline_frame }))
+}
+
+fn initial_state(model_dir: &Path, init: &str) -> Result<comet::features::PoseState, String> {
+    use comet::features::{PoseState, Root, POSE_DIM};
+    if let Some(name) = init.strip_prefix("keyframe:") {
+        let text =
+            std::fs::read_to_string(model_dir.join("keyframes.json")).map_err(|e| format!("keyframes.json: {e}"))?;
+        let file: serde_json::Value = serde_json::from_str(&text).map_err(|e| e.to_string())?;
+        let keyframes: Vec<prep::Keyframe> =
+            serde_json::from_value(file["keyframes"].clone()).map_err(|e| format!("keyframes.json: {e}"))?;
+        let names: Vec<&str> = keyframes.iter().map(|k| k.name.as_str()).collect();
+        let k =
+            keyframes.iter().find(|k| k.name == name).ok_or_else(|| format!("no keyframe `{name}`; have {names:?}"))?;
+        let pose = <[f32; POSE_DIM]>::try_from(k.pose.as_slice())
+            .map_err(|_| "keyframe pose has the wrong width".to_string())?;
+        return Ok(PoseState::from_pose_and_root(
+            &pose,
+            Root { pelvis_xy_in_world: glam::Vec2::new(k.root[0], k.root[1]), yaw: k.root[2] },
+        ));
+    }
+    let (path, frame) = match init.rsplit_once('@') {
+        Some((p, f)) => (p, f.parse::<usize>().map_err(|_| format!("--init: bad frame `{f}`"))?),
+        None => (init, 1),
+    };
+    let source = import::read_file(Path::new(path), &ImportOptions::default()).map_err(|e| e.to_string())?;
+    let canonical = import::to_canonical(source).map_err(|e| e.to_string())?;
+    let motion = import::reground(comet::retarget::with_canonical_proportions(&canonical.motion).resampled(prep::FPS));
+    let states = comet::features::states_from_motion(&motion);
+    if states.len() < 2 {
+        return Err(format!("{path}: too short to start from"));
+    }
+    Ok(states[frame.clamp(1, states.len() - 1)].clone())
+}
+
+fn generate(model_dir: &Path, a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate::Summary), String> {
+    use comet::engine::{Engine, EngineConfig};
+    use comet::feedback::{FeedbackConfig, Reference};
+    use comet::generate::Plan;
+    let read = |name: &str| {
+        std::fs::read(model_dir.join(name)).map_err(|e| format!("{}: {e}", model_dir.join(name).display()))
+    };
+    let onnx = read("comet.onnx")?;
+    let meta = String::from_utf8(read("comet.json")?).map_err(|e| e.to_string())?;
+    let model = comet::model::Model::load(&onnx, &meta).map_err(|e| e.to_string())?;
+    let fps = model.meta.fps;
+    let reference = if a.no_rgf {
+        None
+    } else if let Some(style) = &a.style {
+        let source = import::read_file(style, &ImportOptions::default()).map_err(|e| e.to_string())?;
+        let canonical = import::to_canonical(source).map_err(|e| e.to_string())?;
+        let motion = canonical.motion.resampled(prep::FPS);
+        let (gmm, report) =
+            comet::style::fit(&motion, 0, motion.frame_count, a.k, a.seed).map_err(|e| e.to_string())?;
+        eprintln!("style GMM: {} components on {} frames", report.components_used, report.rows_used);
+        Some(Reference::Mixture(gmm))
+    } else {
+        match std::fs::read_to_string(model_dir.join("rgf-walk-gmm.json")) {
+            Ok(text) => Some(Reference::Mixture(comet::gmm::Gmm::from_json(&text).map_err(|e| e.to_string())?)),
+            Err(_) => {
+                eprintln!("no rgf-walk-gmm.json beside the model: feedback off");
+                None
+            }
+        }
+    };
+    let config = EngineConfig {
+        seed: a.seed,
+        feedback: FeedbackConfig { enabled: !a.no_rgf, alpha: a.alpha, stop_distance_m: a.d_goal },
+        latent_scale: 1.0,
+    };
+    let mut engine =
+        Engine::new(model, initial_state(model_dir, &a.init)?, config, reference).map_err(|e| e.to_string())?;
+    let plan = if let Some(every) = a.random_goals_every {
+        Plan::RandomPelvisGoals { every_secs: every, min_m: 1.0, max_m: 4.0, seed: a.seed }
+    } else if let Some(w) = &a.waypoints {
+        let points = w
+            .split(';')
+            .map(|p| {
+                parse_floats(p, "waypoint").and_then(|v| {
+                    if v.len() == 2 {
+                        Ok(glam::Vec2::new(v[0], v[1]))
+                    } else {
+                        Err(format!("waypoint `{p}`: expected x,y"))
+                    }
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Plan::Waypoints(points)
+    } else {
+        let mut goals = comet::intention::GoalSet::default();
+        for g in &a.goal {
+            let (slot, goal) = parse_goal(g, fps)?;
+            goals.goals[slot] = Some(goal);
+        }
+        Plan::Goals(goals)
+    };
+    let frames = (a.duration.max(0.0) * fps).round() as usize;
+    Ok(comet::generate::run(&mut engine, &plan, frames))
+}
+
 fn write_file(path: &Path, text: &str) -> Result<(), String> {
     std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))
 }
@@ -139,14 +328,47 @@ fn run(cli: Cli) -> Result<(), String> {
         }
         Command::Positions { read, output } => {
             let motion = canonical_30fps(&read)?;
-            let positions = motion.world_positions();
-            let frames: Vec<Vec<[f32; 3]>> =
-                positions.chunks_exact(JOINT_NAMES.len()).map(|f| f.iter().map(|p| p.to_array()).collect()).collect();
-            let json = serde_json::json!({ "joints": JOINT_NAMES, "fps": prep::FPS, "frames": frames });
-            write_file(&output, &json.to_string())?;
-            eprintln!("wrote {} frames of {} joints to {}", frames.len(), JOINT_NAMES.len(), output.display());
+            write_positions(&output, &motion)?;
         }
         Command::BenchStep { model, frames } => bench_step(&model, frames)?,
+        Command::Generate {
+            model,
+            init,
+            goal,
+            waypoints,
+            random_goals_every,
+            duration,
+            seed,
+            alpha,
+            d_goal,
+            no_rgf,
+            style,
+            k,
+            output,
+            positions,
+        } => {
+            let options = GenerateArgs {
+                init,
+                goal,
+                waypoints,
+                random_goals_every,
+                duration,
+                seed,
+                alpha,
+                d_goal,
+                no_rgf,
+                style,
+                k,
+            };
+            let (motion, summary) = generate(&model, &options)?;
+            if let Some(path) = &output {
+                write_file(path, &bvh::write(&motion, &bvh::ExportOptions::default()))?;
+            }
+            if let Some(path) = &positions {
+                write_positions(path, &motion)?;
+            }
+            println!("{}", serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?);
+        }
         Command::Keyframes { data, output } => {
             let keyframes = prep::keyframes(&data).map_err(|e| e.to_string())?;
             let text = serde_json::to_string(&serde_json::json!({
