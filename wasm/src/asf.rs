@@ -89,17 +89,11 @@ pub struct AsfSkeleton {
 }
 
 fn asf_err(line: usize, message: impl Into<String>) -> AsfError {
-    AsfError::Asf {
-        line,
-        message: message.into(),
-    }
+    AsfError::Asf { line, message: message.into() }
 }
 
 fn amc_err(line: usize, message: impl Into<String>) -> AsfError {
-    AsfError::Amc {
-        line,
-        message: message.into(),
-    }
+    AsfError::Amc { line, message: message.into() }
 }
 
 fn number(token: &str, line: usize) -> Result<f32, AsfError> {
@@ -113,11 +107,7 @@ fn vec3(tokens: &[&str], line: usize) -> Result<Vec3, AsfError> {
     if tokens.len() < 3 {
         return Err(asf_err(line, "expected three numbers"));
     }
-    Ok(Vec3::new(
-        number(tokens[0], line)?,
-        number(tokens[1], line)?,
-        number(tokens[2], line)?,
-    ))
+    Ok(Vec3::new(number(tokens[0], line)?, number(tokens[1], line)?, number(tokens[2], line)?))
 }
 
 fn axis_order(token: &str, line: usize) -> Result<[usize; 3], AsfError> {
@@ -235,10 +225,7 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
                 "order" => {
                     root_dofs = rest
                         .iter()
-                        .map(|t| {
-                            Dof::parse(t)
-                                .ok_or_else(|| asf_err(line, format!("unknown root dof {t:?}")))
-                        })
+                        .map(|t| Dof::parse(t).ok_or_else(|| asf_err(line, format!("unknown root dof {t:?}"))))
                         .collect::<Result<_, _>>()?;
                     let rotation_axes: Vec<usize> = root_dofs
                         .iter()
@@ -267,10 +254,7 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
                     if current.is_some() {
                         return Err(asf_err(line, "`begin` inside a bone block"));
                     }
-                    current = Some(BoneDraft {
-                        line,
-                        ..Default::default()
-                    });
+                    current = Some(BoneDraft { line, ..Default::default() });
                 }
                 "end" => {
                     let Some(d) = current.take() else {
@@ -285,9 +269,7 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
                     match k {
                         "name" => d.name = rest.first().map(|s| s.to_string()),
                         "direction" => d.direction = Some(vec3(rest, line)?),
-                        "length" => {
-                            d.length = Some(number(rest.first().copied().unwrap_or(""), line)?)
-                        }
+                        "length" => d.length = Some(number(rest.first().copied().unwrap_or(""), line)?),
                         "axis" => {
                             let angles = vec3(rest, line)?;
                             let order = axis_order(rest.get(3).copied().unwrap_or("XYZ"), line)?;
@@ -296,10 +278,7 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
                         "dof" => {
                             d.dofs = rest
                                 .iter()
-                                .map(|t| {
-                                    Dof::parse(t)
-                                        .ok_or_else(|| asf_err(line, format!("unknown dof {t:?}")))
-                                })
+                                .map(|t| Dof::parse(t).ok_or_else(|| asf_err(line, format!("unknown dof {t:?}"))))
                                 .collect::<Result<_, _>>()?;
                         }
                         // limits, bodymass, cofmass, id and the limit continuation lines carry nothing for FK.
@@ -312,20 +291,13 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
                 if k == "begin" || k == "end" {
                     continue;
                 }
-                hierarchy.push((
-                    key.to_string(),
-                    rest.iter().map(|s| s.to_string()).collect(),
-                    line,
-                ));
+                hierarchy.push((key.to_string(), rest.iter().map(|s| s.to_string()).collect(), line));
             }
             _ => {}
         }
     }
     if current.is_some() {
-        return Err(asf_err(
-            text.lines().count(),
-            "file ends inside a bone block",
-        ));
+        return Err(asf_err(text.lines().count(), "file ends inside a bone block"));
     }
     if !saw_bonedata {
         return Err(AsfError::MissingSection(":bonedata"));
@@ -340,18 +312,12 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
     let mut by_name: HashMap<String, usize> = HashMap::new();
     let mut file_bones = Vec::with_capacity(drafts.len());
     for d in drafts {
-        let name = d
-            .name
-            .ok_or_else(|| asf_err(d.line, "bone without a name"))?;
+        let name = d.name.ok_or_else(|| asf_err(d.line, "bone without a name"))?;
         if name == "root" || by_name.contains_key(&name) {
             return Err(asf_err(d.line, format!("duplicate bone {name:?}")));
         }
-        let direction = d
-            .direction
-            .ok_or_else(|| asf_err(d.line, format!("bone {name:?} has no direction")))?;
-        let length = d
-            .length
-            .ok_or_else(|| asf_err(d.line, format!("bone {name:?} has no length")))?;
+        let direction = d.direction.ok_or_else(|| asf_err(d.line, format!("bone {name:?} has no direction")))?;
+        let length = d.length.ok_or_else(|| asf_err(d.line, format!("bone {name:?} has no length")))?;
         let (angles, order) = d.axis.unwrap_or((Vec3::ZERO, [0, 1, 2]));
         let direction = direction.try_normalize().unwrap_or(Vec3::ZERO);
         let angles_rad = [
@@ -376,14 +342,10 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
         let p = if parent == "root" {
             file_bones.len()
         } else {
-            *by_name
-                .get(parent)
-                .ok_or_else(|| asf_err(*line, format!("unknown bone {parent:?}")))?
+            *by_name.get(parent).ok_or_else(|| asf_err(*line, format!("unknown bone {parent:?}")))?
         };
         for kid in kids {
-            let c = *by_name
-                .get(kid)
-                .ok_or_else(|| asf_err(*line, format!("unknown bone {kid:?}")))?;
+            let c = *by_name.get(kid).ok_or_else(|| asf_err(*line, format!("unknown bone {kid:?}")))?;
             if parent_of[c].is_some() {
                 return Err(asf_err(*line, format!("bone {kid:?} has two parents")));
             }
@@ -402,17 +364,9 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
         stack.extend(children[b].iter().rev().copied());
     }
     if order.len() != file_bones.len() {
-        let missing = (0..file_bones.len())
-            .find(|b| !order.contains(b))
-            .unwrap_or(0);
-        let name = file_bones
-            .get(missing)
-            .map(|b| b.name.as_str())
-            .unwrap_or("?");
-        return Err(asf_err(
-            0,
-            format!("bone {name:?} is not connected to the root"),
-        ));
+        let missing = (0..file_bones.len()).find(|b| !order.contains(b)).unwrap_or(0);
+        let name = file_bones.get(missing).map(|b| b.name.as_str()).unwrap_or("?");
+        return Err(asf_err(0, format!("bone {name:?} is not connected to the root")));
     }
     let mut new_index = vec![0usize; file_bones.len()];
     for (new, &old) in order.iter().enumerate() {
@@ -446,11 +400,7 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
 impl AsfSkeleton {
     /// The [`Motion`] hierarchy: `root`, one joint per bone (at the bone's start), one `<bone>_end` per leaf.
     pub fn joints(&self) -> Vec<Joint> {
-        let mut joints = vec![Joint {
-            name: "root".into(),
-            parent: None,
-            offset_in_parent_m: Vec3::ZERO,
-        }];
+        let mut joints = vec![Joint { name: "root".into(), parent: None, offset_in_parent_m: Vec3::ZERO }];
         let mut has_child = vec![false; self.bones.len()];
         for bone in &self.bones {
             if let Some(p) = bone.parent {
@@ -462,11 +412,7 @@ impl AsfSkeleton {
                 None => (0, Vec3::ZERO),
                 Some(p) => (p + 1, self.bones[p].vector_m),
             };
-            joints.push(Joint {
-                name: bone.name.clone(),
-                parent: Some(parent),
-                offset_in_parent_m: offset,
-            });
+            joints.push(Joint { name: bone.name.clone(), parent: Some(parent), offset_in_parent_m: offset });
         }
         for (b, bone) in self.bones.iter().enumerate() {
             if !has_child[b] {
@@ -493,12 +439,7 @@ pub fn parse_amc(skeleton: &AsfSkeleton, text: &str, fps: f32) -> Result<Motion,
         dof_start.push(total);
         total += bone.dofs.len();
     }
-    let index: HashMap<&str, usize> = skeleton
-        .bones
-        .iter()
-        .enumerate()
-        .map(|(i, b)| (b.name.as_str(), i))
-        .collect();
+    let index: HashMap<&str, usize> = skeleton.bones.iter().enumerate().map(|(i, b)| (b.name.as_str(), i)).collect();
     let mut degrees = skeleton.angles_in_degrees;
     let mut values: Vec<f32> = Vec::new();
     let mut frame_count = 0usize;
@@ -529,19 +470,14 @@ pub fn parse_amc(skeleton: &AsfSkeleton, text: &str, fps: f32) -> Result<Motion,
         let (start, dofs) = if first == "root" {
             (0, &skeleton.root_dofs)
         } else {
-            let b = *index
-                .get(first)
-                .ok_or_else(|| amc_err(line, format!("unknown bone {first:?}")))?;
+            let b = *index.get(first).ok_or_else(|| amc_err(line, format!("unknown bone {first:?}")))?;
             (dof_start[b], &skeleton.bones[b].dofs)
         };
         let base = (frame_count - 1) * total + start;
         let mut n = 0;
         for token in tokens {
             if n >= dofs.len() {
-                return Err(amc_err(
-                    line,
-                    format!("{first:?} has more than {} values", dofs.len()),
-                ));
+                return Err(amc_err(line, format!("{first:?} has more than {} values", dofs.len())));
             }
             let v = match token.parse::<f32>() {
                 Ok(v) if v.is_finite() => v,
@@ -551,10 +487,7 @@ pub fn parse_amc(skeleton: &AsfSkeleton, text: &str, fps: f32) -> Result<Motion,
             n += 1;
         }
         if n != dofs.len() {
-            return Err(amc_err(
-                line,
-                format!("{first:?} has {n} values, expected {}", dofs.len()),
-            ));
+            return Err(amc_err(line, format!("{first:?} has {n} values, expected {}", dofs.len())));
         }
     }
     if frame_count == 0 {
@@ -569,22 +502,12 @@ pub fn parse_amc(skeleton: &AsfSkeleton, text: &str, fps: f32) -> Result<Motion,
     let root_c = skeleton.world_from_root_axis;
     for frame in 0..frame_count {
         let row = &values[frame * total..(frame + 1) * total];
-        let (t, r) = dof_motion(
-            &skeleton.root_dofs,
-            &row[..skeleton.root_dofs.len()],
-            skeleton.root_order,
-            degrees,
-        );
+        let (t, r) = dof_motion(&skeleton.root_dofs, &row[..skeleton.root_dofs.len()], skeleton.root_order, degrees);
         local_translations.push(to_zup * (t * skeleton.metres_per_unit));
         local_rotations.push((root_c * zup_rotation(r) * root_c.conjugate()).normalize());
         for (b, bone) in skeleton.bones.iter().enumerate() {
             let start = dof_start[b];
-            let (t, r) = dof_motion(
-                &bone.dofs,
-                &row[start..start + bone.dofs.len()],
-                bone.order,
-                degrees,
-            );
+            let (t, r) = dof_motion(&bone.dofs, &row[start..start + bone.dofs.len()], bone.order, degrees);
             let c = bone.world_from_axis;
             // `C M C^-1`: the dof rotation happens about the bone's own axes.
             local_rotations.push((c * zup_rotation(r) * c.conjugate()).normalize());
@@ -596,13 +519,7 @@ pub fn parse_amc(skeleton: &AsfSkeleton, text: &str, fps: f32) -> Result<Motion,
             local_translations.push(joint.offset_in_parent_m);
         }
     }
-    Ok(Motion {
-        joints,
-        frame_time_secs: 1.0 / fps,
-        frame_count,
-        local_rotations,
-        local_translations,
-    })
+    Ok(Motion { joints, frame_time_secs: 1.0 / fps, frame_count, local_rotations, local_translations })
 }
 
 /// Translation (file units, file axes) and rotation (Y-up file frame) of one joint's dof values.
@@ -717,18 +634,7 @@ arm 90
         let s = parse_asf(ASF).unwrap();
         assert!((s.metres_per_unit - 0.056444).abs() < 1e-5);
         let names: Vec<_> = s.joints().iter().map(|j| j.name.clone()).collect();
-        assert_eq!(
-            names,
-            [
-                "root",
-                "lfemur",
-                "ltibia",
-                "arm",
-                "hand",
-                "ltibia_end",
-                "hand_end"
-            ]
-        );
+        assert_eq!(names, ["root", "lfemur", "ltibia", "arm", "hand", "ltibia_end", "hand_end"]);
     }
 
     #[test]
@@ -757,48 +663,24 @@ arm 90
         assert!(close(f[0], root));
         // Femur rx = 90 takes the file's −Y (down) to −Z; the root's Ry(90) then takes file −Z to −X, which
         // stays −X in Z-up.
-        assert!(
-            close(f[2], root - Vec3::X * 10.0 * UNIT_M),
-            "knee {:?}",
-            f[2]
-        );
+        assert!(close(f[2], root - Vec3::X * 10.0 * UNIT_M), "knee {:?}", f[2]);
         // Arm: with C = Rz(90), C Rx(90) C^-1 turns about file +Y, taking the arm's +X to −Z; the root turn
         // takes that to −X.
-        assert!(
-            close(f[4], root - Vec3::X * 10.0 * UNIT_M),
-            "hand {:?}",
-            f[4]
-        );
+        assert!(close(f[4], root - Vec3::X * 10.0 * UNIT_M), "hand {:?}", f[4]);
     }
 
     #[test]
     fn malformed_input_gives_errors_with_lines() {
         assert_eq!(parse_asf(""), Err(AsfError::MissingSection(":bonedata")));
         let bad_number = ASF.replace("length 10\n", "length ten\n");
-        assert!(
-            matches!(parse_asf(&bad_number), Err(AsfError::Asf { line: 18, .. })),
-            "{:?}",
-            parse_asf(&bad_number)
-        );
+        assert!(matches!(parse_asf(&bad_number), Err(AsfError::Asf { line: 18, .. })), "{:?}", parse_asf(&bad_number));
         let unknown = ASF.replace("arm hand", "arm foot");
         assert!(matches!(parse_asf(&unknown), Err(AsfError::Asf { .. })));
         let s = parse_asf(ASF).unwrap();
-        assert!(matches!(
-            parse_amc(&s, "1\nlfemur 1 2\n", 120.0),
-            Err(AsfError::Amc { line: 2, .. })
-        ));
-        assert!(matches!(
-            parse_amc(&s, "1\nnose 1\n", 120.0),
-            Err(AsfError::Amc { line: 2, .. })
-        ));
-        assert!(matches!(
-            parse_amc(&s, "root 1 2 3 4 5 6\n", 120.0),
-            Err(AsfError::Amc { line: 1, .. })
-        ));
-        assert!(matches!(
-            parse_amc(&s, "1\nltibia nan\n", 120.0),
-            Err(AsfError::Amc { .. })
-        ));
+        assert!(matches!(parse_amc(&s, "1\nlfemur 1 2\n", 120.0), Err(AsfError::Amc { line: 2, .. })));
+        assert!(matches!(parse_amc(&s, "1\nnose 1\n", 120.0), Err(AsfError::Amc { line: 2, .. })));
+        assert!(matches!(parse_amc(&s, "root 1 2 3 4 5 6\n", 120.0), Err(AsfError::Amc { line: 1, .. })));
+        assert!(matches!(parse_amc(&s, "1\nltibia nan\n", 120.0), Err(AsfError::Amc { .. })));
         assert_eq!(parse_amc(&s, ":DEGREES\n", 120.0), Err(AsfError::NoFrames));
         assert_eq!(parse_amc(&s, "1\n", 0.0), Err(AsfError::BadFps(0.0)));
     }
@@ -816,9 +698,7 @@ arm 90
                 let _ = parse_amc(&s, prefix, 120.0);
             }
         }
-        let garbage: Vec<u8> = (0..4000u32)
-            .map(|i| (i.wrapping_mul(2654435761) >> 13) as u8)
-            .collect();
+        let garbage: Vec<u8> = (0..4000u32).map(|i| (i.wrapping_mul(2654435761) >> 13) as u8).collect();
         assert!(import(&garbage, &garbage, 120.0).is_err());
         assert!(import(ASF.as_bytes(), &garbage, 120.0).is_err());
     }

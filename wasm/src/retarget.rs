@@ -71,12 +71,7 @@ pub struct RigMapping {
 impl RigMapping {
     /// Names of the source joints a canonical joint is taken from.
     pub fn source_joints(&self, joint: C) -> Vec<&str> {
-        let name = |i: usize| {
-            self.source_joint_names
-                .get(i)
-                .map(String::as_str)
-                .unwrap_or("?")
-        };
+        let name = |i: usize| self.source_joint_names.get(i).map(String::as_str).unwrap_or("?");
         match self.points.get(joint.index()) {
             Some(SourcePoint::Joint(i)) => vec![name(*i)],
             Some(SourcePoint::Between { from, to, .. }) => vec![name(*from), name(*to)],
@@ -105,9 +100,7 @@ const NECK: &[&str] = &["lowerneck", "neck", "neck01", "neck1", "necktwist01"];
 const HEAD: &[&str] = &["head"];
 
 fn is_sided_core(core: &str) -> bool {
-    [HIP, KNEE, ANKLE, TOE, SHOULDER, COLLAR, ELBOW, WRIST]
-        .iter()
-        .any(|list| list.contains(&core))
+    [HIP, KNEE, ANKLE, TOE, SHOULDER, COLLAR, ELBOW, WRIST].iter().any(|list| list.contains(&core))
 }
 
 /// (side, core) of a joint name: lowercased, prefixes and separators removed, the side marker taken out.
@@ -116,25 +109,14 @@ fn name_key(name: &str) -> (Option<Side>, String) {
     if let Some(i) = s.rfind(':') {
         s = s[i + 1..].to_string();
     }
-    for prefix in [
-        "mixamorig",
-        "cc_base_",
-        "def-",
-        "def_",
-        "bip001",
-        "bip01",
-        "valvebiped.",
-    ] {
+    for prefix in ["mixamorig", "cc_base_", "def-", "def_", "bip001", "bip01", "valvebiped."] {
         if let Some(rest) = s.strip_prefix(prefix) {
             s = rest.to_string();
         }
     }
     let mut side = None;
     let mut core = String::new();
-    for token in s
-        .split(|c: char| !c.is_ascii_alphanumeric())
-        .filter(|t| !t.is_empty())
-    {
+    for token in s.split(|c: char| !c.is_ascii_alphanumeric()).filter(|t| !t.is_empty()) {
         match token {
             "l" | "left" if side.is_none() => side = Some(Side::Left),
             "r" | "right" if side.is_none() => side = Some(Side::Right),
@@ -229,46 +211,28 @@ fn chain(joints: &[Joint], ancestor: usize, j: usize) -> Option<Vec<usize>> {
 fn rest_positions(joints: &[Joint]) -> Vec<Vec3> {
     let mut p = vec![Vec3::ZERO; joints.len()];
     for (j, joint) in joints.iter().enumerate() {
-        p[j] =
-            joint.parent.filter(|&q| q < j).map_or(Vec3::ZERO, |q| p[q]) + joint.offset_in_parent_m;
+        p[j] = joint.parent.filter(|&q| q < j).map_or(Vec3::ZERO, |q| p[q]) + joint.offset_in_parent_m;
     }
     p
 }
 
 fn chain_length(rest: &[Vec3], chain: &[usize]) -> f32 {
-    chain
-        .windows(2)
-        .map(|w| (rest[w[1]] - rest[w[0]]).length())
-        .sum()
+    chain.windows(2).map(|w| (rest[w[1]] - rest[w[0]]).length()).sum()
 }
 
 /// Canonical arc-length fractions of spine1, spine2, spine3 between the pelvis and the neck.
 fn canonical_spine_fractions() -> [f32; 3] {
     let o = skeleton::rest_offsets_m();
-    let lengths = [
-        o[C::Spine1.index()].length(),
-        o[C::Spine2.index()].length(),
-        o[C::Spine3.index()].length(),
-    ];
+    let lengths = [o[C::Spine1.index()].length(), o[C::Spine2.index()].length(), o[C::Spine3.index()].length()];
     let total = lengths.iter().sum::<f32>() + o[C::Neck.index()].length();
-    [
-        lengths[0] / total,
-        (lengths[0] + lengths[1]) / total,
-        (lengths[0] + lengths[1] + lengths[2]) / total,
-    ]
+    [lengths[0] / total, (lengths[0] + lengths[1]) / total, (lengths[0] + lengths[1] + lengths[2]) / total]
 }
 
 /// Leg (thigh + shin) + torso (pelvis → neck → head) length, the height measure matched by scaling.
 fn canonical_height_measure() -> f32 {
     let o = skeleton::rest_offsets_m();
     let l = |j: C| o[j.index()].length();
-    l(C::LeftKnee)
-        + l(C::LeftAnkle)
-        + l(C::Spine1)
-        + l(C::Spine2)
-        + l(C::Spine3)
-        + l(C::Neck)
-        + l(C::Head)
+    l(C::LeftKnee) + l(C::LeftAnkle) + l(C::Spine1) + l(C::Spine2) + l(C::Spine3) + l(C::Neck) + l(C::Head)
 }
 
 /// Finds where each canonical joint is on `motion`'s skeleton.
@@ -279,10 +243,7 @@ pub fn detect(motion: &Motion) -> Result<RigMapping, RetargetError> {
     let mut find = |side: Option<Side>, synonyms: &[&str], below: Option<usize>| -> Option<usize> {
         for syn in synonyms {
             let hit = keys.iter().enumerate().position(|(i, (s, core))| {
-                !used[i]
-                    && *s == side
-                    && core == syn
-                    && below.is_none_or(|b| is_ancestor(joints, b, i))
+                !used[i] && *s == side && core == syn && below.is_none_or(|b| is_ancestor(joints, b, i))
             });
             if let Some(i) = hit {
                 used[i] = true;
@@ -327,9 +288,9 @@ pub fn detect(motion: &Motion) -> Result<RigMapping, RetargetError> {
         // The collar must sit above the shoulder: `LeftShoulder` is the collar when `LeftArm` exists.
         found[collar.index()] = found[shoulder.index()].and_then(|sh| {
             COLLAR.iter().find_map(|syn| {
-                keys.iter().enumerate().position(|(i, (ks, core))| {
-                    *ks == s && core == syn && i != sh && is_ancestor(joints, i, sh)
-                })
+                keys.iter()
+                    .enumerate()
+                    .position(|(i, (ks, core))| *ks == s && core == syn && i != sh && is_ancestor(joints, i, sh))
             })
         });
     }
@@ -352,11 +313,8 @@ pub fn detect(motion: &Motion) -> Result<RigMapping, RetargetError> {
         C::LeftWrist,
         C::RightWrist,
     ];
-    let missing: Vec<String> = required
-        .iter()
-        .filter(|j| found[j.index()].is_none())
-        .map(|j| j.name().to_string())
-        .collect();
+    let missing: Vec<String> =
+        required.iter().filter(|j| found[j.index()].is_none()).map(|j| j.name().to_string()).collect();
     if !missing.is_empty() {
         return Err(RetargetError::Unmapped(missing));
     }
@@ -367,86 +325,63 @@ pub fn detect(motion: &Motion) -> Result<RigMapping, RetargetError> {
         .unwrap_or_default()
         .into_iter()
         .rev()
-        .find(|&a| {
-            (a == rhip || is_ancestor(joints, a, rhip)) && is_ancestor(joints, a, neck) && a != lhip
-        })
+        .find(|&a| (a == rhip || is_ancestor(joints, a, rhip)) && is_ancestor(joints, a, neck) && a != lhip)
         .ok_or_else(|| RetargetError::Unmapped(vec!["pelvis".into()]))?;
     let rest = rest_positions(joints);
-    let spine = chain(joints, pelvis, neck)
-        .ok_or_else(|| RetargetError::Unmapped(vec!["spine1".into()]))?;
+    let spine = chain(joints, pelvis, neck).ok_or_else(|| RetargetError::Unmapped(vec!["spine1".into()]))?;
     let spine_length = chain_length(&rest, &spine);
-    let mut points: Vec<SourcePoint> = (0..JOINT_COUNT)
-        .map(|j| SourcePoint::Joint(found[j].unwrap_or(0)))
-        .collect();
-    points[C::Pelvis.index()] = SourcePoint::Joint(pelvis);
-    for (k, fraction) in canonical_spine_fractions().into_iter().enumerate() {
-        let target = fraction * spine_length;
-        let mut walked = 0.0;
-        let mut point = SourcePoint::Between {
-            from: pelvis,
-            to: neck,
-            t: fraction,
-        };
-        for w in spine.windows(2) {
-            let len = (rest[w[1]] - rest[w[0]]).length();
-            if len > 1e-6 && walked + len >= target {
-                point = SourcePoint::Between {
-                    from: w[0],
-                    to: w[1],
-                    t: ((target - walked) / len).clamp(0.0, 1.0),
-                };
-                break;
-            }
-            walked += len;
-        }
-        points[[C::Spine1, C::Spine2, C::Spine3][k].index()] = point;
-    }
-
     // Height measure: thigh + shin (mean of both legs) + pelvis→neck arc + neck→head.
     let leg = |hip: C, knee: C, ankle: C| {
         (rest[get(knee)] - rest[get(hip)]).length() + (rest[get(ankle)] - rest[get(knee)]).length()
     };
-    let legs = 0.5
-        * (leg(C::LeftHip, C::LeftKnee, C::LeftAnkle)
-            + leg(C::RightHip, C::RightKnee, C::RightAnkle));
+    let legs = 0.5 * (leg(C::LeftHip, C::LeftKnee, C::LeftAnkle) + leg(C::RightHip, C::RightKnee, C::RightAnkle));
     let measure = legs + spine_length + (rest[get(C::Head)] - rest[neck]).length();
     if !(measure.is_finite() && measure > 1e-4) {
-        return Err(RetargetError::Degenerate(format!(
-            "leg + torso length is {measure}"
-        )));
+        return Err(RetargetError::Degenerate(format!("leg + torso length is {measure}")));
     }
     let scale = canonical_height_measure() / measure;
+    let pelvis_frame_joint = common_ancestor(joints, lhip, rhip).unwrap_or(pelvis);
+    let chest_frame_joint = common_ancestor(joints, get(C::LeftShoulder), get(C::RightShoulder)).unwrap_or(neck);
+    let poses = Poses::sample(motion);
 
-    // Missing toes: a point fixed in the ankle's frame, placed ahead of and below the ankle in the rest pose
-    // with the canonical foot's shape scaled to this leg (the rest pose stands with the feet forward).
+    let mut points: Vec<SourcePoint> = (0..JOINT_COUNT).map(|j| SourcePoint::Joint(found[j].unwrap_or(0))).collect();
+    points[C::Pelvis.index()] = SourcePoint::Joint(pelvis);
+    // The canonical spine1 is rigid with the pelvis (only its rotation is free), so its point must not go past
+    // the part of the source spine that moves rigidly with the hips: CMU rigs bend the lower back at the root
+    // itself, Character Creator at a waist joint beside the hips' pelvis joint. The bend then goes to spine1.
+    let mut rigid_arc = 0.0;
+    for w in spine.windows(2) {
+        if !poses.is_rigid_in(pelvis_frame_joint, w[1], scale) {
+            break;
+        }
+        rigid_arc += (rest[w[1]] - rest[w[0]]).length();
+    }
+    for (k, fraction) in canonical_spine_fractions().into_iter().enumerate() {
+        let target = if k == 0 { (fraction * spine_length).min(rigid_arc) } else { fraction * spine_length };
+        points[[C::Spine1, C::Spine2, C::Spine3][k].index()] = point_at_arc(&spine, &rest, target);
+    }
+
+    // Missing toes: a point fixed in the ankle's frame, ahead of and below the ankle with the canonical foot's
+    // shape scaled to this leg. Its direction comes from the frames where the ankle stands still low (the foot
+    // is flat there): forward is the rest pose's forward as the ankle turns it, levelled. Without such frames,
+    // the rest pose is taken to stand with the feet flat and forward.
     let left = (rest[lhip] - rest[rhip]).try_normalize().unwrap_or(Vec3::Y);
     let forward = left.cross(Vec3::Z).try_normalize().unwrap_or(Vec3::X);
     let canonical_toe = skeleton::rest_offsets_m()[C::LeftFoot.index()];
     let toe_in_world = (forward * canonical_toe.x + Vec3::Z * canonical_toe.z) / scale;
     for (toe, ankle) in [(C::LeftFoot, C::LeftAnkle), (C::RightFoot, C::RightAnkle)] {
         if found[toe.index()].is_none() {
-            points[toe.index()] = SourcePoint::Fixed {
-                joint: get(ankle),
-                offset_in_joint_m: toe_in_world,
-            };
+            let fitted = poses.flat_foot_offset(get(ankle), forward, canonical_toe, scale);
+            points[toe.index()] =
+                SourcePoint::Fixed { joint: get(ankle), offset_in_joint_m: fitted.unwrap_or(toe_in_world) };
         }
     }
     // Missing collars: 30% of the way from the neck base to the shoulder.
-    for (collar, shoulder) in [
-        (C::LeftCollar, C::LeftShoulder),
-        (C::RightCollar, C::RightShoulder),
-    ] {
+    for (collar, shoulder) in [(C::LeftCollar, C::LeftShoulder), (C::RightCollar, C::RightShoulder)] {
         if found[collar.index()].is_none() {
-            points[collar.index()] = SourcePoint::Between {
-                from: neck,
-                to: get(shoulder),
-                t: 0.3,
-            };
+            points[collar.index()] = SourcePoint::Between { from: neck, to: get(shoulder), t: 0.3 };
         }
     }
-    let pelvis_frame_joint = common_ancestor(joints, lhip, rhip).unwrap_or(pelvis);
-    let chest_frame_joint =
-        common_ancestor(joints, get(C::LeftShoulder), get(C::RightShoulder)).unwrap_or(neck);
     let source_joint_names: Vec<String> = joints.iter().map(|j| j.name.clone()).collect();
     Ok(RigMapping {
         rig: rig_name(&source_joint_names).to_string(),
@@ -458,15 +393,113 @@ pub fn detect(motion: &Motion) -> Result<RigMapping, RetargetError> {
     })
 }
 
+/// The point at arc length `arc` along `chain` (rest pose), clamped to its ends.
+fn point_at_arc(chain: &[usize], rest: &[Vec3], arc: f32) -> SourcePoint {
+    let (first, last) = (chain.first().copied().unwrap_or(0), chain.last().copied().unwrap_or(0));
+    let mut walked = 0.0;
+    for w in chain.windows(2) {
+        let len = (rest[w[1]] - rest[w[0]]).length();
+        if len > 1e-6 && walked + len >= arc {
+            return SourcePoint::Between { from: w[0], to: w[1], t: ((arc - walked) / len).clamp(0.0, 1.0) };
+        }
+        walked += len;
+    }
+    if arc <= 0.0 {
+        SourcePoint::Between { from: first, to: first, t: 0.0 }
+    } else {
+        SourcePoint::Between { from: last, to: last, t: 0.0 }
+    }
+}
+
+/// World poses of up to [`Poses::MAX_FRAMES`] frames spread over a clip, for the data-driven parts of
+/// [`detect`].
+struct Poses {
+    joint_count: usize,
+    frame_time_secs: f32,
+    /// Frame stride between consecutive samples.
+    stride: usize,
+    positions: Vec<Vec3>,
+    rotations: Vec<Quat>,
+}
+
+impl Poses {
+    const MAX_FRAMES: usize = 600;
+
+    fn sample(motion: &Motion) -> Poses {
+        let n = motion.joint_count();
+        let usable = motion.local_rotations.len() >= motion.frame_count * n
+            && motion.local_translations.len() >= motion.frame_count * n
+            && motion.joints.iter().enumerate().all(|(j, joint)| joint.parent.is_none_or(|p| p < j));
+        let frames = if usable { motion.frame_count } else { 0 };
+        let stride = frames.div_ceil(Self::MAX_FRAMES).max(1);
+        let count = frames.div_ceil(stride);
+        let mut positions = vec![Vec3::ZERO; count * n];
+        let mut rotations = vec![Quat::IDENTITY; count * n];
+        for k in 0..count {
+            let range = k * n..(k + 1) * n;
+            motion.world_pose(k * stride, &mut positions[range.clone()], &mut rotations[range]);
+        }
+        Poses { joint_count: n, frame_time_secs: motion.frame_time_secs, stride, positions, rotations }
+    }
+
+    fn count(&self) -> usize {
+        self.positions.len() / self.joint_count.max(1)
+    }
+
+    fn at(&self, k: usize, j: usize) -> (Vec3, Quat) {
+        let i = k * self.joint_count + j;
+        (self.positions.get(i).copied().unwrap_or(Vec3::NAN), self.rotations.get(i).copied().unwrap_or(Quat::NAN))
+    }
+
+    /// Whether `joint`'s position stays fixed (within 2 mm after `scale`) in `frame_joint`'s frame; true without
+    /// frames (nothing says otherwise).
+    fn is_rigid_in(&self, frame_joint: usize, joint: usize, scale: f32) -> bool {
+        let local = |k: usize| {
+            let (origin, rotation) = self.at(k, frame_joint);
+            rotation.conjugate() * (self.at(k, joint).0 - origin) * scale
+        };
+        let first = local(0);
+        (0..self.count()).all(|k| {
+            let d = (local(k) - first).length();
+            d.is_finite() && d < 2e-3
+        })
+    }
+
+    /// The toe offset in `ankle`'s frame that puts the canonical foot shape (`canonical_toe`, forward and down,
+    /// divided by `scale`) flat on the frames where the ankle stands still near its lowest; `None` without them.
+    fn flat_foot_offset(&self, ankle: usize, rest_forward: Vec3, canonical_toe: Vec3, scale: f32) -> Option<Vec3> {
+        let count = self.count();
+        if count < 2 || !(scale > 0.0) {
+            return None;
+        }
+        let mut heights: Vec<f32> = (0..count).map(|k| self.at(k, ankle).0.z).filter(|z| z.is_finite()).collect();
+        heights.sort_by(f32::total_cmp);
+        let low = *heights.get(heights.len() / 10)?;
+        let dt = self.frame_time_secs * self.stride as f32;
+        let mut sum = Vec3::ZERO;
+        for k in 1..count {
+            let ((p, q), (before, _)) = (self.at(k, ankle), self.at(k - 1, ankle));
+            let speed = (p - before).truncate().length() * scale / dt;
+            if !(speed < 0.2 && (p.z - low) * scale < 0.03) {
+                continue;
+            }
+            let Some(forward) = (q * rest_forward).truncate().try_normalize() else { continue };
+            let in_world = (forward.extend(0.0) * canonical_toe.x + Vec3::Z * canonical_toe.z) / scale;
+            sum += q.conjugate() * in_world;
+        }
+        let length = Vec3::new(canonical_toe.x, 0.0, canonical_toe.z).length() / scale;
+        sum.try_normalize().map(|d| d * length).filter(|d| d.is_finite())
+    }
+}
+
 fn point_position(point: &SourcePoint, positions: &[Vec3], rotations: &[Quat]) -> Vec3 {
     let at = |i: usize| positions.get(i).copied().unwrap_or(Vec3::NAN);
     match *point {
         SourcePoint::Joint(i) => at(i),
         SourcePoint::Between { from, to, t } => at(from).lerp(at(to), t),
-        SourcePoint::Fixed {
-            joint,
-            offset_in_joint_m,
-        } => at(joint) + rotations.get(joint).copied().unwrap_or(Quat::NAN) * offset_in_joint_m,
+        SourcePoint::Fixed { joint, offset_in_joint_m } => {
+            at(joint) + rotations.get(joint).copied().unwrap_or(Quat::NAN) * offset_in_joint_m
+        }
     }
 }
 
@@ -477,37 +510,20 @@ pub fn source_targets(motion: &Motion, mapping: &RigMapping) -> Result<Vec<Vec3>
 }
 
 /// Targets (as [`source_targets`]) and the world rotations of the pelvis and chest frame joints per frame.
-fn sample(
-    motion: &Motion,
-    mapping: &RigMapping,
-) -> Result<(Vec<Vec3>, Vec<[Quat; 2]>), RetargetError> {
+fn sample(motion: &Motion, mapping: &RigMapping) -> Result<(Vec<Vec3>, Vec<[Quat; 2]>), RetargetError> {
     if mapping.points.len() != JOINT_COUNT
         || mapping.source_joint_names.len() != motion.joint_count()
-        || motion
-            .joints
-            .iter()
-            .zip(&mapping.source_joint_names)
-            .any(|(j, n)| &j.name != n)
+        || motion.joints.iter().zip(&mapping.source_joint_names).any(|(j, n)| &j.name != n)
     {
         return Err(RetargetError::MappingMismatch);
     }
     let n = motion.joint_count();
-    if motion.local_rotations.len() < motion.frame_count * n
-        || motion.local_translations.len() < motion.frame_count * n
+    if motion.local_rotations.len() < motion.frame_count * n || motion.local_translations.len() < motion.frame_count * n
     {
-        return Err(RetargetError::Degenerate(
-            "fewer transforms than frames × joints".into(),
-        ));
+        return Err(RetargetError::Degenerate("fewer transforms than frames × joints".into()));
     }
-    if motion
-        .joints
-        .iter()
-        .enumerate()
-        .any(|(j, joint)| joint.parent.is_some_and(|p| p >= j))
-    {
-        return Err(RetargetError::Degenerate(
-            "joints are not stored parents-first".into(),
-        ));
+    if motion.joints.iter().enumerate().any(|(j, joint)| joint.parent.is_some_and(|p| p >= j)) {
+        return Err(RetargetError::Degenerate("joints are not stored parents-first".into()));
     }
     let mut positions = vec![Vec3::ZERO; n];
     let mut rotations = vec![Quat::IDENTITY; n];
@@ -516,10 +532,7 @@ fn sample(
     let rotation = |rotations: &[Quat], j: usize| rotations.get(j).copied().unwrap_or(Quat::NAN);
     for frame in 0..motion.frame_count {
         motion.world_pose(frame, &mut positions, &mut rotations);
-        let pair = [
-            rotation(&rotations, mapping.pelvis_frame_joint),
-            rotation(&rotations, mapping.chest_frame_joint),
-        ];
+        let pair = [rotation(&rotations, mapping.pelvis_frame_joint), rotation(&rotations, mapping.chest_frame_joint)];
         if !pair.iter().all(|q| q.is_finite()) {
             return Err(RetargetError::NonFinite(frame));
         }
@@ -582,11 +595,8 @@ fn solve_frame(
         world_rotations[j] = if j == C::Spine3.index() {
             match branch_frames {
                 Some([_, chest]) => chest,
-                None => frame_from_left_up(
-                    t(C::LeftShoulder) - t(C::RightShoulder),
-                    t(C::Neck) - t(C::Spine3),
-                )
-                .unwrap_or(parent),
+                None => frame_from_left_up(t(C::LeftShoulder) - t(C::RightShoulder), t(C::Neck) - t(C::Spine3))
+                    .unwrap_or(parent),
             }
         } else if let Some(c) = primary_child(j) {
             let from = parent * rest_directions[c];
@@ -620,15 +630,11 @@ fn spine_knee(start: Vec3, end: Vec3, pole: Vec3, l1: f32, l2: f32) -> Vec3 {
     let Some(u) = (end - start).try_normalize() else {
         return pole;
     };
-    let d = (end - start)
-        .length()
-        .clamp((l1 - l2).abs() + 1e-6, (l1 + l2 - 1e-6).max(1e-6));
+    let d = (end - start).length().clamp((l1 - l2).abs() + 1e-6, (l1 + l2 - 1e-6).max(1e-6));
     let cos_a = ((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d).max(1e-9)).clamp(-1.0, 1.0);
     let sin_a = (1.0 - cos_a * cos_a).max(0.0).sqrt();
     let to_pole = pole - start;
-    let v = (to_pole - u * u.dot(to_pole))
-        .try_normalize()
-        .unwrap_or_else(|| u.any_orthonormal_vector());
+    let v = (to_pole - u * u.dot(to_pole)).try_normalize().unwrap_or_else(|| u.any_orthonormal_vector());
     start + l1 * (cos_a * u + sin_a * v)
 }
 
@@ -639,11 +645,7 @@ fn mean_rotation(rotations: impl Iterator<Item = Quat>) -> Quat {
     for q in rotations {
         let reference = *first.get_or_insert(q);
         let v = glam::Vec4::from(q);
-        sum += if v.dot(glam::Vec4::from(reference)) < 0.0 {
-            -v
-        } else {
-            v
-        };
+        sum += if v.dot(glam::Vec4::from(reference)) < 0.0 { -v } else { v };
     }
     match sum.try_normalize() {
         Some(v) => Quat::from_vec4(v),
@@ -671,31 +673,16 @@ pub fn retarget(motion: &Motion, mapping: &RigMapping) -> Result<Motion, Retarge
     let mut current = [Quat::IDENTITY; JOINT_COUNT];
     for frame in 0..frames {
         let range = frame * JOINT_COUNT..(frame + 1) * JOINT_COUNT;
-        solve_frame(
-            &mut current,
-            &targets[range.clone()],
-            &rest_directions,
-            None,
-            None,
-        );
+        solve_frame(&mut current, &targets[range.clone()], &rest_directions, None, None);
         world[range].copy_from_slice(&current);
     }
-    let calibration =
-        |k: usize, j: usize| {
-            mean_rotation((0..frames).map(|f| {
-                (source_frames[f][k].conjugate() * world[f * JOINT_COUNT + j]).normalize()
-            }))
-        };
-    let (pelvis_calibration, chest_calibration) =
-        (calibration(0, 0), calibration(1, C::Spine3.index()));
+    let calibration = |k: usize, j: usize| {
+        mean_rotation((0..frames).map(|f| (source_frames[f][k].conjugate() * world[f * JOINT_COUNT + j]).normalize()))
+    };
+    let (pelvis_calibration, chest_calibration) = (calibration(0, 0), calibration(1, C::Spine3.index()));
     let branch_frames: Vec<[Quat; 2]> = source_frames
         .iter()
-        .map(|[p, c]| {
-            [
-                (*p * pelvis_calibration).normalize(),
-                (*c * chest_calibration).normalize(),
-            ]
-        })
+        .map(|[p, c]| [(*p * pelvis_calibration).normalize(), (*c * chest_calibration).normalize()])
         .collect();
     for (f, b) in branch_frames.iter().enumerate() {
         world[f * JOINT_COUNT] = b[0];
@@ -723,13 +710,7 @@ pub fn retarget(motion: &Motion, mapping: &RigMapping) -> Result<Motion, Retarge
     for frame in 0..frames {
         let range = frame * JOINT_COUNT..(frame + 1) * JOINT_COUNT;
         let b = Some(branch_frames[frame]);
-        solve_frame(
-            &mut current,
-            &targets[range.clone()],
-            &rest_directions,
-            b,
-            Some(&offsets),
-        );
+        solve_frame(&mut current, &targets[range.clone()], &rest_directions, b, Some(&offsets));
         world[range].copy_from_slice(&current);
     }
     let mut joints = skeleton::canonical_joints();
@@ -764,9 +745,35 @@ pub fn retarget(motion: &Motion, mapping: &RigMapping) -> Result<Motion, Retarge
     Ok(out)
 }
 
-/// Shifts the pelvis vertically so the feet stand on z = 0: the floor is the 5th percentile of each frame's
-/// lowest foot joint, so a single frame with a toe dipping through the floor (marker noise) does not lift the
-/// whole clip.
+/// A foot joint moving horizontally slower than this is planted (a contact when it is also near the floor).
+pub const CONTACT_SPEED_M_PER_S: f32 = 0.2;
+/// Height band above the floor in which a planted foot joint counts as a contact.
+pub const CONTACT_BAND_M: f32 = 0.05;
+
+/// Heights of the foot contacts of a canonical-topology motion: per frame (from the second) and foot, the lower
+/// of the ankle and toe joints when it moves horizontally slower than [`CONTACT_SPEED_M_PER_S`] and is below
+/// `floor_z + CONTACT_BAND_M`. Appended to `out` (cleared first) as heights above `floor_z`.
+pub fn contact_heights(positions: &[Vec3], frame_time_secs: f32, floor_z: f32, out: &mut Vec<f32>) {
+    out.clear();
+    let frames = positions.len() / JOINT_COUNT;
+    let dt = frame_time_secs.max(1e-6);
+    for f in 1..frames {
+        for [ankle, toe] in [[C::LeftAnkle, C::LeftFoot], [C::RightAnkle, C::RightFoot]] {
+            let at = |f: usize, j: C| positions[f * JOINT_COUNT + j.index()];
+            let lowest = if at(f, ankle).z < at(f, toe).z { ankle } else { toe };
+            let (now, before) = (at(f, lowest), at(f - 1, lowest));
+            let speed = (now - before).truncate().length() / dt;
+            if speed < CONTACT_SPEED_M_PER_S && now.z < floor_z + CONTACT_BAND_M && now.z.is_finite() {
+                out.push(now.z - floor_z);
+            }
+        }
+    }
+}
+
+/// Shifts the pelvis vertically so the feet stand on z = 0 where they are planted: the floor is the median
+/// height of the contacts ([`contact_heights`]), found from the 5th percentile of the lowest foot joint (so a
+/// toe dipping through the floor on a few frames, marker noise, does not set it) and refined twice. A clip
+/// without planted feet keeps the 5th percentile.
 fn reground(motion: &mut Motion) {
     let n = motion.joint_count();
     if n != JOINT_COUNT || motion.frame_count == 0 {
@@ -786,7 +793,16 @@ fn reground(motion: &mut Motion) {
         return;
     }
     lowest.sort_by(f32::total_cmp);
-    let floor = lowest[(lowest.len() - 1) * 5 / 100];
+    let mut floor = lowest[(lowest.len() - 1) * 5 / 100];
+    let mut heights = Vec::new();
+    for _ in 0..3 {
+        contact_heights(&positions, motion.frame_time_secs, floor, &mut heights);
+        if heights.is_empty() {
+            break;
+        }
+        heights.sort_by(f32::total_cmp);
+        floor += heights[heights.len() / 2];
+    }
     for f in 0..motion.frame_count {
         motion.local_translations[f * n].z -= floor;
     }
@@ -805,32 +821,20 @@ fn leg_length(offsets: impl Fn(C) -> Vec3) -> f32 {
 pub fn with_canonical_proportions(motion: &Motion) -> Motion {
     let n = motion.joint_count();
     let canonical_topology = n == JOINT_COUNT
-        && motion
-            .joints
-            .iter()
-            .zip(skeleton::JOINT_NAMES)
-            .all(|(j, name)| j.name == name)
+        && motion.joints.iter().zip(skeleton::JOINT_NAMES).all(|(j, name)| j.name == name)
         && motion.local_translations.len() >= motion.frame_count * n;
     if !canonical_topology {
         return motion.clone();
     }
     let rest = skeleton::rest_offsets_m();
     let source_leg = leg_length(|j| motion.joints[j.index()].offset_in_parent_m);
-    let ratio = if source_leg > 1e-6 {
-        leg_length(|j| rest[j.index()]) / source_leg
-    } else {
-        1.0
-    };
+    let ratio = if source_leg > 1e-6 { leg_length(|j| rest[j.index()]) / source_leg } else { 1.0 };
     let mut out = motion.clone();
     out.joints = skeleton::canonical_joints();
     for f in 0..motion.frame_count {
         for j in 0..JOINT_COUNT {
             let i = f * n + j;
-            out.local_translations[i] = if j == 0 {
-                motion.local_translations[i] * ratio
-            } else {
-                rest[j]
-            };
+            out.local_translations[i] = if j == 0 { motion.local_translations[i] * ratio } else { rest[j] };
         }
     }
     reground(&mut out);
@@ -843,79 +847,34 @@ mod tests {
 
     /// Role names in storage order: pelvis, spine joints…, neck, head, then per side collar, shoulder, elbow,
     /// wrist, hip, knee, ankle, toe. Positions are an A-pose (arms 45° down), Z-up, metres.
-    fn rig(
-        pelvis: &str,
-        spine: &[&str],
-        neck: &str,
-        head: &str,
-        side: impl Fn(&str, bool) -> String,
-    ) -> Motion {
+    fn rig(pelvis: &str, spine: &[&str], neck: &str, head: &str, side: impl Fn(&str, bool) -> String) -> Motion {
         let mut joints: Vec<Joint> = Vec::new();
         let mut world: Vec<Vec3> = Vec::new();
         let mut add = |name: String, parent: Option<usize>, at: Vec3| {
             let offset = parent.map_or(at, |p| at - world[p]);
-            joints.push(Joint {
-                name,
-                parent,
-                offset_in_parent_m: offset,
-            });
+            joints.push(Joint { name, parent, offset_in_parent_m: offset });
             world.push(at);
             joints.len() - 1
         };
         let root = add(pelvis.to_string(), None, Vec3::new(0.0, 0.0, 0.95));
         let mut top = root;
         for (k, s) in spine.iter().enumerate() {
-            top = add(
-                s.to_string(),
-                Some(top),
-                Vec3::new(0.0, 0.0, 1.05 + 0.1 * k as f32),
-            );
+            top = add(s.to_string(), Some(top), Vec3::new(0.0, 0.0, 1.05 + 0.1 * k as f32));
         }
         let neck_j = add(neck.to_string(), Some(top), Vec3::new(0.0, 0.0, 1.45));
         add(head.to_string(), Some(neck_j), Vec3::new(0.0, 0.0, 1.55));
         let a = std::f32::consts::FRAC_1_SQRT_2;
         for left in [true, false] {
             let y = if left { 1.0 } else { -1.0 };
-            let collar = add(
-                side("collar", left),
-                Some(top),
-                Vec3::new(0.0, 0.03 * y, 1.42),
-            );
-            let shoulder = add(
-                side("shoulder", left),
-                Some(collar),
-                Vec3::new(0.0, 0.18 * y, 1.40),
-            );
-            let elbow = add(
-                side("elbow", left),
-                Some(shoulder),
-                Vec3::new(0.0, (0.18 + 0.28 * a) * y, 1.40 - 0.28 * a),
-            );
-            add(
-                side("wrist", left),
-                Some(elbow),
-                Vec3::new(0.0, (0.18 + 0.53 * a) * y, 1.40 - 0.53 * a),
-            );
-            let hip = add(
-                side("hip", left),
-                Some(root),
-                Vec3::new(0.0, 0.09 * y, 0.88),
-            );
-            let knee = add(
-                side("knee", left),
-                Some(hip),
-                Vec3::new(0.01, 0.1 * y, 0.47),
-            );
-            let ankle = add(
-                side("ankle", left),
-                Some(knee),
-                Vec3::new(0.0, 0.1 * y, 0.08),
-            );
-            add(
-                side("toe", left),
-                Some(ankle),
-                Vec3::new(0.13, 0.1 * y, 0.02),
-            );
+            let collar = add(side("collar", left), Some(top), Vec3::new(0.0, 0.03 * y, 1.42));
+            let shoulder = add(side("shoulder", left), Some(collar), Vec3::new(0.0, 0.18 * y, 1.40));
+            let elbow =
+                add(side("elbow", left), Some(shoulder), Vec3::new(0.0, (0.18 + 0.28 * a) * y, 1.40 - 0.28 * a));
+            add(side("wrist", left), Some(elbow), Vec3::new(0.0, (0.18 + 0.53 * a) * y, 1.40 - 0.53 * a));
+            let hip = add(side("hip", left), Some(root), Vec3::new(0.0, 0.09 * y, 0.88));
+            let knee = add(side("knee", left), Some(hip), Vec3::new(0.01, 0.1 * y, 0.47));
+            let ankle = add(side("ankle", left), Some(knee), Vec3::new(0.0, 0.1 * y, 0.08));
+            add(side("toe", left), Some(ankle), Vec3::new(0.13, 0.1 * y, 0.02));
         }
         animate(joints)
     }
@@ -933,29 +892,14 @@ mod tests {
                 let axis = Vec3::new(phase.sin(), (1.3 * phase).cos(), 0.5).normalize();
                 // Spine joints bend less each, as in a real back.
                 let lower = joint.name.to_ascii_lowercase();
-                let spine = ["spine", "chest", "abdomen"]
-                    .iter()
-                    .any(|s| lower.contains(s));
+                let spine = ["spine", "chest", "abdomen"].iter().any(|s| lower.contains(s));
                 let amplitude = if spine { 0.12 } else { 0.35 };
-                local_rotations.push(Quat::from_axis_angle(
-                    axis,
-                    amplitude * (2.0 * t + j as f32).sin(),
-                ));
-                let moving = if joint.parent.is_none() {
-                    Vec3::new(1.2 * t, 0.0, 0.0)
-                } else {
-                    Vec3::ZERO
-                };
+                local_rotations.push(Quat::from_axis_angle(axis, amplitude * (2.0 * t + j as f32).sin()));
+                let moving = if joint.parent.is_none() { Vec3::new(1.2 * t, 0.0, 0.0) } else { Vec3::ZERO };
                 local_translations.push(joint.offset_in_parent_m + moving);
             }
         }
-        Motion {
-            joints,
-            frame_time_secs: 1.0 / 30.0,
-            frame_count: frames,
-            local_rotations,
-            local_translations,
-        }
+        Motion { joints, frame_time_secs: 1.0 / 30.0, frame_count: frames, local_rotations, local_translations }
     }
 
     /// Max distance between retargeted joints and the scaled source points, after the vertical re-grounding.
@@ -969,9 +913,7 @@ mod tests {
             .iter()
             .zip(&targets)
             .enumerate()
-            .filter(|(i, _)| {
-                !matches!(mapping.points[i % JOINT_COUNT], SourcePoint::Between { .. })
-            })
+            .filter(|(i, _)| !matches!(mapping.points[i % JOINT_COUNT], SourcePoint::Between { .. }))
             .map(|(_, (a, b))| (*a - *b - shift).length())
             .fold(0.0, f32::max);
         (mapping.rig, error)
@@ -979,30 +921,15 @@ mod tests {
 
     #[test]
     fn names_normalise_to_side_and_core() {
-        assert_eq!(
-            name_key("mixamorig:LeftUpLeg"),
-            (Some(Side::Left), "upleg".into())
-        );
-        assert_eq!(
-            name_key("upper_arm.L"),
-            (Some(Side::Left), "upperarm".into())
-        );
-        assert_eq!(
-            name_key("CC_Base_R_Forearm"),
-            (Some(Side::Right), "forearm".into())
-        );
-        assert_eq!(
-            name_key("clavicle_l"),
-            (Some(Side::Left), "clavicle".into())
-        );
+        assert_eq!(name_key("mixamorig:LeftUpLeg"), (Some(Side::Left), "upleg".into()));
+        assert_eq!(name_key("upper_arm.L"), (Some(Side::Left), "upperarm".into()));
+        assert_eq!(name_key("CC_Base_R_Forearm"), (Some(Side::Right), "forearm".into()));
+        assert_eq!(name_key("clavicle_l"), (Some(Side::Left), "clavicle".into()));
         assert_eq!(name_key("lShldr"), (Some(Side::Left), "shldr".into()));
         assert_eq!(name_key("rtibia"), (Some(Side::Right), "tibia".into()));
         assert_eq!(name_key("lowerback"), (None, "lowerback".into()));
         assert_eq!(name_key("Toes_L"), (Some(Side::Left), "toes".into()));
-        assert_eq!(
-            name_key("thigh_twist_01_l"),
-            (Some(Side::Left), "thightwist01".into())
-        );
+        assert_eq!(name_key("thigh_twist_01_l"), (Some(Side::Left), "thightwist01".into()));
     }
 
     #[test]
@@ -1086,56 +1013,38 @@ mod tests {
         assert_eq!(canonical.joints, skeleton::canonical_joints());
         let p = &p;
         let lowest = (0..canonical.frame_count)
-            .flat_map(|f| {
-                skeleton::FOOT_JOINTS
-                    .iter()
-                    .map(move |j| p[f * JOINT_COUNT + j.index()].z)
-            })
+            .flat_map(|f| skeleton::FOOT_JOINTS.iter().map(move |j| p[f * JOINT_COUNT + j.index()].z))
             .fold(f32::INFINITY, f32::min);
         assert!(lowest > -0.05 && lowest < 0.01, "lowest foot {lowest}");
     }
 
     #[test]
     fn missing_toes_are_synthesised() {
-        let m = rig(
-            "hip",
-            &["abdomen", "chest"],
-            "neck",
-            "head",
-            |role, left| {
-                let part = match role {
-                    "collar" => "Collar",
-                    "shoulder" => "Shldr",
-                    "elbow" => "ForeArm",
-                    "wrist" => "Hand",
-                    "hip" => "Thigh",
-                    "knee" => "Shin",
-                    "ankle" => "Foot",
-                    _ => "Eye",
-                };
-                format!("{}{part}", if left { "l" } else { "r" })
-            },
-        );
+        let m = rig("hip", &["abdomen", "chest"], "neck", "head", |role, left| {
+            let part = match role {
+                "collar" => "Collar",
+                "shoulder" => "Shldr",
+                "elbow" => "ForeArm",
+                "wrist" => "Hand",
+                "hip" => "Thigh",
+                "knee" => "Shin",
+                "ankle" => "Foot",
+                _ => "Eye",
+            };
+            format!("{}{part}", if left { "l" } else { "r" })
+        });
         let mapping = detect(&m).unwrap();
-        assert!(matches!(
-            mapping.points[C::LeftFoot.index()],
-            SourcePoint::Fixed { .. }
-        ));
+        assert!(matches!(mapping.points[C::LeftFoot.index()], SourcePoint::Fixed { .. }));
         let (_, error) = max_error(&m);
         assert!(error < 0.03, "max error {error}");
     }
 
     #[test]
     fn unknown_rig_lists_missing_joints() {
-        let m = rig("a", &["b"], "c", "d", |role, left| {
-            format!("{role}{}", if left { "A" } else { "B" })
-        });
+        let m = rig("a", &["b"], "c", "d", |role, left| format!("{role}{}", if left { "A" } else { "B" }));
         match detect(&m) {
             Err(RetargetError::Unmapped(missing)) => {
-                assert!(
-                    missing.contains(&"neck".to_string())
-                        && missing.contains(&"left_knee".to_string())
-                );
+                assert!(missing.contains(&"neck".to_string()) && missing.contains(&"left_knee".to_string()));
                 assert!(missing.contains(&"right_wrist".to_string()), "{missing:?}");
             }
             other => panic!("expected an unmapped-joints error, got {other:?}"),
@@ -1169,18 +1078,12 @@ mod tests {
         assert_eq!(retarget(&m, &mapping), Err(RetargetError::NonFinite(7)));
         let mut other = m.clone();
         other.joints[0].name = "renamed".into();
-        assert_eq!(
-            retarget(&other, &mapping),
-            Err(RetargetError::MappingMismatch)
-        );
+        assert_eq!(retarget(&other, &mapping), Err(RetargetError::MappingMismatch));
         let mut flat = m.clone();
         for j in &mut flat.joints {
             j.offset_in_parent_m = Vec3::ZERO;
         }
         assert!(matches!(detect(&flat), Err(RetargetError::Degenerate(_))));
-        assert_eq!(
-            retarget(&m.slice(0, 0), &mapping),
-            Err(RetargetError::NoFrames)
-        );
+        assert_eq!(retarget(&m.slice(0, 0), &mapping), Err(RetargetError::NoFrames));
     }
 }

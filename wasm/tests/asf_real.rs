@@ -19,10 +19,7 @@ fn amc_files(dir: &Path, out: &mut Vec<PathBuf>) {
     for path in entries {
         if path.is_dir() {
             amc_files(&path, out);
-        } else if path
-            .extension()
-            .is_some_and(|e| e.eq_ignore_ascii_case("amc"))
-        {
+        } else if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("amc")) {
             out.push(path);
         }
     }
@@ -64,53 +61,28 @@ fn every_hdm05_clip_imports_at_human_scale() {
     let mut heights = Vec::new();
     for amc in &files {
         let asf_path = skeleton_for(amc).expect("HDM05 file names carry the actor");
-        let motion = asf::import(
-            &std::fs::read(&asf_path).unwrap(),
-            &std::fs::read(amc).unwrap(),
-            asf::AMC_DEFAULT_FPS,
-        )
-        .unwrap_or_else(|e| panic!("{}: {e}", amc.display()));
+        let motion =
+            asf::import(&std::fs::read(&asf_path).unwrap(), &std::fs::read(amc).unwrap(), asf::AMC_DEFAULT_FPS)
+                .unwrap_or_else(|e| panic!("{}: {e}", amc.display()));
         assert!(motion.frame_count > 10, "{}", amc.display());
         let n = motion.joint_count();
         let p = motion.world_positions();
-        let idx = |name: &str| {
-            motion
-                .joint_index(name)
-                .unwrap_or_else(|| panic!("no joint {name}"))
-        };
+        let idx = |name: &str| motion.joint_index(name).unwrap_or_else(|| panic!("no joint {name}"));
         let (head, root_j) = (idx("head_end"), idx("root"));
         // Ankles and balls of the feet: a few clips curl the toe tips through the floor (marker noise).
         let feet = [idx("lfoot"), idx("rfoot"), idx("ltoes"), idx("rtoes")];
-        let hands = [
-            idx("lhand"),
-            idx("rhand"),
-            idx("lfingers_end"),
-            idx("rfingers_end"),
-        ];
+        let hands = [idx("lhand"), idx("rhand"), idx("lfingers_end"), idx("rfingers_end")];
         let floor = (0..motion.frame_count)
             .flat_map(|f| feet.iter().map(move |&j| f * n + j))
             .map(|i| p[i].z)
             .fold(f32::INFINITY, f32::min);
         // The rest pose (all dofs zero) stands upright: head top above the feet at a human height.
         let rest = motion_rest_positions(&motion);
-        let rest_floor = feet
-            .iter()
-            .map(|&j| rest[j].z)
-            .fold(f32::INFINITY, f32::min);
+        let rest_floor = feet.iter().map(|&j| rest[j].z).fold(f32::INFINITY, f32::min);
         let standing_head = rest[head].z - rest_floor;
-        assert!(
-            (1.5..1.95).contains(&standing_head),
-            "{}: rest head {standing_head:.2} m",
-            amc.display()
-        );
-        let top = (0..motion.frame_count)
-            .map(|f| p[f * n + head].z - floor)
-            .fold(f32::NEG_INFINITY, f32::max);
-        assert!(
-            (1.3..2.3).contains(&top),
-            "{}: head at most {top:.2} m above the floor",
-            amc.display()
-        );
+        assert!((1.5..1.95).contains(&standing_head), "{}: rest head {standing_head:.2} m", amc.display());
+        let top = (0..motion.frame_count).map(|f| p[f * n + head].z - floor).fold(f32::NEG_INFINITY, f32::max);
+        assert!((1.3..2.3).contains(&top), "{}: head at most {top:.2} m above the floor", amc.display());
         heights.push(standing_head);
         let name = amc.file_name().unwrap().to_string_lossy().to_string();
         if name.contains("depositFloor") {
@@ -120,36 +92,19 @@ fn every_hdm05_clip_imports_at_human_scale() {
                 .map(|i| p[i].z - floor)
                 .fold(f32::INFINITY, f32::min);
             let pelvis_start = p[root_j].z - floor;
-            let pelvis_low = (0..motion.frame_count)
-                .map(|f| p[f * n + root_j].z - floor)
-                .fold(f32::INFINITY, f32::min);
+            let pelvis_low = (0..motion.frame_count).map(|f| p[f * n + root_j].z - floor).fold(f32::INFINITY, f32::min);
 
-            assert!(
-                lowest_hand < 0.2,
-                "{name}: the hand only gets down to {lowest_hand:.2} m"
-            );
-            assert!(
-                (0.8..1.15).contains(&pelvis_start),
-                "{name}: pelvis starts at {pelvis_start:.2} m"
-            );
+            assert!(lowest_hand < 0.2, "{name}: the hand only gets down to {lowest_hand:.2} m");
+            assert!((0.8..1.15).contains(&pelvis_start), "{name}: pelvis starts at {pelvis_start:.2} m");
             lowest_hands.push(lowest_hand);
             lowest_pelvis = lowest_pelvis.min(pelvis_low);
         }
     }
-    assert!(
-        deposits >= 30,
-        "expected the 32 floor put-down clips, found {deposits}"
-    );
+    assert!(deposits >= 30, "expected the 32 floor put-down clips, found {deposits}");
     lowest_hands.sort_by(f32::total_cmp);
     let median_hand = lowest_hands[lowest_hands.len() / 2];
-    assert!(
-        (-0.01..0.06).contains(&median_hand),
-        "median lowest hand {median_hand:.3} m"
-    );
-    assert!(
-        lowest_pelvis < 0.55,
-        "no put-down brings the pelvis below {lowest_pelvis:.2} m"
-    );
+    assert!((-0.01..0.06).contains(&median_hand), "median lowest hand {median_hand:.3} m");
+    assert!(lowest_pelvis < 0.55, "no put-down brings the pelvis below {lowest_pelvis:.2} m");
     let mean = heights.iter().sum::<f32>() / heights.len() as f32;
     println!("hdm05: {} clips, {deposits} floor put-downs (median lowest hand {median_hand:.3} m, lowest pelvis {lowest_pelvis:.2} m), mean rest head height {mean:.2} m", files.len());
 }
