@@ -659,7 +659,7 @@ pub fn retarget(motion: &Motion, mapping: &RigMapping) -> Result<Motion, Retarge
     if motion.frame_count == 0 {
         return Err(RetargetError::NoFrames);
     }
-    let (targets, source_frames) = sample(motion, mapping)?;
+    let (mut targets, source_frames) = sample(motion, mapping)?;
     let frames = motion.frame_count;
     let rest = skeleton::rest_offsets_m();
     let mut rest_directions = [Vec3::ZERO; JOINT_COUNT];
@@ -676,6 +676,7 @@ pub fn retarget(motion: &Motion, mapping: &RigMapping) -> Result<Motion, Retarge
         solve_frame(&mut current, &targets[range.clone()], &rest_directions, None, None);
         world[range].copy_from_slice(&current);
     }
+    level_toes(&mut targets, &world, motion.frame_time_secs);
     let calibration = |k: usize, j: usize| {
         mean_rotation((0..frames).map(|f| (source_frames[f][k].conjugate() * world[f * JOINT_COUNT + j]).normalize()))
     };
@@ -779,33 +780,89 @@ fn reground(motion: &mut Motion) {
     if n != JOINT_COUNT || motion.frame_count == 0 {
         return;
     }
-    let positions = motion.world_positions();
-    let mut lowest: Vec<f32> = (0..motion.frame_count)
+    let Some(floor) = contact_floor(&motion.world_positions(), motion.frame_time_secs) else {
+        return;
+    };
+    for f in 0..motion.frame_count {
+        motion.local_translations[f * n].z -= floor;
+    }
+}
+
+/// The floor height of canonical-topology positions, as [`reground`] finds it; `None` without finite feet.
+fn contact_floor(positions: &[Vec3], frame_time_secs: f32) -> Option<f32> {
+    let frames = positions.len() / JOINT_COUNT;
+    let mut lowest: Vec<f32> = (0..frames)
         .map(|f| {
-            skeleton::FOOT_JOINTS
-                .iter()
-                .filter_map(|j| positions.get(f * n + j.index()).map(|p| p.z))
-                .fold(f32::INFINITY, f32::min)
+            skeleton::FOOT_JOINTS.iter().map(|j| positions[f * JOINT_COUNT + j.index()].z).fold(f32::INFINITY, f32::min)
         })
         .filter(|z| z.is_finite())
         .collect();
     if lowest.is_empty() {
-        return;
+        return None;
     }
     lowest.sort_by(f32::total_cmp);
     let mut floor = lowest[(lowest.len() - 1) * 5 / 100];
     let mut heights = Vec::new();
     for _ in 0..3 {
-        contact_heights(&positions, motion.frame_time_secs, floor, &mut heights);
+        contact_heights(positions, frame_time_secs, floor, &mut heights);
         if heights.is_empty() {
             break;
         }
         heights.sort_by(f32::total_cmp);
         floor += heights[heights.len() / 2];
     }
-    for f in 0..motion.frame_count {
-        motion.local_translations[f * n].z -= floor;
+    Some(floor)
+}
+
+/// Largest toe correction [`level_toes`] makes, metres.
+const MAX_TOE_LEVELLING_M: f32 = 0.025;
+
+/// Marker-based skeletons often plant one foot's toe joint a few centimetres lower than the other's (HDM05,
+/// CMU): with a single floor one foot then hovers or sinks at every contact. Each toe target is moved, by a
+/// vector fixed in its ankle's frame (`world_rotations`, the first-pass solve), so that the median height of its
+/// planted frames (toe the foot's lowest joint, moving horizontally slower than [`CONTACT_SPEED_M_PER_S`],
+/// within [`CONTACT_BAND_M`] of the floor) is the floor; at most [`MAX_TOE_LEVELLING_M`].
+fn level_toes(targets: &mut [Vec3], world_rotations: &[Quat], frame_time_secs: f32) {
+    let frames = targets.len() / JOINT_COUNT;
+    let Some(floor) = contact_floor(targets, frame_time_secs) else {
+        return;
+    };
+    let dt = frame_time_secs.max(1e-6);
+    let mut heights = Vec::new();
+    let mut planted = Vec::new();
+    for [ankle, toe] in [[C::LeftAnkle, C::LeftFoot], [C::RightAnkle, C::RightFoot]] {
+        let (a, t) = (ankle.index(), toe.index());
+        heights.clear();
+        planted.clear();
+        for f in 1..frames {
+            let (now, before) = (targets[f * JOINT_COUNT + t], targets[(f - 1) * JOINT_COUNT + t]);
+            let speed = (now - before).truncate().length() / dt;
+            if now.z <= targets[f * JOINT_COUNT + a].z
+                && speed < CONTACT_SPEED_M_PER_S
+                && now.z < floor + CONTACT_BAND_M
+            {
+                heights.push(now.z - floor);
+                planted.push(f);
+            }
+        }
+        if heights.is_empty() {
+            continue;
+        }
+        let mut sorted = heights.clone();
+        sorted.sort_by(f32::total_cmp);
+        let lift = -sorted[sorted.len() / 2].clamp(-MAX_TOE_LEVELLING_M, MAX_TOE_LEVELLING_M);
+        let in_ankle =
+            mean_direction(planted.iter().map(|&f| world_rotations[f * JOINT_COUNT + a].conjugate() * Vec3::Z));
+        let Some(in_ankle) = in_ankle else { continue };
+        for f in 0..frames {
+            targets[f * JOINT_COUNT + t] += world_rotations[f * JOINT_COUNT + a] * (in_ankle * lift);
+        }
     }
+}
+
+/// Normalised mean of directions; `None` when they cancel out.
+fn mean_direction(directions: impl Iterator<Item = Vec3>) -> Option<Vec3> {
+    directions.fold(Vec3::ZERO, |sum, d| sum + d).try_normalize()
 }
 
 fn leg_length(offsets: impl Fn(C) -> Vec3) -> f32 {
