@@ -330,23 +330,6 @@ pub fn detect(motion: &Motion) -> Result<RigMapping, RetargetError> {
     let rest = rest_positions(joints);
     let spine = chain(joints, pelvis, neck).ok_or_else(|| RetargetError::Unmapped(vec!["spine1".into()]))?;
     let spine_length = chain_length(&rest, &spine);
-    let mut points: Vec<SourcePoint> = (0..JOINT_COUNT).map(|j| SourcePoint::Joint(found[j].unwrap_or(0))).collect();
-    points[C::Pelvis.index()] = SourcePoint::Joint(pelvis);
-    for (k, fraction) in canonical_spine_fractions().into_iter().enumerate() {
-        let target = fraction * spine_length;
-        let mut walked = 0.0;
-        let mut point = SourcePoint::Between { from: pelvis, to: neck, t: fraction };
-        for w in spine.windows(2) {
-            let len = (rest[w[1]] - rest[w[0]]).length();
-            if len > 1e-6 && walked + len >= target {
-                point = SourcePoint::Between { from: w[0], to: w[1], t: ((target - walked) / len).clamp(0.0, 1.0) };
-                break;
-            }
-            walked += len;
-        }
-        points[[C::Spine1, C::Spine2, C::Spine3][k].index()] = point;
-    }
-
     // Height measure: thigh + shin (mean of both legs) + pelvis→neck arc + neck→head.
     let leg = |hip: C, knee: C, ankle: C| {
         (rest[get(knee)] - rest[get(hip)]).length() + (rest[get(ankle)] - rest[get(knee)]).length()
@@ -357,16 +340,40 @@ pub fn detect(motion: &Motion) -> Result<RigMapping, RetargetError> {
         return Err(RetargetError::Degenerate(format!("leg + torso length is {measure}")));
     }
     let scale = canonical_height_measure() / measure;
+    let pelvis_frame_joint = common_ancestor(joints, lhip, rhip).unwrap_or(pelvis);
+    let chest_frame_joint = common_ancestor(joints, get(C::LeftShoulder), get(C::RightShoulder)).unwrap_or(neck);
+    let poses = Poses::sample(motion);
 
-    // Missing toes: a point fixed in the ankle's frame, placed ahead of and below the ankle in the rest pose
-    // with the canonical foot's shape scaled to this leg (the rest pose stands with the feet forward).
+    let mut points: Vec<SourcePoint> = (0..JOINT_COUNT).map(|j| SourcePoint::Joint(found[j].unwrap_or(0))).collect();
+    points[C::Pelvis.index()] = SourcePoint::Joint(pelvis);
+    // The canonical spine1 is rigid with the pelvis (only its rotation is free), so its point must not go past
+    // the part of the source spine that moves rigidly with the hips: CMU rigs bend the lower back at the root
+    // itself, Character Creator at a waist joint beside the hips' pelvis joint. The bend then goes to spine1.
+    let mut rigid_arc = 0.0;
+    for w in spine.windows(2) {
+        if !poses.is_rigid_in(pelvis_frame_joint, w[1], scale) {
+            break;
+        }
+        rigid_arc += (rest[w[1]] - rest[w[0]]).length();
+    }
+    for (k, fraction) in canonical_spine_fractions().into_iter().enumerate() {
+        let target = if k == 0 { (fraction * spine_length).min(rigid_arc) } else { fraction * spine_length };
+        points[[C::Spine1, C::Spine2, C::Spine3][k].index()] = point_at_arc(&spine, &rest, target);
+    }
+
+    // Missing toes: a point fixed in the ankle's frame, ahead of and below the ankle with the canonical foot's
+    // shape scaled to this leg. Its direction comes from the frames where the ankle stands still low (the foot
+    // is flat there): forward is the rest pose's forward as the ankle turns it, levelled. Without such frames,
+    // the rest pose is taken to stand with the feet flat and forward.
     let left = (rest[lhip] - rest[rhip]).try_normalize().unwrap_or(Vec3::Y);
     let forward = left.cross(Vec3::Z).try_normalize().unwrap_or(Vec3::X);
     let canonical_toe = skeleton::rest_offsets_m()[C::LeftFoot.index()];
     let toe_in_world = (forward * canonical_toe.x + Vec3::Z * canonical_toe.z) / scale;
     for (toe, ankle) in [(C::LeftFoot, C::LeftAnkle), (C::RightFoot, C::RightAnkle)] {
         if found[toe.index()].is_none() {
-            points[toe.index()] = SourcePoint::Fixed { joint: get(ankle), offset_in_joint_m: toe_in_world };
+            let fitted = poses.flat_foot_offset(get(ankle), forward, canonical_toe, scale);
+            points[toe.index()] =
+                SourcePoint::Fixed { joint: get(ankle), offset_in_joint_m: fitted.unwrap_or(toe_in_world) };
         }
     }
     // Missing collars: 30% of the way from the neck base to the shoulder.
@@ -375,8 +382,6 @@ pub fn detect(motion: &Motion) -> Result<RigMapping, RetargetError> {
             points[collar.index()] = SourcePoint::Between { from: neck, to: get(shoulder), t: 0.3 };
         }
     }
-    let pelvis_frame_joint = common_ancestor(joints, lhip, rhip).unwrap_or(pelvis);
-    let chest_frame_joint = common_ancestor(joints, get(C::LeftShoulder), get(C::RightShoulder)).unwrap_or(neck);
     let source_joint_names: Vec<String> = joints.iter().map(|j| j.name.clone()).collect();
     Ok(RigMapping {
         rig: rig_name(&source_joint_names).to_string(),
@@ -386,6 +391,105 @@ pub fn detect(motion: &Motion) -> Result<RigMapping, RetargetError> {
         pelvis_frame_joint,
         chest_frame_joint,
     })
+}
+
+/// The point at arc length `arc` along `chain` (rest pose), clamped to its ends.
+fn point_at_arc(chain: &[usize], rest: &[Vec3], arc: f32) -> SourcePoint {
+    let (first, last) = (chain.first().copied().unwrap_or(0), chain.last().copied().unwrap_or(0));
+    let mut walked = 0.0;
+    for w in chain.windows(2) {
+        let len = (rest[w[1]] - rest[w[0]]).length();
+        if len > 1e-6 && walked + len >= arc {
+            return SourcePoint::Between { from: w[0], to: w[1], t: ((arc - walked) / len).clamp(0.0, 1.0) };
+        }
+        walked += len;
+    }
+    if arc <= 0.0 {
+        SourcePoint::Between { from: first, to: first, t: 0.0 }
+    } else {
+        SourcePoint::Between { from: last, to: last, t: 0.0 }
+    }
+}
+
+/// World poses of up to [`Poses::MAX_FRAMES`] frames spread over a clip, for the data-driven parts of
+/// [`detect`].
+struct Poses {
+    joint_count: usize,
+    frame_time_secs: f32,
+    /// Frame stride between consecutive samples.
+    stride: usize,
+    positions: Vec<Vec3>,
+    rotations: Vec<Quat>,
+}
+
+impl Poses {
+    const MAX_FRAMES: usize = 600;
+
+    fn sample(motion: &Motion) -> Poses {
+        let n = motion.joint_count();
+        let usable = motion.local_rotations.len() >= motion.frame_count * n
+            && motion.local_translations.len() >= motion.frame_count * n
+            && motion.joints.iter().enumerate().all(|(j, joint)| joint.parent.is_none_or(|p| p < j));
+        let frames = if usable { motion.frame_count } else { 0 };
+        let stride = frames.div_ceil(Self::MAX_FRAMES).max(1);
+        let count = frames.div_ceil(stride);
+        let mut positions = vec![Vec3::ZERO; count * n];
+        let mut rotations = vec![Quat::IDENTITY; count * n];
+        for k in 0..count {
+            let range = k * n..(k + 1) * n;
+            motion.world_pose(k * stride, &mut positions[range.clone()], &mut rotations[range]);
+        }
+        Poses { joint_count: n, frame_time_secs: motion.frame_time_secs, stride, positions, rotations }
+    }
+
+    fn count(&self) -> usize {
+        self.positions.len() / self.joint_count.max(1)
+    }
+
+    fn at(&self, k: usize, j: usize) -> (Vec3, Quat) {
+        let i = k * self.joint_count + j;
+        (self.positions.get(i).copied().unwrap_or(Vec3::NAN), self.rotations.get(i).copied().unwrap_or(Quat::NAN))
+    }
+
+    /// Whether `joint`'s position stays fixed (within 2 mm after `scale`) in `frame_joint`'s frame; true without
+    /// frames (nothing says otherwise).
+    fn is_rigid_in(&self, frame_joint: usize, joint: usize, scale: f32) -> bool {
+        let local = |k: usize| {
+            let (origin, rotation) = self.at(k, frame_joint);
+            rotation.conjugate() * (self.at(k, joint).0 - origin) * scale
+        };
+        let first = local(0);
+        (0..self.count()).all(|k| {
+            let d = (local(k) - first).length();
+            d.is_finite() && d < 2e-3
+        })
+    }
+
+    /// The toe offset in `ankle`'s frame that puts the canonical foot shape (`canonical_toe`, forward and down,
+    /// divided by `scale`) flat on the frames where the ankle stands still near its lowest; `None` without them.
+    fn flat_foot_offset(&self, ankle: usize, rest_forward: Vec3, canonical_toe: Vec3, scale: f32) -> Option<Vec3> {
+        let count = self.count();
+        if count < 2 || !(scale > 0.0) {
+            return None;
+        }
+        let mut heights: Vec<f32> = (0..count).map(|k| self.at(k, ankle).0.z).filter(|z| z.is_finite()).collect();
+        heights.sort_by(f32::total_cmp);
+        let low = *heights.get(heights.len() / 10)?;
+        let dt = self.frame_time_secs * self.stride as f32;
+        let mut sum = Vec3::ZERO;
+        for k in 1..count {
+            let ((p, q), (before, _)) = (self.at(k, ankle), self.at(k - 1, ankle));
+            let speed = (p - before).truncate().length() * scale / dt;
+            if !(speed < 0.2 && (p.z - low) * scale < 0.03) {
+                continue;
+            }
+            let Some(forward) = (q * rest_forward).truncate().try_normalize() else { continue };
+            let in_world = (forward.extend(0.0) * canonical_toe.x + Vec3::Z * canonical_toe.z) / scale;
+            sum += q.conjugate() * in_world;
+        }
+        let length = Vec3::new(canonical_toe.x, 0.0, canonical_toe.z).length() / scale;
+        sum.try_normalize().map(|d| d * length).filter(|d| d.is_finite())
+    }
 }
 
 fn point_position(point: &SourcePoint, positions: &[Vec3], rotations: &[Quat]) -> Vec3 {
@@ -555,7 +659,7 @@ pub fn retarget(motion: &Motion, mapping: &RigMapping) -> Result<Motion, Retarge
     if motion.frame_count == 0 {
         return Err(RetargetError::NoFrames);
     }
-    let (targets, source_frames) = sample(motion, mapping)?;
+    let (mut targets, source_frames) = sample(motion, mapping)?;
     let frames = motion.frame_count;
     let rest = skeleton::rest_offsets_m();
     let mut rest_directions = [Vec3::ZERO; JOINT_COUNT];
@@ -572,6 +676,7 @@ pub fn retarget(motion: &Motion, mapping: &RigMapping) -> Result<Motion, Retarge
         solve_frame(&mut current, &targets[range.clone()], &rest_directions, None, None);
         world[range].copy_from_slice(&current);
     }
+    level_toes(&mut targets, &world, motion.frame_time_secs);
     let calibration = |k: usize, j: usize| {
         mean_rotation((0..frames).map(|f| (source_frames[f][k].conjugate() * world[f * JOINT_COUNT + j]).normalize()))
     };
@@ -641,32 +746,123 @@ pub fn retarget(motion: &Motion, mapping: &RigMapping) -> Result<Motion, Retarge
     Ok(out)
 }
 
-/// Shifts the pelvis vertically so the feet stand on z = 0: the floor is the 5th percentile of each frame's
-/// lowest foot joint, so a single frame with a toe dipping through the floor (marker noise) does not lift the
-/// whole clip.
+/// A foot joint moving horizontally slower than this is planted (a contact when it is also near the floor).
+pub const CONTACT_SPEED_M_PER_S: f32 = 0.2;
+/// Height band above the floor in which a planted foot joint counts as a contact.
+pub const CONTACT_BAND_M: f32 = 0.05;
+
+/// Heights of the foot contacts of a canonical-topology motion: per frame (from the second) and foot, the lower
+/// of the ankle and toe joints when it moves horizontally slower than [`CONTACT_SPEED_M_PER_S`] and is below
+/// `floor_z + CONTACT_BAND_M`. Appended to `out` (cleared first) as heights above `floor_z`.
+pub fn contact_heights(positions: &[Vec3], frame_time_secs: f32, floor_z: f32, out: &mut Vec<f32>) {
+    out.clear();
+    let frames = positions.len() / JOINT_COUNT;
+    let dt = frame_time_secs.max(1e-6);
+    for f in 1..frames {
+        for [ankle, toe] in [[C::LeftAnkle, C::LeftFoot], [C::RightAnkle, C::RightFoot]] {
+            let at = |f: usize, j: C| positions[f * JOINT_COUNT + j.index()];
+            let lowest = if at(f, ankle).z < at(f, toe).z { ankle } else { toe };
+            let (now, before) = (at(f, lowest), at(f - 1, lowest));
+            let speed = (now - before).truncate().length() / dt;
+            if speed < CONTACT_SPEED_M_PER_S && now.z < floor_z + CONTACT_BAND_M && now.z.is_finite() {
+                out.push(now.z - floor_z);
+            }
+        }
+    }
+}
+
+/// Shifts the pelvis vertically so the feet stand on z = 0 where they are planted: the floor is the median
+/// height of the contacts ([`contact_heights`]), found from the 5th percentile of the lowest foot joint (so a
+/// toe dipping through the floor on a few frames, marker noise, does not set it) and refined twice. A clip
+/// without planted feet keeps the 5th percentile.
 fn reground(motion: &mut Motion) {
     let n = motion.joint_count();
     if n != JOINT_COUNT || motion.frame_count == 0 {
         return;
     }
-    let positions = motion.world_positions();
-    let mut lowest: Vec<f32> = (0..motion.frame_count)
+    let Some(floor) = contact_floor(&motion.world_positions(), motion.frame_time_secs) else {
+        return;
+    };
+    for f in 0..motion.frame_count {
+        motion.local_translations[f * n].z -= floor;
+    }
+}
+
+/// The floor height of canonical-topology positions, as [`reground`] finds it; `None` without finite feet.
+fn contact_floor(positions: &[Vec3], frame_time_secs: f32) -> Option<f32> {
+    let frames = positions.len() / JOINT_COUNT;
+    let mut lowest: Vec<f32> = (0..frames)
         .map(|f| {
-            skeleton::FOOT_JOINTS
-                .iter()
-                .filter_map(|j| positions.get(f * n + j.index()).map(|p| p.z))
-                .fold(f32::INFINITY, f32::min)
+            skeleton::FOOT_JOINTS.iter().map(|j| positions[f * JOINT_COUNT + j.index()].z).fold(f32::INFINITY, f32::min)
         })
         .filter(|z| z.is_finite())
         .collect();
     if lowest.is_empty() {
-        return;
+        return None;
     }
     lowest.sort_by(f32::total_cmp);
-    let floor = lowest[(lowest.len() - 1) * 5 / 100];
-    for f in 0..motion.frame_count {
-        motion.local_translations[f * n].z -= floor;
+    let mut floor = lowest[(lowest.len() - 1) * 5 / 100];
+    let mut heights = Vec::new();
+    for _ in 0..3 {
+        contact_heights(positions, frame_time_secs, floor, &mut heights);
+        if heights.is_empty() {
+            break;
+        }
+        heights.sort_by(f32::total_cmp);
+        floor += heights[heights.len() / 2];
     }
+    Some(floor)
+}
+
+/// Largest toe correction [`level_toes`] makes, metres.
+const MAX_TOE_LEVELLING_M: f32 = 0.025;
+
+/// Marker-based skeletons often plant one foot's toe joint a few centimetres lower than the other's (HDM05,
+/// CMU): with a single floor one foot then hovers or sinks at every contact. Each toe target is moved, by a
+/// vector fixed in its ankle's frame (`world_rotations`, the first-pass solve), so that the median height of its
+/// planted frames (toe the foot's lowest joint, moving horizontally slower than [`CONTACT_SPEED_M_PER_S`],
+/// within [`CONTACT_BAND_M`] of the floor) is the floor; at most [`MAX_TOE_LEVELLING_M`].
+fn level_toes(targets: &mut [Vec3], world_rotations: &[Quat], frame_time_secs: f32) {
+    let frames = targets.len() / JOINT_COUNT;
+    let Some(floor) = contact_floor(targets, frame_time_secs) else {
+        return;
+    };
+    let dt = frame_time_secs.max(1e-6);
+    let mut heights = Vec::new();
+    let mut planted = Vec::new();
+    for [ankle, toe] in [[C::LeftAnkle, C::LeftFoot], [C::RightAnkle, C::RightFoot]] {
+        let (a, t) = (ankle.index(), toe.index());
+        heights.clear();
+        planted.clear();
+        for f in 1..frames {
+            let (now, before) = (targets[f * JOINT_COUNT + t], targets[(f - 1) * JOINT_COUNT + t]);
+            let speed = (now - before).truncate().length() / dt;
+            if now.z <= targets[f * JOINT_COUNT + a].z
+                && speed < CONTACT_SPEED_M_PER_S
+                && now.z < floor + CONTACT_BAND_M
+            {
+                heights.push(now.z - floor);
+                planted.push(f);
+            }
+        }
+        if heights.is_empty() {
+            continue;
+        }
+        let mut sorted = heights.clone();
+        sorted.sort_by(f32::total_cmp);
+        let lift = -sorted[sorted.len() / 2].clamp(-MAX_TOE_LEVELLING_M, MAX_TOE_LEVELLING_M);
+        let in_ankle =
+            mean_direction(planted.iter().map(|&f| world_rotations[f * JOINT_COUNT + a].conjugate() * Vec3::Z));
+        let Some(in_ankle) = in_ankle else { continue };
+        for f in 0..frames {
+            targets[f * JOINT_COUNT + t] += world_rotations[f * JOINT_COUNT + a] * (in_ankle * lift);
+        }
+    }
+}
+
+/// Normalised mean of directions; `None` when they cancel out.
+fn mean_direction(directions: impl Iterator<Item = Vec3>) -> Option<Vec3> {
+    directions.fold(Vec3::ZERO, |sum, d| sum + d).try_normalize()
 }
 
 fn leg_length(offsets: impl Fn(C) -> Vec3) -> f32 {
