@@ -203,27 +203,30 @@ impl PoseState {
         for i in 0..JOINT_COUNT * ROT6D {
             self.pose[POSE_ROT6D + i] += delta[DELTA_ROT6D + i];
         }
+        self.finish_update(Root { pelvis_xy_in_world: pelvis_xy, yaw }, &previous_positions, fps);
+    }
+
+    /// Steps 3–5 of the update on the pose's height and 6D rotations: re-orthonormalise, re-split the pelvis so
+    /// the tilt keeps zero yaw (as in the training data), forward kinematics, positions and velocities.
+    fn finish_update(&mut self, root: Root, previous_positions_in_world: &[Vec3; JOINT_COUNT], fps: f32) {
         let mut local_rotations = [Quat::IDENTITY; JOINT_COUNT];
         for (j, q) in local_rotations.iter_mut().enumerate() {
             *q = quat_from_rot6d_in_place(&mut self.pose[POSE_ROT6D + j * ROT6D..POSE_ROT6D + (j + 1) * ROT6D]);
         }
-        // Re-split the pelvis rotation so the tilt keeps zero yaw, as in the training data.
-        let world_from_pelvis = Quat::from_rotation_z(yaw) * local_rotations[0];
+        let world_from_pelvis = Quat::from_rotation_z(root.yaw) * local_rotations[0];
         let yaw = heading_yaw(world_from_pelvis);
-        let tilt = heading_from_world(yaw) * world_from_pelvis;
-        rot6d_from_quat(tilt, &mut self.pose[POSE_ROT6D..POSE_ROT6D + ROT6D]);
+        rot6d_from_quat(heading_from_world(yaw) * world_from_pelvis, &mut self.pose[POSE_ROT6D..POSE_ROT6D + ROT6D]);
         local_rotations[0] = world_from_pelvis;
-        self.root = Root { pelvis_xy_in_world: pelvis_xy, yaw };
-        let offsets = skeleton::rest_offsets_m();
-        let pelvis = Vec3::new(pelvis_xy.x, pelvis_xy.y, self.pose[POSE_HEIGHT]);
+        self.root = Root { pelvis_xy_in_world: root.pelvis_xy_in_world, yaw };
+        let pelvis = Vec3::new(root.pelvis_xy_in_world.x, root.pelvis_xy_in_world.y, self.pose[POSE_HEIGHT]);
         skeleton::forward_kinematics(
             &mut self.positions_in_world,
             &mut self.rotations_in_world,
             pelvis,
             &local_rotations,
-            &offsets,
+            &skeleton::rest_offsets_m(),
         );
-        self.write_positions_and_velocities(&previous_positions, fps);
+        self.write_positions_and_velocities(previous_positions_in_world, fps);
     }
 
     /// World positions of the previous frame, recovered from this frame's velocities (exact inverse of
@@ -243,26 +246,8 @@ impl PoseState {
     /// Algorithm 1's line 10 "update pose with corrected features".
     pub fn set_rgf_features(&mut self, features: &[f32; RGF_DIM], fps: f32) {
         let previous = self.previous_positions_in_world(fps);
-        let pelvis_xy = self.root.pelvis_xy_in_world;
         self.pose[..RGF_DIM].copy_from_slice(features);
-        let mut local_rotations = [Quat::IDENTITY; JOINT_COUNT];
-        for (j, q) in local_rotations.iter_mut().enumerate() {
-            *q = quat_from_rot6d_in_place(&mut self.pose[POSE_ROT6D + j * ROT6D..POSE_ROT6D + (j + 1) * ROT6D]);
-        }
-        let world_from_pelvis = Quat::from_rotation_z(self.root.yaw) * local_rotations[0];
-        let yaw = heading_yaw(world_from_pelvis);
-        rot6d_from_quat(heading_from_world(yaw) * world_from_pelvis, &mut self.pose[POSE_ROT6D..POSE_ROT6D + ROT6D]);
-        local_rotations[0] = world_from_pelvis;
-        self.root.yaw = yaw;
-        let pelvis = Vec3::new(pelvis_xy.x, pelvis_xy.y, self.pose[POSE_HEIGHT]);
-        skeleton::forward_kinematics(
-            &mut self.positions_in_world,
-            &mut self.rotations_in_world,
-            pelvis,
-            &local_rotations,
-            &skeleton::rest_offsets_m(),
-        );
-        self.write_positions_and_velocities(&previous, fps);
+        self.finish_update(self.root, &previous, fps);
     }
 
     /// The delta that takes `self` to `next` (ground truth for training; `apply_delta` inverts it up to the

@@ -70,48 +70,7 @@ enum Command {
         frames: usize,
     },
     /// Generate motion with the model: goals, waypoints or random goals, from a keyframe or a clip's frame.
-    Generate {
-        /// Folder with comet.onnx, comet.json, rgf-walk-gmm.json (default reference) and keyframes.json.
-        #[arg(long, default_value = "models")]
-        model: PathBuf,
-        /// `keyframe:NAME` (from keyframes.json) or `FILE.bvh[@FRAME]`.
-        #[arg(long, default_value = "keyframe:standing")]
-        init: String,
-        /// `JOINT=x,y,z[@SECONDS]` (joints: pelvis, left_ankle, right_ankle, head, left_wrist, right_wrist); repeatable.
-        #[arg(long)]
-        goal: Vec<String>,
-        /// Pelvis waypoints `x,y;x,y;...`.
-        #[arg(long)]
-        waypoints: Option<String>,
-        /// A new random pelvis goal (1–4 m away) every this many seconds.
-        #[arg(long)]
-        random_goals_every: Option<f32>,
-        #[arg(long, default_value_t = 10.0)]
-        duration: f32,
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Feedback scale α.
-        #[arg(long, default_value_t = comet::feedback::DEFAULT_ALPHA)]
-        alpha: f32,
-        /// Feedback stop distance d_goal, metres.
-        #[arg(long, default_value_t = comet::feedback::DEFAULT_STOP_DISTANCE_M)]
-        d_goal: f32,
-        /// Turn Reference-Guided Feedback off.
-        #[arg(long)]
-        no_rgf: bool,
-        /// A style clip (any supported rig): its GMM replaces the default reference.
-        #[arg(long)]
-        style: Option<PathBuf>,
-        /// Components of the style GMM.
-        #[arg(long, default_value_t = 50)]
-        k: usize,
-        /// Output BVH (canonical rig).
-        #[arg(short, long)]
-        output: Option<PathBuf>,
-        /// Output joint positions JSON.
-        #[arg(long)]
-        positions: Option<PathBuf>,
-    },
+    Generate(GenerateArgs),
     /// Pick named keyframes (initial poses, in-betweening targets) from a built dataset's test split.
     Keyframes {
         /// A folder written by `comet prep`.
@@ -175,18 +134,48 @@ fn write_positions(path: &Path, motion: &comet::motion::Motion) -> Result<(), St
     Ok(())
 }
 
+#[derive(clap::Args)]
 struct GenerateArgs {
+    /// Folder with comet.onnx, comet.json, rgf-walk-gmm.json (default reference) and keyframes.json.
+    #[arg(long, default_value = "models")]
+    model: PathBuf,
+    /// `keyframe:NAME` (from keyframes.json) or `FILE.bvh[@FRAME]`.
+    #[arg(long, default_value = "keyframe:standing")]
     init: String,
+    /// `JOINT=x,y,z[@SECONDS]` (joints: pelvis, left_ankle, right_ankle, head, left_wrist, right_wrist); repeatable.
+    #[arg(long)]
     goal: Vec<String>,
+    /// Pelvis waypoints `x,y;x,y;...`.
+    #[arg(long)]
     waypoints: Option<String>,
+    /// A new random pelvis goal (1–4 m away) every this many seconds.
+    #[arg(long)]
     random_goals_every: Option<f32>,
+    #[arg(long, default_value_t = 10.0)]
     duration: f32,
+    #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Feedback scale α.
+    #[arg(long, default_value_t = comet::feedback::DEFAULT_ALPHA)]
     alpha: f32,
+    /// Feedback stop distance d_goal, metres.
+    #[arg(long, default_value_t = comet::feedback::DEFAULT_STOP_DISTANCE_M)]
     d_goal: f32,
+    /// Turn Reference-Guided Feedback off.
+    #[arg(long)]
     no_rgf: bool,
+    /// A style clip (any supported rig): its GMM replaces the default reference.
+    #[arg(long)]
     style: Option<PathBuf>,
+    /// Components of the style GMM.
+    #[arg(long, default_value_t = 50)]
     k: usize,
+    /// Output BVH (canonical rig).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Output joint positions JSON.
+    #[arg(long)]
+    positions: Option<PathBuf>,
 }
 
 fn parse_floats(text: &str, what: &str) -> Result<Vec<f32>, String> {
@@ -245,7 +234,8 @@ fn initial_state(model_dir: &Path, init: &str) -> Result<comet::features::PoseSt
     Ok(states[frame.clamp(1, states.len() - 1)].clone())
 }
 
-fn generate(model_dir: &Path, a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate::Summary), String> {
+fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate::Summary), String> {
+    let model_dir = a.model.as_path();
     use comet::engine::{Engine, EngineConfig};
     use comet::feedback::{FeedbackConfig, Reference};
     use comet::generate::Plan;
@@ -310,6 +300,13 @@ fn generate(model_dir: &Path, a: &GenerateArgs) -> Result<(comet::motion::Motion
     Ok(comet::generate::run(&mut engine, &plan, frames))
 }
 
+/// Prints a result to stdout; a closed pipe (`comet … | head`) is not an error worth a panic.
+fn emit(text: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{text}");
+}
+
 fn write_file(path: &Path, text: &str) -> Result<(), String> {
     std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))
 }
@@ -319,7 +316,7 @@ fn run(cli: Cli) -> Result<(), String> {
         Command::BvhInfo(read) => {
             let source = import::read_file(&read.file, &import_options(&read)).map_err(|e| e.to_string())?;
             let report = import::report(&source);
-            println!("{}", serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?);
+            emit(&serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?);
         }
         Command::Retarget { read, output } => {
             let motion = canonical_30fps(&read)?;
@@ -331,43 +328,15 @@ fn run(cli: Cli) -> Result<(), String> {
             write_positions(&output, &motion)?;
         }
         Command::BenchStep { model, frames } => bench_step(&model, frames)?,
-        Command::Generate {
-            model,
-            init,
-            goal,
-            waypoints,
-            random_goals_every,
-            duration,
-            seed,
-            alpha,
-            d_goal,
-            no_rgf,
-            style,
-            k,
-            output,
-            positions,
-        } => {
-            let options = GenerateArgs {
-                init,
-                goal,
-                waypoints,
-                random_goals_every,
-                duration,
-                seed,
-                alpha,
-                d_goal,
-                no_rgf,
-                style,
-                k,
-            };
-            let (motion, summary) = generate(&model, &options)?;
-            if let Some(path) = &output {
+        Command::Generate(args) => {
+            let (motion, summary) = generate(&args)?;
+            if let Some(path) = &args.output {
                 write_file(path, &bvh::write(&motion, &bvh::ExportOptions::default()))?;
             }
-            if let Some(path) = &positions {
+            if let Some(path) = &args.positions {
                 write_positions(path, &motion)?;
             }
-            println!("{}", serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?);
+            emit(&serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?);
         }
         Command::Keyframes { data, output } => {
             let keyframes = prep::keyframes(&data).map_err(|e| e.to_string())?;
@@ -453,6 +422,7 @@ fn bench_step(model_dir: &Path, frames: usize) -> Result<(), String> {
     for _ in 0..200 {
         engine.step();
     }
+    let frames = frames.max(1);
     let mut times_ms = Vec::with_capacity(frames);
     for _ in 0..frames {
         let t = std::time::Instant::now();
@@ -461,9 +431,9 @@ fn bench_step(model_dir: &Path, frames: usize) -> Result<(), String> {
     }
     times_ms.sort_by(|a, b| a.total_cmp(b));
     let median = times_ms[times_ms.len() / 2];
-    println!(
-        "{}",
-        serde_json::json!({ "engine_native_ms": median, "frames": frames, "rgf": with_rgf, "flops_per_step": engine.model().decoder.flops_per_step() })
+    emit(
+        &serde_json::json!({ "engine_native_ms": median, "frames": frames, "rgf": with_rgf, "flops_per_step": engine.model().decoder.flops_per_step() })
+            .to_string(),
     );
     Ok(())
 }
