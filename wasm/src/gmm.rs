@@ -4,8 +4,8 @@
 //! Fitting is EM after k-means++ seeding, the same updates as scikit-learn's
 //! `GaussianMixture(covariance_type='full')` (`reg_covar` added to every covariance diagonal, convergence when the
 //! mean per-sample log-likelihood changes by less than `tol`), computed in `f64`. The fitted model is stored in
-//! `f32` with each covariance's inverse Cholesky factor cached, so [`Gmm::nearest`] costs `K·d²/2` multiply-adds and
-//! allocates nothing.
+//! `f32` with each covariance's inverse Cholesky factor cached (packed lower triangle), so [`Gmm::nearest`] costs at
+//! most `K·d²/2` multiply-adds and allocates nothing; it is exact branch and bound, usually far cheaper (see there).
 //!
 //! # Short clips
 //! A style clip (10 s at 30 fps = 300 frames of ~133 features) has fewer frames than `K × d`, so a full
@@ -178,6 +178,8 @@ impl GmmParams {
 #[derive(Clone, Debug, Default)]
 pub struct GmmScratch {
     centred: Vec<f32>,
+    /// The last answer of [`Gmm::nearest`], tried first next time: consecutive frames mostly share a component.
+    last_nearest: usize,
 }
 
 /// A fitted mixture ready for per-frame queries.
@@ -190,6 +192,8 @@ pub struct Gmm {
     covariances: Vec<f32>,
     /// Per component the lower-triangular `W_k = L_k⁻¹` with `Σ_k = L_k L_kᵀ`, so `Σ_k⁻¹ = W_kᵀ W_k` and the
     /// Mahalanobis distance is `‖W_k (x − μ_k)‖`: independent row dot products, no triangular solve per frame.
+    /// Packed by rows (row `j` holds `j + 1` entries from `j(j+1)/2`), `d(d+1)/2` per component: half the
+    /// memory a frame streams.
     precision_factors: Vec<f32>,
     /// Per component `ln|W_k| − d/2 · ln 2π`.
     log_normalisers: Vec<f64>,
@@ -207,7 +211,7 @@ impl Gmm {
             log_weights: params.weights.iter().map(|&w| (w / weight_sum).ln()).collect(),
             means: params.means.iter().map(|&m| m as f32).collect(),
             covariances: vec![0.0; k * d * d],
-            precision_factors: vec![0.0; k * d * d],
+            precision_factors: vec![0.0; k * triangle(d)],
             log_normalisers: vec![0.0; k],
         };
         let mut covariance = vec![0.0f64; d * d];
@@ -228,11 +232,14 @@ impl Gmm {
             let log_det_inverse: f64 = (0..d).map(|i| inverse[i * d + i].ln()).sum();
             gmm.log_normalisers[c] = log_det_inverse - 0.5 * d as f64 * LN_2PI;
             let block = c * d * d..(c + 1) * d * d;
-            for (dst, &src) in gmm.covariances[block.clone()].iter_mut().zip(&covariance) {
+            for (dst, &src) in gmm.covariances[block].iter_mut().zip(&covariance) {
                 *dst = src as f32;
             }
-            for (dst, &src) in gmm.precision_factors[block].iter_mut().zip(&inverse) {
-                *dst = src as f32;
+            let packed = &mut gmm.precision_factors[c * triangle(d)..(c + 1) * triangle(d)];
+            for j in 0..d {
+                for (dst, &src) in packed[triangle(j)..triangle(j + 1)].iter_mut().zip(&inverse[j * d..=j * d + j]) {
+                    *dst = src as f32;
+                }
             }
         }
         Ok(gmm)
@@ -273,7 +280,7 @@ impl Gmm {
 
     /// Scratch sized for this model; reuse it for every query.
     pub fn scratch(&self) -> GmmScratch {
-        GmmScratch { centred: vec![0.0; self.dim] }
+        GmmScratch { centred: vec![0.0; self.dim], last_nearest: 0 }
     }
 
     fn check_input<'s>(&self, features: &[f32], scratch: &'s mut GmmScratch) -> Result<&'s mut [f32], GmmError> {
@@ -288,18 +295,38 @@ impl Gmm {
 
     /// Squared Mahalanobis distance to component `k`; inputs already checked.
     fn mahalanobis_sq_unchecked(&self, k: usize, features: &[f32], centred: &mut [f32]) -> f32 {
+        self.mahalanobis_sq_bounded(k, features, centred, f32::INFINITY, false).unwrap_or(f32::INFINITY)
+    }
+
+    /// As [`Self::mahalanobis_sq_unchecked`], but `None` as soon as the running sum passes `bound` (or reaches
+    /// it, with `stop_at_bound`). The sum of squares only grows row by row (rounding is monotone too), so an
+    /// abandoned component's full distance would have passed the bound as well: the cut is exact.
+    fn mahalanobis_sq_bounded(
+        &self,
+        k: usize,
+        features: &[f32],
+        centred: &mut [f32],
+        bound: f32,
+        stop_at_bound: bool,
+    ) -> Option<f32> {
         let d = self.dim;
         let mean = &self.means[k * d..(k + 1) * d];
         for ((c, &x), &m) in centred.iter_mut().zip(features).zip(mean) {
             *c = x - m;
         }
-        let factor = &self.precision_factors[k * d * d..(k + 1) * d * d];
+        let factor = &self.precision_factors[k * triangle(d)..(k + 1) * triangle(d)];
         let mut total = 0.0f32;
-        for (j, row) in factor.chunks_exact(d).enumerate() {
-            let y = dot_f32(&row[..=j], &centred[..=j]);
+        let mut start = 0;
+        for j in 0..d {
+            let y = dot_f32(&factor[start..=start + j], &centred[..=j]);
+            start += j + 1;
             total += y * y;
+            // Checked every row: one compare against a row's dot product of up to d terms.
+            if total > bound || (stop_at_bound && total == bound) {
+                return None;
+            }
         }
-        total
+        Some(total)
     }
 
     /// Mahalanobis distance `√((x − μ_k)ᵀ Σ_k⁻¹ (x − μ_k))` to component `k`.
@@ -313,15 +340,25 @@ impl Gmm {
 
     /// The component with the smallest Mahalanobis distance and that distance (Algorithm 1, line 8). Ties go to
     /// the lower index. Allocates nothing.
+    ///
+    /// Exact branch and bound: the last answer (kept in `scratch`) is measured first, and every other
+    /// component is abandoned as soon as its partial sum of squared rows exceeds the best distance so far.
+    /// Rows of the triangular factor grow in length, so a component cut at row `j` costs `j²/2` instead of
+    /// `d²/2`; the result is bit-identical to measuring every component in full.
     pub fn nearest(&self, features: &[f32], scratch: &mut GmmScratch) -> Result<(usize, f32), GmmError> {
+        let components = self.components();
+        let first = if scratch.last_nearest < components { scratch.last_nearest } else { 0 };
         let centred = self.check_input(features, scratch)?;
-        let mut best = (0, f32::INFINITY);
-        for k in 0..self.components() {
-            let distance_sq = self.mahalanobis_sq_unchecked(k, features, centred);
-            if distance_sq < best.1 {
-                best = (k, distance_sq);
+        let mut best = (first, self.mahalanobis_sq_unchecked(first, features, centred));
+        for k in (0..components).filter(|&k| k != first) {
+            // A tie with a lower index wins, so a higher index must beat the best strictly.
+            if let Some(distance_sq) = self.mahalanobis_sq_bounded(k, features, centred, best.1, k > best.0) {
+                if distance_sq < best.1 || (distance_sq == best.1 && k < best.0) {
+                    best = (k, distance_sq);
+                }
             }
         }
+        scratch.last_nearest = best.0;
         Ok((best.0, best.1.sqrt()))
     }
 
@@ -893,6 +930,11 @@ impl<'a> Em<'a> {
         let gmm = Gmm::from_params(&params)?;
         Ok((gmm, report))
     }
+}
+
+/// Entries in the lower triangle (diagonal included) of a `d × d` matrix.
+const fn triangle(d: usize) -> usize {
+    d * (d + 1) / 2
 }
 
 fn squared_distance(a: &[f64], b: &[f64]) -> f64 {

@@ -124,12 +124,9 @@ impl Weights {
     }
 
     fn dense(&mut self, prefix: &str, inputs: usize, outputs: usize) -> Result<Dense, ModelError> {
-        Ok(Dense {
-            inputs,
-            outputs,
-            weight: self.take(&format!("{prefix}.weight"), &[outputs, inputs])?,
-            bias: self.take(&format!("{prefix}.bias"), &[outputs])?,
-        })
+        let weight = self.take(&format!("{prefix}.weight"), &[outputs, inputs])?;
+        let bias = self.take(&format!("{prefix}.bias"), &[outputs])?;
+        Ok(Dense::new(inputs, outputs, &weight, &bias))
     }
 
     fn norm(&mut self, prefix: &str, width: usize) -> Result<LayerNorm, ModelError> {

@@ -1,47 +1,111 @@
 //! Neural-network kernels for the decoder step (supplementary B.1): dense layers, LayerNorm, exact GELU and
-//! softmax on single rows. A scalar reference (`scalar`) and a wasm `simd128` path (`simd128`); the model
-//! wiring lives in `model.rs`. Every kernel writes into caller-owned buffers: nothing allocates.
+//! softmax on single rows. A scalar reference (`scalar`), a wasm `simd128` path (`simd128`) and an x86_64 path
+//! (`x86`: SSE, or AVX2 + FMA when the CPU has them); the model wiring lives in `model.rs`. Every kernel writes
+//! into caller-owned buffers: nothing allocates.
 
 pub mod scalar;
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
 pub mod simd128;
+#[cfg(target_arch = "x86_64")]
+pub mod x86;
 
-/// A dense layer `y = W x + b` with `W` stored row-major as `[out][in]` (PyTorch's `Linear.weight` layout).
+/// Output rows per weight panel of the packed layout.
+pub const PANEL_ROWS: usize = 8;
+/// Inputs per chunk of the packed layout (one 128-bit vector).
+pub const CHUNK: usize = 4;
+
+/// A dense layer `y = W x + b`, loaded from `W` row-major as `[out][in]` (PyTorch's `Linear.weight` layout)
+/// and kept packed for the kernels: panels of 8 output rows, each panel a run of 4-input chunks holding the
+/// 8 rows' 4 weights back to back (`[panel][chunk][row][lane]`, zero-padded). One pass over a panel streams
+/// contiguous memory and shares every load of `x` across 8 rows.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Dense {
-    pub inputs: usize,
-    pub outputs: usize,
-    pub weight: Vec<f32>,
-    pub bias: Vec<f32>,
+    inputs: usize,
+    outputs: usize,
+    packed: Vec<f32>,
+    /// Zero-padded to whole panels.
+    bias: Vec<f32>,
+}
+
+/// Index of `W[o][i]` in the packed layout of a layer with `chunks` input chunks.
+#[inline]
+pub fn packed_index(o: usize, i: usize, chunks: usize) -> usize {
+    (((o / PANEL_ROWS) * chunks + i / CHUNK) * PANEL_ROWS + o % PANEL_ROWS) * CHUNK + i % CHUNK
 }
 
 impl Dense {
+    /// Packs `weight` (`[outputs][inputs]`, row-major) and `bias` (`[outputs]`); missing entries read as zero.
+    pub fn new(inputs: usize, outputs: usize, weight: &[f32], bias: &[f32]) -> Dense {
+        let chunks = inputs.div_ceil(CHUNK);
+        let panels = outputs.div_ceil(PANEL_ROWS);
+        let mut packed = vec![0.0; panels * chunks * PANEL_ROWS * CHUNK];
+        for o in 0..outputs {
+            for i in 0..inputs {
+                if let (Some(dst), Some(&w)) = (packed.get_mut(packed_index(o, i, chunks)), weight.get(o * inputs + i))
+                {
+                    *dst = w;
+                }
+            }
+        }
+        let mut padded_bias = vec![0.0; panels * PANEL_ROWS];
+        for (dst, &b) in padded_bias.iter_mut().zip(bias) {
+            *dst = b;
+        }
+        Dense { inputs, outputs, packed, bias: padded_bias }
+    }
+
+    pub fn inputs(&self) -> usize {
+        self.inputs
+    }
+
+    pub fn outputs(&self) -> usize {
+        self.outputs
+    }
+
+    /// `W[o][i]` back from the packed layout.
+    pub fn weight(&self, o: usize, i: usize) -> f32 {
+        if o >= self.outputs || i >= self.inputs {
+            return 0.0;
+        }
+        self.packed.get(packed_index(o, i, self.inputs.div_ceil(CHUNK))).copied().unwrap_or(0.0)
+    }
+
     /// `out = W x + b` for one row.
     #[inline]
     pub fn forward(&self, out: &mut [f32], x: &[f32]) {
-        debug_assert_eq!(x.len(), self.inputs);
-        debug_assert_eq!(out.len(), self.outputs);
-        #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
-        {
-            simd128::dense(out, &self.weight, &self.bias, x);
-        }
-        #[cfg(not(all(target_arch = "wasm32", target_feature = "simd128")))]
-        {
-            scalar::dense(out, &self.weight, &self.bias, x);
-        }
+        self.run(out, x, false);
     }
 
     /// `out += W x + b` (residual connections without a temporary).
     #[inline]
     pub fn forward_add(&self, out: &mut [f32], x: &[f32]) {
+        self.run(out, x, true);
+    }
+
+    #[inline]
+    fn run(&self, out: &mut [f32], x: &[f32], add: bool) {
+        debug_assert_eq!(x.len(), self.inputs);
+        debug_assert_eq!(out.len(), self.outputs);
+        let out = &mut out[..self.outputs];
+        let x = &x[..self.inputs];
         #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
         {
-            simd128::dense_add(out, &self.weight, &self.bias, x);
+            simd128::dense_packed(out, &self.packed, &self.bias, x, add);
         }
-        #[cfg(not(all(target_arch = "wasm32", target_feature = "simd128")))]
+        #[cfg(target_arch = "x86_64")]
         {
-            scalar::dense_add(out, &self.weight, &self.bias, x);
+            x86::dense_packed(out, &self.packed, &self.bias, x, add);
         }
+        #[cfg(not(any(all(target_arch = "wasm32", target_feature = "simd128"), target_arch = "x86_64")))]
+        {
+            scalar::dense_packed(out, &self.packed, &self.bias, x, add);
+        }
+    }
+
+    /// The packed weights and padded bias, for the kernels' tests.
+    #[cfg(test)]
+    pub(crate) fn parts(&self) -> (&[f32], &[f32]) {
+        (&self.packed, &self.bias)
     }
 }
 
@@ -61,3 +125,73 @@ impl LayerNorm {
 }
 
 pub use scalar::{gelu_in_place, softmax_in_place};
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    fn random(rng: &mut Rng, n: usize, scale: f32) -> Vec<f32> {
+        let mut v = vec![0.0; n];
+        rng.fill_normal(&mut v);
+        v.iter_mut().for_each(|x| *x *= scale);
+        v
+    }
+
+    /// Every kernel path this build has, on the packed layout, against the scalar `[out][in]` reference.
+    #[test]
+    fn every_dense_path_matches_the_scalar_reference() {
+        let mut rng = Rng::new(7);
+        let mut sizes = vec![(1, 1), (3, 5), (13, 5), (4, 8), (9, 17), (64, 64), (265, 256), (256, 64), (64, 263)];
+        for _ in 0..20 {
+            let n = 1 + (rng.below(70)) as usize;
+            let m = 1 + (rng.below(70)) as usize;
+            sizes.push((n, m));
+        }
+        for (n, m) in sizes {
+            let w = random(&mut rng, n * m, 1.0 / (n as f32).sqrt());
+            let b = random(&mut rng, m, 0.1);
+            let x = random(&mut rng, n, 1.0);
+            let start = random(&mut rng, m, 1.0);
+            let dense = Dense::new(n, m, &w, &b);
+            for o in 0..m {
+                for i in 0..n {
+                    assert_eq!(dense.weight(o, i), w[o * n + i]);
+                }
+            }
+            let mut expected = vec![0.0; m];
+            scalar::dense(&mut expected, &w, &b, &x);
+            let mut expected_add = start.clone();
+            scalar::dense_add(&mut expected_add, &w, &b, &x);
+
+            let (packed, bias) = dense.parts();
+            type Kernel = fn(&mut [f32], &[f32], &[f32], &[f32], bool);
+            let mut paths: Vec<(&str, Kernel)> =
+                vec![("dispatched", |o, _, _, _, _| o.fill(f32::NAN)), ("scalar packed", scalar::dense_packed)];
+            #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+            paths.push(("simd128", simd128::dense_packed));
+            #[cfg(target_arch = "x86_64")]
+            {
+                paths.push(("sse", x86::dense_sse));
+                if x86::has_avx2_fma() {
+                    paths.push(("avx2+fma", x86::dense_avx2_fma));
+                }
+            }
+            for (name, kernel) in paths {
+                let mut y = vec![0.0; m];
+                let mut y_add = start.clone();
+                if name == "dispatched" {
+                    dense.forward(&mut y, &x);
+                    dense.forward_add(&mut y_add, &x);
+                } else {
+                    kernel(&mut y, packed, bias, &x, false);
+                    kernel(&mut y_add, packed, bias, &x, true);
+                }
+                for o in 0..m {
+                    assert!((y[o] - expected[o]).abs() < 1e-5, "{name} {n}×{m} row {o}: {} vs {}", y[o], expected[o]);
+                    assert!((y_add[o] - expected_add[o]).abs() < 1e-5, "{name} add {n}×{m} row {o}");
+                }
+            }
+        }
+    }
+}

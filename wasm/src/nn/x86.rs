@@ -1,0 +1,145 @@
+//! x86_64 dense kernels on the packed layout of [`super::Dense`]: SSE (always present on x86_64) and AVX2 + FMA,
+//! picked once per process by CPU detection and cached.
+
+use core::arch::x86_64::*;
+use std::sync::atomic::{AtomicU8, Ordering};
+
+use super::{CHUNK, PANEL_ROWS};
+
+const UNKNOWN: u8 = 0;
+const SSE: u8 = 1;
+const AVX2_FMA: u8 = 2;
+static LEVEL: AtomicU8 = AtomicU8::new(UNKNOWN);
+
+pub fn has_avx2_fma() -> bool {
+    let mut level = LEVEL.load(Ordering::Relaxed);
+    if level == UNKNOWN {
+        level = if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") { AVX2_FMA } else { SSE };
+        LEVEL.store(level, Ordering::Relaxed);
+    }
+    level == AVX2_FMA
+}
+
+/// `out[o] (+)= b[o] + Σ_i W[o][i] x[i]` with the fastest kernel this CPU runs.
+#[inline]
+pub fn dense_packed(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], add: bool) {
+    if has_avx2_fma() {
+        dense_avx2_fma(out, packed, bias, x, add);
+    } else {
+        dense_sse(out, packed, bias, x, add);
+    }
+}
+
+/// Checks the layout contract and returns (chunks, panels, full chunks, zero-padded last partial chunk of x).
+#[inline(always)]
+fn layout(out: &[f32], packed: &[f32], bias: &[f32], x: &[f32]) -> (usize, usize, usize, [f32; CHUNK]) {
+    let (m, n) = (out.len(), x.len());
+    let chunks = n.div_ceil(CHUNK);
+    let panels = m.div_ceil(PANEL_ROWS);
+    assert!(packed.len() >= panels * chunks * PANEL_ROWS * CHUNK && bias.len() >= panels * PANEL_ROWS);
+    let full = n / CHUNK;
+    let mut tail = [0.0f32; CHUNK];
+    tail[..n - full * CHUNK].copy_from_slice(&x[full * CHUNK..]);
+    (chunks, panels, full, tail)
+}
+
+/// Writes (or adds) one panel's 8 results, `y` already holding the bias.
+#[inline(always)]
+fn store_panel(out: &mut [f32], o0: usize, y: &[f32; PANEL_ROWS], add: bool) {
+    for (o, &v) in out.iter_mut().skip(o0).take(PANEL_ROWS).zip(y) {
+        *o = if add { *o + v } else { v };
+    }
+}
+
+/// `[Σ a0, Σ a1, Σ a2, Σ a3]`.
+#[inline(always)]
+unsafe fn reduce4(a0: __m128, a1: __m128, a2: __m128, a3: __m128) -> __m128 {
+    let s01 = _mm_add_ps(_mm_unpacklo_ps(a0, a1), _mm_unpackhi_ps(a0, a1));
+    let s23 = _mm_add_ps(_mm_unpacklo_ps(a2, a3), _mm_unpackhi_ps(a2, a3));
+    _mm_add_ps(_mm_movelh_ps(s01, s23), _mm_movehl_ps(s23, s01))
+}
+
+pub fn dense_sse(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], add: bool) {
+    let (chunks, panels, full, tail) = layout(out, packed, bias, x);
+    let panel_len = chunks * PANEL_ROWS * CHUNK;
+    for p in 0..panels {
+        // SAFETY: SSE is part of x86_64; loads stay inside `packed` (checked by `layout`), `x[..4·full]`, `tail`
+        // and `bias[8p..8p + 8]`.
+        unsafe {
+            let w = packed.as_ptr().add(p * panel_len);
+            let ld = |c: usize, r: usize| _mm_loadu_ps(w.add((c * PANEL_ROWS + r) * CHUNK));
+            let mut a = [_mm_setzero_ps(); PANEL_ROWS];
+            let mut step = |c: usize, xv: __m128| {
+                for (r, acc) in a.iter_mut().enumerate() {
+                    *acc = _mm_add_ps(*acc, _mm_mul_ps(ld(c, r), xv));
+                }
+            };
+            for c in 0..full {
+                step(c, _mm_loadu_ps(x.as_ptr().add(c * CHUNK)));
+            }
+            if full < chunks {
+                step(full, _mm_loadu_ps(tail.as_ptr()));
+            }
+            let b = bias.as_ptr().add(p * PANEL_ROWS);
+            let mut y = [0.0f32; PANEL_ROWS];
+            _mm_storeu_ps(y.as_mut_ptr(), _mm_add_ps(reduce4(a[0], a[1], a[2], a[3]), _mm_loadu_ps(b)));
+            _mm_storeu_ps(y.as_mut_ptr().add(4), _mm_add_ps(reduce4(a[4], a[5], a[6], a[7]), _mm_loadu_ps(b.add(4))));
+            store_panel(out, p * PANEL_ROWS, &y, add);
+        }
+    }
+}
+
+/// AVX2 + FMA; falls back to SSE when the CPU lacks them.
+pub fn dense_avx2_fma(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], add: bool) {
+    if !has_avx2_fma() {
+        return dense_sse(out, packed, bias, x, add);
+    }
+    // SAFETY: the CPU has AVX2 and FMA (checked just above).
+    unsafe { avx2_fma(out, packed, bias, x, add) }
+}
+
+/// One 256-bit register holds two rows' 4-lane partial sums (rows 2k, 2k + 1), so a chunk of a panel is four
+/// loads and four FMAs against x's chunk broadcast to both halves; two chunks in flight keep 8 FMAs independent.
+#[target_feature(enable = "avx2,fma")]
+unsafe fn avx2_fma(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], add: bool) {
+    let (chunks, panels, full, tail) = layout(out, packed, bias, x);
+    let panel_len = chunks * PANEL_ROWS * CHUNK;
+    for p in 0..panels {
+        // SAFETY: as in `dense_sse`; 8-float loads at (c·8 + 2k)·4 cover rows 2k and 2k + 1 of chunk c.
+        unsafe {
+            let w = packed.as_ptr().add(p * panel_len);
+            let ld = |c: usize, k: usize| _mm256_loadu_ps(w.add((c * PANEL_ROWS + 2 * k) * CHUNK));
+            let mut a = [_mm256_setzero_ps(); 4];
+            let mut b = [_mm256_setzero_ps(); 4];
+            let mut c = 0;
+            while c + 2 <= full {
+                let x0 = _mm256_broadcast_ps(&*(x.as_ptr().add(c * CHUNK) as *const __m128));
+                let x1 = _mm256_broadcast_ps(&*(x.as_ptr().add((c + 1) * CHUNK) as *const __m128));
+                for k in 0..4 {
+                    a[k] = _mm256_fmadd_ps(ld(c, k), x0, a[k]);
+                    b[k] = _mm256_fmadd_ps(ld(c + 1, k), x1, b[k]);
+                }
+                c += 2;
+            }
+            while c < chunks {
+                let xs = if c < full { x.as_ptr().add(c * CHUNK) } else { tail.as_ptr() };
+                let xv = _mm256_broadcast_ps(&*(xs as *const __m128));
+                for k in 0..4 {
+                    a[k] = _mm256_fmadd_ps(ld(c, k), xv, a[k]);
+                }
+                c += 1;
+            }
+            for k in 0..4 {
+                a[k] = _mm256_add_ps(a[k], b[k]);
+            }
+            // Per 128-bit half: hadd twice gives [r0, r2, r4, r6 | r1, r3, r5, r7]; unpack restores the order.
+            let h = _mm256_hadd_ps(_mm256_hadd_ps(a[0], a[1]), _mm256_hadd_ps(a[2], a[3]));
+            let (even, odd) = (_mm256_castps256_ps128(h), _mm256_extractf128_ps::<1>(h));
+            let bp = bias.as_ptr().add(p * PANEL_ROWS);
+            let mut y = [0.0f32; PANEL_ROWS];
+            _mm_storeu_ps(y.as_mut_ptr(), _mm_add_ps(_mm_unpacklo_ps(even, odd), _mm_loadu_ps(bp)));
+            _mm_storeu_ps(y.as_mut_ptr().add(4), _mm_add_ps(_mm_unpackhi_ps(even, odd), _mm_loadu_ps(bp.add(4))));
+            store_panel(out, p * PANEL_ROWS, &y, add);
+        }
+    }
+}
