@@ -1,0 +1,94 @@
+"""The `comet prep` dataset (models/FORMAT.md, "Dataset"): arrays, statistics, windows and pseudo-goal sampling."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from . import features as F
+
+SPLITS = {"train": 0, "val": 1, "test": 2}
+
+
+class Stats:
+    """Per-channel standardisation of p and δ."""
+
+    def __init__(self, d: dict, device="cpu"):
+        t = lambda k: torch.tensor(d[k], dtype=torch.float32, device=device)  # noqa: E731
+        self.pose_mean, self.pose_std = t("pose_mean"), t("pose_std")
+        self.delta_mean, self.delta_std = t("delta_mean"), t("delta_std")
+
+    def pose(self, p):
+        return (p - self.pose_mean) / self.pose_std
+
+    def delta(self, d):
+        return (d - self.delta_mean) / self.delta_std
+
+    def delta_raw(self, d_std):
+        return d_std * self.delta_std + self.delta_mean
+
+
+class Dataset:
+    def __init__(self, folder, device="cpu"):
+        folder = Path(folder)
+        self.folder = folder
+        load = lambda n: torch.from_numpy(np.ascontiguousarray(np.load(folder / n)))  # noqa: E731
+        self.poses = load("poses.npy").float().to(device)
+        self.deltas = load("deltas.npy").float().to(device)
+        self.roots = load("roots.npy").float().to(device)
+        self.positions = load("positions.npy").float().to(device)
+        self.windows = np.load(folder / "windows.npy").astype(np.int64)
+        self.stats_dict = json.loads((folder / "stats.json").read_text())
+        self.stats = Stats(self.stats_dict, device)
+        clips = folder / "clips.json"
+        self.clips = json.loads(clips.read_text()) if clips.exists() else []
+        manifest = folder / "manifest.json"
+        self.manifest = json.loads(manifest.read_text()) if manifest.exists() else {}
+        self.device = device
+
+    def rows(self, split: str) -> np.ndarray:
+        """Unique rows covered by the windows of a split."""
+        w = self.windows[self.windows[:, 2] == SPLITS[split]]
+        if len(w) == 0:
+            return np.zeros(0, dtype=np.int64)
+        return np.unique(np.concatenate([np.arange(s, s + n) for s, n, _ in w]))
+
+    def starts(self, split: str, steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """Rows i from which `steps` transitions stay inside one window, with that window's end (exclusive)."""
+        w = self.windows[self.windows[:, 2] == SPLITS[split]]
+        starts, ends = [], []
+        for s, n, _ in w:
+            k = n - steps
+            if k > 0:
+                starts.append(np.arange(s, s + k))
+                ends.append(np.full(k, s + n))
+        if not starts:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        return np.concatenate(starts), np.concatenate(ends)
+
+
+def sample_goals(ds: Dataset, start: np.ndarray, end: np.ndarray, steps: int, rng: np.random.Generator, cfg: dict):
+    """Pseudo-goals (supplementary A.1): for each sample a random future frame j of its window and a random
+    subset of the controllable joints whose positions at j are the goals. A pelvis goal prefers a frame whose
+    pelvis is at least `pelvis_min_m` away (a few tries); otherwise, with probability `near_pelvis_p`, the near
+    frame is kept, else the pelvis goal is dropped. Returns goals [B,6,3] (world) and mask [B,6]."""
+    b = len(start)
+    lo = start + steps
+    span = np.maximum(end - lo, 1)
+    tries = cfg.get("goal_tries", 4)
+    js = lo[:, None] + (rng.random((b, tries)) * span[:, None]).astype(np.int64)
+    js = np.minimum(js, end[:, None] - 1)
+    pelvis0 = ds.positions[torch.from_numpy(start), 0, :2].cpu().numpy()
+    pelvis_j = ds.positions[torch.from_numpy(js.reshape(-1)), 0, :2].cpu().numpy().reshape(b, tries, 2)
+    far = np.linalg.norm(pelvis_j - pelvis0[:, None], axis=-1) >= cfg.get("pelvis_min_m", 1.5)
+    first_far = np.where(far.any(1), far.argmax(1), 0)
+    j = js[np.arange(b), first_far]
+    has_far = far.any(1)
+    mask = rng.random((b, 6)) < cfg.get("joint_p", 0.5)
+    keep_near = rng.random(b) < cfg.get("near_pelvis_p", 0.3)
+    mask[:, 0] &= has_far | keep_near
+    mask &= (rng.random(b) >= cfg.get("no_goal_p", 0.1))[:, None]
+    mask &= (end - lo > 0)[:, None]
+    goals = ds.positions[torch.from_numpy(j)][:, F.CONTROLLABLE_JOINTS]
+    return goals, torch.from_numpy(mask.astype(np.float32)).to(goals.device)

@@ -1,0 +1,178 @@
+"""Export of the decoder step to ONNX (opset 20) and of its metadata to comet.json (models/FORMAT.md, "Model file")."""
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import onnx
+import torch
+
+from . import features as F
+from .model import Comet, decoder_flops_per_frame, parameter_count
+
+OPSET = 20
+LICENCE = (
+    "Derived from CC BY-NC 4.0 data (Bandai-Namco Research Motion Dataset, Kobayashi et al. 2023) and the CMU "
+    "Graphics Lab Motion Capture Database. Non-commercial use only (CC BY-NC 4.0). The data used in this project "
+    "was obtained from mocap.cs.cmu.edu. The database was created with funding from NSF EIA-0196217."
+)
+
+LAYER_ORDER = [
+    "x_pose = pose_mlp.input(pose)  # Linear: y = x @ W^T + b, W [out, in]",
+    "for i in 0..mlp_layers/2-1: h = pose_mlp.blocks.i.norm(x_pose); h = gelu(pose_mlp.blocks.i.fc1(h)); "
+    "x_pose = x_pose + pose_mlp.blocks.i.fc2(h)  # exact erf GELU; dropout is identity at inference",
+    "e_pose = pose_mlp.output(pose_mlp.norm(x_pose))  # [B, d_model]",
+    "t_z = z_embed(z); t_i = transformer.intention(intention)  # [B, d], [B, 7, d]",
+    "X = concat([t_z, e_pose, t_i], tokens) + slot_encoding  # [B, 9, d], slot_encoding [9, d] below",
+    "key_bias = (concat([1, 1, mask]) - 1) * 1e9  # [B, 9]: inactive intention tokens are hidden as keys",
+    "for l in 0..transformer_layers: N = transformer.layers.l.norm1(X); "
+    "Q = transformer.layers.l.attn.q(N) (only row 0 when l is the last layer); K = ...attn.k(N); V = ...attn.v(N); "
+    "split d into heads (head h = channels h*d/heads .. (h+1)*d/heads); "
+    "A = softmax(Q K^T / sqrt(d/heads) + key_bias) per head; H = X (row 0 only in the last layer) + "
+    "attn.out(concat_heads(A V)); X = H + ffn2(gelu(ffn1(norm2(H))))",
+    "delta = head(transformer.norm(X[:, 0]))  # [B, 136] standardised",
+]
+
+
+class DecoderStep(torch.nn.Module):
+    def __init__(self, decoder):
+        super().__init__()
+        self.decoder = decoder
+
+    def forward(self, pose, intention, mask, z):
+        return self.decoder(pose, intention, mask, z)
+
+
+def load_model(checkpoint: Path) -> Comet:
+    ck = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    model = Comet(ck["cfg"])
+    model.load_state_dict(ck["model"])
+    model.eval()
+    return model, ck
+
+
+def export_onnx(decoder, path: Path):
+    """Exports with plain nodes and renames every initializer that holds a parameter to its PyTorch name."""
+    decoder.eval()
+    b = 2
+    args = (torch.zeros(b, F.POSE_DIM), torch.zeros(b, 7, 3), torch.ones(b, 7), torch.zeros(b, 64))
+    batch = torch.export.Dim("batch", min=1, max=4096)
+    prog = torch.onnx.export(
+        DecoderStep(decoder),
+        args,
+        input_names=["pose", "intention", "mask", "z"],
+        output_names=["delta"],
+        opset_version=OPSET,
+        dynamo=True,
+        dynamic_shapes={"pose": {0: batch}, "intention": {0: batch}, "mask": {0: batch}, "z": {0: batch}},
+        optimize=True,
+        verbose=False,
+    )
+    prog.save(str(path), external_data=False)
+    m = onnx.load(str(path))
+    rename_initializers(m, decoder)
+    onnx.checker.check_model(m)
+    onnx.save(m, str(path))
+    return m
+
+
+def rename_initializers(m, decoder):
+    """Initializer names = PyTorch parameter names (`pose_mlp.input.weight`, layout as in PyTorch: Linear
+    weights [out, in]). The exporter already uses those names (prefixed `decoder.`); strip the prefix."""
+    params = {n: p.detach().numpy() for n, p in decoder.named_parameters()}
+    rename = {}
+    for init in m.graph.initializer:
+        name = init.name[len("decoder.") :] if init.name.startswith("decoder.") else init.name
+        if name in params and name != init.name:
+            rename[init.name] = name
+    for init in m.graph.initializer:
+        if init.name in rename:
+            init.name = rename[init.name]
+    for node in m.graph.node:
+        for i, x in enumerate(node.input):
+            if x in rename:
+                node.input[i] = rename[x]
+    for vi in m.graph.input:
+        if vi.name in rename:
+            vi.name = rename[vi.name]
+
+
+def metadata(model: Comet, stats: dict, training: dict) -> dict:
+    cfg = model.cfg
+    return {
+        "format": "comet-decoder-step",
+        "feature_layout_version": F.FEATURE_LAYOUT_VERSION,
+        "fps": 30,
+        "opset": OPSET,
+        "inputs": {
+            "pose": [-1, F.POSE_DIM],
+            "intention": [-1, F.INTENTION_TOKENS, 3],
+            "mask": [-1, F.INTENTION_TOKENS],
+            "z": [-1, cfg["latent_dim"]],
+        },
+        "outputs": {"delta": [-1, F.DELTA_DIM]},
+        "intention_tokens": [F.JOINT_NAMES[j] for j in F.CONTROLLABLE_JOINTS] + ["orientation"],
+        "architecture": {
+            **{k: cfg[k] for k in sorted(cfg)},
+            "token_slots": ["z", "pose", *[F.JOINT_NAMES[j] for j in F.CONTROLLABLE_JOINTS], "orientation"],
+            "norm": "pre-norm LayerNorm, eps 1e-5",
+            "activation": "gelu (exact, erf)",
+            "attention_mask_bias": -1e9,
+            "decoder_parameters": parameter_count(model.decoder),
+            "decoder_flops_per_frame": decoder_flops_per_frame(cfg),
+        },
+        "layer_order": LAYER_ORDER,
+        "slot_encoding": [[round(float(v), 8) for v in row] for row in model.decoder.transformer.slot_encoding],
+        "stats": {k: stats[k] for k in ("pose_mean", "pose_std", "delta_mean", "delta_std")},
+        "training": training,
+        "licence": LICENCE,
+    }
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description="Export the decoder step to ONNX and write comet.json beside it.")
+    p.add_argument("--checkpoint", required=True, help="last.pt written by train")
+    p.add_argument("--data", required=True, help="the dataset folder (stats.json, manifest.json)")
+    p.add_argument("--out", default="models/comet.onnx")
+    a = p.parse_args(argv)
+    model, ck = load_model(Path(a.checkpoint))
+    out = Path(a.out)
+    export_onnx(model.decoder, out)
+    data = Path(a.data)
+    stats = json.loads((data / "stats.json").read_text())
+    training = training_summary(ck, data)
+    (out.parent / "comet.json").write_text(json.dumps(metadata(model, stats, training), indent=1))
+    print(f"wrote {out} and {out.parent / 'comet.json'}")
+
+
+def training_summary(ck: dict, data: Path) -> dict:
+    st = ck.get("state", {})
+    hist = st.get("history", [])
+    manifest = data / "manifest.json"
+    minutes = None
+    if manifest.exists():
+        minutes = find_minutes(json.loads(manifest.read_text()))
+    rows = np.load(data / "poses.npy", mmap_mode="r").shape[0]
+    return {
+        "iterations": st.get("iter"),
+        "transitions": st.get("transitions"),
+        "minutes": round(st.get("seconds", 0.0) / 60, 1),
+        "epochs": hist[-1]["epoch"] if hist else None,
+        "final_validation": hist[-1] if hist else None,
+        "data_minutes": minutes,
+        "data_rows": int(rows),
+    }
+
+
+def find_minutes(manifest: dict):
+    """Total minutes kept, from whichever summary field the dataset builder wrote."""
+    for key in ("total_minutes", "minutes_kept", "kept_minutes", "minutes"):
+        v = manifest.get(key)
+        if isinstance(v, (int, float)):
+            return v
+    return None
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,229 @@
+"""Training (supplementary B.2, scaled to our budget): short autoregressive rollouts with scheduled sampling.
+
+Each sample starts at a dataset row and runs `--steps` transitions. At every step the intention is recomputed
+from the current state and the sample's pseudo-goals, the encoder sees the ground-truth δ, the decoder predicts
+δ̂, and the update of FORMAT.md (in torch, differentiable) gives the next state. The next input is the
+prediction with probability p_ar (0 while teacher forcing, ramped, then 1 = free running) and the ground truth
+otherwise. Losses: MSE on standardised δ, β·KL with free bits, and world joint-position MSE after the update
+(all joints, plus the controlled joints again).
+"""
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from . import features as F
+from .data import Dataset, sample_goals
+from .model import DEFAULT_CONFIG, Comet, parameter_count
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description="Train the COMET conditional VAE on a `comet prep` dataset.")
+    p.add_argument("--data", required=True, help="dataset folder written by `comet prep`")
+    p.add_argument("--out", required=True, help="checkpoint folder (last.pt, args.json, log.jsonl)")
+    p.add_argument("--epochs", type=float, default=10.0, help="planned epochs (one epoch = as many transitions as training rows)")
+    p.add_argument("--max-minutes", type=float, default=0.0, help="stop (and checkpoint) after this many minutes; 0 = no limit")
+    p.add_argument("--batch", type=int, default=512)
+    p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--steps", type=int, default=10, help="transitions per rollout (scheduled-sampling horizon)")
+    p.add_argument("--tf-until", type=float, default=0.2, help="fraction of the epochs trained with teacher forcing")
+    p.add_argument("--ramp-until", type=float, default=0.6, help="fraction at which free running is reached")
+    p.add_argument("--beta", type=float, default=1e-2)
+    p.add_argument("--free-bits", type=float, default=0.02, help="KL floor per latent dimension, nats")
+    p.add_argument("--w-pos", type=float, default=10.0, help="weight of the all-joint position MSE (m²)")
+    p.add_argument("--w-ctrl", type=float, default=10.0, help="extra weight on the controlled joints")
+    p.add_argument("--mlp-width", type=int, default=DEFAULT_CONFIG["mlp_width"])
+    p.add_argument("--mlp-layers", type=int, default=DEFAULT_CONFIG["mlp_layers"])
+    p.add_argument("--dropout", type=float, default=DEFAULT_CONFIG["dropout"])
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--val-samples", type=int, default=1024)
+    p.add_argument("--ckpt-minutes", type=float, default=5.0)
+    p.add_argument("--log-every", type=int, default=20, help="iterations between progress lines")
+    p.add_argument("--max-iters", type=int, default=0, help="stop after this many iterations (tests, benchmarks)")
+    p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    return p.parse_args(argv)
+
+
+def model_config(args) -> dict:
+    return dict(DEFAULT_CONFIG, mlp_width=args.mlp_width, mlp_layers=args.mlp_layers, dropout=args.dropout)
+
+
+def ar_probability(progress: float, args) -> float:
+    """Scheduled sampling: teacher forcing, a linear ramp, then free running (MotionVAE's three phases)."""
+    if progress < args.tf_until:
+        return 0.0
+    if progress >= args.ramp_until:
+        return 1.0
+    return (progress - args.tf_until) / max(args.ramp_until - args.tf_until, 1e-9)
+
+
+def rollout_losses(model, ds, start, goals, goal_mask, steps, p_ar, args, gen, prior_z=False):
+    """Mean losses over a `steps`-transition rollout from dataset rows `start` (LongTensor [B])."""
+    st = ds.stats
+    pose, root = ds.poses[start], ds.roots[start]
+    totals = {"rec": 0.0, "kl": 0.0, "pos": 0.0, "ctrl": 0.0}
+    ctrl_w = goal_mask.unsqueeze(-1)
+    for k in range(steps):
+        row = start + k
+        gt_delta = ds.deltas[row]
+        tokens, mask = F.intention(F.world_positions(pose, root), root, goals, goal_mask)
+        pose_s, delta_s = st.pose(pose), st.delta(gt_delta)
+        if prior_z:
+            z = torch.randn(pose.shape[0], model.cfg["latent_dim"], generator=gen, device=pose.device)
+            pred_s = model.decoder(pose_s, tokens, mask, z)
+            mu = logvar = torch.zeros_like(z)
+        else:
+            pred_s, mu, logvar = model(pose_s, delta_s, tokens, mask)
+        rec = ((pred_s - delta_s) ** 2).mean()
+        kl_dim = (0.5 * (mu**2 + logvar.exp() - 1.0 - logvar)).mean(0)
+        kl = kl_dim.clamp_min(args.free_bits).sum()
+        next_pose, next_root, next_pos = F.apply_delta(pose, root, st.delta_raw(pred_s))
+        gt_pos = ds.positions[row + 1]
+        err = ((next_pos - gt_pos) ** 2).sum(-1)  # [B,22], m²
+        pos = err.mean()
+        ctrl = (err[:, F.CONTROLLABLE_JOINTS] * goal_mask).sum() / goal_mask.sum().clamp_min(1.0)
+        totals["rec"] = totals["rec"] + rec
+        totals["kl"] = totals["kl"] + kl
+        totals["pos"] = totals["pos"] + pos
+        totals["ctrl"] = totals["ctrl"] + ctrl
+        if k + 1 < steps:
+            use = (torch.rand(pose.shape[0], 1, generator=gen, device=pose.device) < p_ar).float()
+            pose = use * next_pose + (1 - use) * ds.poses[row + 1]
+            root = use * next_root + (1 - use) * ds.roots[row + 1]
+    out = {k: v / steps for k, v in totals.items()}
+    out["loss"] = out["rec"] + args.beta * out["kl"] + args.w_pos * out["pos"] + args.w_ctrl * out["ctrl"]
+    return out
+
+
+def validate(model, ds, val, args, gen):
+    """Teacher-forced reconstruction/KL and the free-running position error (prior z) on a fixed val subset."""
+    start, goals, goal_mask = val
+    model.eval()
+    with torch.no_grad():
+        tf = rollout_losses(model, ds, start, goals, goal_mask, args.steps, 0.0, args, gen)
+        ar = rollout_losses(model, ds, start, goals, goal_mask, args.steps, 1.0, args, gen, prior_z=True)
+    model.train()
+    return {
+        "val_rec": float(tf["rec"]),
+        "val_kl": float(tf["kl"]),
+        "val_pos_cm": 100.0 * math.sqrt(float(tf["pos"])),
+        "val_ar_rec": float(ar["rec"]),
+        "val_ar_pos_cm": 100.0 * math.sqrt(float(ar["pos"])),
+    }
+
+
+def save_checkpoint(out: Path, model, opt, state, args):
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / "last.pt.tmp"
+    torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "state": state, "cfg": model.cfg}, tmp)
+    tmp.replace(out / "last.pt")
+    (out / "args.json").write_text(json.dumps(vars(args), indent=1))
+
+
+def train(args) -> dict:
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    device = torch.device(args.device if args.device != "cuda" or torch.cuda.is_available() else "cpu")
+    out = Path(args.out)
+    ds = Dataset(args.data, device)
+    starts, ends = ds.starts("train", args.steps)
+    if len(starts) == 0:
+        raise SystemExit(f"no training window is longer than {args.steps} frames")
+    rows_per_epoch = len(ds.rows("train"))
+    iters_per_epoch = max(1, math.ceil(rows_per_epoch / (args.batch * args.steps)))
+    total_iters = max(1, int(args.epochs * iters_per_epoch))
+
+    model = Comet(model_config(args)).to(device)
+    opt = torch.optim.Adam(model.parameters(), lr=args.lr)
+    state = {"iter": 0, "transitions": 0, "seconds": 0.0, "history": []}
+    if args.resume and (out / "last.pt").exists():
+        ck = torch.load(out / "last.pt", map_location=device, weights_only=False)
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["opt"])
+        state = ck["state"]
+        print(f"resumed at iteration {state['iter']} ({state['transitions']} transitions)", flush=True)
+    save_checkpoint(out, model, opt, state, args)
+
+    rng = np.random.default_rng(args.seed + state["iter"])
+    gen = torch.Generator(device=device).manual_seed(args.seed + state["iter"])
+    vrng = np.random.default_rng(12345)
+    vs, ve = ds.starts("val", args.steps)
+    if len(vs) == 0:
+        vs, ve = starts, ends
+    pick = vrng.choice(len(vs), size=min(args.val_samples, len(vs)), replace=False)
+    vg, vm = sample_goals(ds, vs[pick], ve[pick], args.steps, vrng, {})
+    val = (torch.from_numpy(vs[pick]).to(device), vg, vm)
+
+    print(
+        f"params: decoder {parameter_count(model.decoder)}, encoder {parameter_count(model.encoder)}; "
+        f"{rows_per_epoch} training rows, {iters_per_epoch} iterations/epoch, {total_iters} planned",
+        flush=True,
+    )
+    t_start = time.time() - state["seconds"]
+    t_ckpt = time.time()
+    t_log, n_log = time.time(), 0
+    acc = {}
+    while state["iter"] < total_iters:
+        progress = state["iter"] / total_iters
+        p_ar = ar_probability(progress, args)
+        idx = rng.integers(0, len(starts), size=args.batch)
+        goals, goal_mask = sample_goals(ds, starts[idx], ends[idx], args.steps, rng, {})
+        start = torch.from_numpy(starts[idx]).to(device)
+        losses = rollout_losses(model, ds, start, goals, goal_mask, args.steps, p_ar, args, gen)
+        opt.zero_grad(set_to_none=True)
+        losses["loss"].backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        state["iter"] += 1
+        state["transitions"] += args.batch * args.steps
+        n_log += args.batch * args.steps
+        for k, v in losses.items():
+            acc[k] = acc.get(k, 0.0) + float(v)
+        epoch = state["transitions"] / rows_per_epoch
+        end_of_epoch = state["iter"] % iters_per_epoch == 0
+        stop = (args.max_iters and state["iter"] >= args.max_iters) or (
+            args.max_minutes and time.time() - t_start > args.max_minutes * 60
+        )
+        if state["iter"] % args.log_every == 0 or end_of_epoch or stop or state["iter"] >= total_iters:
+            dt = time.time() - t_log
+            n_it = max(1, state["iter"] % args.log_every or args.log_every)
+            line = {k: v / n_it for k, v in acc.items()}
+            print(
+                f"epoch {epoch:.3f} iter {state['iter']} p_ar {p_ar:.2f} loss {line['loss']:.4f} rec {line['rec']:.4f} "
+                f"kl {line['kl']:.3f} pos_cm {100 * math.sqrt(line['pos']):.2f} ctrl_cm {100 * math.sqrt(line['ctrl']):.2f} "
+                f"transitions/s {n_log / max(dt, 1e-9):.0f}",
+                flush=True,
+            )
+            acc, t_log, n_log = {}, time.time(), 0
+        if end_of_epoch or stop or state["iter"] >= total_iters:
+            v = validate(model, ds, val, args, gen)
+            state["seconds"] = time.time() - t_start
+            record = {"epoch": round(epoch, 3), "iter": state["iter"], "p_ar": p_ar, "minutes": state["seconds"] / 60, **v}
+            state["history"].append(record)
+            print("validation " + json.dumps(record), flush=True)
+            with open(out / "log.jsonl", "a") as f:
+                f.write(json.dumps(record) + "\n")
+            save_checkpoint(out, model, opt, state, args)
+            t_ckpt = time.time()
+        elif time.time() - t_ckpt > args.ckpt_minutes * 60:
+            state["seconds"] = time.time() - t_start
+            save_checkpoint(out, model, opt, state, args)
+            t_ckpt = time.time()
+        if stop:
+            break
+    return state
+
+
+def main(argv=None):
+    train(parse_args(argv))
+
+
+if __name__ == "__main__":
+    main()
