@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import onnx
+from onnx import helper, numpy_helper
 import torch
 
 from . import features as F
@@ -78,24 +79,51 @@ def export_onnx(decoder, path: Path):
 
 
 def rename_initializers(m, decoder):
-    """Initializer names = PyTorch parameter names (`pose_mlp.input.weight`, layout as in PyTorch: Linear
-    weights [out, in]). The exporter already uses those names (prefixed `decoder.`); strip the prefix."""
-    params = {n: p.detach().numpy() for n, p in decoder.named_parameters()}
+    """Initializer names = PyTorch names (`pose_mlp.input.weight`; Linear weights [out, in] as in PyTorch).
+
+    The exporter names initializers after the parameters (prefixed `decoder.`, stripped here), but its optimiser
+    folds `Transpose(W)` into anonymous constants; those are put back as the named parameter followed by a
+    Transpose node (which runtimes fold at load time). Fails if a parameter cannot be found by name.
+    """
+    tensors = {n: p.detach().numpy() for n, p in decoder.named_parameters()}
+    tensors.update({n: b.detach().numpy() for n, b in decoder.named_buffers()})
+    g = m.graph
     rename = {}
-    for init in m.graph.initializer:
+    for init in g.initializer:
         name = init.name[len("decoder.") :] if init.name.startswith("decoder.") else init.name
-        if name in params and name != init.name:
+        if name in tensors and name != init.name:
             rename[init.name] = name
-    for init in m.graph.initializer:
+    for init in g.initializer:
         if init.name in rename:
             init.name = rename[init.name]
-    for node in m.graph.node:
+    for node in g.node:
         for i, x in enumerate(node.input):
             if x in rename:
                 node.input[i] = rename[x]
-    for vi in m.graph.input:
-        if vi.name in rename:
-            vi.name = rename[vi.name]
+    present = {i.name for i in g.initializer}
+    transposes, keep = [], []
+    for init in g.initializer:
+        if init.name in tensors:
+            keep.append(init)
+            continue
+        arr = numpy_helper.to_array(init)
+        source = next(
+            (n for n, t in tensors.items() if t.ndim == 2 and arr.shape == t.T.shape and np.array_equal(arr, t.T)), None
+        )
+        if source is None:
+            keep.append(init)
+            continue
+        if source not in present:
+            keep.append(numpy_helper.from_array(tensors[source], source))
+            present.add(source)
+        transposes.append(helper.make_node("Transpose", [source], [init.name], perm=[1, 0], name=f"{source}.T"))
+    del g.initializer[:]
+    g.initializer.extend(keep)
+    for node in reversed(transposes):
+        g.node.insert(0, node)
+    missing = [n for n, _ in decoder.named_parameters() if n not in present]
+    if missing:
+        raise RuntimeError(f"parameters without a named initializer: {missing}")
 
 
 def metadata(model: Comet, stats: dict, training: dict) -> dict:

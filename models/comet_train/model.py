@@ -66,7 +66,12 @@ class Attention(nn.Module):
         k = self.k(x_kv).reshape(b, nk, h, hd).transpose(1, 2)
         v = self.v(x_kv).reshape(b, nk, h, hd).transpose(1, 2)
         scores = (q @ k.transpose(-1, -2)) * (1.0 / math.sqrt(hd)) + key_bias[:, None, None, :]
-        a = torch.softmax(scores, dim=-1)
+        if self.training:
+            # Same softmax, written out: torch's kernel is ~10x slower on CPU for rows of 9.
+            e = torch.exp(scores - scores.amax(-1, keepdim=True).detach())
+            a = e / e.sum(-1, keepdim=True)
+        else:
+            a = torch.softmax(scores, dim=-1)
         return self.out((a @ v).transpose(1, 2).reshape(b, nq, d))
 
 
@@ -109,7 +114,7 @@ class TokenTransformer(nn.Module):
         d = cfg["d_model"]
         self.intention = nn.Linear(INTENTION_DIM, d)
         self.layers = nn.ModuleList(
-            [Layer(d, cfg["heads"], cfg["ffn"], cfg["dropout"]) for _ in range(cfg["transformer_layers"])]
+            [Layer(d, cfg["heads"], cfg["ffn"], cfg["transformer_dropout"]) for _ in range(cfg["transformer_layers"])]
         )
         self.norm = nn.LayerNorm(d)
         self.register_buffer("slot_encoding", sinusoidal(2 + F.INTENTION_TOKENS, d), persistent=False)
@@ -137,6 +142,7 @@ DEFAULT_CONFIG = {
     "mlp_layers": 16,
     "mlp_width": 256,
     "dropout": 0.1,
+    "transformer_dropout": 0.0,
 }
 
 

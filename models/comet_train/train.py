@@ -186,6 +186,7 @@ def train(args) -> dict:
         n_log += args.batch * args.steps
         for k, v in losses.items():
             acc[k] = acc.get(k, 0.0) + float(v)
+        acc["n"] = acc.get("n", 0) + 1
         epoch = state["transitions"] / rows_per_epoch
         end_of_epoch = state["iter"] % iters_per_epoch == 0
         stop = (args.max_iters and state["iter"] >= args.max_iters) or (
@@ -193,8 +194,7 @@ def train(args) -> dict:
         )
         if state["iter"] % args.log_every == 0 or end_of_epoch or stop or state["iter"] >= total_iters:
             dt = time.time() - t_log
-            n_it = max(1, state["iter"] % args.log_every or args.log_every)
-            line = {k: v / n_it for k, v in acc.items()}
+            line = {k: v / acc["n"] for k, v in acc.items()}
             print(
                 f"epoch {epoch:.3f} iter {state['iter']} p_ar {p_ar:.2f} loss {line['loss']:.4f} rec {line['rec']:.4f} "
                 f"kl {line['kl']:.3f} pos_cm {100 * math.sqrt(line['pos']):.2f} ctrl_cm {100 * math.sqrt(line['ctrl']):.2f} "
