@@ -60,7 +60,7 @@ def export_onnx(decoder, path: Path):
     args = (torch.zeros(b, F.POSE_DIM), torch.zeros(b, 7, 3), torch.ones(b, 7), torch.zeros(b, 64))
     batch = torch.export.Dim("batch", min=1, max=4096)
     prog = torch.onnx.export(
-        DecoderStep(decoder),
+        DecoderStep(decoder).eval(),
         args,
         input_names=["pose", "intention", "mask", "z"],
         output_names=["delta"],

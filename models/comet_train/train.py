@@ -185,7 +185,7 @@ def train(args) -> dict:
         state["transitions"] += args.batch * args.steps
         n_log += args.batch * args.steps
         for k, v in losses.items():
-            acc[k] = acc.get(k, 0.0) + float(v)
+            acc[k] = acc.get(k, 0.0) + float(v.detach())
         acc["n"] = acc.get("n", 0) + 1
         epoch = state["transitions"] / rows_per_epoch
         end_of_epoch = state["iter"] % iters_per_epoch == 0

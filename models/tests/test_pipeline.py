@@ -1,0 +1,98 @@
+"""Train -> resume -> export -> onnxruntime -> verify -> GMM on a tiny synthetic dataset the test writes itself."""
+
+import json
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import pytest
+import torch
+
+from comet_train import evaluate, export, gmm, synthetic, train, verify
+from comet_train.jsonio import dumps_f32
+
+SMALL = ["--mlp-width", "32", "--mlp-layers", "4", "--batch", "16", "--steps", "4", "--threads", "1",
+         "--val-samples", "16", "--log-every", "1"]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    root = tmp_path_factory.mktemp("comet")
+    data = synthetic.write_dataset(root / "data", clips=6, frames=60)
+    out = root / "ckpt"
+    args = train.parse_args(["--data", str(data), "--out", str(out), "--epochs", "50", "--max-iters", "2", *SMALL])
+    state = train.train(args)
+    return data, out, state
+
+
+def test_one_training_step_writes_a_checkpoint(trained):
+    data, out, state = trained
+    assert state["iter"] == 2
+    assert (out / "last.pt").exists() and (out / "args.json").exists()
+    assert json.loads((out / "args.json").read_text())["steps"] == 4
+    assert all(np.isfinite(v) for r in state["history"] for k, v in r.items() if isinstance(v, float))
+
+
+def test_resume_continues_from_the_checkpoint(trained, tmp_path):
+    data, out, _ = trained
+    before = torch.load(out / "last.pt", weights_only=False)
+    args = train.parse_args(["--data", str(data), "--out", str(out), "--epochs", "50", "--max-iters", "3", "--resume", *SMALL])
+    state = train.train(args)
+    assert state["iter"] == 3
+    assert state["transitions"] == before["state"]["transitions"] + 16 * 4
+    after = torch.load(out / "last.pt", weights_only=False)
+    changed = [k for k in before["model"] if not torch.equal(before["model"][k], after["model"][k])]
+    assert changed, "resumed training did not update the weights"
+
+
+def test_export_round_trips_through_onnxruntime(trained, tmp_path):
+    data, out, _ = trained
+    model, _ = export.load_model(out / "last.pt")
+    path = tmp_path / "comet.onnx"
+    m = export.export_onnx(model.decoder, path)
+    names = {i.name for i in m.graph.initializer}
+    for n, _ in model.decoder.named_parameters():
+        assert n in names
+    assert m.opset_import[0].version == 20
+    ops = {n.op_type for n in m.graph.node}
+    assert ops <= {"MatMul", "Gemm", "Add", "Mul", "Sub", "LayerNormalization", "Gelu", "Softmax", "Reshape",
+                   "Transpose", "Concat", "Unsqueeze", "Slice", "Shape", "Expand", "Gather", "Squeeze"}, ops
+    rng = np.random.default_rng(0)
+    feed = {"pose": rng.standard_normal((3, 265)).astype(np.float32),
+            "intention": rng.uniform(-1, 1, (3, 7, 3)).astype(np.float32),
+            "mask": np.array([[1, 0, 1, 1, 0, 0, 1], [0] * 7, [1] * 7], np.float32),
+            "z": rng.standard_normal((3, 64)).astype(np.float32)}  # fmt: skip
+    feed["intention"] *= feed["mask"][..., None]
+    got = ort.InferenceSession(str(path)).run(["delta"], feed)[0]
+    with torch.no_grad():
+        want = model.decoder(*(torch.from_numpy(feed[k]) for k in ("pose", "intention", "mask", "z"))).numpy()
+    assert np.abs(got - want).max() < 1e-5
+    meta = export.metadata(model, json.loads((data / "stats.json").read_text()), export.training_summary(torch.load(out / "last.pt", weights_only=False), data))
+    assert meta["architecture"]["mlp_width"] == 32 and len(meta["stats"]["pose_mean"]) == 265
+    json.loads(dumps_f32(meta))
+
+
+def test_verify_writes_a_decoder_golden(trained, tmp_path):
+    data, out, _ = trained
+    model, _ = export.load_model(out / "last.pt")
+    path = tmp_path / "comet.onnx"
+    export.export_onnx(model.decoder, path)
+    golden = tmp_path / "decoder.json"
+    worst = verify.run(out / "last.pt", path, data, golden, steps=5)
+    g = json.loads(golden.read_text())
+    assert len(g["steps"]) == 5 and len(g["steps"][0]["delta"]) == 136 and worst < 1e-5
+
+
+def test_evaluation_and_gmm_run(trained, tmp_path):
+    data, out, _ = trained
+    model, _ = export.load_model(out / "last.pt")
+    ds = verify.Dataset(data)
+    free = evaluate.free_rollout(model.decoder, ds, 0, 1.0, 2, 0)
+    assert free["finite"] in (True, False) and len(free["pelvis_height_m"]) == 2
+    goal = evaluate.goal_reaching(model.decoder, ds, 0, 4, 0, seconds=1.0)
+    assert 0.0 <= goal["success_rate"] <= 1.0
+    target = tmp_path / "gmm.json"
+    gmm.main(["--data", str(data), "--out", str(target), "--k", "2", "--max-frames", "100"])
+    g = json.loads(target.read_text())
+    assert g["k"] == 2 and g["dim"] == 133 and np.array(g["covariances"]).shape == (2, 133, 133)
+    assert abs(sum(g["weights"]) - 1) < 1e-5
