@@ -33,6 +33,7 @@ def parse_args(argv=None):
     p.add_argument("--steps", type=int, default=10, help="transitions per rollout (scheduled-sampling horizon)")
     p.add_argument("--tf-until", type=float, default=0.2, help="fraction of the epochs trained with teacher forcing")
     p.add_argument("--ramp-until", type=float, default=0.6, help="fraction at which free running is reached")
+    p.add_argument("--decay-from", type=float, default=0.8, help="fraction after which lr decays linearly to 10 %%")
     p.add_argument("--beta", type=float, default=1e-2)
     p.add_argument("--free-bits", type=float, default=0.02, help="KL floor per latent dimension, nats")
     p.add_argument("--w-pos", type=float, default=100.0, help="weight of the all-joint position MSE (m²)")
@@ -171,8 +172,14 @@ def train(args) -> dict:
     t_log, n_log = time.time(), 0
     acc = {}
     while state["iter"] < total_iters:
+        # Progress drives the schedules; with a time budget, whichever of iterations and time is further along.
         progress = state["iter"] / total_iters
+        if args.max_minutes:
+            progress = max(progress, (time.time() - t_start) / (args.max_minutes * 60))
         p_ar = ar_probability(progress, args)
+        lr_scale = 1.0 - 0.9 * max(0.0, progress - args.decay_from) / max(1.0 - args.decay_from, 1e-9)
+        for group in opt.param_groups:
+            group["lr"] = args.lr * lr_scale
         idx = rng.integers(0, len(starts), size=args.batch)
         goals, goal_mask = sample_goals(ds, starts[idx], ends[idx], args.steps, rng, {})
         start = torch.from_numpy(starts[idx]).to(device)
@@ -205,7 +212,7 @@ def train(args) -> dict:
         if end_of_epoch or stop or state["iter"] >= total_iters:
             v = validate(model, ds, val, args, gen)
             state["seconds"] = time.time() - t_start
-            record = {"epoch": round(epoch, 3), "iter": state["iter"], "p_ar": p_ar, "minutes": state["seconds"] / 60, **v}
+            record = {"epoch": round(epoch, 3), "iter": state["iter"], "p_ar": p_ar, "lr": args.lr * lr_scale, "minutes": state["seconds"] / 60, **v}
             state["history"].append(record)
             print("validation " + json.dumps(record), flush=True)
             with open(out / "log.jsonl", "a") as f:
