@@ -67,15 +67,50 @@ def export_onnx(decoder, path: Path):
         opset_version=OPSET,
         dynamo=True,
         dynamic_shapes={"pose": {0: batch}, "intention": {0: batch}, "mask": {0: batch}, "z": {0: batch}},
-        optimize=True,
+        optimize=False,
         verbose=False,
     )
+    optimize_keeping_weights(prog.model)
     prog.save(str(path), external_data=False)
     m = onnx.load(str(path))
     rename_initializers(m, decoder)
     onnx.checker.check_model(m)
     onnx.save(m, str(path))
     return m
+
+
+def optimize_keeping_weights(model) -> None:
+    """onnxscript's default optimisation without the two steps that would hide weights from a runtime reading
+    initializers by name: folding `Transpose(W)` into an anonymous constant, and merging equal initializers
+    (e.g. untrained LayerNorm weights)."""
+    import onnx_ir as ir
+    from onnx_ir.passes import common
+    from onnxscript import rewriter
+    from onnxscript.optimizer import _constant_folding
+
+    keep = lambda node: False if node.op_type == "Transpose" else None  # noqa: E731
+    passes = ir.passes.Sequential(
+        common.InlinePass(),
+        ir.passes.PassManager(
+            [
+                _constant_folding.FoldConstantsPass(
+                    shape_inference=True, input_size_limit=8192, output_size_limit=262144, should_fold=keep
+                ),
+                rewriter.RewritePass(rewriter._DEFAULT_REWRITE_RULES),
+                common.RemoveUnusedNodesPass(),
+                common.RemoveUnusedFunctionsPass(),
+                common.RemoveUnusedOpsetsPass(),
+            ],
+            steps=2,
+            early_stop=True,
+        ),
+        common.RemoveUnusedNodesPass(),
+        common.LiftConstantsToInitializersPass(lift_all_constants=True, size_limit=0),
+        common.CommonSubexpressionEliminationPass(),
+        common.OutputFixPass(),
+        common.NameFixPass(),
+    )
+    passes(model)
 
 
 def rename_initializers(m, decoder):

@@ -18,8 +18,12 @@ from .rollout import rollout
 TOLERANCE = 1e-5
 
 
-def held_out_start(ds: Dataset) -> int:
-    """First row of the first test-split window (validation if there is no test split)."""
+def held_out_start(ds: Dataset, category: str = "locomotion:walk") -> int:
+    """First row of the first test-split clip of `category` (a standing start), else of the first test window
+    (validation, then training, if there is no test split)."""
+    for c in ds.clips:
+        if c.get("split") == "test" and c.get("category") == category and "first_row" in c:
+            return int(c["first_row"])
     for split in (2, 1, 0):
         w = ds.windows[ds.windows[:, 2] == split]
         if len(w):
