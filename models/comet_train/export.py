@@ -229,12 +229,16 @@ def training_summary(ck: dict, data: Path) -> dict:
 
 
 def find_minutes(manifest: dict):
-    """Total minutes kept, from whichever summary field the dataset builder wrote."""
-    for key in ("total_minutes", "minutes_kept", "kept_minutes", "minutes"):
-        v = manifest.get(key)
-        if isinstance(v, (int, float)):
-            return v
-    return None
+    """Minutes kept in total and per split (manifest `minutes_per_split`), and per source."""
+    per_split = manifest.get("minutes_per_split")
+    if not isinstance(per_split, dict):
+        return None
+    sources = {k: round(v.get("kept_minutes", 0.0), 2) for k, v in manifest.get("per_source", {}).items()}
+    return {
+        "total": round(sum(per_split.values()), 2),
+        "per_split": {k: round(v, 2) for k, v in per_split.items()},
+        "per_source": sources,
+    }
 
 
 if __name__ == "__main__":
