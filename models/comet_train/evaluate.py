@@ -11,11 +11,11 @@ import torch
 from . import features as F
 from .data import Dataset
 from .export import load_model
-from .rollout import rollout
+from .rollout import Feedback, rollout
 from .verify import held_out_start
 
 
-def free_rollout(decoder, ds, row, seconds, trials, seed):
+def free_rollout(decoder, ds, row, seconds, trials, seed, rgf=None):
     """`trials` goal-free rollouts of `seconds` from one held-out pose: finiteness, heights, floor contact."""
     steps = int(seconds * 30)
     pose = ds.poses[row : row + 1].repeat(trials, 1)
@@ -23,7 +23,7 @@ def free_rollout(decoder, ds, row, seconds, trials, seed):
     goals = torch.zeros(trials, 6, 3)
     mask = torch.zeros(trials, 6)
     gen = torch.Generator().manual_seed(seed)
-    pos, roots, poses, _ = rollout(decoder, ds.stats, pose, root, goals, mask, steps, gen)
+    pos, roots, poses, _ = rollout(decoder, ds.stats, pose, root, goals, mask, steps, gen, rgf=rgf)
     train_rows = torch.from_numpy(ds.rows("train"))
     h_train = ds.poses[train_rows, F.POSE_HEIGHT]
     heights = poses[..., F.POSE_HEIGHT]
@@ -46,7 +46,7 @@ def free_rollout(decoder, ds, row, seconds, trials, seed):
     }
 
 
-def goal_reaching(decoder, ds, row, trials, seed, distance=3.0, seconds=8.0, radius=0.2):
+def goal_reaching(decoder, ds, row, trials, seed, distance=3.0, seconds=8.0, radius=0.2, rgf=None):
     """Pelvis goal `distance` away in a random direction (at the start pelvis height); success = within
     `radius` (3D) at any frame of `seconds`."""
     rng = np.random.default_rng(seed)
@@ -60,7 +60,7 @@ def goal_reaching(decoder, ds, row, trials, seed, distance=3.0, seconds=8.0, rad
     mask = torch.zeros(trials, 6)
     mask[:, 0] = 1.0
     gen = torch.Generator().manual_seed(seed)
-    pos, _, poses, _ = rollout(decoder, ds.stats, pose, root, goals, mask, int(seconds * 30), gen)
+    pos, _, poses, _ = rollout(decoder, ds.stats, pose, root, goals, mask, int(seconds * 30), gen, rgf=rgf)
     d3 = torch.linalg.vector_norm(pos[:, :, 0] - goals[:, 0], dim=-1).amin(0)
     dxy = torch.linalg.vector_norm(pos[:, :, 0, :2] - goals[:, 0, :2], dim=-1).amin(0)
     return {
@@ -86,6 +86,8 @@ def main(argv=None):
     p.add_argument("--goal-trials", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--gmm", default="", help="RGF reference (rgf-walk-gmm.json): also evaluate with feedback")
+    p.add_argument("--alpha", type=float, default=0.01)
     a = p.parse_args(argv)
     torch.set_num_threads(a.threads)
     model, _ = load_model(Path(a.checkpoint))
@@ -96,6 +98,11 @@ def main(argv=None):
         "free_rollout": free_rollout(model.decoder, ds, row, a.seconds, a.free_trials, a.seed),
         "pelvis_goal": goal_reaching(model.decoder, ds, row, a.goal_trials, a.seed),
     }
+    if a.gmm:
+        rgf = Feedback(json.loads(Path(a.gmm).read_text()), a.alpha)
+        result["rgf"] = {"alpha": a.alpha, "stop_m": rgf.stop_m}
+        result["free_rollout_rgf"] = free_rollout(model.decoder, ds, row, a.seconds, a.free_trials, a.seed, rgf)
+        result["pelvis_goal_rgf"] = goal_reaching(model.decoder, ds, row, a.goal_trials, a.seed, rgf=rgf)
     Path(a.out).write_text(json.dumps(result, indent=1))
     print(json.dumps(result, indent=1))
 

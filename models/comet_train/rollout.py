@@ -6,16 +6,20 @@ from . import features as F
 
 
 @torch.no_grad()
-def rollout(decoder, stats, pose, root, goals, goal_mask, steps: int, gen: torch.Generator, step_fn=None, record=False):
+def rollout(
+    decoder, stats, pose, root, goals, goal_mask, steps: int, gen: torch.Generator, step_fn=None, record=False, rgf=None
+):
     """Runs `steps` transitions from pose [B,265] / root [B,3] toward world goals [B,6,3] with goal_mask [B,6]
     (a callable `goal_mask(step)` may switch goals over time). z ~ N(0, I) from `gen` every step.
 
     `step_fn(pose_std, intention, mask, z) -> delta_std` replaces the torch decoder (e.g. onnxruntime).
+    `rgf` (a `Feedback`) applies Reference-Guided Feedback after each update.
     Returns per-step world positions [T+1,B,22,3], roots [T+1,B,3], poses [T+1,B,265] and, with `record`, the
     decoder inputs/outputs of every step.
     """
     positions = [F.world_positions(pose, root)]
     roots, poses, steps_log = [root], [pose], []
+    active = torch.ones(pose.shape[0], dtype=torch.bool)
     for i in range(steps):
         m = goal_mask(i) if callable(goal_mask) else goal_mask
         tokens, mask = F.intention(positions[-1], root, goals, m)
@@ -24,8 +28,43 @@ def rollout(decoder, stats, pose, root, goals, goal_mask, steps: int, gen: torch
         delta_s = step_fn(pose_s, tokens, mask, z) if step_fn else decoder(pose_s, tokens, mask, z)
         if record:
             steps_log.append({"pose": pose_s, "intention": tokens, "mask": mask, "z": z, "delta": delta_s})
-        pose, root, pos = F.apply_delta(pose, root, stats.delta_raw(delta_s))
+        delta = stats.delta_raw(delta_s)
+        next_pose, next_root, pos = F.apply_delta(pose, root, delta)
+        if rgf is not None:
+            delta, active = rgf.correct(delta, next_pose, next_root, goals, m, active)
+            next_pose, next_root, pos = F.apply_delta(pose, root, delta)
+        pose, root = next_pose, next_root
         positions.append(pos)
         roots.append(root)
         poses.append(pose)
     return torch.stack(positions), torch.stack(roots), torch.stack(poses), steps_log
+
+
+class Feedback:
+    """Reference-Guided Feedback (Algorithm 1, lines 6-13): f = p[0:133] is pulled toward the mean of the
+    Mahalanobis-nearest GMM component, f += alpha (mu_k* - f); stops for good once the pelvis XY is within
+    `stop_m` of the mean XY of the active goals. The correction is added to δ's f channels and the update re-run
+    from the previous state (so velocities stay relative to the previous frame)."""
+
+    def __init__(self, gmm: dict, alpha: float = 0.01, stop_m: float = 1.0):
+        self.means = torch.tensor(gmm["means"], dtype=torch.float64)
+        cov = torch.tensor(gmm["covariances"], dtype=torch.float64)
+        chol = torch.linalg.cholesky(cov)
+        eye = torch.eye(cov.shape[-1], dtype=torch.float64).expand_as(cov)
+        self.whiten = torch.linalg.solve_triangular(chol, eye, upper=False)  # C^-1: |C^-1 (f - mu)| = Mahalanobis
+        self.alpha, self.stop_m = alpha, stop_m
+
+    def correct(self, delta, next_pose, next_root, goals, goal_mask, active):
+        f = next_pose[:, : F.RGF_DIM].double()
+        diff = f[:, None, :] - self.means[None]
+        d2 = torch.einsum("kij,bkj->bki", self.whiten, diff).pow(2).sum(-1)
+        nearest = d2.argmin(-1)
+        corr = (self.alpha * (self.means[nearest] - f)).float() * active[:, None].float()
+        delta = delta.clone()
+        delta[:, F.DELTA_HEIGHT] += corr[:, 0]
+        delta[:, F.DELTA_ROT6D :] += corr[:, 1:]
+        m = goal_mask.float()
+        count = m.sum(-1)
+        mean_xy = (goals[..., :2] * m[..., None]).sum(-2) / count.clamp_min(1.0)[:, None]
+        near = (count > 0) & (torch.linalg.vector_norm(next_root[:, :2] - mean_xy, dim=-1) < self.stop_m)
+        return delta, active & ~near

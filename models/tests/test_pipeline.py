@@ -96,3 +96,22 @@ def test_evaluation_and_gmm_run(trained, tmp_path):
     g = json.loads(target.read_text())
     assert g["k"] == 2 and g["dim"] == 133 and np.array(g["covariances"]).shape == (2, 133, 133)
     assert abs(sum(g["weights"]) - 1) < 1e-5
+
+
+def test_feedback_pulls_f_toward_the_nearest_mean_and_stops_near_the_goal():
+    from comet_train import features as F
+    from comet_train.rollout import Feedback
+
+    eye = np.eye(133).tolist()
+    gmm_dict = {"means": [[0.0] * 133, [5.0] * 133], "covariances": [eye, eye]}
+    rgf = Feedback(gmm_dict, alpha=0.1, stop_m=1.0)
+    pose = torch.zeros(2, F.POSE_DIM)
+    pose[:, : F.RGF_DIM] = 1.0  # nearer the zero mean
+    root = torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    goals = torch.zeros(2, 6, 3)
+    goals[1, 0, 0] = 0.5  # sample 1: the goal is within the stop distance
+    mask = torch.tensor([[0.0] * 6, [1.0, 0, 0, 0, 0, 0]])
+    delta, active = rgf.correct(torch.zeros(2, F.DELTA_DIM), pose, root, goals, mask, torch.ones(2, dtype=torch.bool))
+    assert torch.allclose(delta[:, F.DELTA_HEIGHT], torch.full((2,), -0.1))
+    assert torch.allclose(delta[:, F.DELTA_ROT6D :], torch.full((2, 132), -0.1))
+    assert active.tolist() == [True, False]
