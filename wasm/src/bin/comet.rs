@@ -9,6 +9,9 @@ use comet::import;
 use comet::prep;
 use comet::skeleton::JOINT_NAMES;
 
+#[path = "comet/eval_cli.rs"]
+mod eval_cli;
+
 #[derive(Parser)]
 #[command(name = "comet", version, about = "COMET motion core: BVH/AMC import, retargeting, dataset building")]
 struct Cli {
@@ -80,6 +83,8 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// Run an evaluation protocol of supplementary D and write its report (JSON, optionally Markdown).
+    Eval(Box<eval_cli::EvalArgs>),
 }
 
 fn import_options(read: &ReadArgs) -> ImportOptions {
@@ -149,6 +154,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 out.display()
             );
         }
+        Command::Eval(args) => eval_cli::run(*args)?,
     }
     Ok(())
 }

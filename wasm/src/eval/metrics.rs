@@ -4,8 +4,11 @@
 //!
 //! With a skeleton instead of a mesh, "the lowest point of the body" is the lowest of the four foot joints
 //! (ankles and toes), per frame.
+//!
+//! In-betweening (Harvey et al. 2020, supplementary D.4): keyframe error, L2P (global positions normalised per
+//! channel), L2Q (global quaternions) and NPSS (power-spectrum similarity, Gopalakrishnan et al. 2019).
 
-use glam::Vec3;
+use glam::{Quat, Vec3};
 
 use crate::skeleton::{CanonicalJoint, FOOT_JOINTS, JOINT_COUNT};
 
@@ -92,12 +95,155 @@ pub fn skating_ratio(frames: &[[Vec3; JOINT_COUNT]], fps: f32) -> f32 {
     skating.iter().filter(|&&s| s).count() as f32 / n as f32
 }
 
+/// Mean distance of the 22 joints between two frames, metres (the keyframe error at the last frame).
+pub fn mean_joint_error_m(generated: &[Vec3; JOINT_COUNT], truth: &[Vec3; JOINT_COUNT]) -> f32 {
+    generated.iter().zip(truth).map(|(g, t)| g.distance(*t)).sum::<f32>() / JOINT_COUNT as f32
+}
+
+/// L2P: per frame, the L2 norm over all 66 channels of the position difference, each channel divided by its
+/// standard deviation `std_m` (joint-major, xyz); the mean over frames. Frames are paired up to the shorter.
+pub fn l2p(generated: &[[Vec3; JOINT_COUNT]], truth: &[[Vec3; JOINT_COUNT]], std_m: &[f32; JOINT_COUNT * 3]) -> f64 {
+    let n = generated.len().min(truth.len());
+    if n == 0 {
+        return f64::NAN;
+    }
+    let mut total = 0.0f64;
+    for (g, t) in generated.iter().zip(truth) {
+        let mut sum_sq = 0.0f64;
+        for j in 0..JOINT_COUNT {
+            let d = (g[j] - t[j]).to_array();
+            for c in 0..3 {
+                let s = std_m[j * 3 + c].max(1e-6) as f64;
+                sum_sq += (d[c] as f64 / s).powi(2);
+            }
+        }
+        total += sum_sq.sqrt();
+    }
+    total / n as f64
+}
+
+/// L2Q: per frame, the L2 norm over the 22 joints' global quaternions (4 components each) of their difference,
+/// each generated quaternion taken in the hemisphere of its ground truth (q and −q are one rotation); the mean
+/// over frames.
+pub fn l2q(generated: &[[Quat; JOINT_COUNT]], truth: &[[Quat; JOINT_COUNT]]) -> f64 {
+    let n = generated.len().min(truth.len());
+    if n == 0 {
+        return f64::NAN;
+    }
+    let mut total = 0.0f64;
+    for (g, t) in generated.iter().zip(truth) {
+        let mut sum_sq = 0.0f64;
+        for j in 0..JOINT_COUNT {
+            let q = if g[j].dot(t[j]) < 0.0 { -g[j] } else { g[j] };
+            sum_sq += (q - t[j]).length_squared() as f64;
+        }
+        total += sum_sq.sqrt();
+    }
+    total / n as f64
+}
+
+/// The 88 NPSS channels of a sequence of global rotations: each joint's quaternion (x, y, z, w), made
+/// continuous in time (a quaternion is flipped when it points away from the previous frame's), frame-major.
+pub fn quaternion_channels(rotations: &[[Quat; JOINT_COUNT]]) -> Vec<f32> {
+    let mut out = Vec::with_capacity(rotations.len() * JOINT_COUNT * 4);
+    let mut previous = [Quat::IDENTITY; JOINT_COUNT];
+    for (t, frame) in rotations.iter().enumerate() {
+        for j in 0..JOINT_COUNT {
+            let q = if t > 0 && frame[j].dot(previous[j]) < 0.0 { -frame[j] } else { frame[j] };
+            previous[j] = q;
+            out.extend_from_slice(&q.to_array());
+        }
+    }
+    out
+}
+
+/// One sequence's share of NPSS: Σ_c w_c·EMD_c and Σ_c w_c over its channels, so sequences pool into
+/// `NPSS = Σ weighted_emd / Σ weight` (LAFAN1's benchmark averages over all sequences and channels at once).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct NpssTerms {
+    pub weighted_emd: f64,
+    pub weight: f64,
+}
+
+impl NpssTerms {
+    pub fn value(&self) -> f64 {
+        if self.weight > 0.0 {
+            self.weighted_emd / self.weight
+        } else {
+            0.0
+        }
+    }
+}
+
+/// NPSS terms of `generated` against `truth`, both `frames × channels` (frame-major). Per channel: the power
+/// spectrum |DFT|² over time (all `frames` bins, as LAFAN1's benchmark), normalised to sum 1, its cumulative sum;
+/// EMD = Σ_k |CDF_gen(k) − CDF_truth(k)|; weight = the truth's total power. A channel whose generated power is
+/// zero counts as an all-zero CDF. Unlike LAFAN1's `fast_npss`, which squares only the real part of the DFT,
+/// this is the proper power spectrum of the original NPSS.
+pub fn npss_terms(generated: &[f32], truth: &[f32], channels: usize) -> NpssTerms {
+    if channels == 0 || generated.len() != truth.len() || truth.len() % channels != 0 {
+        return NpssTerms::default();
+    }
+    let frames = truth.len() / channels;
+    if frames == 0 {
+        return NpssTerms::default();
+    }
+    let (cos, sin): (Vec<f64>, Vec<f64>) = (0..frames)
+        .map(|m| {
+            let a = -std::f64::consts::TAU * m as f64 / frames as f64;
+            (a.cos(), a.sin())
+        })
+        .unzip();
+    let power = |data: &[f32], c: usize, out: &mut Vec<f64>| {
+        out.clear();
+        for k in 0..frames {
+            let (mut re, mut im) = (0.0f64, 0.0f64);
+            for t in 0..frames {
+                let x = data[t * channels + c] as f64;
+                let m = (k * t) % frames;
+                re += x * cos[m];
+                im += x * sin[m];
+            }
+            out.push(re * re + im * im);
+        }
+    };
+    let (mut pg, mut pt) = (Vec::with_capacity(frames), Vec::with_capacity(frames));
+    let mut terms = NpssTerms::default();
+    for c in 0..channels {
+        power(generated, c, &mut pg);
+        power(truth, c, &mut pt);
+        let (total_g, total_t) = (pg.iter().sum::<f64>(), pt.iter().sum::<f64>());
+        if !(total_t > 0.0) || !total_t.is_finite() {
+            continue;
+        }
+        let (mut cdf_g, mut cdf_t, mut emd) = (0.0f64, 0.0f64, 0.0f64);
+        for k in 0..frames {
+            if total_g > 0.0 && total_g.is_finite() {
+                cdf_g += pg[k] / total_g;
+            }
+            cdf_t += pt[k] / total_t;
+            emd += (cdf_g - cdf_t).abs();
+        }
+        terms.weighted_emd += total_t * emd;
+        terms.weight += total_t;
+    }
+    terms
+}
+
 /// Mean and the half-width of its 95 % confidence interval (normal approximation, 1.96 standard errors).
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+/// NaN (an empty sample, or n = 1 for the interval) is written as JSON `null` and read back as NaN.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Estimate {
+    #[serde(deserialize_with = "nan_from_null")]
     pub mean: f64,
+    #[serde(deserialize_with = "nan_from_null")]
     pub ci95: f64,
     pub n: usize,
+}
+
+/// Reads a JSON number, or `null` (serde_json's spelling of NaN and infinity) as NaN.
+pub fn nan_from_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(<Option<f64> as serde::Deserialize>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 pub fn estimate(values: &[f64]) -> Estimate {
@@ -164,6 +310,69 @@ mod tests {
             }
         }
         assert!((foot_skate(&frames, 30.0) - 0.5).abs() < 1e-6);
+    }
+
+    fn sine_channels(frames: usize, cycles: f32, phase: f32) -> Vec<f32> {
+        (0..frames).map(|t| (std::f32::consts::TAU * cycles * t as f32 / frames as f32 + phase).cos()).collect()
+    }
+
+    #[test]
+    fn npss_of_identical_sequences_is_zero_and_of_shifted_frequencies_is_known() {
+        let a = sine_channels(16, 2.0, 0.0);
+        assert!(npss_terms(&a, &a, 1).value().abs() < 1e-12);
+        // A phase shift leaves the power spectrum unchanged.
+        assert!(npss_terms(&sine_channels(16, 2.0, 1.0), &a, 1).value().abs() < 1e-9);
+        // Power at bins {2, 14} against {3, 13}: the CDFs differ by 0.5 at bins 2 and 13, EMD = 1.
+        let b = sine_channels(16, 3.0, 0.0);
+        assert!((npss_terms(&b, &a, 1).value() - 1.0).abs() < 1e-9);
+        // Two channels pool by the truth's power: the zero-EMD channel with 4× the power weighs 4×.
+        let mut two_truth = Vec::new();
+        let mut two_gen = Vec::new();
+        for t in 0..16 {
+            two_truth.extend_from_slice(&[a[t], 2.0 * a[t]]);
+            two_gen.extend_from_slice(&[b[t], 2.0 * a[t]]);
+        }
+        assert!((npss_terms(&two_gen, &two_truth, 2).value() - 1.0 / 5.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn l2p_of_a_shifted_sequence_is_the_normalised_shift() {
+        let truth = gliding(10, 0.02, 0.0);
+        let shifted: Vec<_> = truth.iter().map(|f| f.map(|p| p + Vec3::new(0.3, 0.0, 0.0))).collect();
+        let mut std = [1.0f32; JOINT_COUNT * 3];
+        for j in 0..JOINT_COUNT {
+            std[j * 3] = 0.5;
+        }
+        // Every joint moved 0.3 m in x with σ_x = 0.5: √(22 · 0.6²).
+        let expected = (JOINT_COUNT as f64).sqrt() * 0.6;
+        assert!((l2p(&shifted, &truth, &std) - expected).abs() < 1e-5);
+        assert_eq!(l2p(&truth, &truth, &std), 0.0);
+        assert!((mean_joint_error_m(&shifted[3], &truth[3]) - 0.3).abs() < 1e-6);
+    }
+
+    #[test]
+    fn l2q_ignores_the_quaternion_sign_and_measures_a_known_rotation() {
+        let truth = vec![[Quat::IDENTITY; JOINT_COUNT]; 3];
+        let flipped = vec![[-Quat::IDENTITY; JOINT_COUNT]; 3];
+        assert!(l2q(&flipped, &truth).abs() < 1e-9);
+        // Rotating every joint by θ about Z: |q − 1| = 2 sin(θ/4) per joint, √22 times that per frame.
+        let theta = 0.8f32;
+        let turned = vec![[Quat::from_rotation_z(theta); JOINT_COUNT]; 3];
+        let expected = (JOINT_COUNT as f64).sqrt() * 2.0 * (theta as f64 / 4.0).sin();
+        assert!((l2q(&turned, &truth) - expected).abs() < 1e-5);
+        // Continuity flips a sign change over time away, so the channels stay smooth.
+        let channels = quaternion_channels(&[[Quat::IDENTITY; JOINT_COUNT], [-Quat::IDENTITY; JOINT_COUNT]]);
+        assert_eq!(channels[JOINT_COUNT * 4 + 3], 1.0);
+    }
+
+    #[test]
+    fn estimates_round_trip_through_json_with_nan_as_null() {
+        let e = estimate(&[2.0]);
+        let text = serde_json::to_string(&e).unwrap();
+        assert!(text.contains("null"));
+        let back: Estimate = serde_json::from_str(&text).unwrap();
+        assert_eq!(back.mean, 2.0);
+        assert!(back.ci95.is_nan());
     }
 
     #[test]

@@ -1,0 +1,306 @@
+//! `comet eval`: the evaluation protocols of supplementary D on the command line (argument parsing, model and
+//! dataset loading, progress on stderr, report files). The work itself is `comet::eval`.
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use clap::{Args, ValueEnum};
+use comet::engine::EngineConfig;
+use comet::eval::dataset::Dataset;
+use comet::eval::protocol::{self, ModelSource, Progress, Protocol, Settings, Setup, Shard};
+use comet::eval::reference::{self, ReferenceOptions, RgfChoice};
+use comet::eval::report::{self, ModelInfo, Report};
+use comet::eval::{self, sha256, Request};
+use comet::feedback::FeedbackConfig;
+use comet::skeleton::CONTROLLABLE_JOINTS;
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum ProtocolArg {
+    SingleJoint,
+    MultiJoint,
+    Sequential,
+    Inbetween,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+pub enum OnOff {
+    On,
+    Off,
+}
+
+#[derive(Args)]
+pub struct EvalArgs {
+    /// The protocol (supplementary D.1–D.4). Not needed with --merge or --render.
+    #[arg(long, value_enum)]
+    protocol: Option<ProtocolArg>,
+    /// Trials per case (5 in the paper).
+    #[arg(long, default_value_t = 5)]
+    trials: usize,
+    /// Held-out initial poses (6 in the paper).
+    #[arg(long, default_value_t = 6)]
+    initial_poses: usize,
+    /// Multi-joint: held-out target poses (6 in the paper).
+    #[arg(long, default_value_t = 6)]
+    target_poses: usize,
+    /// Frames per clip, the initial one included (240 = 8 s); per segment for the sequential protocol.
+    #[arg(long, default_value_t = 240)]
+    frames: usize,
+    /// Single-joint: the controlled joint(s), e.g. right_wrist (default) or `all` for the six.
+    #[arg(long, value_delimiter = ',')]
+    joint: Vec<String>,
+    /// Multi-joint: numbers of simultaneously controlled joints (default 1..6).
+    #[arg(long, value_delimiter = ',')]
+    joint_counts: Vec<usize>,
+    /// In-betweening: intervals between the keyframes, seconds (default 0.5,1,2,4,8).
+    #[arg(long, value_delimiter = ',')]
+    intervals_secs: Vec<f32>,
+    /// In-betweening: held-out windows per interval.
+    #[arg(long, default_value_t = 6)]
+    windows: usize,
+    /// Run the part i of n (1-based): cases with index ≡ i−1 (mod n).
+    #[arg(long, default_value = "1/1")]
+    shard: String,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// The report (JSON).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Also write the report as Markdown, beside the supplementary's numbers.
+    #[arg(long)]
+    markdown: Option<PathBuf>,
+    /// Write one JSON per clip (case, goals, joint positions per frame) into this folder.
+    #[arg(long)]
+    dump: Option<PathBuf>,
+    /// The model (`comet.json` beside it).
+    #[arg(long, default_value = "models/comet.onnx")]
+    model: PathBuf,
+    /// Development only: random weights instead of a model file; reports say so. Never for results.
+    #[arg(long, hide = true)]
+    untrained: bool,
+    /// The prepared dataset (default: $COMET_DATA_DIR).
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Reference-Guided Feedback on or off (off = Table 2's K = 0).
+    #[arg(long, value_enum, default_value = "on")]
+    rgf: OnOff,
+    /// GMM components of the walking reference (Table 2: 3, 5, 10, 30, 50, 100).
+    #[arg(long)]
+    k: Option<usize>,
+    /// Feedback scale α (C.2).
+    #[arg(long)]
+    alpha: Option<f32>,
+    /// Feedback stopping distance d_goal, metres (C.3).
+    #[arg(long)]
+    d_goal: Option<f32>,
+    /// Scale of the latent sample.
+    #[arg(long, default_value_t = 1.0)]
+    latent_scale: f32,
+    /// The shipped walking GMM, used for K = 50 when present.
+    #[arg(long, default_value = "models/rgf-walk-gmm.json")]
+    gmm: PathBuf,
+    /// Where fitted GMMs are cached (default: a folder in the system's temporary directory).
+    #[arg(long)]
+    gmm_cache: Option<PathBuf>,
+    /// Walking frames the GMM is fitted on (evenly strided subsample).
+    #[arg(long, default_value_t = reference::DEFAULT_FIT_FRAMES)]
+    gmm_frames: usize,
+    /// EM iteration cap of the GMM fit.
+    #[arg(long, default_value_t = reference::DEFAULT_FIT_ITERATIONS)]
+    gmm_iter: usize,
+    /// Merge shard reports of one run into one report (-o) instead of running.
+    #[arg(long, num_args = 1..)]
+    merge: Vec<PathBuf>,
+    /// Render existing reports as Markdown (--markdown) instead of running; several single-joint reports
+    /// with different K become the Table 2 ablation.
+    #[arg(long, num_args = 1..)]
+    render: Vec<PathBuf>,
+}
+
+fn read_report(path: &Path) -> Result<Report, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn write(path: &Path, text: &str) -> Result<(), String> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    }
+    std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn commit_hash() -> String {
+    std::process::Command::new("git")
+        .args(["rev-parse", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .and_then(|o| String::from_utf8(o.stdout).ok())
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+fn print_progress(p: Progress) {
+    let rate = if p.elapsed_secs > 0.0 { p.done as f64 / p.elapsed_secs } else { 0.0 };
+    let eta = if rate > 0.0 { format!("{:.0} s", (p.total - p.done) as f64 / rate) } else { "?".into() };
+    eprint!("\r  {}/{} cases, {:.2} cases/s, {:.0} s elapsed, ETA {eta}   ", p.done, p.total, rate, p.elapsed_secs);
+    let _ = std::io::stderr().flush();
+}
+
+pub fn run(args: EvalArgs) -> Result<(), String> {
+    if !args.merge.is_empty() {
+        let reports = args.merge.iter().map(|p| read_report(p)).collect::<Result<Vec<_>, _>>()?;
+        let merged =
+            report::merge(&reports).ok_or("the reports are not shards of one run (protocol or settings differ)")?;
+        let output = args.output.as_ref().ok_or("--merge needs -o")?;
+        write(output, &serde_json::to_string_pretty(&merged).map_err(|e| e.to_string())?)?;
+        if let Some(md) = &args.markdown {
+            write(md, &report::markdown(&merged))?;
+        }
+        eprintln!("merged {} reports ({} cases) into {}", reports.len(), merged.cases_run, output.display());
+        return Ok(());
+    }
+    if !args.render.is_empty() {
+        let reports = args.render.iter().map(|p| read_report(p)).collect::<Result<Vec<_>, _>>()?;
+        let md = args.markdown.as_ref().ok_or("--render needs --markdown")?;
+        let ks: std::collections::BTreeSet<usize> = reports.iter().map(|r| r.rgf.k).collect();
+        let text = if reports.len() > 1 && ks.len() > 1 && reports.iter().all(|r| r.protocol == Protocol::SingleJoint) {
+            report::k_ablation_markdown(&reports)
+        } else {
+            reports.iter().map(report::markdown).collect::<Vec<_>>().join("\n")
+        };
+        write(md, &text)?;
+        eprintln!("wrote {}", md.display());
+        return Ok(());
+    }
+    let protocol = match args.protocol.ok_or("--protocol is required")? {
+        ProtocolArg::SingleJoint => Protocol::SingleJoint,
+        ProtocolArg::MultiJoint => Protocol::MultiJoint,
+        ProtocolArg::Sequential => Protocol::Sequential,
+        ProtocolArg::Inbetween => Protocol::Inbetween,
+    };
+    let shard =
+        Shard::parse(&args.shard).ok_or_else(|| format!("--shard {}: expected i/n with 1 ≤ i ≤ n", args.shard))?;
+    let mut settings = Settings::paper(protocol);
+    settings.trials = args.trials;
+    settings.initial_poses = args.initial_poses;
+    settings.target_poses = args.target_poses;
+    settings.clip_frames = args.frames;
+    settings.seed = args.seed;
+    settings.windows_per_interval = args.windows;
+    if args.joint.iter().any(|j| j == "all") {
+        settings.joints = CONTROLLABLE_JOINTS.iter().map(|j| j.name().to_string()).collect();
+    } else if !args.joint.is_empty() {
+        settings.joints = args.joint.clone();
+    }
+    if !args.joint_counts.is_empty() {
+        settings.joint_counts = args.joint_counts.clone();
+    }
+    if !args.intervals_secs.is_empty() {
+        settings.intervals_frames =
+            args.intervals_secs.iter().map(|s| (s * comet::prep::FPS).round() as usize).collect();
+    }
+    let data_dir = args.data.clone().or_else(Dataset::dir_from_env);
+    let mut data = match &data_dir {
+        Some(d) => Some(Dataset::open(d).map_err(|e| e.to_string())?),
+        None => None,
+    };
+    if data.is_none() && !args.untrained {
+        return Err("the protocols need the held-out poses of the dataset: pass --data or set COMET_DATA_DIR".into());
+    }
+    let (model, model_info) = if args.untrained {
+        eprintln!("WARNING: untrained model (random weights): the numbers are not results");
+        (ModelSource::Untrained(7), ModelInfo { untrained: true, path: None, sha256: None, metadata_sha256: None })
+    } else {
+        let bytes = std::fs::read(&args.model).map_err(|e| format!("{}: {e}", args.model.display()))?;
+        let meta_path = args.model.with_file_name("comet.json");
+        let metadata_json = std::fs::read_to_string(&meta_path).map_err(|e| format!("{}: {e}", meta_path.display()))?;
+        let info = ModelInfo {
+            untrained: false,
+            path: Some(args.model.display().to_string()),
+            sha256: Some(sha256::hex_digest(&bytes)),
+            metadata_sha256: Some(sha256::hex_digest(metadata_json.as_bytes())),
+        };
+        let source = ModelSource::Onnx { bytes, metadata_json };
+        source.build().map_err(|e| format!("{}: {e}", args.model.display()))?;
+        (source, info)
+    };
+    let choice = match (args.rgf, args.k) {
+        (OnOff::Off, _) => RgfChoice::Off,
+        (OnOff::On, Some(k)) => RgfChoice::Components(k),
+        (OnOff::On, None) => RgfChoice::Default,
+    };
+    let cache_dir = args.gmm_cache.clone().unwrap_or_else(|| std::env::temp_dir().join("comet-eval-gmm"));
+    let reference_options = ReferenceOptions {
+        choice,
+        default_gmm: &args.gmm,
+        cache_dir: Some(&cache_dir),
+        max_frames: args.gmm_frames,
+        max_iter: args.gmm_iter,
+    };
+    let (reference, rgf) =
+        reference::build(&reference_options, data.as_mut(), &mut |m| eprintln!("{m}")).map_err(|e| e.to_string())?;
+    let mut feedback = FeedbackConfig::default();
+    if let Some(a) = args.alpha {
+        feedback.alpha = a;
+    }
+    if let Some(d) = args.d_goal {
+        feedback.stop_distance_m = d;
+    }
+    feedback.enabled = reference.is_some();
+    let setup = match data.as_mut() {
+        Some(d) => Setup::from_dataset(d, &settings).map_err(|e| e.to_string())?,
+        None => {
+            eprintln!("no dataset: synthetic standing poses (machinery test only)");
+            Setup::synthetic(&settings)
+        }
+    };
+    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    let request = Request {
+        settings,
+        model: &model,
+        model_info,
+        reference: reference.as_ref(),
+        rgf,
+        engine: EngineConfig { seed: args.seed, feedback, latent_scale: args.latent_scale },
+        threads,
+        shard,
+        dump_dir: args.dump.clone(),
+        commit: commit_hash(),
+    };
+    eprintln!(
+        "{}: {} cases in all, shard {}, {} threads, RGF K = {} ({})",
+        protocol.name(),
+        protocol::cases(&request.settings, &setup).map_err(|e| e.to_string())?.len(),
+        shard.label(),
+        threads,
+        request.rgf.k,
+        request.rgf.source
+    );
+    let report = eval::evaluate(&request, &setup, &mut print_progress).map_err(|e| e.to_string())?;
+    eprintln!();
+    let recovered: u64 = report.cases.iter().map(|c| c.recovered_steps).sum();
+    if recovered > 0 {
+        eprintln!("warning: {recovered} non-finite steps were replaced by the previous pose");
+    }
+    let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
+    match &args.output {
+        Some(o) => write(o, &json)?,
+        None => println!("{json}"),
+    }
+    if let Some(md) = &args.markdown {
+        write(md, &report::markdown(&report))?;
+    }
+    for t in &report.tables {
+        if let Some(row) = t.rows.last() {
+            let cells: Vec<String> =
+                t.columns.iter().zip(&row.cells).map(|(c, e)| format!("{c} {:.2} ± {:.2}", e.mean, e.ci95)).collect();
+            eprintln!("{} [{}]: {}", t.id, row.label, cells.join(", "));
+        }
+    }
+    eprintln!("{} cases in {:.1} s", report.cases_run, report.wall_secs);
+    Ok(())
+}
