@@ -2,8 +2,8 @@
 //! the shipped walking GMM, or a K-component GMM fitted on walking frames of the dataset's training split.
 //!
 //! Fitting cost: EM on n frames of d = 133 features costs about K·n·d² multiply-adds per iteration, so the
-//! frames are an evenly strided subsample (at most `max_frames`, 20 000 by default) and EM is capped at
-//! `max_iter` iterations; fitted mixtures are cached as JSON so an ablation sweep fits each K once.
+//! frames are an evenly strided subsample (at most `max_frames`, 10 000 by default: K = 50 then costs
+//! ≈ 1.3·10¹⁰ multiply-adds per iteration) and EM is capped at `max_iter` iterations (100 by default); fitted mixtures are cached as JSON so an ablation sweep fits each K once.
 
 use std::path::{Path, PathBuf};
 
@@ -16,8 +16,8 @@ use crate::gmm::{FitConfig, Gmm};
 
 /// The paper's K (supplementary C.1).
 pub const DEFAULT_K: usize = 50;
-pub const DEFAULT_FIT_FRAMES: usize = 20_000;
-pub const DEFAULT_FIT_ITERATIONS: usize = 200;
+pub const DEFAULT_FIT_FRAMES: usize = 10_000;
+pub const DEFAULT_FIT_ITERATIONS: usize = 100;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum RgfChoice {

@@ -241,8 +241,13 @@ pub fn run(args: EvalArgs) -> Result<(), String> {
         max_frames: args.gmm_frames,
         max_iter: args.gmm_iter,
     };
-    let (reference, rgf) =
-        reference::build(&reference_options, data.as_mut(), &mut |m| eprintln!("{m}")).map_err(|e| e.to_string())?;
+    // In-betweening pulls toward its target keyframe (C.2), never toward the walking GMM: none is built.
+    let (reference, rgf) = if protocol == Protocol::Inbetween {
+        let source = if args.rgf == OnOff::On { "keyframe reference (α = 0.05)" } else { "off" };
+        (None, report::RgfInfo { k: 0, source: source.into() })
+    } else {
+        reference::build(&reference_options, data.as_mut(), &mut |m| eprintln!("{m}")).map_err(|e| e.to_string())?
+    };
     let mut feedback = FeedbackConfig::default();
     if let Some(a) = args.alpha {
         feedback.alpha = a;
@@ -250,7 +255,8 @@ pub fn run(args: EvalArgs) -> Result<(), String> {
     if let Some(d) = args.d_goal {
         feedback.stop_distance_m = d;
     }
-    feedback.enabled = reference.is_some();
+    // Off disables the feedback altogether (the in-betweening keyframe pull too).
+    feedback.enabled = args.rgf == OnOff::On;
     let setup = match data.as_mut() {
         Some(d) => Setup::from_dataset(d, &settings).map_err(|e| e.to_string())?,
         None => {
