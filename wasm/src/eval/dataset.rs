@@ -280,7 +280,8 @@ impl Dataset {
     /// L2P. Windows of at most 240 frames from the start of each training clip; at most `max_windows` clips,
     /// evenly sampled.
     pub fn position_std_m(&mut self, max_windows: usize) -> Result<[f32; JOINT_COUNT * 3], DatasetError> {
-        let mut clips: Vec<ClipInfo> = self.clips.iter().filter(|c| c.split == "train").cloned().collect();
+        let mut clips: Vec<ClipInfo> =
+            self.clips.iter().filter(|c| c.split == "train" && c.frames > 0).cloned().collect();
         clips.sort_by(|a, b| a.name.cmp(&b.name));
         let picked = evenly(&clips, max_windows.min(clips.len()));
         let (mut sum, mut sum_sq, mut n) = ([0.0f64; JOINT_COUNT * 3], [0.0f64; JOINT_COUNT * 3], 0usize);
