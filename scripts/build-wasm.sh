@@ -4,12 +4,12 @@
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 target=${1:-all}
-profile=release
+profile=wasm-release
 [ "${2:-}" = "--debug" ] && profile=dev
 bash "$root/scripts/ensure-tools.sh" wasm
 cd "$root/wasm"
 cargo build --lib --target wasm32-unknown-unknown --no-default-features --profile "$profile"
-dir=$([ "$profile" = dev ] && echo debug || echo release)
+dir=$([ "$profile" = dev ] && echo debug || echo "$profile")
 module="$root/wasm/target/wasm32-unknown-unknown/$dir/comet.wasm"
 if [ "$target" = web ] || [ "$target" = all ]; then
   wasm-bindgen --target web --out-dir "$root/web/pkg" "$module"
