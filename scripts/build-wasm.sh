@@ -13,6 +13,16 @@ dir=$([ "$profile" = dev ] && echo debug || echo release)
 module="$root/wasm/target/wasm32-unknown-unknown/$dir/comet.wasm"
 if [ "$target" = web ] || [ "$target" = all ]; then
   wasm-bindgen --target web --out-dir "$root/web/pkg" "$module"
+  # The app fetches the model from /models/ (web/public/models, not committed). COMET_MODEL_DIR overrides the
+  # source folder (e.g. a training run's export); keyframes.json always exists in models/.
+  models=${COMET_MODEL_DIR:-$root/models}
+  mkdir -p "$root/web/public/models"
+  for f in comet.onnx comet.json rgf-walk-gmm.json keyframes.json; do
+    if [ -f "$models/$f" ]; then cp "$models/$f" "$root/web/public/models/$f"
+    elif [ -f "$root/models/$f" ]; then cp "$root/models/$f" "$root/web/public/models/$f"
+    else rm -f "$root/web/public/models/$f"; echo "[wasm] note: $f not found: the app will say the model is missing"
+    fi
+  done
 fi
 if [ "$target" = node ] || [ "$target" = all ]; then
   wasm-bindgen --target nodejs --out-dir "$root/pkg/node" "$module"

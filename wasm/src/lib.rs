@@ -8,6 +8,7 @@ pub mod engine;
 pub mod eval;
 pub mod features;
 pub mod feedback;
+pub mod gltf;
 pub mod gmm;
 pub mod import;
 pub mod intention;

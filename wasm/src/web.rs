@@ -54,6 +54,21 @@ impl MotionClip {
     pub fn to_bvh(&self) -> String {
         crate::bvh::write(&self.motion, &crate::bvh::ExportOptions::default())
     }
+
+    /// The clip as a binary glTF (GLB): a node per canonical joint and one animation.
+    #[wasm_bindgen(js_name = toGlb)]
+    pub fn to_glb(&self) -> Vec<u8> {
+        crate::gltf::write_glb(&self.motion, "motion")
+    }
+
+    /// Frames `[start, end)` as a new clip (trimming); the range is clamped to the clip.
+    pub fn slice(&self, start: usize, end: usize) -> Result<MotionClip, JsError> {
+        let end = end.min(self.motion.frame_count);
+        if end <= start {
+            return Err(JsError::new("the segment is empty"));
+        }
+        Ok(MotionClip { motion: self.motion.slice(start, end), report_json: self.report_json.clone() })
+    }
 }
 
 /// Names of the canonical joints, in the order of every per-joint array.
@@ -78,7 +93,25 @@ pub struct Studio {
     positions: Vec<f32>,
     rotations: Vec<f32>,
     diagnostics: Vec<f32>,
+    /// The mixture the feedback uses now (for the RGF cost readout); `None` for a keyframe or no reference.
+    active_mixture: Option<crate::gmm::Gmm>,
+    /// True while a style (not the default walking reference) drives the feedback.
+    style_active: bool,
+    rgf_scratch: crate::gmm::GmmScratch,
+    /// Milliseconds of the last `step` call per frame (model + intention + RGF + kinematics).
+    last_step_ms: f64,
 }
+
+#[wasm_bindgen]
+extern "C" {
+    /// `performance.now()`, milliseconds (browser and Node).
+    #[wasm_bindgen(js_namespace = performance, js_name = now)]
+    fn performance_now() -> f64;
+}
+
+/// Lateral offset (metres, to the character's left) of each controllable joint's goal when a floor click sets
+/// several at once: feet and wrists keep their side of the body instead of converging on one point.
+const CLICK_LATERAL_OFFSET_M: [f32; crate::intention::JOINT_TOKENS] = [0.0, 0.12, -0.12, 0.0, 0.25, -0.25];
 
 fn js<E: std::fmt::Display>(e: E) -> JsError {
     JsError::new(&e.to_string())
@@ -140,6 +173,8 @@ impl Studio {
         let initial = state_from_arrays(pose, root)?;
         let config = EngineConfig { seed, ..EngineConfig::default() };
         let engine = Engine::new(model, initial, config, reference).map_err(js)?;
+        let active_mixture = default_reference.clone();
+        let rgf_scratch = active_mixture.as_ref().map(|g| g.scratch()).unwrap_or_default();
         let mut studio = Studio {
             engine,
             default_reference,
@@ -149,6 +184,10 @@ impl Studio {
             positions: vec![0.0; JOINT_NAMES.len() * 3],
             rotations: vec![0.0; JOINT_NAMES.len() * 4],
             diagnostics: vec![f32::NAN; DIAGNOSTICS_LEN],
+            rgf_scratch,
+            active_mixture,
+            style_active: false,
+            last_step_ms: 0.0,
         };
         studio.history.push(studio.engine.state());
         studio.publish();
@@ -270,7 +309,11 @@ impl Studio {
     ) -> Result<String, JsError> {
         let gmm_and_report = fit_style_gmm(&clip.motion, start, end, k, seed)?;
         let report = serde_json::to_string(&gmm_and_report.1).map_err(js)?;
-        self.engine.set_reference(Some(crate::feedback::Reference::Mixture(gmm_and_report.0))).map_err(js)?;
+        let gmm = gmm_and_report.0;
+        self.engine.set_reference(Some(crate::feedback::Reference::Mixture(gmm.clone()))).map_err(js)?;
+        self.rgf_scratch = gmm.scratch();
+        self.active_mixture = Some(gmm);
+        self.style_active = true;
         Ok(report)
     }
 
@@ -278,15 +321,182 @@ impl Studio {
     #[wasm_bindgen(js_name = useDefaultReference)]
     pub fn use_default_reference(&mut self) -> Result<(), JsError> {
         let reference = self.default_reference.clone().map(crate::feedback::Reference::Mixture);
-        self.engine.set_reference(reference).map_err(js)
+        self.engine.set_reference(reference).map_err(js)?;
+        self.active_mixture = self.default_reference.clone();
+        self.rgf_scratch = self.active_mixture.as_ref().map(|g| g.scratch()).unwrap_or_default();
+        self.style_active = false;
+        Ok(())
+    }
+
+    /// Installs the default walking reference (`rgf-walk-gmm.json`) after start-up: the app loads this large
+    /// file once the first frame is on screen. It becomes the active reference unless a style is in use.
+    #[wasm_bindgen(js_name = setDefaultReference)]
+    pub fn set_default_reference(&mut self, gmm_json: &str) -> Result<(), JsError> {
+        self.default_reference = Some(crate::gmm::Gmm::from_json(gmm_json).map_err(js)?);
+        if !self.style_active {
+            self.use_default_reference()?;
+        }
+        Ok(())
+    }
+
+    /// Whether a default walking reference is loaded.
+    #[wasm_bindgen(getter, js_name = hasDefaultReference)]
+    pub fn has_default_reference(&self) -> bool {
+        self.default_reference.is_some()
+    }
+
+    /// Components of the active mixture (0 without one).
+    #[wasm_bindgen(getter, js_name = referenceComponents)]
+    pub fn reference_components(&self) -> usize {
+        self.active_mixture.as_ref().map_or(0, |g| g.components())
+    }
+
+    /// A floor click: goals for the joint slots flagged in `joints` (6 bytes, non-zero = controlled) at world
+    /// XY (x, y), each at its own height `heights_m[slot]`; wrists and feet keep their side of the body.
+    #[wasm_bindgen(js_name = setClickGoals)]
+    pub fn set_click_goals(&mut self, x: f32, y: f32, joints: &[u8], heights_m: &[f32]) -> Result<(), JsError> {
+        use crate::intention::{Goal, GoalSet, JOINT_TOKENS};
+        if joints.len() != JOINT_TOKENS || heights_m.len() != JOINT_TOKENS {
+            return Err(JsError::new("joints and heights need one entry per controllable joint (6)"));
+        }
+        let target = finite_point(x, y, 0.0)?;
+        let pelvis = self.engine.state().pelvis_in_world();
+        // Left of the walking direction toward the target (or of the current heading when standing on it).
+        let forward = (target - pelvis).truncate().try_normalize().unwrap_or_else(|| {
+            let yaw = self.engine.state().root.yaw;
+            glam::Vec2::new(yaw.cos(), yaw.sin())
+        });
+        let left = glam::Vec2::new(-forward.y, forward.x);
+        let mut goals = GoalSet::default();
+        for slot in 0..JOINT_TOKENS {
+            if joints[slot] == 0 {
+                continue;
+            }
+            let xy = target.truncate() + left * CLICK_LATERAL_OFFSET_M[slot];
+            let z = heights_m[slot];
+            goals.goals[slot] = Some(Goal { position_in_world: finite_point(xy.x, xy.y, z)?, deadline_frame: None });
+        }
+        self.goals = goals;
+        self.waypoints.clear();
+        self.engine.set_goals(self.goals);
+        Ok(())
+    }
+
+    /// Keyboard steering: walk toward world direction (x, y) with a pelvis goal `lead_m` ahead, renewed on
+    /// every call; (0, 0) stops steering and clears the goals.
+    pub fn steer(&mut self, x: f32, y: f32, lead_m: f32) {
+        let Some(d) = glam::Vec2::new(x, y).try_normalize() else {
+            self.clear_goals();
+            return;
+        };
+        let pelvis = self.engine.state().pelvis_in_world();
+        let ahead = pelvis.truncate() + d * if lead_m.is_finite() { lead_m.clamp(0.2, 5.0) } else { 1.5 };
+        let mut goals = crate::intention::GoalSet { desired_heading_in_world: Some(d), ..Default::default() };
+        goals.goals[0] = Some(crate::intention::Goal {
+            position_in_world: glam::Vec3::new(ahead.x, ahead.y, pelvis.z),
+            deadline_frame: None,
+        });
+        self.goals = goals;
+        self.waypoints.clear();
+        self.engine.set_goals(self.goals);
+    }
+
+    /// In-betweening toward a keyframe's pose placed `ahead_m` in front of the character, facing its way,
+    /// reached in `frames` frames.
+    #[wasm_bindgen(js_name = setInbetweenAhead)]
+    pub fn set_inbetween_ahead(&mut self, pose: &[f32], ahead_m: f32, frames: u32) -> Result<(), JsError> {
+        let state = self.engine.state();
+        let yaw = state.root.yaw;
+        let pelvis = state.root.pelvis_xy_in_world;
+        let ahead = if ahead_m.is_finite() { ahead_m.clamp(0.0, 10.0) } else { 0.0 };
+        let xy = pelvis + glam::Vec2::new(yaw.cos(), yaw.sin()) * ahead;
+        self.set_inbetween(pose, &[xy.x, xy.y, yaw], frames)
+    }
+
+    /// Goal markers to draw: `[slot, x, y, z, active]` per marker (active = 1 for goals pursued now, 0 for
+    /// queued waypoints), metres, Z-up.
+    #[wasm_bindgen(js_name = goalMarkers)]
+    pub fn goal_markers(&self) -> Vec<f32> {
+        let mut out = Vec::new();
+        let current = self.diagnostics.get(37).copied().unwrap_or(0.0) as usize;
+        if self.waypoints.is_empty() {
+            for (slot, g) in self.goals.goals.iter().enumerate() {
+                if let Some(g) = g {
+                    let p = g.position_in_world;
+                    out.extend_from_slice(&[slot as f32, p.x, p.y, p.z, 1.0]);
+                }
+            }
+        } else {
+            for (i, w) in self.waypoints.iter().enumerate().skip(current) {
+                for (slot, g) in w.goals.goals.iter().enumerate() {
+                    if let Some(g) = g {
+                        let p = g.position_in_world;
+                        out.extend_from_slice(&[slot as f32, p.x, p.y, p.z, if i == current { 1.0 } else { 0.0 }]);
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// The intention of the last step as world-space arrows, `[token, from xyz, to xyz]` per active token
+    /// (tokens 0–5 the controllable joints, 6 the orientation): each joint token's saturating goal feature
+    /// drawn from its joint, the orientation token as the desired facing from the pelvis, metres.
+    #[wasm_bindgen(js_name = intentionArrows)]
+    pub fn intention_arrows(&self) -> Vec<f32> {
+        use crate::intention::{ORIENTATION_TOKEN, TOKEN_COUNT};
+        let state = self.engine.state();
+        let world_from_heading = glam::Quat::from_rotation_z(state.root.yaw);
+        let intention = &self.engine.diagnostics().intention;
+        let mut out = Vec::with_capacity(TOKEN_COUNT * 7);
+        for t in 0..TOKEN_COUNT {
+            if intention.mask[t] == 0.0 {
+                continue;
+            }
+            let feature = glam::Vec3::from_array(intention.tokens[t]);
+            let (from, v) = if t == ORIENTATION_TOKEN {
+                // The token is (u.x − 1, u.y, 0) for the unit facing u.
+                (state.pelvis_in_world(), feature + glam::Vec3::X)
+            } else {
+                (state.positions_in_world[crate::skeleton::CONTROLLABLE_JOINTS[t].index()], feature)
+            };
+            let to = from + world_from_heading * v;
+            out.push(t as f32);
+            out.extend_from_slice(&from.to_array());
+            out.extend_from_slice(&to.to_array());
+        }
+        out
+    }
+
+    /// Milliseconds per frame of the last `step` call (model + intention + RGF + kinematics).
+    #[wasm_bindgen(getter, js_name = lastStepMs)]
+    pub fn last_step_ms(&self) -> f64 {
+        self.last_step_ms
+    }
+
+    /// Milliseconds of the RGF component search alone (Mahalanobis distance to every component of the active
+    /// mixture on the current features), averaged over `reps`; 0 without a mixture. Changes nothing.
+    #[wasm_bindgen(js_name = rgfCostMs)]
+    pub fn rgf_cost_ms(&mut self, reps: u32) -> f64 {
+        let Some(gmm) = &self.active_mixture else { return 0.0 };
+        let reps = reps.max(1);
+        let features = &self.engine.state().pose[..crate::features::RGF_DIM];
+        let start = performance_now();
+        for _ in 0..reps {
+            let _ = gmm.nearest(features, &mut self.rgf_scratch);
+        }
+        (performance_now() - start) / reps as f64
     }
 
     /// Advances `frames` frames (at least one); returns the frame number.
     pub fn step(&mut self, frames: u32) -> f64 {
-        for _ in 0..frames.max(1) {
+        let start = performance_now();
+        let frames = frames.max(1);
+        for _ in 0..frames {
             self.engine.step();
             self.history.push(self.engine.state());
         }
+        self.last_step_ms = (performance_now() - start) / frames as f64;
         self.publish();
         self.engine.frame() as f64
     }

@@ -1,7 +1,19 @@
 // The one module that imports the WASM core; everything else talks to it through these types.
-import init, { MotionClip, jointNames } from '../pkg/comet.js';
+import init, * as wasm from '../pkg/comet.js';
+import { MotionClip, Studio, jointNames } from '../pkg/comet.js';
 
-export type { MotionClip };
+export type { MotionClip, Studio };
+
+/** Slots of the six controllable joints, in the order of every per-goal array of the core. */
+export const CONTROLLABLE = ['pelvis', 'left_ankle', 'right_ankle', 'head', 'left_wrist', 'right_wrist'] as const;
+export type Controllable = (typeof CONTROLLABLE)[number];
+
+/** Offsets into `Studio.diagnostics()` (see `DIAGNOSTICS_LEN` in wasm/src/web.rs). */
+export const DIAG = { intention: 0, mask: 21, feedbackActive: 28, component: 29, mahalanobis: 30, goalDistances: 31, waypoint: 37, recovered: 38 } as const;
+
+export interface Keyframe { name: string; pose: number[]; root: number[] }
+
+export interface ModelFiles { onnx: Uint8Array; metadata: string; keyframes: Keyframe[] }
 
 let ready: Promise<void> | null = null;
 
@@ -16,4 +28,52 @@ export function canonicalJointNames(): string[] {
 
 export function clipFromBvh(bytes: Uint8Array): MotionClip {
   return MotionClip.fromBvh(bytes);
+}
+
+export function createStudio(model: ModelFiles, start: Keyframe, seed: bigint): Studio {
+  return new Studio(model.onnx, model.metadata, undefined, new Float32Array(start.pose), new Float32Array(start.root), seed);
+}
+
+/** The GPU renderer bound to a canvas, when this build has one (`View` in wasm/src/web.rs). */
+export interface GpuView {
+  readonly backend: string;
+  resize(width: number, height: number): void;
+  /** Draws the studio's current pose (or `positionsOverride`, e.g. a preview or a scrubbed frame). */
+  draw(studio: Studio, showSkeleton: boolean, showIntention: boolean): void;
+  drawPositions(studio: Studio, positions: Float32Array): void;
+  floorPoint(xPx: number, yPx: number): [number, number] | null;
+  orbit(dxPx: number, dyPx: number, zoom: number): void;
+  free(): void;
+}
+
+/** Creates the wgpu view (WebGPU, else WebGL2) on `canvas`, or returns null when the build has no renderer
+ * or the browser offers no adapter (the caller then uses the 2D view). */
+export async function createGpuView(canvas: HTMLCanvasElement, characterGlb: Uint8Array | null): Promise<GpuView | null> {
+  const View = (wasm as unknown as { View?: { create(c: HTMLCanvasElement, glb?: Uint8Array): Promise<RawView> } }).View;
+  if (!View) return null;
+  try {
+    const v = await View.create(canvas, characterGlb ?? undefined);
+    return {
+      backend: v.backendName(),
+      resize: (w, h) => v.resize(w, h),
+      draw: (s, sk, it) => v.drawStudio(s, sk, it),
+      drawPositions: (s, p) => v.drawPositions(s, p),
+      floorPoint: (x, y) => { const p = v.floorPoint(x, y); return p.length === 2 ? [p[0], p[1]] : null; },
+      orbit: (dx, dy, z) => v.orbit(dx, dy, z),
+      free: () => v.free(),
+    };
+  } catch (e) {
+    console.warn('GPU view unavailable:', e);
+    return null;
+  }
+}
+
+interface RawView {
+  backendName(): string;
+  resize(w: number, h: number): void;
+  drawStudio(s: Studio, showSkeleton: boolean, showIntention: boolean): void;
+  drawPositions(s: Studio, p: Float32Array): void;
+  floorPoint(x: number, y: number): Float32Array;
+  orbit(dx: number, dy: number, zoom: number): void;
+  free(): void;
 }
