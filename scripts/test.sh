@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# Every test tier: Rust unit + integration tests, Node tests on the built WASM, Python trainer tests.
-# Usage: test.sh [rust|node|py]...  (no argument: all). Installs missing tools first.
+# Every test tier: Rust unit + integration tests, Node tests on the built WASM, Python trainer tests, and the
+# browser end-to-end tests (headless Chromium, WebGPU and WebGL2).
+# Usage: test.sh [rust|node|py|e2e]...  (no argument: all). Installs missing tools first.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
-tiers=${*:-"rust node py"}
+tiers=${*:-"rust node py e2e"}
 status=0
 
 mocap=$(bash "$root/scripts/mocap-dir.sh" || true)
@@ -30,6 +31,23 @@ if [[ " $tiers " == *" py "* ]]; then
     echo "[test] Python trainer tests"
     bash "$root/scripts/ensure-tools.sh" py
     (cd "$root/models" && .venv/bin/python -m pytest -q tests) || status=1
+  fi
+fi
+
+if [[ " $tiers " == *" e2e "* ]]; then
+  echo "[test] browser end-to-end tests (Chromium: WebGPU, then WebGL2 only)"
+  if [ ! -x /usr/bin/chromium ]; then
+    echo "[test] installing Debian's chromium"
+    sudo=$([ "$(id -u)" = 0 ] || echo sudo)
+    $sudo apt-get install -y chromium >/dev/null 2>&1 || { $sudo apt-get update >/dev/null 2>&1 && $sudo apt-get install -y chromium >/dev/null 2>&1; } || true
+  fi
+  if [ ! -x /usr/bin/chromium ]; then
+    echo "[test] skipping e2e: /usr/bin/chromium is missing and 'apt-get install -y chromium' failed"
+  elif [ ! -f "$root/models/comet.onnx" ] && [ -z "${COMET_MODEL_DIR:-}" ]; then
+    echo "[test] skipping e2e: no model in models/ (comet.onnx); set COMET_MODEL_DIR to an exported model folder"
+  else
+    bash "$root/scripts/ensure-tools.sh" node
+    bash "$root/scripts/build-wasm.sh" web && (cd "$root" && node --test --test-concurrency=1 e2e/) || status=1
   fi
 fi
 

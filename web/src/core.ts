@@ -34,6 +34,11 @@ export function createStudio(model: ModelFiles, start: Keyframe, seed: bigint): 
   return new Studio(model.onnx, model.metadata, undefined, new Float32Array(start.pose), new Float32Array(start.root), seed);
 }
 
+/** Whether this build of the core contains the wgpu renderer. */
+export function hasGpuRenderer(): boolean {
+  return 'View' in wasm;
+}
+
 /** The GPU renderer bound to a canvas, when this build has one (`View` in wasm/src/web.rs). */
 export interface GpuView {
   readonly backend: string;

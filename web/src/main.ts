@@ -1,7 +1,7 @@
 // The page: the live character (click to send it somewhere, waypoints, WASD, in-betweening), RGF settings,
 // style capture from BVH with a persistent library, teaching overlays, export and a frame-time readout.
 import {
-  CONTROLLABLE, DIAG, canonicalJointNames, clipFromBvh, createGpuView, createStudio, loadCore,
+  CONTROLLABLE, DIAG, canonicalJointNames, hasGpuRenderer, clipFromBvh, createGpuView, createStudio, loadCore,
   type GpuView, type Keyframe, type ModelFiles, type MotionClip, type Studio,
 } from './core';
 import { SkeletonView, SLOT_COLOURS } from './ui/skeleton-view';
@@ -592,6 +592,7 @@ function installTestHook(app: App, tti: number) {
   window.__comet = {
     ready: true,
     tti,
+    gpuBuild: hasGpuRenderer(),
     get backend() { return app.backend; },
     get referenceState() { return app.referenceState; },
     pause: () => app.setPaused(true),

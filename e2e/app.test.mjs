@@ -1,0 +1,172 @@
+// End-to-end tests of the app in Debian's Chromium (playwright-core, headless), once with WebGPU and once with
+// WebGL2 only. Simulated time goes through the page's test hook (`window.__comet.stepFrames`), never the clock.
+// Needs web/dist (built here with Vite) with the model in web/public/models (scripts/build-wasm.sh web).
+import { test, describe, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import { existsSync, mkdirSync, readFileSync, writeFileSync } from 'node:fs';
+import { execFileSync } from 'node:child_process';
+import { join, dirname } from 'node:path';
+import { fileURLToPath } from 'node:url';
+import { chromium } from 'playwright-core';
+import { build, preview } from 'vite';
+import { mixamoBvh } from './bvh-fixture.mjs';
+
+const root = join(dirname(fileURLToPath(import.meta.url)), '..');
+const artifacts = join(root, 'e2e', 'artifacts');
+const chromiumPath = process.env.CHROMIUM_PATH || '/usr/bin/chromium';
+const BASE_FLAGS = [
+  '--no-sandbox', '--no-first-run', '--disable-background-networking', '--disable-component-update',
+  '--disable-sync', '--disable-quic', '--enable-unsafe-swiftshader',
+];
+// A WebGPU adapter needs the unsafe flag; presenting to a WebGPU canvas on SwiftShader needs the Vulkan ones.
+const WEBGPU_FLAGS = ['--enable-unsafe-webgpu', '--enable-features=Vulkan', '--use-vulkan=swiftshader', '--use-angle=swiftshader'];
+const BACKENDS = [
+  { name: 'WebGPU', flags: [...BASE_FLAGS, ...WEBGPU_FLAGS] },
+  { name: 'WebGL2', flags: BASE_FLAGS },
+];
+
+let server;
+let baseUrl;
+const timings = {};
+
+before(async () => {
+  mkdirSync(artifacts, { recursive: true });
+  await build({ root: join(root, 'web'), logLevel: 'warn', build: { outDir: 'dist', emptyOutDir: true } });
+  server = await preview({ root: join(root, 'web'), logLevel: 'warn', preview: { host: '127.0.0.1', port: 0, strictPort: false } });
+  const address = server.httpServer.address();
+  baseUrl = `http://127.0.0.1:${address.port}/`;
+});
+
+after(async () => {
+  await server?.close();
+  writeFileSync(join(artifacts, 'timings.json'), JSON.stringify(timings, null, 2));
+  console.log('[e2e] timings', JSON.stringify(timings));
+});
+
+async function openApp(page) {
+  await page.goto(baseUrl);
+  await page.waitForFunction(() => window.__comet && 'ready' in window.__comet, null, { timeout: 60_000 });
+  const ready = await page.evaluate(() => window.__comet.ready);
+  assert.equal(ready, true, `the app did not start: ${await page.textContent('#status')}`);
+  await page.evaluate(() => window.__comet.pause());
+}
+
+for (const backend of BACKENDS) {
+  describe(`app on ${backend.name}`, () => {
+    let browser, context, page;
+    let started = 0;
+    const t = (timings[backend.name] = {});
+
+    before(async () => {
+      started = Date.now();
+      browser = await chromium.launch({ executablePath: chromiumPath, headless: true, args: backend.flags });
+      context = await browser.newContext({ acceptDownloads: true, viewport: { width: 1400, height: 1000 } });
+      page = await context.newPage();
+      page.on('pageerror', (e) => console.log(`[${backend.name}] page error: ${e.message}`));
+    });
+
+    after(async () => {
+      await browser?.close();
+      t.totalSecs = (Date.now() - started) / 1000;
+    });
+
+    test('the page loads and picks the expected view', async () => {
+      await openApp(page);
+      const info = await page.evaluate(async () => {
+        const adapter = navigator.gpu ? await navigator.gpu.requestAdapter() : null;
+        const gl = document.createElement('canvas').getContext('webgl2');
+        return { adapter: !!adapter, webgl2: !!gl, backend: window.__comet.backend, gpuBuild: window.__comet.gpuBuild, tti: window.__comet.tti };
+      });
+      t.timeToInteractiveMs = Math.round(info.tti);
+      t.view = info.backend;
+      if (backend.name === 'WebGPU') assert.ok(info.adapter, 'a WebGPU adapter is offered with the WebGPU flags');
+      else assert.ok(!info.adapter && info.webgl2, 'only WebGL2 is offered without the WebGPU flags');
+      // The wgpu view reports the API it got; a build without the renderer uses the 2D canvas view.
+      assert.equal(info.backend, info.gpuBuild ? backend.name : '2D canvas');
+      await page.screenshot({ path: join(artifacts, `${backend.name}-loaded.png`) });
+    });
+
+    test('a floor click brings the pelvis within 20 cm of the target in under 10 simulated seconds', async () => {
+      const box = await page.locator('#stage canvas:not([hidden])').boundingBox();
+      const before = await page.evaluate(() => window.__comet.pelvis());
+      // A point on the floor to the right of and in front of the character.
+      await page.mouse.click(box.x + box.width * 0.68, box.y + box.height * 0.7);
+      const target = await page.evaluate(() => window.__comet.lastTarget());
+      assert.ok(target, 'the click hit the floor');
+      const away = Math.hypot(target[0] - before[0], target[1] - before[1]);
+      assert.ok(away > 0.5 && away < 5, `target ${away.toFixed(2)} m away`);
+      let reachedAt = -1;
+      let closest = Infinity;
+      for (let frame = 0; frame < 300 && reachedAt < 0; frame += 10) {
+        const p = await page.evaluate(() => window.__comet.stepFrames(10));
+        const d = Math.hypot(p[0] - target[0], p[1] - target[1]);
+        closest = Math.min(closest, d);
+        if (d < 0.2) reachedAt = frame + 10;
+      }
+      t.goalTargetM = Number(away.toFixed(2));
+      t.goalClosestM = Number(closest.toFixed(3));
+      t.goalReachedFrame = reachedAt;
+      t.frame = await page.evaluate(() => window.__comet.timings());
+      await page.screenshot({ path: join(artifacts, `${backend.name}-after-goal.png`) });
+      assert.ok(reachedAt > 0, `the pelvis came no closer than ${closest.toFixed(2)} m to a target ${away.toFixed(2)} m away in 300 frames`);
+    });
+
+    test('a BVH upload creates a style that survives a reload', async () => {
+      const name = `synthetic-${backend.name}`;
+      await page.setInputFiles('#file', { name: `${name}.bvh`, mimeType: 'text/plain', buffer: Buffer.from(mixamoBvh(300)) });
+      await page.waitForFunction(() => !document.getElementById('trim').hidden, null, { timeout: 20_000 });
+      await page.fill('#style-name', name);
+      const fitStart = Date.now();
+      await page.click('#fit');
+      await page.waitForFunction((n) => window.__comet.styles().includes(n), name, { timeout: 30_000 });
+      t.styleFitWallMs = Date.now() - fitStart;
+      t.styleFitReport = await page.textContent('#fit-progress span');
+      assert.equal(await page.evaluate(() => window.__comet.activeStyle()), name);
+      await page.screenshot({ path: join(artifacts, `${backend.name}-style.png`) });
+      await page.reload();
+      await openApp(page);
+      await page.waitForFunction((n) => window.__comet.styles().includes(n), name, { timeout: 20_000 });
+    });
+
+    test('an invalid upload shows an error and changes nothing', async () => {
+      const stylesBefore = await page.evaluate(() => window.__comet.styles());
+      const activeBefore = await page.evaluate(() => window.__comet.activeStyle());
+      await page.setInputFiles('#file', { name: 'broken.bvh', mimeType: 'text/plain', buffer: Buffer.from('HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n') });
+      await page.waitForFunction(() => document.getElementById('status').classList.contains('error'), null, { timeout: 10_000 });
+      const message = await page.textContent('#status');
+      assert.match(message, /broken\.bvh: .+/);
+      assert.deepEqual(await page.evaluate(() => window.__comet.styles()), stylesBefore);
+      assert.equal(await page.evaluate(() => window.__comet.activeStyle()), activeBefore);
+      assert.equal(await page.isHidden('#trim'), true, 'no clip opened for trimming');
+      await page.screenshot({ path: join(artifacts, `${backend.name}-invalid-upload.png`) });
+    });
+
+    test('export writes a BVH that the parser reads back, and a GLB', async () => {
+      await page.evaluate(() => window.__comet.stepFrames(60));
+      const frames = await page.evaluate(() => window.__comet.frame());
+      const [bvh] = await Promise.all([page.waitForEvent('download'), page.click('#export-bvh')]);
+      const bvhPath = join(artifacts, `${backend.name}-export.bvh`);
+      await bvh.saveAs(bvhPath);
+      const text = readFileSync(bvhPath, 'utf8');
+      const parsedFrames = await page.evaluate((s) => window.__comet.bvhFrames(s), text);
+      assert.equal(parsedFrames, frames + 1, 'every simulated frame and the start pose are exported');
+      const cli = join(root, 'wasm', 'target', 'release', 'comet');
+      if (existsSync(cli)) {
+        const out = execFileSync(cli, ['bvh-info', bvhPath], { encoding: 'utf8' });
+        assert.match(out, new RegExp(`${frames + 1}`), out);
+      }
+      const [glb] = await Promise.all([page.waitForEvent('download'), page.click('#export-glb')]);
+      const glbPath = join(artifacts, `${backend.name}-export.glb`);
+      await glb.saveAs(glbPath);
+      const bytes = readFileSync(glbPath);
+      assert.equal(bytes.toString('latin1', 0, 4), 'glTF');
+      assert.equal(bytes.readUInt32LE(8), bytes.length);
+      const json = JSON.parse(bytes.toString('utf8', 20, 20 + bytes.readUInt32LE(12)));
+      assert.equal(json.animations[0].samplers.length > 0, true);
+      assert.equal(json.accessors[0].count, frames + 1);
+      const [shot] = await Promise.all([page.waitForEvent('download'), page.click('#screenshot')]);
+      await shot.saveAs(join(artifacts, `${backend.name}-screenshot.png`));
+      assert.ok(readFileSync(join(artifacts, `${backend.name}-screenshot.png`)).length > 1000);
+    });
+  });
+}
