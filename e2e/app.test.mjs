@@ -78,6 +78,7 @@ for (const backend of BACKENDS) {
         return { adapter: !!adapter, webgl2: !!gl, backend: window.__comet.backend, gpuBuild: window.__comet.gpuBuild, tti: window.__comet.tti };
       });
       t.timeToInteractiveMs = Math.round(info.tti);
+      t.startup = await page.evaluate(() => Object.fromEntries(Object.entries(window.__comet.startup).map(([k, v]) => [k, Math.round(v)])));
       t.view = info.backend;
       if (backend.name === 'WebGPU') assert.ok(info.adapter, 'a WebGPU adapter is offered with the WebGPU flags');
       else assert.ok(!info.adapter && info.webgl2, 'only WebGL2 is offered without the WebGPU flags');
@@ -107,6 +108,7 @@ for (const backend of BACKENDS) {
       t.goalClosestM = Number(closest.toFixed(3));
       t.goalReachedFrame = reachedAt;
       t.frame = await page.evaluate(() => window.__comet.timings());
+      t.stepBenchmark = await page.evaluate(() => window.__comet.benchmark(300));
       await page.screenshot({ path: join(artifacts, `${backend.name}-after-goal.png`) });
       assert.ok(reachedAt > 0, `the pelvis came no closer than ${closest.toFixed(2)} m to a target ${away.toFixed(2)} m away in 300 frames`);
     });
@@ -141,6 +143,20 @@ for (const backend of BACKENDS) {
       await page.screenshot({ path: join(artifacts, `${backend.name}-invalid-upload.png`) });
     });
 
+    test('missing model files give a clear message', async () => {
+      const other = await browser.newContext();
+      try {
+        const p = await other.newPage();
+        await p.route('**/models/comet.onnx', (r) => r.fulfill({ status: 404, body: 'not found' }));
+        await p.goto(baseUrl);
+        await p.waitForFunction(() => window.__comet && window.__comet.ready === false, null, { timeout: 60_000 });
+        assert.match(await p.textContent('#status'), /model files are missing/);
+        assert.equal(await p.evaluate(() => document.getElementById('status').classList.contains('error')), true);
+      } finally {
+        await other.close();
+      }
+    });
+
     test('export writes a BVH that the parser reads back, and a GLB', async () => {
       await page.evaluate(() => window.__comet.stepFrames(60));
       const frames = await page.evaluate(() => window.__comet.frame());
@@ -152,8 +168,9 @@ for (const backend of BACKENDS) {
       assert.equal(parsedFrames, frames + 1, 'every simulated frame and the start pose are exported');
       const cli = join(root, 'wasm', 'target', 'release', 'comet');
       if (existsSync(cli)) {
-        const out = execFileSync(cli, ['bvh-info', bvhPath], { encoding: 'utf8' });
-        assert.match(out, new RegExp(`${frames + 1}`), out);
+        const report = JSON.parse(execFileSync(cli, ['bvh-info', bvhPath], { encoding: 'utf8' }));
+        assert.equal(report.frames, frames + 1);
+        assert.equal(report.rig, 'canonical');
       }
       const [glb] = await Promise.all([page.waitForEvent('download'), page.click('#export-glb')]);
       const glbPath = join(artifacts, `${backend.name}-export.glb`);

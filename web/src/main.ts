@@ -588,8 +588,16 @@ declare global {
   interface Window { __comet?: unknown }
 }
 
-function installTestHook(app: App, tti: number) {
+function installTestHook(app: App, tti: number, startup: Record<string, number>) {
   window.__comet = {
+    startup,
+    /** Steps `n` frames one by one; the median and 95th percentile of the core's own per-step time, ms. */
+    benchmark: (n: number) => {
+      const ms: number[] = [];
+      for (let i = 0; i < n; i++) { app.studio.step(1); ms.push(app.studio.lastStepMs); }
+      ms.sort((a, b) => a - b);
+      return { medianMs: ms[Math.floor(n / 2)], p95Ms: ms[Math.floor(n * 0.95)], rgfSearchMs: app.studio.rgfCostMs(50) };
+    },
     ready: true,
     tti,
     gpuBuild: hasGpuRenderer(),
@@ -611,15 +619,22 @@ function installTestHook(app: App, tti: number) {
 
 async function main() {
   const t0 = performance.now();
+  const startup: Record<string, number> = { scriptMs: t0 };
+  const mark = (name: string) => { startup[name] = performance.now(); };
+  // The model downloads while the core compiles.
+  const modelLoad = loadModel();
+  modelLoad.catch(() => {});
   try {
     await loadCore();
+    mark('coreMs');
   } catch (e) {
     setStatus(`The motion core failed to load: ${(e as Error).message}`, true);
     return;
   }
   let model: ModelFiles;
   try {
-    model = await loadModel();
+    model = await modelLoad;
+    mark('modelFetchedMs');
   } catch (e) {
     setStatus(`The model files are missing (${(e as Error).message}). Put comet.onnx, comet.json and ` +
       'rgf-walk-gmm.json in models/ and run `npm start` again (scripts/build-wasm.sh copies them to web/public/models/).', true);
@@ -634,14 +649,17 @@ async function main() {
     setStatus(`The model could not be loaded: ${(e as Error).message}`, true);
     return;
   }
+  mark('studioMs');
   const gpu = await createGpuView($('view-gpu'), null);
+  mark('viewMs');
   const app = new App(studio, model, start, gpu);
   app.bind();
   app.view2d.follow(studio.positions(), true);
   app.render();
+  mark('firstFrameMs');
   const tti = performance.now() - t0;
   setStatus(`Ready (${app.backend}, interactive after ${tti.toFixed(0)} ms). Click the floor.`);
-  installTestHook(app, performance.now());
+  installTestHook(app, performance.now(), startup);
   const loop = (now: number) => { app.tick(now); requestAnimationFrame(loop); };
   requestAnimationFrame(loop);
   setInterval(() => app.readouts(), 300);
