@@ -50,6 +50,9 @@ class App {
   keys = new Set<string>();
   steering = false;
   stepEma = 0;
+  /** The core's per-step times of the last frames, for the readout's median. */
+  stepTimes = new Float64Array(120);
+  stepCount = 0;
   renderEma = 0;
   rgfMs = 0;
   framesDue = 0;
@@ -151,7 +154,8 @@ class App {
       const dx = e.clientX - down.x, dy = e.clientY - down.y;
       if (down.moved || Math.hypot(dx, dy) > 6) {
         down.moved = true;
-        this.orbit(dx, dy, 1);
+        // Alt-drag raises or lowers the ticked joints' goals; a plain drag orbits.
+        if (e.altKey) this.dragHeights(dy); else this.orbit(dx, dy, 1);
         down.x = e.clientX; down.y = e.clientY;
       }
     });
@@ -211,6 +215,20 @@ class App {
     $('screenshot').addEventListener('click', () => this.screenshot());
     for (const id of ['pause', 'step', 'restart', 'scrub', 'record', 'export-bvh', 'export-glb', 'screenshot', 'ib-go']) {
       $<HTMLButtonElement>(id).disabled = false;
+    }
+  }
+
+  dragHeights(dyPx: number) {
+    this.controlled.forEach((c, slot) => {
+      if (!c.checked) return;
+      const h = this.heights[slot];
+      h.value = String(Math.min(2.2, Math.max(0, Number(h.value) - dyPx * 0.005)));
+      h.dispatchEvent(new Event('input'));
+    });
+    const p = this.lastTarget;
+    if (p) {
+      const mask = new Uint8Array(this.controlled.map((c) => (c.checked ? 1 : 0)));
+      if (mask.some((m) => m)) this.studio.setClickGoals(p[0], p[1], mask, new Float32Array(this.heights.map((h) => Number(h.value))));
     }
   }
 
@@ -277,6 +295,7 @@ class App {
     for (let i = 0; i < frames; i++) {
       this.studio.step(1);
       this.stepEma = this.stepEma ? this.stepEma * 0.95 + this.studio.lastStepMs * 0.05 : this.studio.lastStepMs;
+      this.stepTimes[this.stepCount++ % this.stepTimes.length] = this.studio.lastStepMs;
       const pose = this.studio.positions();
       this.view2d.pushTrail(pose);
       const d = this.studio.diagnostics();
@@ -351,9 +370,10 @@ class App {
   /** Text readouts, a few times a second (the numbers are the core's; TS only formats). */
   readouts() {
     this.rgfMs = this.studio.rgfCostMs(5);
-    const step = this.stepEma;
+    const recent = Array.from(this.stepTimes.subarray(0, Math.min(this.stepCount, this.stepTimes.length))).sort((a, b) => a - b);
+    const step = recent.length ? recent[recent.length >> 1] : 0;
     $('readout').textContent =
-      `view: ${this.backend}   sim step (model + RGF): ${step.toFixed(3)} ms   RGF search: ${this.rgfMs.toFixed(3)} ms   ` +
+      `view: ${this.backend}   sim step (model + RGF), median: ${step.toFixed(3)} ms   RGF search: ${this.rgfMs.toFixed(3)} ms   ` +
       `model ≈ ${Math.max(0, step - this.rgfMs).toFixed(3)} ms   render: ${this.renderEma.toFixed(2)} ms`;
     const d = this.studio.diagnostics();
     const names = [...CONTROLLABLE, 'facing'];
