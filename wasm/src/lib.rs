@@ -17,6 +17,7 @@ pub mod nn;
 pub mod npy;
 pub mod onnx;
 pub mod prep;
+pub mod render;
 pub mod retarget;
 pub mod rng;
 pub mod skeleton;
