@@ -8,7 +8,7 @@ pub mod engine;
 pub mod eval;
 pub mod features;
 pub mod feedback;
-pub mod gltf;
+pub mod gltf_motion;
 pub mod gmm;
 pub mod import;
 pub mod intention;

@@ -58,7 +58,7 @@ impl MotionClip {
     /// The clip as a binary glTF (GLB): a node per canonical joint and one animation.
     #[wasm_bindgen(js_name = toGlb)]
     pub fn to_glb(&self) -> Vec<u8> {
-        crate::gltf::write_glb(&self.motion, "motion")
+        crate::gltf_motion::write_glb(&self.motion, "motion")
     }
 
     /// Frames `[start, end)` as a new clip (trimming); the range is clamped to the clip.
@@ -626,5 +626,199 @@ impl DecoderStep {
         }
         self.model.decoder.step(&mut self.out, pose, &self.intention, z);
         Ok(self.out.clone())
+    }
+}
+
+/// Colours of the six goal slots (linear RGBA), the same hues as the page's legend.
+const SLOT_COLOURS: [[f32; 4]; crate::intention::JOINT_TOKENS] = [
+    [0.20, 0.05, 0.84, 1.0],
+    [0.02, 0.12, 0.83, 1.0],
+    [0.72, 0.02, 0.02, 1.0],
+    [0.0, 0.40, 0.12, 1.0],
+    [0.0, 0.25, 0.42, 1.0],
+    [0.82, 0.13, 0.0, 1.0],
+];
+
+/// The wgpu view bound to a canvas: WebGPU when the browser has an adapter, WebGL2 otherwise. It draws a
+/// [`Studio`]'s pose with its goals and the pelvis trail, a clip's frame (previews) or bare positions
+/// (scrubbing, as a skeleton); the orbit camera follows the pelvis.
+#[wasm_bindgen]
+pub struct View {
+    renderer: crate::render::Renderer,
+    scene: crate::render::Scene,
+    has_character: bool,
+    /// The studio frame last pushed onto the trail.
+    trail_frame: Option<u64>,
+    rotations_scratch: Vec<glam::Quat>,
+    positions_scratch: Vec<glam::Vec3>,
+}
+
+#[wasm_bindgen]
+impl View {
+    /// Creates the renderer on `canvas` and loads the character GLB when given (else only the skeleton shows).
+    pub async fn create(
+        canvas: wgpu::web_sys::HtmlCanvasElement,
+        character_glb: Option<Vec<u8>>,
+    ) -> Result<View, JsError> {
+        let mut renderer = crate::render::Renderer::new(canvas).await.map_err(js)?;
+        let has_character = match character_glb {
+            Some(bytes) => renderer.load_character_glb(&bytes).is_ok(),
+            None => false,
+        };
+        let mut scene = crate::render::Scene::default();
+        scene.trails.push(crate::render::Trail::new(crate::skeleton::CanonicalJoint::Pelvis, [0.35, 0.15, 0.85, 0.7]));
+        Ok(View {
+            renderer,
+            scene,
+            has_character,
+            trail_frame: None,
+            rotations_scratch: Vec::new(),
+            positions_scratch: Vec::new(),
+        })
+    }
+
+    /// "WebGPU" or "WebGL2".
+    #[wasm_bindgen(js_name = backendName)]
+    pub fn backend_name(&self) -> String {
+        self.renderer.backend_name().to_string()
+    }
+
+    #[wasm_bindgen(getter, js_name = hasCharacter)]
+    pub fn has_character(&self) -> bool {
+        self.has_character
+    }
+
+    pub fn resize(&mut self, width_px: u32, height_px: u32) {
+        self.renderer.resize(width_px.max(1), height_px.max(1));
+    }
+
+    /// Orbits by a pointer drag (pixels) and zooms by a factor.
+    pub fn orbit(&mut self, dx_px: f32, dy_px: f32, zoom: f32) {
+        let c = &mut self.scene.camera;
+        if dx_px.is_finite() && dy_px.is_finite() {
+            c.yaw_rad -= dx_px * 0.008;
+            c.pitch_rad = (c.pitch_rad + dy_px * 0.006).clamp(0.05, 1.4);
+        }
+        if zoom.is_finite() && zoom > 0.0 {
+            c.distance_m = (c.distance_m * zoom).clamp(1.5, 30.0);
+        }
+    }
+
+    /// The camera's viewing direction on the floor (unit XY), for steering relative to the view.
+    #[wasm_bindgen(js_name = forwardOnFloor)]
+    pub fn forward_on_floor(&self) -> Vec<f32> {
+        let c = &self.scene.camera;
+        let d = (c.target_in_world - c.eye_in_world()).truncate().try_normalize().unwrap_or(glam::Vec2::X);
+        vec![d.x, d.y]
+    }
+
+    /// The floor point (world XY, metres) under a canvas pixel, or an empty array above the horizon.
+    #[wasm_bindgen(js_name = floorPoint)]
+    pub fn floor_point(&self, x_px: f32, y_px: f32) -> Vec<f32> {
+        crate::render::floor_point_from_pixel(&self.scene.camera, self.renderer.viewport(), x_px, y_px)
+            .map_or_else(Vec::new, |p| vec![p.x, p.y])
+    }
+
+    /// World points (xyz triples) to canvas pixels (xy pairs; NaN behind the camera), for 2D overlays.
+    pub fn project(&self, points: &[f32]) -> Vec<f32> {
+        let viewport = self.renderer.viewport();
+        let clip_from_world = self.scene.camera.clip_from_world(viewport);
+        points
+            .chunks_exact(3)
+            .flat_map(|p| {
+                let c = clip_from_world * glam::Vec4::new(p[0], p[1], p[2], 1.0);
+                if c.w <= 1e-4 {
+                    return [f32::NAN, f32::NAN];
+                }
+                [(c.x / c.w * 0.5 + 0.5) * viewport.width_px, (0.5 - c.y / c.w * 0.5) * viewport.height_px]
+            })
+            .collect()
+    }
+
+    #[wasm_bindgen(js_name = clearTrail)]
+    pub fn clear_trail(&mut self) {
+        for t in &mut self.scene.trails {
+            t.clear();
+        }
+        self.trail_frame = None;
+    }
+
+    fn follow(&mut self, snap: bool) {
+        let pelvis = self.scene.pose.positions_in_world[0];
+        let goal = glam::Vec3::new(pelvis.x, pelvis.y, 0.9);
+        if goal.is_finite() {
+            let t = &mut self.scene.camera.target_in_world;
+            *t += (goal - *t) * if snap { 1.0 } else { 0.08 };
+        }
+    }
+
+    fn present(&mut self) -> Result<(), JsError> {
+        self.renderer.update(&self.scene);
+        self.renderer.render().map_err(js)
+    }
+
+    /// Draws the studio's live pose, its goal markers and the pelvis trail.
+    #[wasm_bindgen(js_name = drawStudio)]
+    pub fn draw_studio(&mut self, studio: &Studio, show_skeleton: bool) -> Result<(), JsError> {
+        let pose = studio.engine.pose();
+        self.scene.pose.clone_from(pose);
+        self.scene.show_character = self.has_character;
+        self.scene.show_skeleton = show_skeleton || !self.has_character;
+        if self.trail_frame != Some(pose.frame) {
+            if self.trail_frame.is_some_and(|f| pose.frame < f) {
+                self.clear_trail();
+            }
+            for t in &mut self.scene.trails {
+                t.push_from_pose(pose);
+            }
+            self.trail_frame = Some(pose.frame);
+        }
+        self.scene.goals.clear();
+        for m in studio.goal_markers().chunks_exact(5) {
+            let slot = (m[0] as usize).min(SLOT_COLOURS.len() - 1);
+            self.scene.goals.push(crate::render::GoalMarker {
+                position_in_world: glam::Vec3::new(m[1], m[2], m[3]),
+                colour: SLOT_COLOURS[slot],
+                active: m[4] > 0.0,
+            });
+        }
+        self.follow(false);
+        self.present()
+    }
+
+    /// Draws frame `frame` of a clip on the character (style previews), without goals.
+    #[wasm_bindgen(js_name = drawClipFrame)]
+    pub fn draw_clip_frame(&mut self, clip: &MotionClip, frame: usize, snap: bool) -> Result<(), JsError> {
+        let m = &clip.motion;
+        if m.frame_count == 0 || m.joint_count() != crate::skeleton::JOINT_COUNT {
+            return Err(JsError::new("the clip is not on the canonical rig"));
+        }
+        let n = m.joint_count();
+        self.positions_scratch.resize(n, glam::Vec3::ZERO);
+        self.rotations_scratch.resize(n, glam::Quat::IDENTITY);
+        m.world_pose(frame.min(m.frame_count - 1), &mut self.positions_scratch, &mut self.rotations_scratch);
+        self.scene.pose.positions_in_world.copy_from_slice(&self.positions_scratch);
+        self.scene.pose.rotations_in_world.copy_from_slice(&self.rotations_scratch);
+        self.scene.goals.clear();
+        self.scene.show_character = self.has_character;
+        self.scene.show_skeleton = !self.has_character;
+        self.follow(snap);
+        self.present()
+    }
+
+    /// Draws bare joint positions (22 × xyz, e.g. a scrubbed history frame) as a skeleton.
+    #[wasm_bindgen(js_name = drawPositions)]
+    pub fn draw_positions(&mut self, positions: &[f32]) -> Result<(), JsError> {
+        if positions.len() != crate::skeleton::JOINT_COUNT * 3 {
+            return Err(JsError::new("positions need 22 × 3 floats"));
+        }
+        for (p, xyz) in self.scene.pose.positions_in_world.iter_mut().zip(positions.chunks_exact(3)) {
+            *p = glam::Vec3::new(xyz[0], xyz[1], xyz[2]);
+        }
+        self.scene.goals.clear();
+        self.scene.show_character = false;
+        self.scene.show_skeleton = true;
+        self.follow(false);
+        self.present()
     }
 }

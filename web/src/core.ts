@@ -39,46 +39,41 @@ export function hasGpuRenderer(): boolean {
   return 'View' in wasm;
 }
 
-/** The GPU renderer bound to a canvas, when this build has one (`View` in wasm/src/web.rs). */
+/** The GPU renderer bound to a canvas (`View` in wasm/src/web.rs). */
 export interface GpuView {
   readonly backend: string;
-  resize(width: number, height: number): void;
-  /** Draws the studio's current pose (or `positionsOverride`, e.g. a preview or a scrubbed frame). */
-  draw(studio: Studio, showSkeleton: boolean, showIntention: boolean): void;
-  drawPositions(studio: Studio, positions: Float32Array): void;
+  readonly hasCharacter: boolean;
+  drawStudio(studio: Studio, showSkeleton: boolean): void;
+  drawClipFrame(clip: MotionClip, frame: number, snap: boolean): void;
+  drawPositions(positions: Float32Array): void;
   floorPoint(xPx: number, yPx: number): [number, number] | null;
+  /** World xyz triples → canvas pixel pairs (NaN behind the camera). */
+  project(points: Float32Array): Float32Array;
+  forwardOnFloor(): [number, number];
   orbit(dxPx: number, dyPx: number, zoom: number): void;
-  free(): void;
+  clearTrail(): void;
 }
 
 /** Creates the wgpu view (WebGPU, else WebGL2) on `canvas`, or returns null when the build has no renderer
- * or the browser offers no adapter (the caller then uses the 2D view). */
+ * or the browser offers neither API (the caller then uses the 2D view). */
 export async function createGpuView(canvas: HTMLCanvasElement, characterGlb: Uint8Array | null): Promise<GpuView | null> {
-  const View = (wasm as unknown as { View?: { create(c: HTMLCanvasElement, glb?: Uint8Array): Promise<RawView> } }).View;
-  if (!View) return null;
+  if (!hasGpuRenderer()) return null;
   try {
-    const v = await View.create(canvas, characterGlb ?? undefined);
+    const v = await wasm.View.create(canvas, characterGlb ?? undefined);
     return {
       backend: v.backendName(),
-      resize: (w, h) => v.resize(w, h),
-      draw: (s, sk, it) => v.drawStudio(s, sk, it),
-      drawPositions: (s, p) => v.drawPositions(s, p),
+      hasCharacter: v.hasCharacter,
+      drawStudio: (s, sk) => v.drawStudio(s, sk),
+      drawClipFrame: (c, f, snap) => v.drawClipFrame(c, f, snap),
+      drawPositions: (p) => v.drawPositions(p),
       floorPoint: (x, y) => { const p = v.floorPoint(x, y); return p.length === 2 ? [p[0], p[1]] : null; },
+      project: (p) => v.project(p),
+      forwardOnFloor: () => { const d = v.forwardOnFloor(); return [d[0], d[1]]; },
       orbit: (dx, dy, z) => v.orbit(dx, dy, z),
-      free: () => v.free(),
+      clearTrail: () => v.clearTrail(),
     };
   } catch (e) {
     console.warn('GPU view unavailable:', e);
     return null;
   }
-}
-
-interface RawView {
-  backendName(): string;
-  resize(w: number, h: number): void;
-  drawStudio(s: Studio, showSkeleton: boolean, showIntention: boolean): void;
-  drawPositions(s: Studio, p: Float32Array): void;
-  floorPoint(x: number, y: number): Float32Array;
-  orbit(dx: number, dy: number, zoom: number): void;
-  free(): void;
 }

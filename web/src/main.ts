@@ -6,6 +6,7 @@ import {
 } from './core';
 import { SkeletonView, SLOT_COLOURS } from './ui/skeleton-view';
 import { LivePlot } from './ui/plots';
+import { drawArrowOverlay } from './ui/overlay';
 import { download, readFile } from './ui/files';
 import { deleteStyle, libraryFile, listStyles, newId, parseLibraryFile, saveStyle, type StyleRecord } from './ui/styles';
 
@@ -37,7 +38,7 @@ async function loadModel(): Promise<ModelFiles> {
   return { onnx, metadata, keyframes: (JSON.parse(keyframes) as { keyframes: Keyframe[] }).keyframes };
 }
 
-interface Preview { clip: MotionClip; positions: Float32Array; frames: number; frame: number; playing: boolean }
+interface Preview { clip: MotionClip; positions: Float32Array; frames: number; frame: number; playing: boolean; snap: boolean }
 
 class App {
   paused = false;
@@ -68,6 +69,7 @@ class App {
     this.view2d.setJoints(canonicalJointNames());
     if (gpu) {
       $('view-gpu').hidden = false;
+      $('view-overlay').hidden = false;
       $('view-2d').hidden = true;
     }
   }
@@ -250,6 +252,7 @@ class App {
     this.studio.restart(new Float32Array(this.start.pose), new Float32Array(this.start.root), this.seed());
     this.studio.clearGoals();
     this.view2d.clearTrail();
+    this.gpu?.clearTrail();
     this.view2d.follow(this.studio.positions(), true);
     this.mahaPlot.clear();
     this.goalPlot.clear();
@@ -310,7 +313,7 @@ class App {
       if (this.steering) { this.studio.steer(0, 0, 0); this.steering = false; }
       return;
     }
-    const [fx, fy] = this.view2d.forwardOnFloor();
+    const [fx, fy] = this.gpu ? this.gpu.forwardOnFloor() : this.view2d.forwardOnFloor();
     let x = 0, y = 0;
     if (this.keys.has('w')) { x += fx; y += fy; }
     if (this.keys.has('s')) { x -= fx; y -= fy; }
@@ -352,7 +355,20 @@ class App {
     const live = !this.preview?.playing && this.scrubBack === 0;
     const showIntention = $<HTMLInputElement>('show-intention').checked;
     if (this.gpu) {
-      if (live) this.gpu.draw(this.studio, false, showIntention); else this.gpu.drawPositions(this.studio, pose);
+      const gpu = this.gpu;
+      try {
+        if (this.preview?.playing) {
+          gpu.drawClipFrame(this.preview.clip, Math.floor(this.preview.frame) + this.trimRange()[0], this.preview.snap);
+          this.preview.snap = false;
+        } else if (!live) {
+          gpu.drawPositions(pose);
+        } else {
+          gpu.drawStudio(this.studio, false);
+        }
+      } catch (e) {
+        setStatus(`Rendering failed: ${(e as Error).message}`, true);
+      }
+      drawArrowOverlay($('view-overlay'), live && showIntention ? this.studio.intentionArrows() : null, (p) => gpu.project(p));
     } else {
       this.view2d.follow(pose);
       this.view2d.draw(pose, live ? { goals: this.studio.goalMarkers(), arrows: this.studio.intentionArrows(), showIntention } : null);
@@ -418,7 +434,7 @@ class App {
     this.pendingClip?.free();
     this.pendingClip = clip;
     const frames = clip.frameCount;
-    this.preview = { clip, positions: clip.positions(), frames, frame: 0, playing: true };
+    this.preview = { clip, positions: clip.positions(), frames, frame: 0, playing: true, snap: true };
     $('preview').textContent = 'Stop preview';
     $('trim').hidden = false;
     $('clip-info').textContent = JSON.stringify(JSON.parse(clip.info()));
@@ -588,8 +604,15 @@ class App {
   }
 
   screenshot() {
+    // Draw and copy in the same task: a WebGPU or WebGL canvas keeps its pixels only until the frame is shown.
     this.render();
-    this.canvas.toBlob((b) => { if (b) download('comet-screenshot.png', b, 'image/png'); }, 'image/png');
+    const out = document.createElement('canvas');
+    out.width = this.canvas.width;
+    out.height = this.canvas.height;
+    const ctx = out.getContext('2d')!;
+    ctx.drawImage(this.canvas, 0, 0);
+    if (this.gpu) ctx.drawImage($<HTMLCanvasElement>('view-overlay'), 0, 0);
+    out.toBlob((b) => { if (b) download('comet-screenshot.png', b, 'image/png'); }, 'image/png');
   }
 
   async loadReference() {
@@ -644,6 +667,7 @@ async function main() {
   // The model downloads while the core compiles.
   const modelLoad = loadModel();
   modelLoad.catch(() => {});
+  const characterLoad = fetchBytes('/character.glb').catch(() => null);
   try {
     await loadCore();
     mark('coreMs');
@@ -670,7 +694,7 @@ async function main() {
     return;
   }
   mark('studioMs');
-  const gpu = await createGpuView($('view-gpu'), null);
+  const gpu = await createGpuView($('view-gpu'), await characterLoad);
   mark('viewMs');
   const app = new App(studio, model, start, gpu);
   app.bind();
