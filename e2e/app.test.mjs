@@ -63,6 +63,7 @@ for (const backend of BACKENDS) {
       context = await browser.newContext({ acceptDownloads: true, viewport: { width: 1400, height: 1000 } });
       page = await context.newPage();
       page.on('pageerror', (e) => console.log(`[${backend.name}] page error: ${e.message}`));
+      page.on('console', (m) => { if (m.type() === 'error') console.log(`[${backend.name}] console error: ${m.text()}`); });
     });
 
     after(async () => {

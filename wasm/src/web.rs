@@ -107,6 +107,15 @@ extern "C" {
     /// `performance.now()`, milliseconds (browser and Node).
     #[wasm_bindgen(js_namespace = performance, js_name = now)]
     fn performance_now() -> f64;
+    #[wasm_bindgen(js_namespace = console, js_name = error)]
+    fn console_error(message: &str);
+}
+
+/// Sends Rust panic messages to `console.error` (a panic is a bug; without this the browser only says
+/// "unreachable"). Call once at start-up.
+#[wasm_bindgen(js_name = installPanicHook)]
+pub fn install_panic_hook() {
+    std::panic::set_hook(Box::new(|info| console_error(&format!("comet core panic: {info}"))));
 }
 
 /// Lateral offset (metres, to the character's left) of each controllable joint's goal when a floor click sets
@@ -647,6 +656,9 @@ pub struct View {
     renderer: crate::render::Renderer,
     scene: crate::render::Scene,
     has_character: bool,
+    /// Whether goal markers and the skeleton can be drawn: they are instanced draws with a base vertex, which
+    /// WebGL2 lacks (wgpu's GL backend panics on them), so on WebGL2 the page draws them on its overlay.
+    draws_markers: bool,
     /// The studio frame last pushed onto the trail.
     trail_frame: Option<u64>,
     rotations_scratch: Vec<glam::Quat>,
@@ -665,12 +677,14 @@ impl View {
             Some(bytes) => renderer.load_character_glb(&bytes).is_ok(),
             None => false,
         };
+        let draws_markers = renderer.backend() != crate::render::RenderBackend::WebGl2;
         let mut scene = crate::render::Scene::default();
         scene.trails.push(crate::render::Trail::new(crate::skeleton::CanonicalJoint::Pelvis, [0.35, 0.15, 0.85, 0.7]));
         Ok(View {
             renderer,
             scene,
             has_character,
+            draws_markers,
             trail_frame: None,
             rotations_scratch: Vec::new(),
             positions_scratch: Vec::new(),
@@ -686,6 +700,12 @@ impl View {
     #[wasm_bindgen(getter, js_name = hasCharacter)]
     pub fn has_character(&self) -> bool {
         self.has_character
+    }
+
+    /// False when the page must draw goal markers and skeletons itself (WebGL2; see `draws_markers`).
+    #[wasm_bindgen(getter, js_name = drawsMarkers)]
+    pub fn draws_markers(&self) -> bool {
+        self.draws_markers
     }
 
     pub fn resize(&mut self, width_px: u32, height_px: u32) {
@@ -753,6 +773,10 @@ impl View {
     }
 
     fn present(&mut self) -> Result<(), JsError> {
+        if !self.draws_markers {
+            self.scene.goals.clear();
+            self.scene.show_skeleton = false;
+        }
         self.renderer.update(&self.scene);
         self.renderer.render().map_err(js)
     }

@@ -18,7 +18,7 @@ export interface ModelFiles { onnx: Uint8Array; metadata: string; keyframes: Key
 let ready: Promise<void> | null = null;
 
 export function loadCore(): Promise<void> {
-  ready ??= init().then(() => undefined);
+  ready ??= init().then(() => wasm.installPanicHook());
   return ready;
 }
 
@@ -43,6 +43,8 @@ export function hasGpuRenderer(): boolean {
 export interface GpuView {
   readonly backend: string;
   readonly hasCharacter: boolean;
+  /** False when the page draws goal markers and skeletons on its overlay (WebGL2). */
+  readonly drawsMarkers: boolean;
   drawStudio(studio: Studio, showSkeleton: boolean): void;
   drawClipFrame(clip: MotionClip, frame: number, snap: boolean): void;
   drawPositions(positions: Float32Array): void;
@@ -63,6 +65,7 @@ export async function createGpuView(canvas: HTMLCanvasElement, characterGlb: Uin
     return {
       backend: v.backendName(),
       hasCharacter: v.hasCharacter,
+      drawsMarkers: v.drawsMarkers,
       drawStudio: (s, sk) => v.drawStudio(s, sk),
       drawClipFrame: (c, f, snap) => v.drawClipFrame(c, f, snap),
       drawPositions: (p) => v.drawPositions(p),

@@ -6,7 +6,7 @@ import {
 } from './core';
 import { SkeletonView, SLOT_COLOURS } from './ui/skeleton-view';
 import { LivePlot } from './ui/plots';
-import { drawArrowOverlay } from './ui/overlay';
+import { drawOverlay } from './ui/overlay';
 import { download, readFile } from './ui/files';
 import { deleteStyle, libraryFile, listStyles, newId, parseLibraryFile, saveStyle, type StyleRecord } from './ui/styles';
 
@@ -368,7 +368,13 @@ class App {
       } catch (e) {
         setStatus(`Rendering failed: ${(e as Error).message}`, true);
       }
-      drawArrowOverlay($('view-overlay'), live && showIntention ? this.studio.intentionArrows() : null, (p) => gpu.project(p));
+      const own = !gpu.drawsMarkers;
+      const skeleton = (own && !live && !this.preview?.playing) || (own && this.preview?.playing && !gpu.hasCharacter) || (own && live && !gpu.hasCharacter);
+      drawOverlay($('view-overlay'), {
+        arrows: live && showIntention ? this.studio.intentionArrows() : null,
+        goals: live && own ? this.studio.goalMarkers() : null,
+        skeleton: skeleton ? pose : null,
+      }, (p) => gpu.project(p));
     } else {
       this.view2d.follow(pose);
       this.view2d.draw(pose, live ? { goals: this.studio.goalMarkers(), arrows: this.studio.intentionArrows(), showIntention } : null);
