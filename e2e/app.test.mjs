@@ -90,6 +90,7 @@ for (const backend of BACKENDS) {
 
     test('a floor click brings the pelvis within 20 cm of the target in under 10 simulated seconds', async () => {
       const box = await page.locator('#stage canvas[aria-label]:not([hidden])').boundingBox();
+      await page.evaluate(() => window.__comet.reset());
       const before = await page.evaluate(() => window.__comet.pelvis());
       // A point on the floor to the right of and in front of the character.
       await page.mouse.click(box.x + box.width * 0.68, box.y + box.height * 0.7);

@@ -659,6 +659,8 @@ pub struct View {
     /// Whether goal markers and the skeleton can be drawn: they are instanced draws with a base vertex, which
     /// WebGL2 lacks (wgpu's GL backend panics on them), so on WebGL2 the page draws them on its overlay.
     draws_markers: bool,
+    /// The next draw puts the camera target on the pelvis instead of easing toward it.
+    snap_next: bool,
     /// The studio frame last pushed onto the trail.
     trail_frame: Option<u64>,
     rotations_scratch: Vec<glam::Quat>,
@@ -685,6 +687,7 @@ impl View {
             scene,
             has_character,
             draws_markers,
+            snap_next: true,
             trail_frame: None,
             rotations_scratch: Vec::new(),
             positions_scratch: Vec::new(),
@@ -755,12 +758,14 @@ impl View {
             .collect()
     }
 
+    /// Clears the trail and puts the camera back on the pelvis at the next draw (restarts).
     #[wasm_bindgen(js_name = clearTrail)]
     pub fn clear_trail(&mut self) {
         for t in &mut self.scene.trails {
             t.clear();
         }
         self.trail_frame = None;
+        self.snap_next = true;
     }
 
     fn follow(&mut self, snap: bool) {
@@ -768,7 +773,8 @@ impl View {
         let goal = glam::Vec3::new(pelvis.x, pelvis.y, 0.9);
         if goal.is_finite() {
             let t = &mut self.scene.camera.target_in_world;
-            *t += (goal - *t) * if snap { 1.0 } else { 0.08 };
+            *t += (goal - *t) * if snap || self.snap_next { 1.0 } else { 0.08 };
+            self.snap_next = false;
         }
     }
 
@@ -790,7 +796,9 @@ impl View {
         self.scene.show_skeleton = show_skeleton || !self.has_character;
         if self.trail_frame != Some(pose.frame) {
             if self.trail_frame.is_some_and(|f| pose.frame < f) {
-                self.clear_trail();
+                for t in &mut self.scene.trails {
+                    t.clear();
+                }
             }
             for t in &mut self.scene.trails {
                 t.push_from_pose(pose);

@@ -653,6 +653,8 @@ function installTestHook(app: App, tti: number, startup: Record<string, number>)
     get backend() { return app.backend; },
     get referenceState() { return app.referenceState; },
     pause: () => app.setPaused(true),
+    /** Back to the standing start with seed 1, no goals, camera on the character (deterministic tests). */
+    reset: () => { app.setPaused(true); $<HTMLInputElement>('seed').value = '1'; app.restart(); app.render(); },
     stepFrames: (n: number) => { app.advance(n); app.render(); return Array.from(app.studio.positions().subarray(0, 3)); },
     pelvis: () => Array.from(app.studio.positions().subarray(0, 3)),
     frame: () => app.studio.frame,
