@@ -90,6 +90,8 @@ for (const backend of BACKENDS) {
 
     test('a floor click brings the pelvis within 20 cm of the target in under 10 simulated seconds', async () => {
       const box = await page.locator('#stage canvas[aria-label]:not([hidden])').boundingBox();
+      // The default reference arrives after the first frame; start once it is in (or known missing).
+      await page.waitForFunction(() => window.__comet.referenceState !== 'loading', null, { timeout: 30_000 });
       await page.evaluate(() => window.__comet.reset());
       const before = await page.evaluate(() => window.__comet.pelvis());
       // A point on the floor to the right of and in front of the character.
