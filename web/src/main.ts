@@ -510,8 +510,9 @@ class App {
       this.activeStyle = name;
       this.closePreview();
       await this.refreshStyles();
-      const r = JSON.parse(report) as { components?: number; iterations?: number };
-      setStatus(`Walking in style "${name}" (${r.components ?? k} components). Saved in the style library.`);
+      const r = JSON.parse(report) as { components_used: number; short_clip: boolean; min_frames_per_component: number };
+      const cap = r.short_clip ? `; a short clip: each component needs ${r.min_frames_per_component} frames` : '';
+      setStatus(`Walking in style "${name}" (${r.components_used} of ${k} components${cap}). Saved in the style library.`);
     } catch (e) {
       setStatus(`Style fit failed: ${(e as Error).message}`, true);
     } finally {
