@@ -134,6 +134,36 @@ for (const backend of BACKENDS) {
       await page.waitForFunction((n) => window.__comet.styles().includes(n), name, { timeout: 20_000 });
     });
 
+    test('the style library exports to a file that another browser profile imports', async () => {
+      const [lib] = await Promise.all([page.waitForEvent('download'), page.click('#export-lib')]);
+      const libPath = join(artifacts, `${backend.name}-styles.json`);
+      await lib.saveAs(libPath);
+      const names = JSON.parse(readFileSync(libPath, 'utf8')).styles.map((x) => x.name);
+      assert.ok(names.includes(`synthetic-${backend.name}`), names.join(', '));
+      const fresh = await browser.newContext();
+      try {
+        const p = await fresh.newPage();
+        await openApp(p);
+        assert.deepEqual(await p.evaluate(() => window.__comet.styles()), []);
+        await p.setInputFiles('#import-lib', libPath);
+        await p.waitForFunction((n) => window.__comet.styles().length === n, names.length, { timeout: 20_000 });
+        assert.deepEqual(await p.evaluate(() => window.__comet.styles()), names);
+      } finally {
+        await fresh.close();
+      }
+    });
+
+    test('recording the live motion makes a style', async () => {
+      await page.evaluate(() => window.__comet.stepFrames(30));
+      await page.click('#record');
+      await page.waitForFunction(() => !document.getElementById('trim').hidden, null, { timeout: 10_000 });
+      const name = `recorded-${backend.name}`;
+      await page.fill('#style-name', name);
+      await page.click('#fit');
+      await page.waitForFunction((n) => window.__comet.styles().includes(n), name, { timeout: 30_000 });
+      assert.equal(await page.evaluate(() => window.__comet.activeStyle()), name);
+    });
+
     test('an invalid upload shows an error and changes nothing', async () => {
       const stylesBefore = await page.evaluate(() => window.__comet.styles());
       const activeBefore = await page.evaluate(() => window.__comet.activeStyle());
