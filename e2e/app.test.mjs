@@ -45,7 +45,7 @@ after(async () => {
 
 async function openApp(page) {
   await page.goto(baseUrl);
-  await page.waitForFunction(() => window.__comet && 'ready' in window.__comet, null, { timeout: 60_000 });
+  await page.waitForFunction(() => window.__comet && 'ready' in window.__comet, null, { timeout: 60_000, polling: 100 });
   const ready = await page.evaluate(() => window.__comet.ready);
   assert.equal(ready, true, `the app did not start: ${await page.textContent('#status')}`);
   await page.evaluate(() => window.__comet.pause());
@@ -91,7 +91,7 @@ for (const backend of BACKENDS) {
     test('a floor click brings the pelvis within 20 cm of the target in under 10 simulated seconds', async () => {
       const box = await page.locator('#stage canvas[aria-label]:not([hidden])').boundingBox();
       // The default reference arrives after the first frame; start once it is in (or known missing).
-      await page.waitForFunction(() => window.__comet.referenceState !== 'loading', null, { timeout: 30_000 });
+      await page.waitForFunction(() => window.__comet.referenceState !== 'loading', null, { timeout: 30_000, polling: 100 });
       await page.evaluate(() => window.__comet.reset());
       const before = await page.evaluate(() => window.__comet.pelvis());
       // A point on the floor to the right of and in front of the character.
@@ -120,18 +120,18 @@ for (const backend of BACKENDS) {
     test('a BVH upload creates a style that survives a reload', async () => {
       const name = `synthetic-${backend.name}`;
       await page.setInputFiles('#file', { name: `${name}.bvh`, mimeType: 'text/plain', buffer: Buffer.from(mixamoBvh(300)) });
-      await page.waitForFunction(() => !document.getElementById('trim').hidden, null, { timeout: 20_000 });
+      await page.waitForFunction(() => !document.getElementById('trim').hidden, null, { timeout: 20_000, polling: 100 });
       await page.fill('#style-name', name);
       const fitStart = Date.now();
       await page.click('#fit');
-      await page.waitForFunction((n) => window.__comet.styles().includes(n), name, { timeout: 30_000 });
+      await page.waitForFunction((n) => window.__comet.styles().includes(n), name, { timeout: 30_000, polling: 100 });
       t.styleFitWallMs = Date.now() - fitStart;
       t.styleFitReport = await page.textContent('#fit-progress span');
       assert.equal(await page.evaluate(() => window.__comet.activeStyle()), name);
       await page.screenshot({ path: join(artifacts, `${backend.name}-style.png`) });
       await page.reload();
       await openApp(page);
-      await page.waitForFunction((n) => window.__comet.styles().includes(n), name, { timeout: 20_000 });
+      await page.waitForFunction((n) => window.__comet.styles().includes(n), name, { timeout: 20_000, polling: 100 });
     });
 
     test('the style library exports to a file that another browser profile imports', async () => {
@@ -146,7 +146,7 @@ for (const backend of BACKENDS) {
         await openApp(p);
         assert.deepEqual(await p.evaluate(() => window.__comet.styles()), []);
         await p.setInputFiles('#import-lib', libPath);
-        await p.waitForFunction((n) => window.__comet.styles().length === n, names.length, { timeout: 20_000 });
+        await p.waitForFunction((n) => window.__comet.styles().length === n, names.length, { timeout: 20_000, polling: 100 });
         assert.deepEqual(await p.evaluate(() => window.__comet.styles()), names);
       } finally {
         await fresh.close();
@@ -156,11 +156,11 @@ for (const backend of BACKENDS) {
     test('recording the live motion makes a style', async () => {
       await page.evaluate(() => window.__comet.stepFrames(30));
       await page.click('#record');
-      await page.waitForFunction(() => !document.getElementById('trim').hidden, null, { timeout: 10_000 });
+      await page.waitForFunction(() => !document.getElementById('trim').hidden, null, { timeout: 10_000, polling: 100 });
       const name = `recorded-${backend.name}`;
       await page.fill('#style-name', name);
       await page.click('#fit');
-      await page.waitForFunction((n) => window.__comet.styles().includes(n), name, { timeout: 30_000 });
+      await page.waitForFunction((n) => window.__comet.styles().includes(n), name, { timeout: 30_000, polling: 100 });
       assert.equal(await page.evaluate(() => window.__comet.activeStyle()), name);
     });
 
@@ -168,7 +168,7 @@ for (const backend of BACKENDS) {
       const stylesBefore = await page.evaluate(() => window.__comet.styles());
       const activeBefore = await page.evaluate(() => window.__comet.activeStyle());
       await page.setInputFiles('#file', { name: 'broken.bvh', mimeType: 'text/plain', buffer: Buffer.from('HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n') });
-      await page.waitForFunction(() => document.getElementById('status').classList.contains('error'), null, { timeout: 10_000 });
+      await page.waitForFunction(() => document.getElementById('status').classList.contains('error'), null, { timeout: 10_000, polling: 100 });
       const message = await page.textContent('#status');
       assert.match(message, /broken\.bvh: .+/);
       assert.deepEqual(await page.evaluate(() => window.__comet.styles()), stylesBefore);
@@ -183,7 +183,7 @@ for (const backend of BACKENDS) {
         const p = await other.newPage();
         await p.route('**/models/comet.onnx', (r) => r.fulfill({ status: 404, body: 'not found' }));
         await p.goto(baseUrl);
-        await p.waitForFunction(() => window.__comet && window.__comet.ready === false, null, { timeout: 60_000 });
+        await p.waitForFunction(() => window.__comet && window.__comet.ready === false, null, { timeout: 60_000, polling: 100 });
         assert.match(await p.textContent('#status'), /model files are missing/);
         assert.equal(await p.evaluate(() => document.getElementById('status').classList.contains('error')), true);
       } finally {
