@@ -54,6 +54,21 @@ impl MotionClip {
     pub fn to_bvh(&self) -> String {
         crate::bvh::write(&self.motion, &crate::bvh::ExportOptions::default())
     }
+
+    /// The clip as a binary glTF (GLB): a node per canonical joint and one animation.
+    #[wasm_bindgen(js_name = toGlb)]
+    pub fn to_glb(&self) -> Vec<u8> {
+        crate::gltf_motion::write_glb(&self.motion, "motion")
+    }
+
+    /// Frames `[start, end)` as a new clip (trimming); the range is clamped to the clip.
+    pub fn slice(&self, start: usize, end: usize) -> Result<MotionClip, JsError> {
+        let end = end.min(self.motion.frame_count);
+        if end <= start {
+            return Err(JsError::new("the segment is empty"));
+        }
+        Ok(MotionClip { motion: self.motion.slice(start, end), report_json: self.report_json.clone() })
+    }
 }
 
 /// Names of the canonical joints, in the order of every per-joint array.
@@ -78,7 +93,34 @@ pub struct Studio {
     positions: Vec<f32>,
     rotations: Vec<f32>,
     diagnostics: Vec<f32>,
+    /// The mixture the feedback uses now (for the RGF cost readout); `None` for a keyframe or no reference.
+    active_mixture: Option<crate::gmm::Gmm>,
+    /// True while a style (not the default walking reference) drives the feedback.
+    style_active: bool,
+    rgf_scratch: crate::gmm::GmmScratch,
+    /// Milliseconds of the last `step` call per frame (model + intention + RGF + kinematics).
+    last_step_ms: f64,
 }
+
+#[wasm_bindgen]
+extern "C" {
+    /// `performance.now()`, milliseconds (browser and Node).
+    #[wasm_bindgen(js_namespace = performance, js_name = now)]
+    fn performance_now() -> f64;
+    #[wasm_bindgen(js_namespace = console, js_name = error)]
+    fn console_error(message: &str);
+}
+
+/// Sends Rust panic messages to `console.error` (a panic is a bug; without this the browser only says
+/// "unreachable"). Call once at start-up.
+#[wasm_bindgen(js_name = installPanicHook)]
+pub fn install_panic_hook() {
+    std::panic::set_hook(Box::new(|info| console_error(&format!("comet core panic: {info}"))));
+}
+
+/// Lateral offset (metres, to the character's left) of each controllable joint's goal when a floor click sets
+/// several at once: feet and wrists keep their side of the body instead of converging on one point.
+const CLICK_LATERAL_OFFSET_M: [f32; crate::intention::JOINT_TOKENS] = [0.0, 0.12, -0.12, 0.0, 0.25, -0.25];
 
 fn js<E: std::fmt::Display>(e: E) -> JsError {
     JsError::new(&e.to_string())
@@ -140,6 +182,8 @@ impl Studio {
         let initial = state_from_arrays(pose, root)?;
         let config = EngineConfig { seed, ..EngineConfig::default() };
         let engine = Engine::new(model, initial, config, reference).map_err(js)?;
+        let active_mixture = default_reference.clone();
+        let rgf_scratch = active_mixture.as_ref().map(|g| g.scratch()).unwrap_or_default();
         let mut studio = Studio {
             engine,
             default_reference,
@@ -149,6 +193,10 @@ impl Studio {
             positions: vec![0.0; JOINT_NAMES.len() * 3],
             rotations: vec![0.0; JOINT_NAMES.len() * 4],
             diagnostics: vec![f32::NAN; DIAGNOSTICS_LEN],
+            rgf_scratch,
+            active_mixture,
+            style_active: false,
+            last_step_ms: 0.0,
         };
         studio.history.push(studio.engine.state());
         studio.publish();
@@ -270,7 +318,11 @@ impl Studio {
     ) -> Result<String, JsError> {
         let gmm_and_report = fit_style_gmm(&clip.motion, start, end, k, seed)?;
         let report = serde_json::to_string(&gmm_and_report.1).map_err(js)?;
-        self.engine.set_reference(Some(crate::feedback::Reference::Mixture(gmm_and_report.0))).map_err(js)?;
+        let gmm = gmm_and_report.0;
+        self.engine.set_reference(Some(crate::feedback::Reference::Mixture(gmm.clone()))).map_err(js)?;
+        self.rgf_scratch = gmm.scratch();
+        self.active_mixture = Some(gmm);
+        self.style_active = true;
         Ok(report)
     }
 
@@ -278,15 +330,182 @@ impl Studio {
     #[wasm_bindgen(js_name = useDefaultReference)]
     pub fn use_default_reference(&mut self) -> Result<(), JsError> {
         let reference = self.default_reference.clone().map(crate::feedback::Reference::Mixture);
-        self.engine.set_reference(reference).map_err(js)
+        self.engine.set_reference(reference).map_err(js)?;
+        self.active_mixture = self.default_reference.clone();
+        self.rgf_scratch = self.active_mixture.as_ref().map(|g| g.scratch()).unwrap_or_default();
+        self.style_active = false;
+        Ok(())
+    }
+
+    /// Installs the default walking reference (`rgf-walk-gmm.json`) after start-up: the app loads this large
+    /// file once the first frame is on screen. It becomes the active reference unless a style is in use.
+    #[wasm_bindgen(js_name = setDefaultReference)]
+    pub fn set_default_reference(&mut self, gmm_json: &str) -> Result<(), JsError> {
+        self.default_reference = Some(crate::gmm::Gmm::from_json(gmm_json).map_err(js)?);
+        if !self.style_active {
+            self.use_default_reference()?;
+        }
+        Ok(())
+    }
+
+    /// Whether a default walking reference is loaded.
+    #[wasm_bindgen(getter, js_name = hasDefaultReference)]
+    pub fn has_default_reference(&self) -> bool {
+        self.default_reference.is_some()
+    }
+
+    /// Components of the active mixture (0 without one).
+    #[wasm_bindgen(getter, js_name = referenceComponents)]
+    pub fn reference_components(&self) -> usize {
+        self.active_mixture.as_ref().map_or(0, |g| g.components())
+    }
+
+    /// A floor click: goals for the joint slots flagged in `joints` (6 bytes, non-zero = controlled) at world
+    /// XY (x, y), each at its own height `heights_m[slot]`; wrists and feet keep their side of the body.
+    #[wasm_bindgen(js_name = setClickGoals)]
+    pub fn set_click_goals(&mut self, x: f32, y: f32, joints: &[u8], heights_m: &[f32]) -> Result<(), JsError> {
+        use crate::intention::{Goal, GoalSet, JOINT_TOKENS};
+        if joints.len() != JOINT_TOKENS || heights_m.len() != JOINT_TOKENS {
+            return Err(JsError::new("joints and heights need one entry per controllable joint (6)"));
+        }
+        let target = finite_point(x, y, 0.0)?;
+        let pelvis = self.engine.state().pelvis_in_world();
+        // Left of the walking direction toward the target (or of the current heading when standing on it).
+        let forward = (target - pelvis).truncate().try_normalize().unwrap_or_else(|| {
+            let yaw = self.engine.state().root.yaw;
+            glam::Vec2::new(yaw.cos(), yaw.sin())
+        });
+        let left = glam::Vec2::new(-forward.y, forward.x);
+        let mut goals = GoalSet::default();
+        for slot in 0..JOINT_TOKENS {
+            if joints[slot] == 0 {
+                continue;
+            }
+            let xy = target.truncate() + left * CLICK_LATERAL_OFFSET_M[slot];
+            let z = heights_m[slot];
+            goals.goals[slot] = Some(Goal { position_in_world: finite_point(xy.x, xy.y, z)?, deadline_frame: None });
+        }
+        self.goals = goals;
+        self.waypoints.clear();
+        self.engine.set_goals(self.goals);
+        Ok(())
+    }
+
+    /// Keyboard steering: walk toward world direction (x, y) with a pelvis goal `lead_m` ahead, renewed on
+    /// every call; (0, 0) stops steering and clears the goals.
+    pub fn steer(&mut self, x: f32, y: f32, lead_m: f32) {
+        let Some(d) = glam::Vec2::new(x, y).try_normalize() else {
+            self.clear_goals();
+            return;
+        };
+        let pelvis = self.engine.state().pelvis_in_world();
+        let ahead = pelvis.truncate() + d * if lead_m.is_finite() { lead_m.clamp(0.2, 5.0) } else { 1.5 };
+        let mut goals = crate::intention::GoalSet { desired_heading_in_world: Some(d), ..Default::default() };
+        goals.goals[0] = Some(crate::intention::Goal {
+            position_in_world: glam::Vec3::new(ahead.x, ahead.y, pelvis.z),
+            deadline_frame: None,
+        });
+        self.goals = goals;
+        self.waypoints.clear();
+        self.engine.set_goals(self.goals);
+    }
+
+    /// In-betweening toward a keyframe's pose placed `ahead_m` in front of the character, facing its way,
+    /// reached in `frames` frames.
+    #[wasm_bindgen(js_name = setInbetweenAhead)]
+    pub fn set_inbetween_ahead(&mut self, pose: &[f32], ahead_m: f32, frames: u32) -> Result<(), JsError> {
+        let state = self.engine.state();
+        let yaw = state.root.yaw;
+        let pelvis = state.root.pelvis_xy_in_world;
+        let ahead = if ahead_m.is_finite() { ahead_m.clamp(0.0, 10.0) } else { 0.0 };
+        let xy = pelvis + glam::Vec2::new(yaw.cos(), yaw.sin()) * ahead;
+        self.set_inbetween(pose, &[xy.x, xy.y, yaw], frames)
+    }
+
+    /// Goal markers to draw: `[slot, x, y, z, active]` per marker (active = 1 for goals pursued now, 0 for
+    /// queued waypoints), metres, Z-up.
+    #[wasm_bindgen(js_name = goalMarkers)]
+    pub fn goal_markers(&self) -> Vec<f32> {
+        let mut out = Vec::new();
+        let current = self.diagnostics.get(37).copied().unwrap_or(0.0) as usize;
+        if self.waypoints.is_empty() {
+            for (slot, g) in self.goals.goals.iter().enumerate() {
+                if let Some(g) = g {
+                    let p = g.position_in_world;
+                    out.extend_from_slice(&[slot as f32, p.x, p.y, p.z, 1.0]);
+                }
+            }
+        } else {
+            for (i, w) in self.waypoints.iter().enumerate().skip(current) {
+                for (slot, g) in w.goals.goals.iter().enumerate() {
+                    if let Some(g) = g {
+                        let p = g.position_in_world;
+                        out.extend_from_slice(&[slot as f32, p.x, p.y, p.z, if i == current { 1.0 } else { 0.0 }]);
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// The intention of the last step as world-space arrows, `[token, from xyz, to xyz]` per active token
+    /// (tokens 0–5 the controllable joints, 6 the orientation): each joint token's saturating goal feature
+    /// drawn from its joint, the orientation token as the desired facing from the pelvis, metres.
+    #[wasm_bindgen(js_name = intentionArrows)]
+    pub fn intention_arrows(&self) -> Vec<f32> {
+        use crate::intention::{ORIENTATION_TOKEN, TOKEN_COUNT};
+        let state = self.engine.state();
+        let world_from_heading = glam::Quat::from_rotation_z(state.root.yaw);
+        let intention = &self.engine.diagnostics().intention;
+        let mut out = Vec::with_capacity(TOKEN_COUNT * 7);
+        for t in 0..TOKEN_COUNT {
+            if intention.mask[t] == 0.0 {
+                continue;
+            }
+            let feature = glam::Vec3::from_array(intention.tokens[t]);
+            let (from, v) = if t == ORIENTATION_TOKEN {
+                // The token is (u.x − 1, u.y, 0) for the unit facing u.
+                (state.pelvis_in_world(), feature + glam::Vec3::X)
+            } else {
+                (state.positions_in_world[crate::skeleton::CONTROLLABLE_JOINTS[t].index()], feature)
+            };
+            let to = from + world_from_heading * v;
+            out.push(t as f32);
+            out.extend_from_slice(&from.to_array());
+            out.extend_from_slice(&to.to_array());
+        }
+        out
+    }
+
+    /// Milliseconds per frame of the last `step` call (model + intention + RGF + kinematics).
+    #[wasm_bindgen(getter, js_name = lastStepMs)]
+    pub fn last_step_ms(&self) -> f64 {
+        self.last_step_ms
+    }
+
+    /// Milliseconds of the RGF component search alone (Mahalanobis distance to every component of the active
+    /// mixture on the current features), averaged over `reps`; 0 without a mixture. Changes nothing.
+    #[wasm_bindgen(js_name = rgfCostMs)]
+    pub fn rgf_cost_ms(&mut self, reps: u32) -> f64 {
+        let Some(gmm) = &self.active_mixture else { return 0.0 };
+        let reps = reps.max(1);
+        let features = &self.engine.state().pose[..crate::features::RGF_DIM];
+        let start = performance_now();
+        for _ in 0..reps {
+            let _ = gmm.nearest(features, &mut self.rgf_scratch);
+        }
+        (performance_now() - start) / reps as f64
     }
 
     /// Advances `frames` frames (at least one); returns the frame number.
     pub fn step(&mut self, frames: u32) -> f64 {
-        for _ in 0..frames.max(1) {
+        let start = performance_now();
+        let frames = frames.max(1);
+        for _ in 0..frames {
             self.engine.step();
             self.history.push(self.engine.state());
         }
+        self.last_step_ms = (performance_now() - start) / frames as f64;
         self.publish();
         self.engine.frame() as f64
     }
@@ -416,5 +635,222 @@ impl DecoderStep {
         }
         self.model.decoder.step(&mut self.out, pose, &self.intention, z);
         Ok(self.out.clone())
+    }
+}
+
+/// Colours of the six goal slots (linear RGBA), the same hues as the page's legend.
+const SLOT_COLOURS: [[f32; 4]; crate::intention::JOINT_TOKENS] = [
+    [0.20, 0.05, 0.84, 1.0],
+    [0.02, 0.12, 0.83, 1.0],
+    [0.72, 0.02, 0.02, 1.0],
+    [0.0, 0.40, 0.12, 1.0],
+    [0.0, 0.25, 0.42, 1.0],
+    [0.82, 0.13, 0.0, 1.0],
+];
+
+/// The wgpu view bound to a canvas: WebGPU when the browser has an adapter, WebGL2 otherwise. It draws a
+/// [`Studio`]'s pose with its goals and the pelvis trail, a clip's frame (previews) or bare positions
+/// (scrubbing, as a skeleton); the orbit camera follows the pelvis.
+#[wasm_bindgen]
+pub struct View {
+    renderer: crate::render::Renderer,
+    scene: crate::render::Scene,
+    has_character: bool,
+    /// Whether goal markers and the skeleton can be drawn: they are instanced draws with a base vertex, which
+    /// WebGL2 lacks (wgpu's GL backend panics on them), so on WebGL2 the page draws them on its overlay.
+    draws_markers: bool,
+    /// The next draw puts the camera target on the pelvis instead of easing toward it.
+    snap_next: bool,
+    /// The studio frame last pushed onto the trail.
+    trail_frame: Option<u64>,
+    rotations_scratch: Vec<glam::Quat>,
+    positions_scratch: Vec<glam::Vec3>,
+}
+
+#[wasm_bindgen]
+impl View {
+    /// Creates the renderer on `canvas` and loads the character GLB when given (else only the skeleton shows).
+    pub async fn create(
+        canvas: wgpu::web_sys::HtmlCanvasElement,
+        character_glb: Option<Vec<u8>>,
+    ) -> Result<View, JsError> {
+        let mut renderer = crate::render::Renderer::new(canvas).await.map_err(js)?;
+        let has_character = match character_glb {
+            Some(bytes) => renderer.load_character_glb(&bytes).is_ok(),
+            None => false,
+        };
+        let draws_markers = renderer.backend() != crate::render::RenderBackend::WebGl2;
+        let mut scene = crate::render::Scene::default();
+        scene.trails.push(crate::render::Trail::new(crate::skeleton::CanonicalJoint::Pelvis, [0.35, 0.15, 0.85, 0.7]));
+        Ok(View {
+            renderer,
+            scene,
+            has_character,
+            draws_markers,
+            snap_next: true,
+            trail_frame: None,
+            rotations_scratch: Vec::new(),
+            positions_scratch: Vec::new(),
+        })
+    }
+
+    /// "WebGPU" or "WebGL2".
+    #[wasm_bindgen(js_name = backendName)]
+    pub fn backend_name(&self) -> String {
+        self.renderer.backend_name().to_string()
+    }
+
+    #[wasm_bindgen(getter, js_name = hasCharacter)]
+    pub fn has_character(&self) -> bool {
+        self.has_character
+    }
+
+    /// False when the page must draw goal markers and skeletons itself (WebGL2; see `draws_markers`).
+    #[wasm_bindgen(getter, js_name = drawsMarkers)]
+    pub fn draws_markers(&self) -> bool {
+        self.draws_markers
+    }
+
+    pub fn resize(&mut self, width_px: u32, height_px: u32) {
+        self.renderer.resize(width_px.max(1), height_px.max(1));
+    }
+
+    /// Orbits by a pointer drag (pixels) and zooms by a factor.
+    pub fn orbit(&mut self, dx_px: f32, dy_px: f32, zoom: f32) {
+        let c = &mut self.scene.camera;
+        if dx_px.is_finite() && dy_px.is_finite() {
+            c.yaw_rad -= dx_px * 0.008;
+            c.pitch_rad = (c.pitch_rad + dy_px * 0.006).clamp(0.05, 1.4);
+        }
+        if zoom.is_finite() && zoom > 0.0 {
+            c.distance_m = (c.distance_m * zoom).clamp(1.5, 30.0);
+        }
+    }
+
+    /// The camera's viewing direction on the floor (unit XY), for steering relative to the view.
+    #[wasm_bindgen(js_name = forwardOnFloor)]
+    pub fn forward_on_floor(&self) -> Vec<f32> {
+        let c = &self.scene.camera;
+        let d = (c.target_in_world - c.eye_in_world()).truncate().try_normalize().unwrap_or(glam::Vec2::X);
+        vec![d.x, d.y]
+    }
+
+    /// The floor point (world XY, metres) under a canvas pixel, or an empty array above the horizon.
+    #[wasm_bindgen(js_name = floorPoint)]
+    pub fn floor_point(&self, x_px: f32, y_px: f32) -> Vec<f32> {
+        crate::render::floor_point_from_pixel(&self.scene.camera, self.renderer.viewport(), x_px, y_px)
+            .map_or_else(Vec::new, |p| vec![p.x, p.y])
+    }
+
+    /// World points (xyz triples) to canvas pixels (xy pairs; NaN behind the camera), for 2D overlays.
+    pub fn project(&self, points: &[f32]) -> Vec<f32> {
+        let viewport = self.renderer.viewport();
+        let clip_from_world = self.scene.camera.clip_from_world(viewport);
+        points
+            .chunks_exact(3)
+            .flat_map(|p| {
+                let c = clip_from_world * glam::Vec4::new(p[0], p[1], p[2], 1.0);
+                if c.w <= 1e-4 {
+                    return [f32::NAN, f32::NAN];
+                }
+                [(c.x / c.w * 0.5 + 0.5) * viewport.width_px, (0.5 - c.y / c.w * 0.5) * viewport.height_px]
+            })
+            .collect()
+    }
+
+    /// Clears the trail and puts the camera back on the pelvis at the next draw (restarts).
+    #[wasm_bindgen(js_name = clearTrail)]
+    pub fn clear_trail(&mut self) {
+        for t in &mut self.scene.trails {
+            t.clear();
+        }
+        self.trail_frame = None;
+        self.snap_next = true;
+    }
+
+    fn follow(&mut self, snap: bool) {
+        let pelvis = self.scene.pose.positions_in_world[0];
+        let goal = glam::Vec3::new(pelvis.x, pelvis.y, 0.9);
+        if goal.is_finite() {
+            let t = &mut self.scene.camera.target_in_world;
+            *t += (goal - *t) * if snap || self.snap_next { 1.0 } else { 0.08 };
+            self.snap_next = false;
+        }
+    }
+
+    fn present(&mut self) -> Result<(), JsError> {
+        if !self.draws_markers {
+            self.scene.goals.clear();
+            self.scene.show_skeleton = false;
+        }
+        self.renderer.update(&self.scene);
+        self.renderer.render().map_err(js)
+    }
+
+    /// Draws the studio's live pose, its goal markers and the pelvis trail.
+    #[wasm_bindgen(js_name = drawStudio)]
+    pub fn draw_studio(&mut self, studio: &Studio, show_skeleton: bool) -> Result<(), JsError> {
+        let pose = studio.engine.pose();
+        self.scene.pose.clone_from(pose);
+        self.scene.show_character = self.has_character;
+        self.scene.show_skeleton = show_skeleton || !self.has_character;
+        if self.trail_frame != Some(pose.frame) {
+            if self.trail_frame.is_some_and(|f| pose.frame < f) {
+                for t in &mut self.scene.trails {
+                    t.clear();
+                }
+            }
+            for t in &mut self.scene.trails {
+                t.push_from_pose(pose);
+            }
+            self.trail_frame = Some(pose.frame);
+        }
+        self.scene.goals.clear();
+        for m in studio.goal_markers().chunks_exact(5) {
+            let slot = (m[0] as usize).min(SLOT_COLOURS.len() - 1);
+            self.scene.goals.push(crate::render::GoalMarker {
+                position_in_world: glam::Vec3::new(m[1], m[2], m[3]),
+                colour: SLOT_COLOURS[slot],
+                active: m[4] > 0.0,
+            });
+        }
+        self.follow(false);
+        self.present()
+    }
+
+    /// Draws frame `frame` of a clip on the character (style previews), without goals.
+    #[wasm_bindgen(js_name = drawClipFrame)]
+    pub fn draw_clip_frame(&mut self, clip: &MotionClip, frame: usize, snap: bool) -> Result<(), JsError> {
+        let m = &clip.motion;
+        if m.frame_count == 0 || m.joint_count() != crate::skeleton::JOINT_COUNT {
+            return Err(JsError::new("the clip is not on the canonical rig"));
+        }
+        let n = m.joint_count();
+        self.positions_scratch.resize(n, glam::Vec3::ZERO);
+        self.rotations_scratch.resize(n, glam::Quat::IDENTITY);
+        m.world_pose(frame.min(m.frame_count - 1), &mut self.positions_scratch, &mut self.rotations_scratch);
+        self.scene.pose.positions_in_world.copy_from_slice(&self.positions_scratch);
+        self.scene.pose.rotations_in_world.copy_from_slice(&self.rotations_scratch);
+        self.scene.goals.clear();
+        self.scene.show_character = self.has_character;
+        self.scene.show_skeleton = !self.has_character;
+        self.follow(snap);
+        self.present()
+    }
+
+    /// Draws bare joint positions (22 × xyz, e.g. a scrubbed history frame) as a skeleton.
+    #[wasm_bindgen(js_name = drawPositions)]
+    pub fn draw_positions(&mut self, positions: &[f32]) -> Result<(), JsError> {
+        if positions.len() != crate::skeleton::JOINT_COUNT * 3 {
+            return Err(JsError::new("positions need 22 × 3 floats"));
+        }
+        for (p, xyz) in self.scene.pose.positions_in_world.iter_mut().zip(positions.chunks_exact(3)) {
+            *p = glam::Vec3::new(xyz[0], xyz[1], xyz[2]);
+        }
+        self.scene.goals.clear();
+        self.scene.show_character = false;
+        self.scene.show_skeleton = true;
+        self.follow(false);
+        self.present()
     }
 }

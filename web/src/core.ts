@@ -1,12 +1,24 @@
 // The one module that imports the WASM core; everything else talks to it through these types.
-import init, { MotionClip, jointNames } from '../pkg/comet.js';
+import init, * as wasm from '../pkg/comet.js';
+import { MotionClip, Studio, jointNames } from '../pkg/comet.js';
 
-export type { MotionClip };
+export type { MotionClip, Studio };
+
+/** Slots of the six controllable joints, in the order of every per-goal array of the core. */
+export const CONTROLLABLE = ['pelvis', 'left_ankle', 'right_ankle', 'head', 'left_wrist', 'right_wrist'] as const;
+export type Controllable = (typeof CONTROLLABLE)[number];
+
+/** Offsets into `Studio.diagnostics()` (see `DIAGNOSTICS_LEN` in wasm/src/web.rs). */
+export const DIAG = { intention: 0, mask: 21, feedbackActive: 28, component: 29, mahalanobis: 30, goalDistances: 31, waypoint: 37, recovered: 38 } as const;
+
+export interface Keyframe { name: string; pose: number[]; root: number[] }
+
+export interface ModelFiles { onnx: Uint8Array; metadata: string; keyframes: Keyframe[] }
 
 let ready: Promise<void> | null = null;
 
 export function loadCore(): Promise<void> {
-  ready ??= init().then(() => undefined);
+  ready ??= init().then(() => wasm.installPanicHook());
   return ready;
 }
 
@@ -16,4 +28,55 @@ export function canonicalJointNames(): string[] {
 
 export function clipFromBvh(bytes: Uint8Array): MotionClip {
   return MotionClip.fromBvh(bytes);
+}
+
+export function createStudio(model: ModelFiles, start: Keyframe, seed: bigint): Studio {
+  return new Studio(model.onnx, model.metadata, undefined, new Float32Array(start.pose), new Float32Array(start.root), seed);
+}
+
+/** Whether this build of the core contains the wgpu renderer. */
+export function hasGpuRenderer(): boolean {
+  return 'View' in wasm;
+}
+
+/** The GPU renderer bound to a canvas (`View` in wasm/src/web.rs). */
+export interface GpuView {
+  readonly backend: string;
+  readonly hasCharacter: boolean;
+  /** False when the page draws goal markers and skeletons on its overlay (WebGL2). */
+  readonly drawsMarkers: boolean;
+  drawStudio(studio: Studio, showSkeleton: boolean): void;
+  drawClipFrame(clip: MotionClip, frame: number, snap: boolean): void;
+  drawPositions(positions: Float32Array): void;
+  floorPoint(xPx: number, yPx: number): [number, number] | null;
+  /** World xyz triples → canvas pixel pairs (NaN behind the camera). */
+  project(points: Float32Array): Float32Array;
+  forwardOnFloor(): [number, number];
+  orbit(dxPx: number, dyPx: number, zoom: number): void;
+  clearTrail(): void;
+}
+
+/** Creates the wgpu view (WebGPU, else WebGL2) on `canvas`, or returns null when the build has no renderer
+ * or the browser offers neither API (the caller then uses the 2D view). */
+export async function createGpuView(canvas: HTMLCanvasElement, characterGlb: Uint8Array | null): Promise<GpuView | null> {
+  if (!hasGpuRenderer()) return null;
+  try {
+    const v = await wasm.View.create(canvas, characterGlb ?? undefined);
+    return {
+      backend: v.backendName(),
+      hasCharacter: v.hasCharacter,
+      drawsMarkers: v.drawsMarkers,
+      drawStudio: (s, sk) => v.drawStudio(s, sk),
+      drawClipFrame: (c, f, snap) => v.drawClipFrame(c, f, snap),
+      drawPositions: (p) => v.drawPositions(p),
+      floorPoint: (x, y) => { const p = v.floorPoint(x, y); return p.length === 2 ? [p[0], p[1]] : null; },
+      project: (p) => v.project(p),
+      forwardOnFloor: () => { const d = v.forwardOnFloor(); return [d[0], d[1]]; },
+      orbit: (dx, dy, z) => v.orbit(dx, dy, z),
+      clearTrail: () => v.clearTrail(),
+    };
+  } catch (e) {
+    console.warn('GPU view unavailable:', e);
+    return null;
+  }
 }
