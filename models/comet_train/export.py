@@ -74,6 +74,7 @@ def export_onnx(decoder, path: Path):
     prog.save(str(path), external_data=False)
     m = onnx.load(str(path))
     rename_initializers(m, decoder)
+    strip_debug_metadata(m)
     onnx.checker.check_model(m)
     onnx.save(m, str(path))
     return m
@@ -111,6 +112,23 @@ def optimize_keeping_weights(model) -> None:
         common.NameFixPass(),
     )
     passes(model)
+
+
+def strip_debug_metadata(m):
+    """Drops the exporter's per-node debug metadata (stack traces naming source files on the exporting
+    machine) and doc strings; the graph and weights are untouched."""
+    for node in m.graph.node:
+        del node.metadata_props[:]
+        node.doc_string = ""
+    for value in list(m.graph.input) + list(m.graph.output) + list(m.graph.value_info):
+        del value.metadata_props[:]
+        value.doc_string = ""
+    for function in m.functions:
+        for node in function.node:
+            del node.metadata_props[:]
+            node.doc_string = ""
+    m.graph.doc_string = ""
+    m.doc_string = ""
 
 
 def rename_initializers(m, decoder):
