@@ -316,7 +316,7 @@ impl Studio {
         k: usize,
         seed: u64,
     ) -> Result<String, JsError> {
-        let gmm_and_report = fit_style_gmm(&clip.motion, start, end, k, seed)?;
+        let gmm_and_report = crate::style::fit(&clip.motion, start, end, k, seed).map_err(js)?;
         let report = serde_json::to_string(&gmm_and_report.1).map_err(js)?;
         let gmm = gmm_and_report.0;
         self.engine.set_reference(Some(crate::feedback::Reference::Mixture(gmm.clone()))).map_err(js)?;
@@ -575,28 +575,6 @@ impl Studio {
         out[37] = d.waypoint as f32;
         out[38] = self.engine.recovered_steps as f32;
     }
-}
-
-/// Fits a style mixture on the RGF features of frames `[start, end)` of a clip (canonical proportions, 30 fps).
-pub fn fit_style_gmm(
-    motion: &Motion,
-    start: usize,
-    end: usize,
-    k: usize,
-    seed: u64,
-) -> Result<(crate::gmm::Gmm, crate::gmm::FitReport), JsError> {
-    let motion = import::reground(crate::retarget::with_canonical_proportions(motion));
-    let end = end.min(motion.frame_count);
-    if end <= start + 1 {
-        return Err(JsError::new("the style segment is empty: pick at least two frames"));
-    }
-    let states = crate::features::states_from_motion(&motion.slice(start, end));
-    let mut data = Vec::with_capacity(states.len() * crate::features::RGF_DIM);
-    for s in &states {
-        data.extend_from_slice(&s.pose[..crate::features::RGF_DIM]);
-    }
-    let config = crate::gmm::FitConfig { components: k.clamp(1, 100), seed, ..crate::gmm::FitConfig::default() };
-    crate::gmm::Gmm::fit(&data, crate::features::RGF_DIM, &config).map_err(js)
 }
 
 /// The bare decoder step on standardised inputs (parity checks against onnxruntime, benchmarks).
