@@ -4,8 +4,8 @@
 //! Fitting is EM after k-means++ seeding, the same updates as scikit-learn's
 //! `GaussianMixture(covariance_type='full')` (`reg_covar` added to every covariance diagonal, convergence when the
 //! mean per-sample log-likelihood changes by less than `tol`), computed in `f64`. The fitted model is stored in
-//! `f32` with each covariance's inverse Cholesky factor cached (packed lower triangle), so [`Gmm::nearest`] costs at
-//! most `K·d²/2` multiply-adds and allocates nothing; it is exact branch and bound, usually far cheaper (see there).
+//! `f32` with each covariance's inverse Cholesky factor cached (lower triangle in 8-row panels), so [`Gmm::nearest`]
+//! costs at most about `K·d²/2` multiply-adds and allocates nothing; it is exact branch and bound, usually far cheaper (see there).
 //!
 //! # Short clips
 //! A style clip (10 s at 30 fps = 300 frames of ~133 features) has fewer frames than `K × d`, so a full
@@ -191,9 +191,10 @@ pub struct Gmm {
     means: Vec<f32>,
     covariances: Vec<f32>,
     /// Per component the lower-triangular `W_k = L_k⁻¹` with `Σ_k = L_k L_kᵀ`, so `Σ_k⁻¹ = W_kᵀ W_k` and the
-    /// Mahalanobis distance is `‖W_k (x − μ_k)‖`: independent row dot products, no triangular solve per frame.
-    /// Packed by rows (row `j` holds `j + 1` entries from `j(j+1)/2`), `d(d+1)/2` per component: half the
-    /// memory a frame streams.
+    /// Mahalanobis distance is `‖W_k (x − μ_k)‖`: a triangular matrix-vector product, no solve per frame.
+    /// Stored as panels of [`PANEL_ROWS`] rows (see [`panel_offset`]): panel `b` holds rows `8b..8b + 8` over
+    /// the columns `0..min(8b + 8, d)`, column by column, so one load of `x − μ` feeds eight rows and the
+    /// distance grows panel by panel for the branch and bound of [`Gmm::nearest`].
     precision_factors: Vec<f32>,
     /// Per component `ln|W_k| − d/2 · ln 2π`.
     log_normalisers: Vec<f64>,
@@ -211,7 +212,7 @@ impl Gmm {
             log_weights: params.weights.iter().map(|&w| (w / weight_sum).ln()).collect(),
             means: params.means.iter().map(|&m| m as f32).collect(),
             covariances: vec![0.0; k * d * d],
-            precision_factors: vec![0.0; k * triangle(d)],
+            precision_factors: vec![0.0; k * panel_offset(d, panel_count(d))],
             log_normalisers: vec![0.0; k],
         };
         let mut covariance = vec![0.0f64; d * d];
@@ -235,10 +236,18 @@ impl Gmm {
             for (dst, &src) in gmm.covariances[block].iter_mut().zip(&covariance) {
                 *dst = src as f32;
             }
-            let packed = &mut gmm.precision_factors[c * triangle(d)..(c + 1) * triangle(d)];
-            for j in 0..d {
-                for (dst, &src) in packed[triangle(j)..triangle(j + 1)].iter_mut().zip(&inverse[j * d..=j * d + j]) {
-                    *dst = src as f32;
+            let size = panel_offset(d, panel_count(d));
+            let packed = &mut gmm.precision_factors[c * size..(c + 1) * size];
+            for b in 0..panel_count(d) {
+                let panel = &mut packed[panel_offset(d, b)..panel_offset(d, b + 1)];
+                for (i, column) in panel.chunks_exact_mut(PANEL_ROWS).enumerate() {
+                    for (r, dst) in column.iter_mut().enumerate() {
+                        let row = b * PANEL_ROWS + r;
+                        // Above the diagonal and past the last row stay zero.
+                        if row < d && i <= row {
+                            *dst = inverse[row * d + i] as f32;
+                        }
+                    }
                 }
             }
         }
@@ -314,14 +323,22 @@ impl Gmm {
         for ((c, &x), &m) in centred.iter_mut().zip(features).zip(mean) {
             *c = x - m;
         }
-        let factor = &self.precision_factors[k * triangle(d)..(k + 1) * triangle(d)];
+        let size = self.precision_factors.len() / self.components();
+        let factor = &self.precision_factors[k * size..(k + 1) * size];
         let mut total = 0.0f32;
         let mut start = 0;
-        for j in 0..d {
-            let y = dot_f32(&factor[start..=start + j], &centred[..=j]);
-            start += j + 1;
-            total += y * y;
-            // Checked every row: one compare against a row's dot product of up to d terms.
+        for b in 0..panel_count(d) {
+            let len = panel_columns(d, b) * PANEL_ROWS;
+            let panel = &factor[start..start + len];
+            start += len;
+            let mut rows = [0.0f32; PANEL_ROWS];
+            for (column, &c) in panel.chunks_exact(PANEL_ROWS).zip(centred.iter()) {
+                for (y, &w) in rows.iter_mut().zip(column) {
+                    *y += w * c;
+                }
+            }
+            total += rows.iter().map(|y| y * y).sum::<f32>();
+            // Checked per panel: the early panels are the short ones, so a cut there saves most of the work.
             if total > bound || (stop_at_bound && total == bound) {
                 return None;
             }
@@ -932,29 +949,39 @@ impl<'a> Em<'a> {
     }
 }
 
-/// Entries in the lower triangle (diagonal included) of a `d × d` matrix.
-const fn triangle(d: usize) -> usize {
-    d * (d + 1) / 2
+/// Rows per panel of the stored precision factors: two 128-bit lanes of `f32`.
+const PANEL_ROWS: usize = 8;
+
+const fn panel_count(d: usize) -> usize {
+    d.div_ceil(PANEL_ROWS)
+}
+
+/// Columns of panel `b`: the triangle's rows `8b..8b + 8` end at the diagonal.
+const fn panel_columns(d: usize, b: usize) -> usize {
+    if (b + 1) * PANEL_ROWS < d {
+        (b + 1) * PANEL_ROWS
+    } else {
+        d
+    }
+}
+
+/// Start of panel `b` in one component's packed factor; `panel_offset(d, panel_count(d))` is the size of one
+/// component.
+const fn panel_offset(d: usize, b: usize) -> usize {
+    let mut total = 0;
+    let mut p = 0;
+    while p < b {
+        total += panel_columns(d, p) * PANEL_ROWS;
+        p += 1;
+    }
+    total
 }
 
 fn squared_distance(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
 }
 
-/// Dot product with eight independent accumulators, so it vectorises despite floats not being associative.
-fn dot_f32(a: &[f32], b: &[f32]) -> f32 {
-    let mut lanes = [0.0f32; 8];
-    let (chunks_a, chunks_b) = (a.chunks_exact(8), b.chunks_exact(8));
-    let tail: f32 = chunks_a.remainder().iter().zip(chunks_b.remainder()).map(|(x, y)| x * y).sum();
-    for (xa, xb) in chunks_a.zip(chunks_b) {
-        for ((lane, x), y) in lanes.iter_mut().zip(xa).zip(xb) {
-            *lane += x * y;
-        }
-    }
-    lanes.iter().sum::<f32>() + tail
-}
-
-/// As [`dot_f32`], four `f64` lanes.
+/// Dot product with four independent `f64` accumulators, so it vectorises despite floats not being associative.
 fn dot_f64(a: &[f64], b: &[f64]) -> f64 {
     let mut lanes = [0.0f64; 4];
     let (chunks_a, chunks_b) = (a.chunks_exact(4), b.chunks_exact(4));

@@ -418,6 +418,12 @@ fn bench_step(model_dir: &Path, frames: usize) -> Result<(), String> {
         Err(_) => None,
     };
     let with_rgf = reference.is_some();
+    // Copies for the per-part timings below (the engine owns its own).
+    let mut decoder_only = comet::model::Model::load(&onnx, &meta).map_err(|e| e.to_string())?;
+    let gmm_only = match &reference {
+        Some(comet::feedback::Reference::Mixture(g)) => Some(g.clone()),
+        _ => None,
+    };
     let mut engine = Engine::new(model, bench_initial_state(model_dir), EngineConfig::default(), reference)
         .map_err(|e| e.to_string())?;
     let far = glam::Vec3::new(1000.0, 0.0, 0.9);
@@ -430,16 +436,76 @@ fn bench_step(model_dir: &Path, frames: usize) -> Result<(), String> {
     }
     let frames = frames.max(1);
     let mut times_ms = Vec::with_capacity(frames);
+    // The inputs each part saw, recorded outside the timed region, replayed below part by part.
+    let mut poses = Vec::with_capacity(frames);
+    let mut intentions = Vec::with_capacity(frames);
+    let mut distances = Vec::with_capacity(frames);
     for _ in 0..frames {
+        poses.push(engine.state().pose);
+        intentions.push(engine.diagnostics().intention);
         let t = std::time::Instant::now();
         engine.step();
         times_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        distances.push(f64::from(engine.diagnostics().feedback.mahalanobis));
     }
-    times_ms.sort_by(|a, b| a.total_cmp(b));
-    let median = times_ms[times_ms.len() / 2];
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(|a, b| a.total_cmp(b));
+        v[v.len() / 2]
+    };
+    let engine_ms = median(times_ms);
+    let z = [0.0f32; comet::model::LATENT_DIM];
+    let mut delta = [0.0f32; comet::features::DELTA_DIM];
+    let decoder_ms = median(
+        poses
+            .iter()
+            .zip(&intentions)
+            .map(|(pose, intention)| {
+                let t = std::time::Instant::now();
+                decoder_only.predict(&mut delta, pose, intention, &z);
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect(),
+    );
+    let nearest_ms = gmm_only.as_ref().map(|gmm| {
+        let mut scratch = gmm.scratch();
+        // The sequence in the engine's order, so the previous winner is tried first as there.
+        median(
+            poses
+                .iter()
+                .map(|pose| {
+                    let t = std::time::Instant::now();
+                    let _ = std::hint::black_box(gmm.nearest(&pose[..comet::features::RGF_DIM], &mut scratch));
+                    t.elapsed().as_secs_f64() * 1e3
+                })
+                .collect(),
+        )
+    });
+    // Every component in full (the log-likelihood scan), for scale.
+    let gmm_scan_ms = gmm_only.as_ref().map(|gmm| {
+        let mut scratch = gmm.scratch();
+        median(
+            poses
+                .iter()
+                .map(|pose| {
+                    let t = std::time::Instant::now();
+                    let _ = std::hint::black_box(gmm.log_likelihood(&pose[..comet::features::RGF_DIM], &mut scratch));
+                    t.elapsed().as_secs_f64() * 1e3
+                })
+                .collect(),
+        )
+    });
     emit(
-        &serde_json::json!({ "engine_native_ms": median, "frames": frames, "rgf": with_rgf, "flops_per_step": engine.model().decoder.flops_per_step() })
-            .to_string(),
+        &serde_json::json!({
+            "engine_native_ms": engine_ms,
+            "decoder_native_ms": decoder_ms,
+            "gmm_nearest_native_ms": nearest_ms,
+            "gmm_full_scan_native_ms": gmm_scan_ms,
+            "rgf_mahalanobis_median": with_rgf.then(|| median(distances)),
+            "frames": frames,
+            "rgf": with_rgf,
+            "flops_per_step": engine.model().decoder.flops_per_step(),
+        })
+        .to_string(),
     );
     Ok(())
 }
