@@ -11,6 +11,14 @@ from . import features as F
 SPLITS = {"train": 0, "val": 1, "test": 2}
 
 
+def constant_delta_channels(d: dict) -> list[int]:
+    """δ channels that never vary in the training data (FORMAT.md, "Constant channels"): the stats' explicit
+    list, else the channels whose std is prep's placeholder 1."""
+    if "delta_constant" in d:
+        return [int(i) for i in d["delta_constant"]]
+    return [i for i, s in enumerate(d["delta_std"]) if s == 1.0]
+
+
 class Stats:
     """Per-channel standardisation of p and δ."""
 
@@ -18,6 +26,10 @@ class Stats:
         t = lambda k: torch.tensor(d[k], dtype=torch.float32, device=device)  # noqa: E731
         self.pose_mean, self.pose_std = t("pose_mean"), t("pose_std")
         self.delta_mean, self.delta_std = t("delta_mean"), t("delta_std")
+        self.delta_constant = constant_delta_channels(d)
+        # De-standardising scale: 0 on constant channels, so they stay at their mean whatever is predicted.
+        self.delta_scale = self.delta_std.clone()
+        self.delta_scale[self.delta_constant] = 0.0
 
     def pose(self, p):
         return (p - self.pose_mean) / self.pose_std
@@ -26,7 +38,7 @@ class Stats:
         return (d - self.delta_mean) / self.delta_std
 
     def delta_raw(self, d_std):
-        return d_std * self.delta_std + self.delta_mean
+        return d_std * self.delta_scale + self.delta_mean
 
 
 class Dataset:

@@ -10,6 +10,7 @@ from onnx import helper, numpy_helper
 import torch
 
 from . import features as F
+from .data import constant_delta_channels
 from .model import Comet, decoder_flops_per_frame, parameter_count
 
 OPSET = 20
@@ -205,7 +206,10 @@ def metadata(model: Comet, stats: dict, training: dict) -> dict:
         },
         "layer_order": LAYER_ORDER,
         "slot_encoding": [[round(float(v), 8) for v in row] for row in model.decoder.transformer.slot_encoding],
-        "stats": {k: stats[k] for k in ("pose_mean", "pose_std", "delta_mean", "delta_std")},
+        "stats": {
+            **{k: stats[k] for k in ("pose_mean", "pose_std", "delta_mean", "delta_std")},
+            "delta_constant": constant_delta_channels(stats),
+        },
         "training": training,
         "licence": LICENCE,
     }

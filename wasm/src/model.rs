@@ -51,6 +51,23 @@ pub struct Stats {
     pub pose_std: Vec<f32>,
     pub delta_mean: Vec<f32>,
     pub delta_std: Vec<f32>,
+    /// δ channels that never vary in the training data (the leaf joints' rotations, the tilt's zero yaw
+    /// entry): the runtime writes their mean instead of de-standardising the prediction with the placeholder
+    /// std of 1, which would let the decoder's small errors integrate into free-spinning hands, feet and head
+    /// (models/FORMAT.md, "Constant channels"). Absent in older files: then the channels whose std is exactly
+    /// the placeholder 1.
+    #[serde(default)]
+    pub delta_constant: Option<Vec<usize>>,
+}
+
+impl Stats {
+    /// The constant δ channels, from the file's list or, without one, from the placeholder std.
+    pub fn constant_delta_channels(&self) -> Vec<usize> {
+        match &self.delta_constant {
+            Some(list) => list.clone(),
+            None => (0..self.delta_std.len()).filter(|&i| self.delta_std[i] == 1.0).collect(),
+        }
+    }
 }
 
 /// The parts of `comet.json` the runtime needs.
@@ -322,6 +339,8 @@ pub struct Model {
     pub meta: Metadata,
     pose_std: Vec<f32>,
     delta_std: Vec<f32>,
+    /// [`Stats::constant_delta_channels`], resolved once.
+    delta_constant: Vec<usize>,
 }
 
 impl Model {
@@ -401,6 +420,7 @@ impl Model {
             pose_std: vec![1.0; POSE_DIM],
             delta_mean: vec![0.0; DELTA_DIM],
             delta_std: vec![1e-3; DELTA_DIM],
+            delta_constant: Some(Vec::new()),
         };
         let meta = Metadata { feature_layout_version: 1, fps: 30.0, architecture: arch, slot_encoding, stats };
         match Model::from_parts(weights, meta) {
@@ -421,8 +441,12 @@ impl Model {
         if st.pose_std.iter().chain(&st.delta_std).any(|s| !(s.is_finite() && *s > 0.0)) {
             return Err(ModelError::Metadata("stats hold a non-positive or non-finite std".into()));
         }
+        let delta_constant = st.constant_delta_channels();
+        if let Some(&bad) = delta_constant.iter().find(|&&i| i >= DELTA_DIM) {
+            return Err(ModelError::Metadata(format!("constant δ channel {bad} is out of range")));
+        }
         let decoder = Decoder::from_initializers(initializers, &meta)?;
-        Ok(Model { decoder, meta, pose_std: vec![0.0; POSE_DIM], delta_std: vec![0.0; DELTA_DIM] })
+        Ok(Model { decoder, meta, pose_std: vec![0.0; POSE_DIM], delta_std: vec![0.0; DELTA_DIM], delta_constant })
     }
 
     /// δ for the raw pose `pose`, the intention and the latent `z`, written into `delta` (raw units).
@@ -434,6 +458,9 @@ impl Model {
         self.decoder.step(&mut self.delta_std, &self.pose_std, intention, z);
         for i in 0..DELTA_DIM {
             delta[i] = self.delta_std[i] * st.delta_std[i] + st.delta_mean[i];
+        }
+        for &i in &self.delta_constant {
+            delta[i] = st.delta_mean[i];
         }
     }
 }
