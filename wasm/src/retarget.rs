@@ -653,9 +653,27 @@ fn mean_rotation(rotations: impl Iterator<Item = Quat>) -> Quat {
     }
 }
 
+/// Choices of [`retarget_with`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RetargetOptions {
+    /// Run [`plant_feet`] after the solve (the default).
+    pub plant_feet: bool,
+}
+
+impl Default for RetargetOptions {
+    fn default() -> Self {
+        RetargetOptions { plant_feet: true }
+    }
+}
+
 /// Retargets `motion` onto the canonical topology with the source's (scaled) bone lengths, re-grounded so the
-/// feet stand on z = 0 (see [`reground`]).
+/// feet stand on z = 0 (see [`reground`]), planted feet on the floor (see [`plant_feet`]).
 pub fn retarget(motion: &Motion, mapping: &RigMapping) -> Result<Motion, RetargetError> {
+    retarget_with(motion, mapping, RetargetOptions::default())
+}
+
+/// [`retarget`] with explicit options.
+pub fn retarget_with(motion: &Motion, mapping: &RigMapping, options: RetargetOptions) -> Result<Motion, RetargetError> {
     if motion.frame_count == 0 {
         return Err(RetargetError::NoFrames);
     }
@@ -743,7 +761,110 @@ pub fn retarget(motion: &Motion, mapping: &RigMapping) -> Result<Motion, Retarge
         local_translations,
     };
     reground(&mut out);
+    if options.plant_feet {
+        plant_feet(&mut out);
+    }
     Ok(out)
+}
+
+/// Frames over which a foot's planting correction fades in before a contact and out after it.
+const PLANT_BLEND_FRAMES: usize = 4;
+
+/// What [`plant_feet`] changed.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PlantReport {
+    /// Foot-frames whose leg was moved.
+    pub corrected: usize,
+    /// Largest vertical correction of an ankle, metres.
+    pub max_correction_m: f32,
+}
+
+/// Puts each planted foot on the floor: marker-based sources (HDM05, CMU) let a standing toe or heel wander a few
+/// centimetres up and down, so one floor height cannot hold every contact. Per frame and foot, a contact (the
+/// lower of ankle and toe moving horizontally slower than [`CONTACT_SPEED_M_PER_S`], within [`CONTACT_BAND_M`]
+/// of z = 0) gets the vertical offset that brings that joint to z = 0, faded in and out over
+/// [`PLANT_BLEND_FRAMES`] around the contact so nothing pops; a two-bone solve of hip and knee (the knee bending
+/// toward where it was) moves the ankle by it, and the ankle keeps its world orientation so the toe follows. The
+/// motion is canonical-topology; corrections are at most [`CONTACT_BAND_M`].
+pub fn plant_feet(motion: &mut Motion) -> PlantReport {
+    let n = motion.joint_count();
+    let frames = motion.frame_count;
+    let mut report = PlantReport::default();
+    if n != JOINT_COUNT || frames < 2 {
+        return report;
+    }
+    let positions = motion.world_positions();
+    let dt = motion.frame_time_secs.max(1e-6);
+    let legs = [
+        [C::LeftHip, C::LeftKnee, C::LeftAnkle, C::LeftFoot],
+        [C::RightHip, C::RightKnee, C::RightAnkle, C::RightFoot],
+    ];
+    let mut world_positions = [Vec3::ZERO; JOINT_COUNT];
+    let mut world_rotations = [Quat::IDENTITY; JOINT_COUNT];
+    for leg in legs {
+        let [hip, knee, ankle, toe] = leg.map(C::index);
+        // Raw offsets at the contacts, NaN elsewhere.
+        let mut offset = vec![f32::NAN; frames];
+        for f in 1..frames {
+            let z = |j: usize| positions[f * n + j].z;
+            let lowest = if z(ankle) < z(toe) { ankle } else { toe };
+            let (now, before) = (positions[f * n + lowest], positions[(f - 1) * n + lowest]);
+            let speed = (now - before).truncate().length() / dt;
+            if speed < CONTACT_SPEED_M_PER_S && now.z < CONTACT_BAND_M && now.z > -CONTACT_BAND_M {
+                offset[f] = -now.z;
+            }
+        }
+        // Fade: a frame near contacts takes the nearest contact's offset, scaled down with the distance.
+        let mut blended = vec![0.0f32; frames];
+        for f in 0..frames {
+            if offset[f].is_finite() {
+                blended[f] = offset[f];
+                continue;
+            }
+            for d in 1..=PLANT_BLEND_FRAMES {
+                let near = [f.checked_sub(d), (f + d < frames).then_some(f + d)]
+                    .into_iter()
+                    .flatten()
+                    .map(|g| offset[g])
+                    .find(|o| o.is_finite());
+                if let Some(o) = near {
+                    blended[f] = o * (1.0 - d as f32 / (PLANT_BLEND_FRAMES + 1) as f32);
+                    break;
+                }
+            }
+        }
+        for (f, &dz) in blended.iter().enumerate() {
+            if dz.abs() < 1e-5 {
+                continue;
+            }
+            motion.world_pose(f, &mut world_positions, &mut world_rotations);
+            let (p_hip, p_knee, p_ankle) = (world_positions[hip], world_positions[knee], world_positions[ankle]);
+            let goal = p_ankle + Vec3::Z * dz;
+            let (thigh, shin) = ((p_knee - p_hip).length(), (p_ankle - p_knee).length());
+            let new_knee = spine_knee(p_hip, goal, p_knee, thigh, shin);
+            let (Some(from_thigh), Some(to_thigh)) =
+                ((p_knee - p_hip).try_normalize(), (new_knee - p_hip).try_normalize())
+            else {
+                continue;
+            };
+            let hip_turn = Quat::from_rotation_arc(from_thigh, to_thigh);
+            let hip_world = (hip_turn * world_rotations[hip]).normalize();
+            let shin_now = hip_turn * (p_ankle - p_knee);
+            let (Some(from_shin), Some(to_shin)) = (shin_now.try_normalize(), (goal - new_knee).try_normalize()) else {
+                continue;
+            };
+            let knee_world =
+                (Quat::from_rotation_arc(from_shin, to_shin) * hip_turn * world_rotations[knee]).normalize();
+            let parent = world_rotations[PARENTS[hip].unwrap_or(0)];
+            let rotations = &mut motion.local_rotations[f * n..(f + 1) * n];
+            rotations[hip] = (parent.conjugate() * hip_world).normalize();
+            rotations[knee] = (hip_world.conjugate() * knee_world).normalize();
+            rotations[ankle] = (knee_world.conjugate() * world_rotations[ankle]).normalize();
+            report.corrected += 1;
+            report.max_correction_m = report.max_correction_m.max(dz.abs());
+        }
+    }
+    report
 }
 
 /// A foot joint moving horizontally slower than this is planted (a contact when it is also near the floor).
@@ -873,7 +994,7 @@ fn leg_length(offsets: impl Fn(C) -> Vec3) -> f32 {
 }
 
 /// The same rotations on the canonical rest offsets ([`skeleton::rest_offsets_m`]), the pelvis trajectory scaled
-/// by the ratio of leg lengths and re-grounded: what the model trains on. Expects a [`retarget`] output; a
+/// by the ratio of leg lengths, re-grounded and the feet planted: what the model trains on. Expects a [`retarget`] output; a
 /// motion on another topology is returned unchanged.
 pub fn with_canonical_proportions(motion: &Motion) -> Motion {
     let n = motion.joint_count();
@@ -895,12 +1016,58 @@ pub fn with_canonical_proportions(motion: &Motion) -> Motion {
         }
     }
     reground(&mut out);
+    // New bone lengths move the feet again: plant them on the new floor.
+    plant_feet(&mut out);
     out
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A canonical rest pose standing still with its feet 3 cm under the floor: planting lifts every foot onto
+    /// it by bending the knees, and the ankles keep their world orientation.
+    #[test]
+    fn planting_lifts_sunk_feet_onto_the_floor() {
+        let frames = 20;
+        let joints = skeleton::canonical_joints();
+        let mut still = Motion {
+            joints,
+            frame_time_secs: 1.0 / 30.0,
+            frame_count: frames,
+            local_rotations: vec![Quat::IDENTITY; frames * JOINT_COUNT],
+            local_translations: (0..frames).flat_map(|_| skeleton::rest_offsets_m()).collect(),
+        };
+        let lowest = |m: &Motion, f: usize| {
+            let p = m.world_positions();
+            skeleton::FOOT_JOINTS.iter().map(|j| p[f * JOINT_COUNT + j.index()].z).fold(f32::INFINITY, f32::min)
+        };
+        let sink = lowest(&still, 0) + 0.03;
+        for f in 0..frames {
+            still.local_translations[f * JOINT_COUNT].z -= sink;
+        }
+        assert!((lowest(&still, 5) + 0.03).abs() < 1e-5);
+        let before = still.clone();
+        let report = plant_feet(&mut still);
+        assert_eq!(report.corrected, 2 * (frames - 1) + 2, "every frame of both feet but the first, faded in");
+        for f in 1..frames {
+            assert!(lowest(&still, f).abs() < 2e-3, "frame {f}: lowest foot joint at {} m", lowest(&still, f));
+        }
+        let (mut p0, mut r0, mut p1, mut r1) = (
+            [Vec3::ZERO; JOINT_COUNT],
+            [Quat::IDENTITY; JOINT_COUNT],
+            [Vec3::ZERO; JOINT_COUNT],
+            [Quat::IDENTITY; JOINT_COUNT],
+        );
+        before.world_pose(10, &mut p0, &mut r0);
+        still.world_pose(10, &mut p1, &mut r1);
+        for ankle in [C::LeftAnkle, C::RightAnkle] {
+            assert!(r0[ankle.index()].angle_between(r1[ankle.index()]) < 1e-3);
+            let moved = p1[ankle.index()] - p0[ankle.index()];
+            assert!((moved - Vec3::Z * 0.03).length() < 2e-3, "the ankle moved by {moved:?}");
+        }
+        assert!(p1[C::LeftKnee.index()].distance(p0[C::LeftKnee.index()]) > 0.01, "the knee bends");
+    }
 
     /// Role names in storage order: pelvis, spine joints…, neck, head, then per side collar, shoulder, elbow,
     /// wrist, hip, knee, ankle, toe. Positions are an A-pose (arms 45° down), Z-up, metres.

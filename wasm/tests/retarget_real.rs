@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use comet::motion::Motion;
-use comet::skeleton::{CanonicalJoint, JOINT_COUNT};
+use comet::skeleton::{self, CanonicalJoint, JOINT_COUNT};
 use comet::{asf, bvh, retarget};
 
 fn mocap_dir() -> Option<PathBuf> {
@@ -65,12 +65,11 @@ const CONTACT_SPEED_M_PER_S: f32 = 0.2;
 const CONTACT_BAND_M: f32 = 0.05;
 /// Contact frames must put that joint within this of the floor…
 const CONTACT_TOLERANCE_M: f32 = 0.02;
-/// …in at least this share of the contact frames of every rig…
+/// …in at least this share of the contact frames of every rig.
 const CONTACT_SHARE: f32 = 0.95;
-/// …except these, which do not meet it yet (open gap, kept from regressing): the HDM05 / CMU-ASF and CMU
-/// BVH 1.1 toes and the toes synthesised for the toe-less Przestr rig spread over ±3 cm within one foot's
-/// planted frames (levelling each foot's median on the floor is not enough).
-const CONTACT_SHARE_GAPS: [(&str, f32); 3] = [("cmu-asf", 0.90), ("cmu-bvh11", 0.85), ("cmu-przestr", 0.65)];
+/// Foot planting moves no foot joint further than this from the unplanted solve (the knees bend to do it and
+/// move more: reported, not bounded).
+const PLANT_LIMIT_M: f32 = 0.06;
 /// Mapped joints follow the scaled source within this on every checked frame.
 const POSITION_TOLERANCE_M: f32 = 0.03;
 
@@ -83,6 +82,9 @@ struct RigStats {
     /// Largest error per canonical joint, with the clip it came from.
     worst_per_joint: Vec<(f32, String)>,
     max_spine_error_m: f32,
+    /// Largest displacement foot planting made of a foot joint (ankle, toe), and of any other joint (knees).
+    max_plant_shift_m: f32,
+    max_plant_knee_shift_m: f32,
     /// Heights of the contact joints, on the retarget output and after `with_canonical_proportions`.
     contact_heights_m: Vec<f32>,
     canonical_contact_heights_m: Vec<f32>,
@@ -122,7 +124,18 @@ fn check(
     stats: &mut RigStats,
 ) {
     let targets = retarget::source_targets(source, mapping).unwrap();
-    let fk = out.world_positions();
+    // Fidelity is the solve's: planting then moves feet toward the floor by a bounded amount, checked apart.
+    let unplanted = retarget::retarget_with(source, mapping, retarget::RetargetOptions { plant_feet: false }).unwrap();
+    let fk = unplanted.world_positions();
+    let planted = out.world_positions();
+    for (i, (a, b)) in planted.iter().zip(&fk).enumerate() {
+        let shift = a.distance(*b);
+        if skeleton::FOOT_JOINTS.iter().any(|j| j.index() == i % JOINT_COUNT) {
+            stats.max_plant_shift_m = stats.max_plant_shift_m.max(shift);
+        } else {
+            stats.max_plant_knee_shift_m = stats.max_plant_knee_shift_m.max(shift);
+        }
+    }
     // Re-grounding shifts the whole clip vertically; the pelvis follows its target exactly, so frame 0 gives it.
     let shift = fk[0] - targets[0];
     assert!(shift.truncate().length() < 1e-4, "re-grounding moved the clip sideways: {shift:?}");
@@ -200,7 +213,7 @@ fn every_real_clip_retargets() {
         let (canonical_within, canonical_median, canonical_contacts) = contact_summary(&s.canonical_contact_heights_m);
         println!(
             "{rig}: {} files, {} checked; position error max {:.1} mm, p99 {:.1} mm, p95 {:.1} mm, mean {:.2} mm; \
-             spine points max {:.1} mm",
+             spine points max {:.1} mm; foot planting moved feet by at most {:.1} mm, knees by {:.1} mm",
             s.files,
             s.checked,
             1000.0 * max,
@@ -208,7 +221,12 @@ fn every_real_clip_retargets() {
             1000.0 * at(95),
             1000.0 * mean,
             1000.0 * s.max_spine_error_m,
+            1000.0 * s.max_plant_shift_m,
+            1000.0 * s.max_plant_knee_shift_m,
         );
+        if s.max_plant_shift_m > PLANT_LIMIT_M {
+            failures.push(format!("{rig}: foot planting moved a foot by {:.1} mm", 1000.0 * s.max_plant_shift_m));
+        }
         println!(
             "{rig}: contacts {contacts}, {:.1}% within 2 cm (median {:.1} mm); canonical proportions: contacts \
              {canonical_contacts}, {:.1}% within 2 cm (median {:.1} mm)",
@@ -225,8 +243,7 @@ fn every_real_clip_retargets() {
         if max >= POSITION_TOLERANCE_M {
             failures.push(format!("{rig}: max position error {:.1} mm", 1000.0 * max));
         }
-        let share = CONTACT_SHARE_GAPS.iter().find(|(r, _)| r == rig).map_or(CONTACT_SHARE, |(_, s)| *s);
-        if contacts == 0 || within < share {
+        if contacts == 0 || within < CONTACT_SHARE {
             failures.push(format!("{rig}: {:.1}% of {contacts} contacts within 2 cm", 100.0 * within));
         }
         if canonical_contacts == 0 || canonical_median.abs() >= CONTACT_TOLERANCE_M {
