@@ -35,6 +35,13 @@ def parse_args(argv=None):
     p.add_argument("--ramp-until", type=float, default=0.6, help="fraction at which free running is reached")
     p.add_argument("--decay-from", type=float, default=0.8, help="fraction after which lr decays linearly to 10 %%")
     p.add_argument("--beta", type=float, default=1e-2)
+    p.add_argument(
+        "--prior-z-frac",
+        type=float,
+        default=0.0,
+        help="share of samples whose decoder gets z ~ N(0, I) instead of the posterior sample, so the intention, "
+        "not z, must carry where the motion goes (as at run time)",
+    )
     p.add_argument("--free-bits", type=float, default=0.02, help="KL floor per latent dimension, nats")
     p.add_argument("--w-pos", type=float, default=100.0, help="weight of the all-joint position MSE (m²)")
     p.add_argument("--w-ctrl", type=float, default=100.0, help="extra weight on the controlled joints")
@@ -80,6 +87,12 @@ def rollout_losses(model, ds, start, goals, goal_mask, steps, p_ar, args, gen, p
             z = torch.randn(pose.shape[0], model.cfg["latent_dim"], generator=gen, device=pose.device)
             pred_s = model.decoder(pose_s, tokens, mask, z)
             mu = logvar = torch.zeros_like(z)
+        elif getattr(args, "prior_z_frac", 0.0) > 0.0:
+            mu, logvar = model.encoder(pose_s, delta_s, tokens, mask)
+            z_post = mu + torch.randn(mu.shape, generator=gen, device=mu.device) * torch.exp(0.5 * logvar)
+            z_prior = torch.randn(mu.shape, generator=gen, device=mu.device)
+            use_prior = (torch.rand(mu.shape[0], 1, generator=gen, device=mu.device) < args.prior_z_frac).float()
+            pred_s = model.decoder(pose_s, tokens, mask, use_prior * z_prior + (1 - use_prior) * z_post)
         else:
             pred_s, mu, logvar = model(pose_s, delta_s, tokens, mask)
         rec = ((pred_s - delta_s) ** 2).mean()

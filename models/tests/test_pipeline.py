@@ -115,3 +115,25 @@ def test_feedback_pulls_f_toward_the_nearest_mean_and_stops_near_the_goal():
     assert torch.allclose(delta[:, F.DELTA_HEIGHT], torch.full((2,), -0.1))
     assert torch.allclose(delta[:, F.DELTA_ROT6D :], torch.full((2, 132), -0.1))
     assert active.tolist() == [True, False]
+
+
+def test_constant_delta_channels_stay_at_their_mean(trained):
+    """A channel constant in the data (std stored as the placeholder 1) is written as its mean, whatever the
+    network predicts (FORMAT.md, "Constant channels")."""
+    from comet_train.data import Stats
+
+    stats = {"pose_mean": [0.0] * 4, "pose_std": [1.0] * 4, "delta_mean": [0.5, 0.0, 0.0], "delta_std": [1.0, 0.2, 1.0]}
+    s = Stats(stats)
+    assert s.delta_constant == [0, 2]
+    raw = s.delta_raw(torch.tensor([[3.0, 1.0, -2.0]]))
+    assert torch.allclose(raw, torch.tensor([[0.5, 0.2, 0.0]]))
+    s = Stats({**stats, "delta_constant": [1]})
+    assert torch.allclose(s.delta_raw(torch.tensor([[3.0, 1.0, -2.0]])), torch.tensor([[3.5, 0.0, -2.0]]))
+
+
+def test_prior_z_training_step_runs(trained, tmp_path):
+    data, _, _ = trained
+    out = tmp_path / "prior"
+    args = train.parse_args(["--data", str(data), "--out", str(out), "--max-iters", "1", "--prior-z-frac", "0.5", *SMALL])
+    state = train.train(args)
+    assert state["iter"] == 1 and (out / "last.pt").exists()
