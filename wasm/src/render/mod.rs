@@ -554,20 +554,19 @@ impl Renderer {
 
             let n = self.counts;
             pass.set_vertex_buffer(0, self.shape_vertices.slice(..));
-            pass.set_vertex_buffer(1, self.instance_buffer.slice(..));
             pass.set_index_buffer(self.shape_indices.slice(..), wgpu::IndexFormat::Uint32);
             pass.set_pipeline(&self.pipelines.solid);
             let mut first = 0u32;
             for (shape, count) in [(self.sphere, n.goal_spheres), (self.ring, n.goal_rings), (self.bone, n.goal_stems)]
             {
-                draw_shape(&mut pass, shape, first, count);
+                draw_shape(&mut pass, &self.instance_buffer, shape, first, count);
                 first += count;
             }
             if self.xray_skeleton {
                 pass.set_pipeline(&self.pipelines.solid_xray);
             }
             for (shape, count) in [(self.sphere, n.joint_spheres), (self.bone, n.bones)] {
-                draw_shape(&mut pass, shape, first, count);
+                draw_shape(&mut pass, &self.instance_buffer, shape, first, count);
                 first += count;
             }
 
@@ -585,13 +584,18 @@ impl Renderer {
     }
 }
 
-fn draw_shape(pass: &mut wgpu::RenderPass<'_>, shape: shapes::ShapeRange, first_instance: u32, count: u32) {
+/// Instances are selected by binding the instance buffer at an offset: WebGL2 has no first-instance draws.
+fn draw_shape(
+    pass: &mut wgpu::RenderPass<'_>,
+    instances: &wgpu::Buffer,
+    shape: shapes::ShapeRange,
+    first_instance: u32,
+    count: u32,
+) {
     if count > 0 {
-        pass.draw_indexed(
-            shape.first_index..shape.first_index + shape.index_count,
-            shape.base_vertex,
-            first_instance..first_instance + count,
-        );
+        let offset = u64::from(first_instance) * (INSTANCE_FLOATS * 4) as u64;
+        pass.set_vertex_buffer(1, instances.slice(offset..));
+        pass.draw_indexed(shape.first_index..shape.first_index + shape.index_count, 0, 0..count);
     }
 }
 

@@ -17,7 +17,6 @@ pub struct ShapeMesh {
 pub struct ShapeRange {
     pub first_index: u32,
     pub index_count: u32,
-    pub base_vertex: i32,
 }
 
 impl ShapeMesh {
@@ -29,15 +28,13 @@ impl ShapeMesh {
         (self.vertices.len() / VERTEX_FLOATS) as u32
     }
 
-    /// Appends `other`, returning its range (indices stay local: drawn with `base_vertex`).
+    /// Appends `other`, returning its range. Indices are rebased here because WebGL2 cannot draw with a base
+    /// vertex.
     pub fn append(&mut self, other: &ShapeMesh) -> ShapeRange {
-        let range = ShapeRange {
-            first_index: self.indices.len() as u32,
-            index_count: other.indices.len() as u32,
-            base_vertex: self.vertex_count() as i32,
-        };
+        let range = ShapeRange { first_index: self.indices.len() as u32, index_count: other.indices.len() as u32 };
+        let base = self.vertex_count();
         self.vertices.extend_from_slice(&other.vertices);
-        self.indices.extend_from_slice(&other.indices);
+        self.indices.extend(other.indices.iter().map(|i| i + base));
         range
     }
 }
@@ -159,6 +156,9 @@ mod tests {
         let b = all.append(&bone());
         assert_eq!(a.first_index, 0);
         assert_eq!(b.first_index, a.index_count);
-        assert_eq!(b.base_vertex as usize, sphere(4, 6).vertices.len() / VERTEX_FLOATS);
+        let sphere_vertices = (sphere(4, 6).vertices.len() / VERTEX_FLOATS) as u32;
+        let bone_indices = &all.indices[b.first_index as usize..];
+        assert_eq!(bone_indices.iter().min().copied(), Some(sphere_vertices));
+        assert!(all.indices.iter().all(|&i| (i as usize) < all.vertices.len() / VERTEX_FLOATS));
     }
 }
