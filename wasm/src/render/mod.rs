@@ -103,9 +103,10 @@ pub struct CharacterStats {
 }
 
 /// Where frames go: a configured surface (browser canvas) or an offscreen texture (tests).
-#[cfg_attr(not(target_arch = "wasm32"), allow(dead_code))]
 enum Target {
+    #[cfg(target_arch = "wasm32")]
     Surface { surface: wgpu::Surface<'static>, config: wgpu::SurfaceConfiguration },
+    #[cfg(not(target_arch = "wasm32"))]
     Offscreen { texture: wgpu::Texture },
 }
 
@@ -374,11 +375,13 @@ impl Renderer {
         self.width_px = width_px.min(max);
         self.height_px = height_px.min(max);
         match &mut self.target {
+            #[cfg(target_arch = "wasm32")]
             Target::Surface { surface, config } => {
                 config.width = self.width_px;
                 config.height = self.height_px;
                 surface.configure(&self.device, config);
             }
+            #[cfg(not(target_arch = "wasm32"))]
             Target::Offscreen { texture } => {
                 *texture = offscreen_texture(&self.device, self.view_format, self.width_px, self.height_px);
             }
@@ -482,7 +485,8 @@ impl Renderer {
 
     /// Draws the last `update`d scene and presents it. Skipped frames (a hidden or resized canvas) are `Ok`.
     pub fn render(&mut self) -> Result<(), RenderError> {
-        let frame = match &self.target {
+        let frame: Option<wgpu::SurfaceTexture> = match &self.target {
+            #[cfg(target_arch = "wasm32")]
             Target::Surface { surface, config } => match surface.get_current_texture() {
                 wgpu::CurrentSurfaceTexture::Success(t) => Some(t),
                 wgpu::CurrentSurfaceTexture::Suboptimal(t) => {
@@ -497,13 +501,16 @@ impl Renderer {
                 }
                 wgpu::CurrentSurfaceTexture::Validation => return Err(RenderError::SurfaceLost),
             },
+            #[cfg(not(target_arch = "wasm32"))]
             Target::Offscreen { .. } => None,
         };
         let view = match (&frame, &self.target) {
             (Some(f), _) => f
                 .texture
                 .create_view(&wgpu::TextureViewDescriptor { format: Some(self.view_format), ..Default::default() }),
+            #[cfg(not(target_arch = "wasm32"))]
             (None, Target::Offscreen { texture }) => texture.create_view(&wgpu::TextureViewDescriptor::default()),
+            #[cfg(target_arch = "wasm32")]
             (None, Target::Surface { .. }) => return Ok(()),
         };
 
@@ -623,20 +630,6 @@ fn offscreen_texture(device: &wgpu::Device, format: wgpu::TextureFormat, width: 
         dimension: wgpu::TextureDimension::D2,
         format,
         usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-        view_formats: &[],
-    })
-}
-
-#[cfg(target_arch = "wasm32")]
-fn offscreen_texture(device: &wgpu::Device, format: wgpu::TextureFormat, width: u32, height: u32) -> wgpu::Texture {
-    device.create_texture(&wgpu::TextureDescriptor {
-        label: Some("offscreen"),
-        size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
-        mip_level_count: 1,
-        sample_count: 1,
-        dimension: wgpu::TextureDimension::D2,
-        format,
-        usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
         view_formats: &[],
     })
 }
