@@ -103,9 +103,10 @@ pub struct CharacterStats {
 }
 
 /// Where frames go: a configured surface (browser canvas) or an offscreen texture (tests).
-#[cfg_attr(not(target_arch = "wasm32"), allow(dead_code))]
 enum Target {
+    #[cfg(target_arch = "wasm32")]
     Surface { surface: wgpu::Surface<'static>, config: wgpu::SurfaceConfiguration },
+    #[cfg(not(target_arch = "wasm32"))]
     Offscreen { texture: wgpu::Texture },
 }
 
@@ -374,11 +375,13 @@ impl Renderer {
         self.width_px = width_px.min(max);
         self.height_px = height_px.min(max);
         match &mut self.target {
+            #[cfg(target_arch = "wasm32")]
             Target::Surface { surface, config } => {
                 config.width = self.width_px;
                 config.height = self.height_px;
                 surface.configure(&self.device, config);
             }
+            #[cfg(not(target_arch = "wasm32"))]
             Target::Offscreen { texture } => {
                 *texture = offscreen_texture(&self.device, self.view_format, self.width_px, self.height_px);
             }
@@ -482,7 +485,8 @@ impl Renderer {
 
     /// Draws the last `update`d scene and presents it. Skipped frames (a hidden or resized canvas) are `Ok`.
     pub fn render(&mut self) -> Result<(), RenderError> {
-        let frame = match &self.target {
+        let frame: Option<wgpu::SurfaceTexture> = match &self.target {
+            #[cfg(target_arch = "wasm32")]
             Target::Surface { surface, config } => match surface.get_current_texture() {
                 wgpu::CurrentSurfaceTexture::Success(t) => Some(t),
                 wgpu::CurrentSurfaceTexture::Suboptimal(t) => {
@@ -497,13 +501,16 @@ impl Renderer {
                 }
                 wgpu::CurrentSurfaceTexture::Validation => return Err(RenderError::SurfaceLost),
             },
+            #[cfg(not(target_arch = "wasm32"))]
             Target::Offscreen { .. } => None,
         };
         let view = match (&frame, &self.target) {
             (Some(f), _) => f
                 .texture
                 .create_view(&wgpu::TextureViewDescriptor { format: Some(self.view_format), ..Default::default() }),
+            #[cfg(not(target_arch = "wasm32"))]
             (None, Target::Offscreen { texture }) => texture.create_view(&wgpu::TextureViewDescriptor::default()),
+            #[cfg(target_arch = "wasm32")]
             (None, Target::Surface { .. }) => return Ok(()),
         };
 
@@ -554,20 +561,19 @@ impl Renderer {
 
             let n = self.counts;
             pass.set_vertex_buffer(0, self.shape_vertices.slice(..));
-            pass.set_vertex_buffer(1, self.instance_buffer.slice(..));
             pass.set_index_buffer(self.shape_indices.slice(..), wgpu::IndexFormat::Uint32);
             pass.set_pipeline(&self.pipelines.solid);
             let mut first = 0u32;
             for (shape, count) in [(self.sphere, n.goal_spheres), (self.ring, n.goal_rings), (self.bone, n.goal_stems)]
             {
-                draw_shape(&mut pass, shape, first, count);
+                draw_shape(&mut pass, &self.instance_buffer, shape, first, count);
                 first += count;
             }
             if self.xray_skeleton {
                 pass.set_pipeline(&self.pipelines.solid_xray);
             }
             for (shape, count) in [(self.sphere, n.joint_spheres), (self.bone, n.bones)] {
-                draw_shape(&mut pass, shape, first, count);
+                draw_shape(&mut pass, &self.instance_buffer, shape, first, count);
                 first += count;
             }
 
@@ -585,13 +591,18 @@ impl Renderer {
     }
 }
 
-fn draw_shape(pass: &mut wgpu::RenderPass<'_>, shape: shapes::ShapeRange, first_instance: u32, count: u32) {
+/// Instances are selected by binding the instance buffer at an offset: WebGL2 has no first-instance draws.
+fn draw_shape(
+    pass: &mut wgpu::RenderPass<'_>,
+    instances: &wgpu::Buffer,
+    shape: shapes::ShapeRange,
+    first_instance: u32,
+    count: u32,
+) {
     if count > 0 {
-        pass.draw_indexed(
-            shape.first_index..shape.first_index + shape.index_count,
-            shape.base_vertex,
-            first_instance..first_instance + count,
-        );
+        let offset = u64::from(first_instance) * (INSTANCE_FLOATS * 4) as u64;
+        pass.set_vertex_buffer(1, instances.slice(offset..));
+        pass.draw_indexed(shape.first_index..shape.first_index + shape.index_count, 0, 0..count);
     }
 }
 
@@ -619,20 +630,6 @@ fn offscreen_texture(device: &wgpu::Device, format: wgpu::TextureFormat, width: 
         dimension: wgpu::TextureDimension::D2,
         format,
         usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-        view_formats: &[],
-    })
-}
-
-#[cfg(target_arch = "wasm32")]
-fn offscreen_texture(device: &wgpu::Device, format: wgpu::TextureFormat, width: u32, height: u32) -> wgpu::Texture {
-    device.create_texture(&wgpu::TextureDescriptor {
-        label: Some("offscreen"),
-        size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
-        mip_level_count: 1,
-        sample_count: 1,
-        dimension: wgpu::TextureDimension::D2,
-        format,
-        usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
         view_formats: &[],
     })
 }
