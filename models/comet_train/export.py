@@ -46,11 +46,28 @@ class DecoderStep(torch.nn.Module):
         return self.decoder(pose, intention, mask, z)
 
 
-def load_model(checkpoint: Path) -> Comet:
+def round_pose_mlp_to_bf16(model: Comet) -> Comet:
+    """Rounds the decoder's pose-MLP weight matrices to bfloat16 values (kept as float32), in place.
+
+    The shipped model is this rounded one (FORMAT.md, "Model file"): the MLP holds 90 % of the decoder's
+    weights and at batch 1 every one is read once per frame, so the runtime stores these as 16-bit and streams
+    half the bytes, computing exactly what onnxruntime computes from the same file. Biases, norms and the
+    Transformer stay float32; the rounding moves δ by about 1e-3 standardised units."""
+    with torch.no_grad():
+        for name, p in model.decoder.pose_mlp.named_parameters():
+            if name.endswith("weight") and p.dim() == 2:
+                p.copy_(p.to(torch.bfloat16).to(torch.float32))
+    return model
+
+
+def load_model(checkpoint: Path, bf16_mlp: bool = True) -> Comet:
+    """The checkpoint's model in eval mode; with `bf16_mlp` (the default) as it is shipped."""
     ck = torch.load(checkpoint, map_location="cpu", weights_only=False)
     model = Comet(ck["cfg"])
     model.load_state_dict(ck["model"])
     model.eval()
+    if bf16_mlp:
+        round_pose_mlp_to_bf16(model)
     return model, ck
 
 
@@ -203,6 +220,7 @@ def metadata(model: Comet, stats: dict, training: dict) -> dict:
             "attention_mask_bias": -1e9,
             "decoder_parameters": parameter_count(model.decoder),
             "decoder_flops_per_frame": decoder_flops_per_frame(cfg),
+            "pose_mlp_weights": "bfloat16 values stored as float32",
         },
         "layer_order": LAYER_ORDER,
         "slot_encoding": [[round(float(v), 8) for v in row] for row in model.decoder.transformer.slot_encoding],

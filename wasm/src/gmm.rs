@@ -196,6 +196,13 @@ pub struct Gmm {
     /// the columns `0..min(8b + 8, d)`, column by column, so one load of `x − μ` feeds eight rows and the
     /// distance grows panel by panel for the branch and bound of [`Gmm::nearest`].
     precision_factors: Vec<f32>,
+    /// The feature order the factors use: decreasing mean within-component variance. The distance does not
+    /// depend on the order, but [`Gmm::nearest`]'s cut does: loose, high-variance features carry most of an
+    /// off-manifold pose's distance, so putting them in the first (shortest) rows cuts a losing component
+    /// after a fraction of the work (measured on generated motion: 16 % of a full scan instead of 68 %).
+    order: Vec<usize>,
+    /// `means` in `order`.
+    ordered_means: Vec<f32>,
     /// Per component `ln|W_k| − d/2 · ln 2π`.
     log_normalisers: Vec<f64>,
 }
@@ -213,9 +220,21 @@ impl Gmm {
             means: params.means.iter().map(|&m| m as f32).collect(),
             covariances: vec![0.0; k * d * d],
             precision_factors: vec![0.0; k * panel_offset(d, panel_count(d))],
+            order: (0..d).collect(),
+            ordered_means: vec![0.0; k * d],
             log_normalisers: vec![0.0; k],
         };
+        let within: Vec<f64> =
+            (0..d).map(|j| (0..k).map(|c| params.covariances[c * d * d + j * d + j]).sum::<f64>() / k as f64).collect();
+        // Stable: ties keep their index order.
+        gmm.order.sort_by(|&a, &b| within[b].total_cmp(&within[a]));
+        for c in 0..k {
+            for (a, &j) in gmm.order.iter().enumerate() {
+                gmm.ordered_means[c * d + a] = gmm.means[c * d + j];
+            }
+        }
         let mut covariance = vec![0.0f64; d * d];
+        let mut ordered = vec![0.0f64; d * d];
         let mut factor = vec![0.0f64; d * d];
         let mut inverse = vec![0.0f64; d * d];
         for c in 0..k {
@@ -226,7 +245,12 @@ impl Gmm {
                     covariance[i * d + j] = 0.5 * (source[i * d + j] + source[j * d + i]);
                 }
             }
-            if !cholesky(&covariance, &mut factor, d) {
+            for a in 0..d {
+                for b in 0..d {
+                    ordered[a * d + b] = covariance[gmm.order[a] * d + gmm.order[b]];
+                }
+            }
+            if !cholesky(&ordered, &mut factor, d) {
                 return Err(GmmError::NotPositiveDefinite { component: c });
             }
             invert_lower(&factor, &mut inverse, d);
@@ -319,9 +343,9 @@ impl Gmm {
         stop_at_bound: bool,
     ) -> Option<f32> {
         let d = self.dim;
-        let mean = &self.means[k * d..(k + 1) * d];
-        for ((c, &x), &m) in centred.iter_mut().zip(features).zip(mean) {
-            *c = x - m;
+        let mean = &self.ordered_means[k * d..(k + 1) * d];
+        for ((c, &j), &m) in centred.iter_mut().zip(&self.order).zip(mean) {
+            *c = features[j] - m;
         }
         let size = self.precision_factors.len() / self.components();
         let factor = &self.precision_factors[k * size..(k + 1) * size];

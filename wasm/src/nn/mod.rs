@@ -1,6 +1,7 @@
 //! Neural-network kernels for the decoder step (supplementary B.1): dense layers, LayerNorm, exact GELU and
 //! softmax on single rows. A scalar reference (`scalar`), a wasm `simd128` path (`simd128`) and an x86_64 path
-//! (`x86`: SSE, or AVX2 + FMA when the CPU has them); the model wiring lives in `model.rs`. Every kernel writes
+//! (`x86`: SSE, or AVX2 + FMA when the CPU has them), each for `f32` and bfloat16 weights; the model wiring
+//! lives in `model.rs`. Every kernel writes
 //! into caller-owned buffers: nothing allocates.
 
 pub mod scalar;
@@ -18,19 +19,41 @@ pub const CHUNK: usize = 4;
 /// and kept packed for the kernels: panels of 8 output rows, each panel a run of 4-input chunks holding the
 /// 8 rows' 4 weights back to back (`[panel][chunk][row][lane]`, zero-padded). One pass over a panel streams
 /// contiguous memory and shares every load of `x` across 8 rows.
+///
+/// A large layer whose weights are all bfloat16 values (the exporter rounds the pose MLP's so, FORMAT.md) is
+/// stored as their upper 16 bits: the same numbers, exactly, in half the memory. At batch 1 each weight is read
+/// once per frame, so the decoder step is bound by how fast weights stream from cache; halving them is what
+/// lets the 16-layer MLP stay in a core's L2.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Dense {
     inputs: usize,
     outputs: usize,
-    packed: Vec<f32>,
+    packed: Packed,
     /// Zero-padded to whole panels.
     bias: Vec<f32>,
 }
+
+/// The packed weights of a [`Dense`].
+#[derive(Clone, Debug, PartialEq)]
+enum Packed {
+    F32(Vec<f32>),
+    /// bfloat16 bit patterns: `f32::from_bits((w as u32) << 16)` is the weight, exactly.
+    Bf16(Vec<u16>),
+}
+
+/// Layers with fewer weights stay `f32` (they live in L1 anyway).
+pub const BF16_MIN_WEIGHTS: usize = 16 * 1024;
 
 /// Index of `W[o][i]` in the packed layout of a layer with `chunks` input chunks.
 #[inline]
 pub fn packed_index(o: usize, i: usize, chunks: usize) -> usize {
     (((o / PANEL_ROWS) * chunks + i / CHUNK) * PANEL_ROWS + o % PANEL_ROWS) * CHUNK + i % CHUNK
+}
+
+/// True when `w` is a bfloat16 value (its low 16 bits are zero).
+#[inline]
+pub fn is_bf16(w: f32) -> bool {
+    w.to_bits() & 0xffff == 0
 }
 
 impl Dense {
@@ -51,6 +74,11 @@ impl Dense {
         for (dst, &b) in padded_bias.iter_mut().zip(bias) {
             *dst = b;
         }
+        let packed = if inputs * outputs >= BF16_MIN_WEIGHTS && packed.iter().all(|&w| is_bf16(w)) {
+            Packed::Bf16(packed.iter().map(|w| (w.to_bits() >> 16) as u16).collect())
+        } else {
+            Packed::F32(packed)
+        };
         Dense { inputs, outputs, packed, bias: padded_bias }
     }
 
@@ -62,12 +90,29 @@ impl Dense {
         self.outputs
     }
 
+    /// Whether the weights are stored as bfloat16.
+    pub fn stores_bf16(&self) -> bool {
+        matches!(self.packed, Packed::Bf16(_))
+    }
+
+    /// Bytes of weight storage.
+    pub fn weight_bytes(&self) -> usize {
+        match &self.packed {
+            Packed::F32(w) => 4 * w.len(),
+            Packed::Bf16(w) => 2 * w.len(),
+        }
+    }
+
     /// `W[o][i]` back from the packed layout.
     pub fn weight(&self, o: usize, i: usize) -> f32 {
         if o >= self.outputs || i >= self.inputs {
             return 0.0;
         }
-        self.packed.get(packed_index(o, i, self.inputs.div_ceil(CHUNK))).copied().unwrap_or(0.0)
+        let at = packed_index(o, i, self.inputs.div_ceil(CHUNK));
+        match &self.packed {
+            Packed::F32(w) => w.get(at).copied().unwrap_or(0.0),
+            Packed::Bf16(w) => w.get(at).map_or(0.0, |&h| f32::from_bits((h as u32) << 16)),
+        }
     }
 
     /// `out = W x + b` for one row.
@@ -88,24 +133,43 @@ impl Dense {
         debug_assert_eq!(out.len(), self.outputs);
         let out = &mut out[..self.outputs];
         let x = &x[..self.inputs];
-        #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
-        {
-            simd128::dense_packed(out, &self.packed, &self.bias, x, add);
-        }
-        #[cfg(target_arch = "x86_64")]
-        {
-            x86::dense_packed(out, &self.packed, &self.bias, x, add);
-        }
-        #[cfg(not(any(all(target_arch = "wasm32", target_feature = "simd128"), target_arch = "x86_64")))]
-        {
-            scalar::dense_packed(out, &self.packed, &self.bias, x, add);
+        match &self.packed {
+            Packed::F32(w) => {
+                #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+                simd128::dense_packed(out, w, &self.bias, x, add);
+                #[cfg(target_arch = "x86_64")]
+                x86::dense_packed(out, w, &self.bias, x, add);
+                #[cfg(not(any(all(target_arch = "wasm32", target_feature = "simd128"), target_arch = "x86_64")))]
+                scalar::dense_packed(out, w, &self.bias, x, add);
+            }
+            Packed::Bf16(w) => {
+                #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+                simd128::dense_packed_bf16(out, w, &self.bias, x, add);
+                #[cfg(target_arch = "x86_64")]
+                x86::dense_packed_bf16(out, w, &self.bias, x, add);
+                #[cfg(not(any(all(target_arch = "wasm32", target_feature = "simd128"), target_arch = "x86_64")))]
+                scalar::dense_packed_bf16(out, w, &self.bias, x, add);
+            }
         }
     }
 
-    /// The packed weights and padded bias, for the kernels' tests.
+    /// The packed weights (expanded to `f32`) and padded bias, for the kernels' tests.
     #[cfg(test)]
-    pub(crate) fn parts(&self) -> (&[f32], &[f32]) {
-        (&self.packed, &self.bias)
+    pub(crate) fn parts(&self) -> (Vec<f32>, &[f32]) {
+        let w = match &self.packed {
+            Packed::F32(w) => w.clone(),
+            Packed::Bf16(w) => w.iter().map(|&h| f32::from_bits((h as u32) << 16)).collect(),
+        };
+        (w, &self.bias)
+    }
+
+    /// The bfloat16 weights, for the kernels' tests.
+    #[cfg(test)]
+    pub(crate) fn bf16_parts(&self) -> Option<&[u16]> {
+        match &self.packed {
+            Packed::Bf16(w) => Some(w),
+            Packed::F32(_) => None,
+        }
     }
 }
 
@@ -124,7 +188,16 @@ impl LayerNorm {
     }
 }
 
-pub use scalar::{gelu_in_place, softmax_in_place};
+pub use scalar::softmax_in_place;
+
+/// Exact GELU in place ([`scalar::gelu_in_place`]; four lanes at a time in wasm `simd128`, bit-identical).
+#[inline]
+pub fn gelu_in_place(x: &mut [f32]) {
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    simd128::gelu_in_place(x);
+    #[cfg(not(all(target_arch = "wasm32", target_feature = "simd128")))]
+    scalar::gelu_in_place(x);
+}
 
 #[cfg(test)]
 mod tests {
@@ -136,6 +209,57 @@ mod tests {
         rng.fill_normal(&mut v);
         v.iter_mut().for_each(|x| *x *= scale);
         v
+    }
+
+    /// bfloat16-exact weights are stored as bfloat16 (large layers) and every bf16 path gives the `f32` result.
+    #[test]
+    fn bf16_weights_are_stored_halved_and_computed_exactly() {
+        let mut rng = Rng::new(11);
+        for (n, m) in [(256, 256), (265, 256), (131, 129), (64, 64)] {
+            let w: Vec<f32> = random(&mut rng, n * m, 1.0 / (n as f32).sqrt())
+                .iter()
+                .map(|&v| f32::from_bits(v.to_bits() & 0xffff_0000))
+                .collect();
+            let b = random(&mut rng, m, 0.1);
+            let x = random(&mut rng, n, 1.0);
+            let dense = Dense::new(n, m, &w, &b);
+            assert_eq!(dense.stores_bf16(), n * m >= BF16_MIN_WEIGHTS, "{n}×{m}");
+            for o in (0..m).step_by(7) {
+                for i in (0..n).step_by(5) {
+                    assert_eq!(dense.weight(o, i), w[o * n + i]);
+                }
+            }
+            let mut expected = vec![0.0; m];
+            scalar::dense(&mut expected, &w, &b, &x);
+            let mut y = vec![0.0; m];
+            dense.forward(&mut y, &x);
+            let mut paths: Vec<(&str, Vec<f32>)> = vec![("dispatched", y)];
+            if let Some(h) = dense.bf16_parts() {
+                let mut y = vec![0.0; m];
+                scalar::dense_packed_bf16(&mut y, h, &dense.bias, &x, false);
+                paths.push(("scalar bf16", y));
+                #[cfg(target_arch = "x86_64")]
+                {
+                    let mut y = vec![0.0; m];
+                    x86::dense_sse_bf16(&mut y, h, &dense.bias, &x, false);
+                    paths.push(("sse bf16", y));
+                    if x86::has_avx2_fma() {
+                        let mut y = vec![0.0; m];
+                        x86::dense_avx2_fma_bf16(&mut y, h, &dense.bias, &x, false);
+                        paths.push(("avx2 bf16", y));
+                    }
+                }
+            }
+            for (name, y) in paths {
+                for o in 0..m {
+                    assert!((y[o] - expected[o]).abs() < 1e-5, "{name} {n}×{m} row {o}: {} vs {}", y[o], expected[o]);
+                }
+            }
+        }
+        // One weight off the bfloat16 grid keeps the layer in f32.
+        let mut w = vec![0.5f32; 256 * 256];
+        w[1000] = 0.1;
+        assert!(!Dense::new(256, 256, &w, &[0.0; 256]).stores_bf16());
     }
 
     /// Every kernel path this build has, on the packed layout, against the scalar `[out][in]` reference.
@@ -165,6 +289,7 @@ mod tests {
             scalar::dense_add(&mut expected_add, &w, &b, &x);
 
             let (packed, bias) = dense.parts();
+            let packed = &packed[..];
             type Kernel = fn(&mut [f32], &[f32], &[f32], &[f32], bool);
             let mut paths: Vec<(&str, Kernel)> =
                 vec![("dispatched", |o, _, _, _, _| o.fill(f32::NAN)), ("scalar packed", scalar::dense_packed)];

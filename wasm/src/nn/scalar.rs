@@ -57,6 +57,28 @@ pub fn dense_packed(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], ad
     }
 }
 
+/// [`dense_packed`] on bfloat16 weights (the upper 16 bits of each `f32`).
+pub fn dense_packed_bf16(out: &mut [f32], packed: &[u16], bias: &[f32], x: &[f32], add: bool) {
+    use super::{CHUNK, PANEL_ROWS};
+    let chunks = x.len().div_ceil(CHUNK);
+    for (p, (panel, panel_bias)) in
+        packed.chunks_exact(chunks * PANEL_ROWS * CHUNK).zip(bias.chunks_exact(PANEL_ROWS)).enumerate()
+    {
+        let mut acc = [[0.0f32; CHUNK]; PANEL_ROWS];
+        for (weights, xs) in panel.chunks_exact(PANEL_ROWS * CHUNK).zip(x.chunks(CHUNK)) {
+            for (a, w) in acc.iter_mut().zip(weights.chunks_exact(CHUNK)) {
+                for ((lane, &wv), &xv) in a.iter_mut().zip(w).zip(xs) {
+                    *lane += f32::from_bits((wv as u32) << 16) * xv;
+                }
+            }
+        }
+        for ((o, a), b) in out.iter_mut().skip(p * PANEL_ROWS).take(PANEL_ROWS).zip(&acc).zip(panel_bias) {
+            let y = b + ((a[0] + a[2]) + (a[1] + a[3]));
+            *o = if add { *o + y } else { y };
+        }
+    }
+}
+
 /// Σ x with eight independent partial sums (vectorisable without reassociation).
 #[inline]
 fn sum8(x: &[f32], f: impl Fn(f32) -> f32) -> f32 {
@@ -85,15 +107,38 @@ pub fn layer_norm(out: &mut [f32], x: &[f32], gamma: &[f32], beta: &[f32], eps: 
 /// loops over it vectorise; within 2 ulp.
 #[inline(always)]
 fn exp_nonpositive(x: f32) -> f32 {
-    // 1.5 · 2²³: adding and subtracting it rounds to the nearest integer without a rounding instruction.
+    // 1.5 · 2²³: adding it rounds to the nearest integer without a rounding instruction, and leaves that
+    // integer in the low mantissa bits (read back without a float-to-int conversion).
     const ROUND: f32 = 12_582_912.0;
-    let x = x.max(-87.0);
-    let n = (x * std::f32::consts::LOG2_E + ROUND) - ROUND;
+    let x = max_f32(x, -87.0);
+    let shifted = x * std::f32::consts::LOG2_E + ROUND;
+    let n = shifted - ROUND;
     let r = x - n * 0.693_359_4 - n * -2.121_944_4e-4;
     let p = ((((1.987_569_1e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r + 0.166_666_65) * r
         + 0.5;
-    let scale = f32::from_bits(((n as i32 + 127) << 23) as u32);
+    let n_int = shifted.to_bits().wrapping_sub(ROUND.to_bits()) as i32;
+    let scale = f32::from_bits((n_int.wrapping_add(127) << 23) as u32);
     (p * r * r + r + 1.0) * scale
+}
+
+/// `min`/`max` as plain selects: `f32::min` is IEEE minNum, which wasm has no instruction for (it becomes a
+/// call per element and stops the loop from vectorising). Inputs here are never NaN where it matters.
+#[inline(always)]
+fn min_f32(a: f32, b: f32) -> f32 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+#[inline(always)]
+fn max_f32(a: f32, b: f32) -> f32 {
+    if a > b {
+        a
+    } else {
+        b
+    }
 }
 
 /// erf in `f32` with |error| < 2e-7: a rational fit of `erf` itself below 0.75 (where `1 − erfc` would
@@ -102,7 +147,7 @@ fn exp_nonpositive(x: f32) -> f32 {
 pub fn erf(x: f32) -> f32 {
     let z = x.abs();
     // Small |x|: odd/even rational polynomial (the fit Eigen uses), evaluated on min(z, 0.75).
-    let s = z.min(0.75);
+    let s = min_f32(z, 0.75);
     let s2 = s * s;
     let mut p = -2.726_142_3e-10f32;
     for c in [2.770_681_4e-8, -2.101_024e-6, -5.692_506_4e-5, -7.349_906_3e-4, -2.954_600_1e-3, -1.609_603_3e-2] {
@@ -114,7 +159,7 @@ pub fn erf(x: f32) -> f32 {
     }
     let small = s * p / q;
     // Large |x|: 1 − erfc, erfc = t · exp(−z² + P(t)), z capped where erf is 1 in f32.
-    let zc = z.min(10.0);
+    let zc = min_f32(z, 10.0);
     let t = 1.0 / (1.0 + 0.5 * zc);
     let mut c = 0.170_872_77f32;
     for k in
@@ -128,16 +173,24 @@ pub fn erf(x: f32) -> f32 {
 
 /// Exact GELU, `x · Φ(x) = x/2 · (1 + erf(x/√2))`, as PyTorch's default and ONNX `Gelu` (approximate = none).
 pub fn gelu_in_place(x: &mut [f32]) {
+    gelu_scalar_tail(x);
+}
+
+/// The scalar GELU loop (also the tail of the vector paths).
+#[inline]
+pub fn gelu_scalar_tail(x: &mut [f32]) {
     for v in x.iter_mut() {
         *v = 0.5 * *v * (1.0 + erf(*v * std::f32::consts::FRAC_1_SQRT_2));
     }
 }
 
 pub fn softmax_in_place(x: &mut [f32]) {
-    let max = x.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let max = x.iter().copied().fold(f32::NEG_INFINITY, max_f32);
     let mut sum = 0.0;
     for v in x.iter_mut() {
-        *v = (*v - max).exp();
+        // x − max ≤ 0; below −87 (masked keys are −inf) e^x underflows f32: exactly 0, as `exp` gives.
+        let d = *v - max;
+        *v = if d < -87.0 { 0.0 } else { exp_nonpositive(d) };
         sum += *v;
     }
     let inv = 1.0 / sum;

@@ -32,11 +32,11 @@ pub fn dense_packed(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], ad
 
 /// Checks the layout contract and returns (chunks, panels, full chunks, zero-padded last partial chunk of x).
 #[inline(always)]
-fn layout(out: &[f32], packed: &[f32], bias: &[f32], x: &[f32]) -> (usize, usize, usize, [f32; CHUNK]) {
+fn layout(out: &[f32], packed_len: usize, bias: &[f32], x: &[f32]) -> (usize, usize, usize, [f32; CHUNK]) {
     let (m, n) = (out.len(), x.len());
     let chunks = n.div_ceil(CHUNK);
     let panels = m.div_ceil(PANEL_ROWS);
-    assert!(packed.len() >= panels * chunks * PANEL_ROWS * CHUNK && bias.len() >= panels * PANEL_ROWS);
+    assert!(packed_len >= panels * chunks * PANEL_ROWS * CHUNK && bias.len() >= panels * PANEL_ROWS);
     let full = n / CHUNK;
     let mut tail = [0.0f32; CHUNK];
     tail[..n - full * CHUNK].copy_from_slice(&x[full * CHUNK..]);
@@ -60,7 +60,7 @@ unsafe fn reduce4(a0: __m128, a1: __m128, a2: __m128, a3: __m128) -> __m128 {
 }
 
 pub fn dense_sse(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], add: bool) {
-    let (chunks, panels, full, tail) = layout(out, packed, bias, x);
+    let (chunks, panels, full, tail) = layout(out, packed.len(), bias, x);
     let panel_len = chunks * PANEL_ROWS * CHUNK;
     for p in 0..panels {
         // SAFETY: SSE is part of x86_64; loads stay inside `packed` (checked by `layout`), `x[..4·full]`, `tail`
@@ -102,7 +102,7 @@ pub fn dense_avx2_fma(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], 
 /// loads and four FMAs against x's chunk broadcast to both halves; two chunks in flight keep 8 FMAs independent.
 #[target_feature(enable = "avx2,fma")]
 unsafe fn avx2_fma(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], add: bool) {
-    let (chunks, panels, full, tail) = layout(out, packed, bias, x);
+    let (chunks, panels, full, tail) = layout(out, packed.len(), bias, x);
     let panel_len = chunks * PANEL_ROWS * CHUNK;
     for p in 0..panels {
         // SAFETY: as in `dense_sse`; 8-float loads at (c·8 + 2k)·4 cover rows 2k and 2k + 1 of chunk c.
@@ -133,6 +133,108 @@ unsafe fn avx2_fma(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], add
                 a[k] = _mm256_add_ps(a[k], b[k]);
             }
             // Per 128-bit half: hadd twice gives [r0, r2, r4, r6 | r1, r3, r5, r7]; unpack restores the order.
+            let h = _mm256_hadd_ps(_mm256_hadd_ps(a[0], a[1]), _mm256_hadd_ps(a[2], a[3]));
+            let (even, odd) = (_mm256_castps256_ps128(h), _mm256_extractf128_ps::<1>(h));
+            let bp = bias.as_ptr().add(p * PANEL_ROWS);
+            let mut y = [0.0f32; PANEL_ROWS];
+            _mm_storeu_ps(y.as_mut_ptr(), _mm_add_ps(_mm_unpacklo_ps(even, odd), _mm_loadu_ps(bp)));
+            _mm_storeu_ps(y.as_mut_ptr().add(4), _mm_add_ps(_mm_unpackhi_ps(even, odd), _mm_loadu_ps(bp.add(4))));
+            store_panel(out, p * PANEL_ROWS, &y, add);
+        }
+    }
+}
+
+/// [`dense_packed`] on bfloat16 weights (the upper 16 bits of each `f32`).
+#[inline]
+pub fn dense_packed_bf16(out: &mut [f32], packed: &[u16], bias: &[f32], x: &[f32], add: bool) {
+    if has_avx2_fma() {
+        dense_avx2_fma_bf16(out, packed, bias, x, add);
+    } else {
+        dense_sse_bf16(out, packed, bias, x, add);
+    }
+}
+
+/// [`dense_sse`] on bfloat16 weights: one 128-bit load holds rows 2k and 2k + 1 of a chunk; interleaving zeros
+/// below each 16-bit weight makes it the `f32` it stands for.
+pub fn dense_sse_bf16(out: &mut [f32], packed: &[u16], bias: &[f32], x: &[f32], add: bool) {
+    let (chunks, panels, full, tail) = layout(out, packed.len(), bias, x);
+    let panel_len = chunks * PANEL_ROWS * CHUNK;
+    for p in 0..panels {
+        // SAFETY: SSE2 is part of x86_64; 8-weight loads at (c·8 + 2k)·4 stay inside `packed` (checked by
+        // `layout`), x loads inside `x[..4·full]` or `tail`, bias loads inside `bias[8p..8p + 8]`.
+        unsafe {
+            let w = packed.as_ptr().add(p * panel_len);
+            let zero = _mm_setzero_si128();
+            let mut a = [_mm_setzero_ps(); PANEL_ROWS];
+            let mut step = |c: usize, xv: __m128| {
+                for k in 0..PANEL_ROWS / 2 {
+                    let v = _mm_loadu_si128(w.add((c * PANEL_ROWS + 2 * k) * CHUNK) as *const __m128i);
+                    let lo = _mm_castsi128_ps(_mm_unpacklo_epi16(zero, v));
+                    let hi = _mm_castsi128_ps(_mm_unpackhi_epi16(zero, v));
+                    a[2 * k] = _mm_add_ps(a[2 * k], _mm_mul_ps(lo, xv));
+                    a[2 * k + 1] = _mm_add_ps(a[2 * k + 1], _mm_mul_ps(hi, xv));
+                }
+            };
+            for c in 0..full {
+                step(c, _mm_loadu_ps(x.as_ptr().add(c * CHUNK)));
+            }
+            if full < chunks {
+                step(full, _mm_loadu_ps(tail.as_ptr()));
+            }
+            let b = bias.as_ptr().add(p * PANEL_ROWS);
+            let mut y = [0.0f32; PANEL_ROWS];
+            _mm_storeu_ps(y.as_mut_ptr(), _mm_add_ps(reduce4(a[0], a[1], a[2], a[3]), _mm_loadu_ps(b)));
+            _mm_storeu_ps(y.as_mut_ptr().add(4), _mm_add_ps(reduce4(a[4], a[5], a[6], a[7]), _mm_loadu_ps(b.add(4))));
+            store_panel(out, p * PANEL_ROWS, &y, add);
+        }
+    }
+}
+
+/// AVX2 + FMA on bfloat16 weights; falls back to SSE when the CPU lacks them.
+pub fn dense_avx2_fma_bf16(out: &mut [f32], packed: &[u16], bias: &[f32], x: &[f32], add: bool) {
+    if !has_avx2_fma() {
+        return dense_sse_bf16(out, packed, bias, x, add);
+    }
+    // SAFETY: the CPU has AVX2 and FMA (checked just above).
+    unsafe { avx2_fma_bf16(out, packed, bias, x, add) }
+}
+
+/// As [`avx2_fma`]: a 128-bit load of rows 2k, 2k + 1 widened to 32 bits and shifted up is their `f32`s.
+#[target_feature(enable = "avx2,fma")]
+unsafe fn avx2_fma_bf16(out: &mut [f32], packed: &[u16], bias: &[f32], x: &[f32], add: bool) {
+    let (chunks, panels, full, tail) = layout(out, packed.len(), bias, x);
+    let panel_len = chunks * PANEL_ROWS * CHUNK;
+    for p in 0..panels {
+        // SAFETY: as in `dense_sse_bf16`.
+        unsafe {
+            let w = packed.as_ptr().add(p * panel_len);
+            let ld = |c: usize, k: usize| {
+                let v = _mm_loadu_si128(w.add((c * PANEL_ROWS + 2 * k) * CHUNK) as *const __m128i);
+                _mm256_castsi256_ps(_mm256_slli_epi32::<16>(_mm256_cvtepu16_epi32(v)))
+            };
+            let mut a = [_mm256_setzero_ps(); 4];
+            let mut b = [_mm256_setzero_ps(); 4];
+            let mut c = 0;
+            while c + 2 <= full {
+                let x0 = _mm256_broadcast_ps(&*(x.as_ptr().add(c * CHUNK) as *const __m128));
+                let x1 = _mm256_broadcast_ps(&*(x.as_ptr().add((c + 1) * CHUNK) as *const __m128));
+                for k in 0..4 {
+                    a[k] = _mm256_fmadd_ps(ld(c, k), x0, a[k]);
+                    b[k] = _mm256_fmadd_ps(ld(c + 1, k), x1, b[k]);
+                }
+                c += 2;
+            }
+            while c < chunks {
+                let xs = if c < full { x.as_ptr().add(c * CHUNK) } else { tail.as_ptr() };
+                let xv = _mm256_broadcast_ps(&*(xs as *const __m128));
+                for k in 0..4 {
+                    a[k] = _mm256_fmadd_ps(ld(c, k), xv, a[k]);
+                }
+                c += 1;
+            }
+            for k in 0..4 {
+                a[k] = _mm256_add_ps(a[k], b[k]);
+            }
             let h = _mm256_hadd_ps(_mm256_hadd_ps(a[0], a[1]), _mm256_hadd_ps(a[2], a[3]));
             let (even, odd) = (_mm256_castps256_ps128(h), _mm256_extractf128_ps::<1>(h));
             let bp = bias.as_ptr().add(p * PANEL_ROWS);
