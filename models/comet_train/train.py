@@ -42,6 +42,8 @@ def parse_args(argv=None):
         help="share of samples whose decoder gets z ~ N(0, I) instead of the posterior sample, so the intention, "
         "not z, must carry where the motion goes (as at run time)",
     )
+    p.add_argument("--near-goal-frac", type=float, default=0.0, help="share of samples whose pseudo-goal frame is near")
+    p.add_argument("--goal-horizon-s", type=float, default=2.0, help="how far past the rollout a near goal may be, seconds")
     p.add_argument("--free-bits", type=float, default=0.02, help="KL floor per latent dimension, nats")
     p.add_argument("--w-pos", type=float, default=100.0, help="weight of the all-joint position MSE (m²)")
     p.add_argument("--w-ctrl", type=float, default=100.0, help="extra weight on the controlled joints")
@@ -194,7 +196,8 @@ def train(args) -> dict:
         for group in opt.param_groups:
             group["lr"] = args.lr * lr_scale
         idx = rng.integers(0, len(starts), size=args.batch)
-        goals, goal_mask = sample_goals(ds, starts[idx], ends[idx], args.steps, rng, {})
+        goal_cfg = {"near_frac": getattr(args, "near_goal_frac", 0.0), "horizon_frames": round(30 * getattr(args, "goal_horizon_s", 2.0))}
+        goals, goal_mask = sample_goals(ds, starts[idx], ends[idx], args.steps, rng, goal_cfg)
         start = torch.from_numpy(starts[idx]).to(device)
         losses = rollout_losses(model, ds, start, goals, goal_mask, args.steps, p_ar, args, gen)
         opt.zero_grad(set_to_none=True)

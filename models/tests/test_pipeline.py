@@ -137,3 +137,21 @@ def test_prior_z_training_step_runs(trained, tmp_path):
     args = train.parse_args(["--data", str(data), "--out", str(out), "--max-iters", "1", "--prior-z-frac", "0.5", *SMALL])
     state = train.train(args)
     assert state["iter"] == 1 and (out / "last.pt").exists()
+
+
+def test_near_goals_stay_within_their_horizon(trained):
+    """With near_frac = 1 every pseudo-goal comes from the first `horizon_frames` frames after the rollout."""
+    from comet_train import features as F
+    from comet_train.data import Dataset, sample_goals
+
+    data, _, _ = trained
+    ds = Dataset(data)
+    starts, ends = ds.starts("train", 4)
+    rng = np.random.default_rng(3)
+    idx = rng.choice(len(starts), 64)
+    goals, mask = sample_goals(ds, starts[idx], ends[idx], 4, rng, {"near_frac": 1.0, "horizon_frames": 3, "no_goal_p": 0.0})
+    controlled = ds.positions[:, F.CONTROLLABLE_JOINTS]
+    for b in range(len(idx)):
+        lo = int(starts[idx][b]) + 4
+        window = controlled[lo : min(lo + 3, int(ends[idx][b]))]
+        assert any(torch.allclose(goals[b], w) for w in window), f"sample {b}: goal from outside the horizon"
