@@ -95,7 +95,9 @@ test('WASM and the native CLI agree on real clips', (t) => {
       let worst = 0;
       native.frames.forEach((frame, i) =>
         frame.forEach((xyz, j) => xyz.forEach((v, k) => (worst = Math.max(worst, Math.abs(v - p[(i * 22 + j) * 3 + k]))))));
-      assert.ok(worst < 1e-4, `${f}: native and wasm positions differ by ${worst} m`);
+      // 1 mm: foot planting's knee solve near a straight leg amplifies last-bit differences between the
+      // native and wasm float math (libm trig, SIMD sums) to a few tenths of a millimetre.
+      assert.ok(worst < 1e-3, `${f}: native and wasm positions differ by ${worst} m`);
     }
   } finally {
     rmSync(scratch, { recursive: true, force: true });

@@ -1,0 +1,187 @@
+//! Long-run stability of the engine (Algorithm 1 run for minutes): a 10-minute generation with a new pelvis
+//! goal every few seconds, with Reference-Guided Feedback on and off, must stay finite; the grounded share is
+//! measured against its target (see [`GROUNDED_FLOOR_RGF_ON`]).
+//!
+//! Grounded, per frame: the lowest of the four foot joints (ankles, toes) lies between [`SINK_M`] below and
+//! [`FLOAT_M`] above the floor; walking always keeps one foot down, so a frame outside that band is a sunk or
+//! floating character. The report line (`long-run: {...}`) carries the numbers for docs/benchmarks.md.
+//! `COMET_MODEL_DIR` points at another model folder.
+
+use std::path::PathBuf;
+
+use comet::engine::{Engine, EngineConfig};
+use comet::features::{PoseState, Root, POSE_DIM};
+use comet::feedback::{FeedbackConfig, Reference, DEFAULT_ALPHA};
+use comet::gmm::Gmm;
+use comet::intention::{Goal, GoalSet};
+use comet::model::Model;
+use comet::rng::Rng;
+use comet::skeleton::CanonicalJoint;
+use glam::{Vec2, Vec3};
+use serde_json::Value;
+
+const FPS: usize = 30;
+const MINUTES: usize = 10;
+/// A new goal this often…
+const GOAL_EVERY_FRAMES: usize = 4 * FPS;
+/// …this far from the pelvis, in a random direction.
+const GOAL_DISTANCE_M: (f32, f32) = (1.0, 3.0);
+const SINK_M: f32 = 0.05;
+const FLOAT_M: f32 = 0.15;
+/// Share of frames that must be grounded (the target)…
+const GROUNDED_SHARE: f64 = 0.95;
+/// …which the committed model does not reach yet (open gap, models/README.md "Limitations"): it measured
+/// 94.2 % with RGF on; the test holds it to 90 % (float paths differ between CPUs, and long rollouts amplify
+/// them), so a regression still fails. RGF off has no floor: the bare decoder
+/// drifts off the floor within a minute (reported, not asserted).
+const GROUNDED_FLOOR_RGF_ON: f64 = 0.90;
+
+fn model_dir() -> PathBuf {
+    std::env::var_os("COMET_MODEL_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models"))
+}
+
+fn floats(v: &Value) -> Vec<f32> {
+    v.as_array().map(|a| a.iter().filter_map(Value::as_f64).map(|x| x as f32).collect()).unwrap_or_default()
+}
+
+/// The goldens' initial state: a held-out dataset frame.
+fn initial_state(dir: &std::path::Path) -> Option<PoseState> {
+    let golden: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("goldens/decoder.json")).ok()?).ok()?;
+    let pose = <[f32; POSE_DIM]>::try_from(floats(&golden["initial"]["pose"]).as_slice()).ok()?;
+    let root = floats(&golden["initial"]["root"]);
+    (root.len() == 3).then(|| {
+        PoseState::from_pose_and_root(&pose, Root { pelvis_xy_in_world: Vec2::new(root[0], root[1]), yaw: root[2] })
+    })
+}
+
+#[derive(Debug)]
+struct Run {
+    frames: usize,
+    grounded_share: f64,
+    floating_share: f64,
+    sunk_share: f64,
+    lowest_foot_m: (f32, f32),
+    pelvis_height_m: (f32, f32),
+    goals_reached: usize,
+    goals: usize,
+    recovered_steps: u64,
+}
+
+fn run(model: Model, initial: &PoseState, reference: Option<Reference>, seed: u64) -> Run {
+    let rgf = reference.is_some();
+    // COMET_LONG_ALPHA overrides α for experiments (the default run uses the paper's).
+    let alpha = std::env::var("COMET_LONG_ALPHA").ok().and_then(|a| a.parse().ok()).unwrap_or(DEFAULT_ALPHA);
+    let feedback = FeedbackConfig { enabled: rgf, alpha, ..Default::default() };
+    let config = EngineConfig { seed, feedback, latent_scale: 1.0 };
+    let mut engine = Engine::new(model, initial.clone(), config, reference).expect("engine");
+    let mut rng = Rng::new(seed ^ 0x9e37_79b9);
+    let height = initial.pose[0];
+    let frames = MINUTES * 60 * FPS;
+    let feet =
+        [CanonicalJoint::LeftAnkle, CanonicalJoint::RightAnkle, CanonicalJoint::LeftFoot, CanonicalJoint::RightFoot];
+    let (mut grounded, mut floating, mut sunk) = (0usize, 0usize, 0usize);
+    let mut lowest_range = (f32::INFINITY, f32::NEG_INFINITY);
+    let mut height_range = (f32::INFINITY, f32::NEG_INFINITY);
+    let (mut goals, mut reached, mut goal_xy, mut this_reached) = (0, 0, Vec2::ZERO, false);
+    for frame in 0..frames {
+        if frame % GOAL_EVERY_FRAMES == 0 {
+            let pelvis = engine.pose().positions_in_world[CanonicalJoint::Pelvis.index()].truncate();
+            let angle = rng.uniform_f32() * std::f32::consts::TAU;
+            let distance = GOAL_DISTANCE_M.0 + rng.uniform_f32() * (GOAL_DISTANCE_M.1 - GOAL_DISTANCE_M.0);
+            goal_xy = pelvis + distance * Vec2::from_angle(angle);
+            let goal = Goal { position_in_world: goal_xy.extend(height), deadline_frame: None };
+            engine.set_goals(GoalSet::default().with_goal(CanonicalJoint::Pelvis, goal));
+            goals += 1;
+            this_reached = false;
+        }
+        let pose = engine.step();
+        let p = &pose.positions_in_world;
+        assert!(p.iter().all(|x| x.is_finite()), "non-finite pose at frame {frame}");
+        let lowest = feet.iter().map(|j| p[j.index()].z).fold(f32::INFINITY, f32::min);
+        let pelvis: Vec3 = p[CanonicalJoint::Pelvis.index()];
+        lowest_range = (lowest_range.0.min(lowest), lowest_range.1.max(lowest));
+        height_range = (height_range.0.min(pelvis.z), height_range.1.max(pelvis.z));
+        if lowest < -SINK_M {
+            sunk += 1;
+        } else if lowest > FLOAT_M {
+            floating += 1;
+        } else {
+            grounded += 1;
+        }
+        if !this_reached && pelvis.truncate().distance(goal_xy) < 0.2 {
+            this_reached = true;
+            reached += 1;
+        }
+    }
+    Run {
+        frames,
+        grounded_share: grounded as f64 / frames as f64,
+        floating_share: floating as f64 / frames as f64,
+        sunk_share: sunk as f64 / frames as f64,
+        lowest_foot_m: lowest_range,
+        pelvis_height_m: height_range,
+        goals_reached: reached,
+        goals,
+        recovered_steps: engine.recovered_steps,
+    }
+}
+
+#[test]
+fn ten_minutes_with_goals_stay_finite_and_grounded() {
+    let dir = model_dir();
+    let (Ok(onnx), Ok(meta), Some(initial)) =
+        (std::fs::read(dir.join("comet.onnx")), std::fs::read_to_string(dir.join("comet.json")), initial_state(&dir))
+    else {
+        eprintln!("skipping: no trained model with goldens in {}", dir.display());
+        return;
+    };
+    let gmm = std::fs::read_to_string(dir.join("rgf-walk-gmm.json")).ok().map(|t| Gmm::from_json(&t).expect("gmm"));
+    let mut failures = Vec::new();
+    let mut configs = vec![("off", None)];
+    match gmm {
+        Some(g) => configs.push(("on", Some(Reference::Mixture(g)))),
+        None => eprintln!("no rgf-walk-gmm.json: RGF-on run skipped"),
+    }
+    for (name, reference) in configs {
+        let model = Model::load(&onnx, &meta).expect("model");
+        let r = run(model, &initial, reference, 7);
+        println!(
+            "long-run: {{\"rgf\": \"{name}\", \"minutes\": {MINUTES}, \"grounded_share\": {:.4}, \"floating_share\": {:.4}, \
+             \"sunk_share\": {:.4}, \"lowest_foot_m\": [{:.3}, {:.3}], \"pelvis_height_m\": [{:.3}, {:.3}], \
+             \"goals_reached\": {}, \"goals\": {}, \"recovered_steps\": {}}}",
+            r.grounded_share,
+            r.floating_share,
+            r.sunk_share,
+            r.lowest_foot_m.0,
+            r.lowest_foot_m.1,
+            r.pelvis_height_m.0,
+            r.pelvis_height_m.1,
+            r.goals_reached,
+            r.goals,
+            r.recovered_steps
+        );
+        assert_eq!(r.frames, MINUTES * 60 * FPS);
+        if r.recovered_steps > 0 {
+            failures.push(format!("RGF {name}: {} steps recovered from a non-finite update", r.recovered_steps));
+        }
+        let floor = if name == "on" { GROUNDED_FLOOR_RGF_ON.min(GROUNDED_SHARE) } else { 0.0 };
+        if r.grounded_share < GROUNDED_SHARE {
+            eprintln!(
+                "open gap: RGF {name} grounded on {:.1}% of frames, target {:.0}%",
+                100.0 * r.grounded_share,
+                100.0 * GROUNDED_SHARE
+            );
+        }
+        if r.grounded_share < floor {
+            failures.push(format!(
+                "RGF {name}: grounded on {:.1}% of frames (floating {:.1}%, sunk {:.1}%)",
+                100.0 * r.grounded_share,
+                100.0 * r.floating_share,
+                100.0 * r.sunk_share
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
