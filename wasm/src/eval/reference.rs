@@ -62,7 +62,9 @@ pub fn build(
         options.cache_dir.map(|d| d.join(format!("rgf-walk-k{k}-n{}-i{}.json", options.max_frames, options.max_iter)));
     if let Some(path) = cache.as_ref().filter(|p| p.is_file()) {
         let gmm = load(path)?;
-        let info = RgfInfo { k, source: format!("fitted on walking training frames (cached {})", path.display()) };
+        // The file name only: reports are shared, the cache folder is this machine's.
+        let name = path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
+        let info = RgfInfo { k, source: format!("fitted on walking training frames (cached {name})") };
         return Ok((Some(Reference::Mixture(gmm)), info));
     }
     let Some(data) = data else {
