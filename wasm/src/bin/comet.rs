@@ -466,33 +466,33 @@ fn bench_step(model_dir: &Path, frames: usize) -> Result<(), String> {
             })
             .collect(),
     );
-    let nearest_ms = gmm_only.as_ref().map(|gmm| {
-        let mut scratch = gmm.scratch();
-        // The sequence in the engine's order, so the previous winner is tried first as there.
+    // Median time of `f` on every recorded pose.
+    let time_each = |f: &mut dyn FnMut(&[f32; comet::features::POSE_DIM])| {
         median(
             poses
                 .iter()
                 .map(|pose| {
                     let t = std::time::Instant::now();
-                    let _ = std::hint::black_box(gmm.nearest(&pose[..comet::features::RGF_DIM], &mut scratch));
+                    f(pose);
                     t.elapsed().as_secs_f64() * 1e3
                 })
                 .collect(),
         )
+    };
+    let rgf = comet::features::RGF_DIM;
+    // The sequence in the engine's order, so the previous winner is tried first as there.
+    let nearest_ms = gmm_only.as_ref().map(|gmm| {
+        let mut scratch = gmm.scratch();
+        time_each(&mut |pose| {
+            let _ = std::hint::black_box(gmm.nearest(&pose[..rgf], &mut scratch));
+        })
     });
     // Every component in full (the log-likelihood scan), for scale.
     let gmm_scan_ms = gmm_only.as_ref().map(|gmm| {
         let mut scratch = gmm.scratch();
-        median(
-            poses
-                .iter()
-                .map(|pose| {
-                    let t = std::time::Instant::now();
-                    let _ = std::hint::black_box(gmm.log_likelihood(&pose[..comet::features::RGF_DIM], &mut scratch));
-                    t.elapsed().as_secs_f64() * 1e3
-                })
-                .collect(),
-        )
+        time_each(&mut |pose| {
+            let _ = std::hint::black_box(gmm.log_likelihood(&pose[..rgf], &mut scratch));
+        })
     });
     emit(
         &serde_json::json!({

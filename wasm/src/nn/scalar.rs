@@ -37,28 +37,23 @@ pub fn dot(a: &[f32], b: &[f32]) -> f32 {
 
 /// `out[o] (+)= b[o] + Σ_i W[o][i] x[i]` on the packed layout of [`super::Dense`]: the portable fallback.
 pub fn dense_packed(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], add: bool) {
-    use super::{CHUNK, PANEL_ROWS};
-    let chunks = x.len().div_ceil(CHUNK);
-    for (p, (panel, panel_bias)) in
-        packed.chunks_exact(chunks * PANEL_ROWS * CHUNK).zip(bias.chunks_exact(PANEL_ROWS)).enumerate()
-    {
-        let mut acc = [[0.0f32; CHUNK]; PANEL_ROWS];
-        for (weights, xs) in panel.chunks_exact(PANEL_ROWS * CHUNK).zip(x.chunks(CHUNK)) {
-            for (a, w) in acc.iter_mut().zip(weights.chunks_exact(CHUNK)) {
-                for ((lane, &wv), &xv) in a.iter_mut().zip(w).zip(xs) {
-                    *lane += wv * xv;
-                }
-            }
-        }
-        for ((o, a), b) in out.iter_mut().skip(p * PANEL_ROWS).take(PANEL_ROWS).zip(&acc).zip(panel_bias) {
-            let y = b + ((a[0] + a[2]) + (a[1] + a[3]));
-            *o = if add { *o + y } else { y };
-        }
-    }
+    dense_packed_with(out, packed, |w| w, bias, x, add);
 }
 
 /// [`dense_packed`] on bfloat16 weights (the upper 16 bits of each `f32`).
 pub fn dense_packed_bf16(out: &mut [f32], packed: &[u16], bias: &[f32], x: &[f32], add: bool) {
+    dense_packed_with(out, packed, |w| f32::from_bits((w as u32) << 16), bias, x, add);
+}
+
+#[inline(always)]
+fn dense_packed_with<W: Copy>(
+    out: &mut [f32],
+    packed: &[W],
+    widen: impl Fn(W) -> f32,
+    bias: &[f32],
+    x: &[f32],
+    add: bool,
+) {
     use super::{CHUNK, PANEL_ROWS};
     let chunks = x.len().div_ceil(CHUNK);
     for (p, (panel, panel_bias)) in
@@ -68,7 +63,7 @@ pub fn dense_packed_bf16(out: &mut [f32], packed: &[u16], bias: &[f32], x: &[f32
         for (weights, xs) in panel.chunks_exact(PANEL_ROWS * CHUNK).zip(x.chunks(CHUNK)) {
             for (a, w) in acc.iter_mut().zip(weights.chunks_exact(CHUNK)) {
                 for ((lane, &wv), &xv) in a.iter_mut().zip(w).zip(xs) {
-                    *lane += f32::from_bits((wv as u32) << 16) * xv;
+                    *lane += widen(wv) * xv;
                 }
             }
         }

@@ -14,6 +14,39 @@ fn reduce4(a0: v128, a1: v128, a2: v128, a3: v128) -> v128 {
     f32x4_add(i32x4_shuffle::<0, 1, 4, 5>(s01, s23), i32x4_shuffle::<2, 3, 6, 7>(s01, s23))
 }
 
+/// Sums panel `p`'s eight row accumulators, adds the bias and writes (or adds) the eight outputs.
+///
+/// # Safety
+/// `bias` holds at least `8p + 8` values (the padded bias of [`super::Dense`]).
+#[inline(always)]
+unsafe fn finish_panel(out: &mut [f32], p: usize, bias: &[f32], a: [v128; PANEL_ROWS], add: bool) {
+    let m = out.len();
+    // SAFETY: the caller keeps `bias[8p..8p + 8]` in bounds; `out` stores stay below `m`.
+    unsafe {
+        let b = bias.as_ptr().add(p * PANEL_ROWS);
+        let lo = f32x4_add(reduce4(a[0], a[1], a[2], a[3]), v128_load(b as *const v128));
+        let hi = f32x4_add(reduce4(a[4], a[5], a[6], a[7]), v128_load(b.add(4) as *const v128));
+        let o0 = p * PANEL_ROWS;
+        if o0 + PANEL_ROWS <= m {
+            let dst = out.as_mut_ptr().add(o0);
+            let (lo, hi) = if add {
+                (f32x4_add(lo, v128_load(dst as *const v128)), f32x4_add(hi, v128_load(dst.add(4) as *const v128)))
+            } else {
+                (lo, hi)
+            };
+            v128_store(dst as *mut v128, lo);
+            v128_store(dst.add(4) as *mut v128, hi);
+        } else {
+            let mut y = [0.0f32; PANEL_ROWS];
+            v128_store(y.as_mut_ptr() as *mut v128, lo);
+            v128_store(y.as_mut_ptr().add(4) as *mut v128, hi);
+            for (o, &v) in out[o0..].iter_mut().zip(&y) {
+                *o = if add { *o + v } else { v };
+            }
+        }
+    }
+}
+
 /// `out[o] (+)= b[o] + Σ_i W[o][i] x[i]`; `packed` and `bias` as [`super::Dense`] lays them out.
 pub fn dense_packed(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], add: bool) {
     let (m, n) = (out.len(), x.len());
@@ -50,27 +83,7 @@ pub fn dense_packed(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], ad
             if full < chunks {
                 step(full, v128_load(tail.as_ptr() as *const v128));
             }
-            let b = bias.as_ptr().add(p * PANEL_ROWS);
-            let lo = f32x4_add(reduce4(a0, a1, a2, a3), v128_load(b as *const v128));
-            let hi = f32x4_add(reduce4(a4, a5, a6, a7), v128_load(b.add(4) as *const v128));
-            let o0 = p * PANEL_ROWS;
-            if o0 + PANEL_ROWS <= m {
-                let dst = out.as_mut_ptr().add(o0);
-                let (lo, hi) = if add {
-                    (f32x4_add(lo, v128_load(dst as *const v128)), f32x4_add(hi, v128_load(dst.add(4) as *const v128)))
-                } else {
-                    (lo, hi)
-                };
-                v128_store(dst as *mut v128, lo);
-                v128_store(dst.add(4) as *mut v128, hi);
-            } else {
-                let mut y = [0.0f32; PANEL_ROWS];
-                v128_store(y.as_mut_ptr() as *mut v128, lo);
-                v128_store(y.as_mut_ptr().add(4) as *mut v128, hi);
-                for (o, &v) in out[o0..].iter_mut().zip(&y) {
-                    *o = if add { *o + v } else { v };
-                }
-            }
+            finish_panel(out, p, bias, [a0, a1, a2, a3, a4, a5, a6, a7], add);
         }
     }
 }
@@ -122,27 +135,7 @@ pub fn dense_packed_bf16(out: &mut [f32], packed: &[u16], bias: &[f32], x: &[f32
             if full < chunks {
                 step(full, v128_load(tail.as_ptr() as *const v128));
             }
-            let b = bias.as_ptr().add(p * PANEL_ROWS);
-            let lo = f32x4_add(reduce4(a0, a1, a2, a3), v128_load(b as *const v128));
-            let hi = f32x4_add(reduce4(a4, a5, a6, a7), v128_load(b.add(4) as *const v128));
-            let o0 = p * PANEL_ROWS;
-            if o0 + PANEL_ROWS <= m {
-                let dst = out.as_mut_ptr().add(o0);
-                let (lo, hi) = if add {
-                    (f32x4_add(lo, v128_load(dst as *const v128)), f32x4_add(hi, v128_load(dst.add(4) as *const v128)))
-                } else {
-                    (lo, hi)
-                };
-                v128_store(dst as *mut v128, lo);
-                v128_store(dst.add(4) as *mut v128, hi);
-            } else {
-                let mut y = [0.0f32; PANEL_ROWS];
-                v128_store(y.as_mut_ptr() as *mut v128, lo);
-                v128_store(y.as_mut_ptr().add(4) as *mut v128, hi);
-                for (o, &v) in out[o0..].iter_mut().zip(&y) {
-                    *o = if add { *o + v } else { v };
-                }
-            }
+            finish_panel(out, p, bias, [a0, a1, a2, a3, a4, a5, a6, a7], add);
         }
     }
 }

@@ -59,6 +59,48 @@ unsafe fn reduce4(a0: __m128, a1: __m128, a2: __m128, a3: __m128) -> __m128 {
     _mm_add_ps(_mm_movelh_ps(s01, s23), _mm_movehl_ps(s23, s01))
 }
 
+/// Sums panel `p`'s eight row accumulators, adds the bias and writes (or adds) the outputs.
+///
+/// # Safety
+/// `bias` holds at least `8p + 8` values.
+#[inline(always)]
+unsafe fn finish_sse(out: &mut [f32], p: usize, bias: &[f32], a: &[__m128; PANEL_ROWS], add: bool) {
+    // SAFETY: SSE is part of x86_64; the caller keeps `bias[8p..8p + 8]` in bounds.
+    unsafe {
+        let b = bias.as_ptr().add(p * PANEL_ROWS);
+        let mut y = [0.0f32; PANEL_ROWS];
+        _mm_storeu_ps(y.as_mut_ptr(), _mm_add_ps(reduce4(a[0], a[1], a[2], a[3]), _mm_loadu_ps(b)));
+        _mm_storeu_ps(y.as_mut_ptr().add(4), _mm_add_ps(reduce4(a[4], a[5], a[6], a[7]), _mm_loadu_ps(b.add(4))));
+        store_panel(out, p * PANEL_ROWS, &y, add);
+    }
+}
+
+/// The AVX2 kernels' epilogue: `a` and `b` hold rows (2k, 2k + 1) per register, two chunk streams.
+///
+/// # Safety
+/// The CPU has AVX2; `bias` holds at least `8p + 8` values.
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn finish_avx(out: &mut [f32], p: usize, bias: &[f32], a: &[__m256; 4], b: &[__m256; 4], add: bool) {
+    // SAFETY: as the caller promises.
+    unsafe {
+        let s = [
+            _mm256_add_ps(a[0], b[0]),
+            _mm256_add_ps(a[1], b[1]),
+            _mm256_add_ps(a[2], b[2]),
+            _mm256_add_ps(a[3], b[3]),
+        ];
+        // Per 128-bit half: hadd twice gives [r0, r2, r4, r6 | r1, r3, r5, r7]; unpack restores the order.
+        let h = _mm256_hadd_ps(_mm256_hadd_ps(s[0], s[1]), _mm256_hadd_ps(s[2], s[3]));
+        let (even, odd) = (_mm256_castps256_ps128(h), _mm256_extractf128_ps::<1>(h));
+        let bp = bias.as_ptr().add(p * PANEL_ROWS);
+        let mut y = [0.0f32; PANEL_ROWS];
+        _mm_storeu_ps(y.as_mut_ptr(), _mm_add_ps(_mm_unpacklo_ps(even, odd), _mm_loadu_ps(bp)));
+        _mm_storeu_ps(y.as_mut_ptr().add(4), _mm_add_ps(_mm_unpackhi_ps(even, odd), _mm_loadu_ps(bp.add(4))));
+        store_panel(out, p * PANEL_ROWS, &y, add);
+    }
+}
+
 pub fn dense_sse(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], add: bool) {
     let (chunks, panels, full, tail) = layout(out, packed.len(), bias, x);
     let panel_len = chunks * PANEL_ROWS * CHUNK;
@@ -80,11 +122,7 @@ pub fn dense_sse(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], add: 
             if full < chunks {
                 step(full, _mm_loadu_ps(tail.as_ptr()));
             }
-            let b = bias.as_ptr().add(p * PANEL_ROWS);
-            let mut y = [0.0f32; PANEL_ROWS];
-            _mm_storeu_ps(y.as_mut_ptr(), _mm_add_ps(reduce4(a[0], a[1], a[2], a[3]), _mm_loadu_ps(b)));
-            _mm_storeu_ps(y.as_mut_ptr().add(4), _mm_add_ps(reduce4(a[4], a[5], a[6], a[7]), _mm_loadu_ps(b.add(4))));
-            store_panel(out, p * PANEL_ROWS, &y, add);
+            finish_sse(out, p, bias, &a, add);
         }
     }
 }
@@ -129,17 +167,7 @@ unsafe fn avx2_fma(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], add
                 }
                 c += 1;
             }
-            for k in 0..4 {
-                a[k] = _mm256_add_ps(a[k], b[k]);
-            }
-            // Per 128-bit half: hadd twice gives [r0, r2, r4, r6 | r1, r3, r5, r7]; unpack restores the order.
-            let h = _mm256_hadd_ps(_mm256_hadd_ps(a[0], a[1]), _mm256_hadd_ps(a[2], a[3]));
-            let (even, odd) = (_mm256_castps256_ps128(h), _mm256_extractf128_ps::<1>(h));
-            let bp = bias.as_ptr().add(p * PANEL_ROWS);
-            let mut y = [0.0f32; PANEL_ROWS];
-            _mm_storeu_ps(y.as_mut_ptr(), _mm_add_ps(_mm_unpacklo_ps(even, odd), _mm_loadu_ps(bp)));
-            _mm_storeu_ps(y.as_mut_ptr().add(4), _mm_add_ps(_mm_unpackhi_ps(even, odd), _mm_loadu_ps(bp.add(4))));
-            store_panel(out, p * PANEL_ROWS, &y, add);
+            finish_avx(out, p, bias, &a, &b, add);
         }
     }
 }
@@ -181,11 +209,7 @@ pub fn dense_sse_bf16(out: &mut [f32], packed: &[u16], bias: &[f32], x: &[f32], 
             if full < chunks {
                 step(full, _mm_loadu_ps(tail.as_ptr()));
             }
-            let b = bias.as_ptr().add(p * PANEL_ROWS);
-            let mut y = [0.0f32; PANEL_ROWS];
-            _mm_storeu_ps(y.as_mut_ptr(), _mm_add_ps(reduce4(a[0], a[1], a[2], a[3]), _mm_loadu_ps(b)));
-            _mm_storeu_ps(y.as_mut_ptr().add(4), _mm_add_ps(reduce4(a[4], a[5], a[6], a[7]), _mm_loadu_ps(b.add(4))));
-            store_panel(out, p * PANEL_ROWS, &y, add);
+            finish_sse(out, p, bias, &a, add);
         }
     }
 }
@@ -232,16 +256,7 @@ unsafe fn avx2_fma_bf16(out: &mut [f32], packed: &[u16], bias: &[f32], x: &[f32]
                 }
                 c += 1;
             }
-            for k in 0..4 {
-                a[k] = _mm256_add_ps(a[k], b[k]);
-            }
-            let h = _mm256_hadd_ps(_mm256_hadd_ps(a[0], a[1]), _mm256_hadd_ps(a[2], a[3]));
-            let (even, odd) = (_mm256_castps256_ps128(h), _mm256_extractf128_ps::<1>(h));
-            let bp = bias.as_ptr().add(p * PANEL_ROWS);
-            let mut y = [0.0f32; PANEL_ROWS];
-            _mm_storeu_ps(y.as_mut_ptr(), _mm_add_ps(_mm_unpacklo_ps(even, odd), _mm_loadu_ps(bp)));
-            _mm_storeu_ps(y.as_mut_ptr().add(4), _mm_add_ps(_mm_unpackhi_ps(even, odd), _mm_loadu_ps(bp.add(4))));
-            store_panel(out, p * PANEL_ROWS, &y, add);
+            finish_avx(out, p, bias, &a, &b, add);
         }
     }
 }
