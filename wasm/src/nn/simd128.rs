@@ -49,6 +49,34 @@ unsafe fn finish_panel(out: &mut [f32], p: usize, bias: &[f32], a: [v128; PANEL_
 
 /// `out[o] (+)= b[o] + Σ_i W[o][i] x[i]`; `packed` and `bias` as [`super::Dense`] lays them out.
 pub fn dense_packed(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], add: bool) {
+    // SAFETY (of the loads): `dense_with` passes pointers to 8 weights inside `packed`.
+    dense_with(out, packed, bias, x, add, |p| unsafe {
+        (v128_load(p as *const v128), v128_load(p.add(CHUNK) as *const v128))
+    });
+}
+
+/// [`dense_packed`] on bfloat16 weights: one load holds rows 2k and 2k + 1 of a chunk (8 × 16 bits); interleaving
+/// zeros below each weight (a 16-bit unpack) makes the `f32`s they stand for, exactly.
+pub fn dense_packed_bf16(out: &mut [f32], packed: &[u16], bias: &[f32], x: &[f32], add: bool) {
+    let zero = i16x8_splat(0);
+    // SAFETY (of the load): `dense_with` passes pointers to 8 weights inside `packed`.
+    dense_with(out, packed, bias, x, add, |p| {
+        let v = unsafe { v128_load(p as *const v128) };
+        (i16x8_shuffle::<8, 0, 9, 1, 10, 2, 11, 3>(v, zero), i16x8_shuffle::<12, 4, 13, 5, 14, 6, 15, 7>(v, zero))
+    });
+}
+
+/// The kernel body for one weight type: `pair(ptr)` turns the 8 weights at `ptr` (rows 2k and 2k + 1 of a
+/// chunk) into two `f32` vectors.
+#[inline(always)]
+fn dense_with<W>(
+    out: &mut [f32],
+    packed: &[W],
+    bias: &[f32],
+    x: &[f32],
+    add: bool,
+    pair: impl Fn(*const W) -> (v128, v128),
+) {
     let (m, n) = (out.len(), x.len());
     let chunks = n.div_ceil(CHUNK);
     let panels = m.div_ceil(PANEL_ROWS);
@@ -59,59 +87,12 @@ pub fn dense_packed(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], ad
     let mut tail = [0.0f32; CHUNK];
     tail[..n - full * CHUNK].copy_from_slice(&x[full * CHUNK..]);
     for p in 0..panels {
-        // SAFETY: every weight load reads 4 floats at `p·panel_len + c·32 + 4r` with c < chunks, r < 8, which the
-        // assert above keeps inside `packed`; x loads read `x[4c..4c + 4]` with c < full = n / 4, or `tail`.
+        // SAFETY: every weight pair starts at `p·panel_len + c·32 + 8k` with c < chunks, k < 4, and spans 8
+        // weights, which the assert above keeps inside `packed`; x loads read `x[4c..4c + 4]` with c < full,
+        // or `tail`.
         unsafe {
             let w = packed.as_ptr().add(p * panel_len);
-            let ld = |c: usize, r: usize| v128_load(w.add((c * PANEL_ROWS + r) * CHUNK) as *const v128);
-            let (mut a0, mut a1, mut a2, mut a3) =
-                (f32x4_splat(0.0), f32x4_splat(0.0), f32x4_splat(0.0), f32x4_splat(0.0));
-            let (mut a4, mut a5, mut a6, mut a7) = (a0, a0, a0, a0);
-            let mut step = |c: usize, xv: v128| {
-                a0 = f32x4_add(a0, f32x4_mul(ld(c, 0), xv));
-                a1 = f32x4_add(a1, f32x4_mul(ld(c, 1), xv));
-                a2 = f32x4_add(a2, f32x4_mul(ld(c, 2), xv));
-                a3 = f32x4_add(a3, f32x4_mul(ld(c, 3), xv));
-                a4 = f32x4_add(a4, f32x4_mul(ld(c, 4), xv));
-                a5 = f32x4_add(a5, f32x4_mul(ld(c, 5), xv));
-                a6 = f32x4_add(a6, f32x4_mul(ld(c, 6), xv));
-                a7 = f32x4_add(a7, f32x4_mul(ld(c, 7), xv));
-            };
-            for c in 0..full {
-                step(c, v128_load(x.as_ptr().add(c * CHUNK) as *const v128));
-            }
-            if full < chunks {
-                step(full, v128_load(tail.as_ptr() as *const v128));
-            }
-            finish_panel(out, p, bias, [a0, a1, a2, a3, a4, a5, a6, a7], add);
-        }
-    }
-}
-
-/// [`dense_packed`] on bfloat16 weights: one load holds rows 2k and 2k + 1 of a chunk (8 × 16 bits); interleaving
-/// zeros below each weight (a 16-bit unpack) makes the `f32`s they stand for, exactly.
-pub fn dense_packed_bf16(out: &mut [f32], packed: &[u16], bias: &[f32], x: &[f32], add: bool) {
-    let (m, n) = (out.len(), x.len());
-    let chunks = n.div_ceil(CHUNK);
-    let panels = m.div_ceil(PANEL_ROWS);
-    let panel_len = chunks * PANEL_ROWS * CHUNK;
-    assert!(packed.len() >= panels * panel_len && bias.len() >= panels * PANEL_ROWS);
-    let full = n / CHUNK;
-    let mut tail = [0.0f32; CHUNK];
-    tail[..n - full * CHUNK].copy_from_slice(&x[full * CHUNK..]);
-    let zero = i16x8_splat(0);
-    for p in 0..panels {
-        // SAFETY: every weight load reads 8 values at `p·panel_len + c·32 + 8k` with c < chunks, k < 4, which the
-        // assert above keeps inside `packed`; x loads read `x[4c..4c + 4]` with c < full = n / 4, or `tail`.
-        unsafe {
-            let w = packed.as_ptr().add(p * panel_len);
-            let ld = |c: usize, k: usize| {
-                let v = v128_load(w.add((c * PANEL_ROWS + 2 * k) * CHUNK) as *const v128);
-                (
-                    i16x8_shuffle::<8, 0, 9, 1, 10, 2, 11, 3>(v, zero),
-                    i16x8_shuffle::<12, 4, 13, 5, 14, 6, 15, 7>(v, zero),
-                )
-            };
+            let ld = |c: usize, k: usize| pair(w.add((c * PANEL_ROWS + 2 * k) * CHUNK));
             let (mut a0, mut a1, mut a2, mut a3) =
                 (f32x4_splat(0.0), f32x4_splat(0.0), f32x4_splat(0.0), f32x4_splat(0.0));
             let (mut a4, mut a5, mut a6, mut a7) = (a0, a0, a0, a0);

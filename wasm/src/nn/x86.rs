@@ -101,31 +101,82 @@ unsafe fn finish_avx(out: &mut [f32], p: usize, bias: &[f32], a: &[__m256; 4], b
     }
 }
 
-pub fn dense_sse(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], add: bool) {
-    let (chunks, panels, full, tail) = layout(out, packed.len(), bias, x);
-    let panel_len = chunks * PANEL_ROWS * CHUNK;
-    for p in 0..panels {
-        // SAFETY: SSE is part of x86_64; loads stay inside `packed` (checked by `layout`), `x[..4·full]`, `tail`
-        // and `bias[8p..8p + 8]`.
-        unsafe {
-            let w = packed.as_ptr().add(p * panel_len);
-            let ld = |c: usize, r: usize| _mm_loadu_ps(w.add((c * PANEL_ROWS + r) * CHUNK));
-            let mut a = [_mm_setzero_ps(); PANEL_ROWS];
-            let mut step = |c: usize, xv: __m128| {
-                for (r, acc) in a.iter_mut().enumerate() {
-                    *acc = _mm_add_ps(*acc, _mm_mul_ps(ld(c, r), xv));
+/// The SSE kernel on one weight type: `$pair(ptr)` loads rows 2k and 2k + 1 of a chunk (8 weights at `ptr`) as
+/// two `f32` vectors. One body for `f32` and bfloat16 storage.
+macro_rules! sse_kernel {
+    ($(#[$doc:meta])* $name:ident, $w:ty, $pair:expr) => {
+        $(#[$doc])*
+        pub fn $name(out: &mut [f32], packed: &[$w], bias: &[f32], x: &[f32], add: bool) {
+            let (chunks, panels, full, tail) = layout(out, packed.len(), bias, x);
+            let panel_len = chunks * PANEL_ROWS * CHUNK;
+            for p in 0..panels {
+                // SAFETY: SSE2 is part of x86_64; 8-weight loads at (c·8 + 2k)·4 stay inside `packed` (checked
+                // by `layout`), x loads inside `x[..4·full]` or `tail`, bias loads inside `bias[8p..8p + 8]`.
+                unsafe {
+                    let w = packed.as_ptr().add(p * panel_len);
+                    let mut a = [_mm_setzero_ps(); PANEL_ROWS];
+                    let mut step = |c: usize, xv: __m128| {
+                        for k in 0..PANEL_ROWS / 2 {
+                            let (lo, hi): (__m128, __m128) = $pair(w.add((c * PANEL_ROWS + 2 * k) * CHUNK));
+                            a[2 * k] = _mm_add_ps(a[2 * k], _mm_mul_ps(lo, xv));
+                            a[2 * k + 1] = _mm_add_ps(a[2 * k + 1], _mm_mul_ps(hi, xv));
+                        }
+                    };
+                    for c in 0..full {
+                        step(c, _mm_loadu_ps(x.as_ptr().add(c * CHUNK)));
+                    }
+                    if full < chunks {
+                        step(full, _mm_loadu_ps(tail.as_ptr()));
+                    }
+                    finish_sse(out, p, bias, &a, add);
                 }
-            };
-            for c in 0..full {
-                step(c, _mm_loadu_ps(x.as_ptr().add(c * CHUNK)));
             }
-            if full < chunks {
-                step(full, _mm_loadu_ps(tail.as_ptr()));
-            }
-            finish_sse(out, p, bias, &a, add);
         }
-    }
+    };
 }
+
+/// The AVX2 + FMA kernel on one weight type: `$ld(ptr)` loads rows 2k and 2k + 1 of a chunk as one 256-bit
+/// register. One 256-bit register holds two rows' 4-lane partial sums, so a chunk of a panel is four loads and
+/// four FMAs against x's chunk broadcast to both halves; two chunks in flight keep 8 FMAs independent.
+macro_rules! avx2_kernel {
+    ($name:ident, $w:ty, $ld:expr) => {
+        #[target_feature(enable = "avx2,fma")]
+        unsafe fn $name(out: &mut [f32], packed: &[$w], bias: &[f32], x: &[f32], add: bool) {
+            let (chunks, panels, full, tail) = layout(out, packed.len(), bias, x);
+            let panel_len = chunks * PANEL_ROWS * CHUNK;
+            for p in 0..panels {
+                // SAFETY: as in the SSE kernel; loads at (c·8 + 2k)·4 cover rows 2k and 2k + 1 of chunk c.
+                unsafe {
+                    let w = packed.as_ptr().add(p * panel_len);
+                    let ld = |c: usize, k: usize| -> __m256 { $ld(w.add((c * PANEL_ROWS + 2 * k) * CHUNK)) };
+                    let mut a = [_mm256_setzero_ps(); 4];
+                    let mut b = [_mm256_setzero_ps(); 4];
+                    let mut c = 0;
+                    while c + 2 <= full {
+                        let x0 = _mm256_broadcast_ps(&*(x.as_ptr().add(c * CHUNK) as *const __m128));
+                        let x1 = _mm256_broadcast_ps(&*(x.as_ptr().add((c + 1) * CHUNK) as *const __m128));
+                        for k in 0..4 {
+                            a[k] = _mm256_fmadd_ps(ld(c, k), x0, a[k]);
+                            b[k] = _mm256_fmadd_ps(ld(c + 1, k), x1, b[k]);
+                        }
+                        c += 2;
+                    }
+                    while c < chunks {
+                        let xs = if c < full { x.as_ptr().add(c * CHUNK) } else { tail.as_ptr() };
+                        let xv = _mm256_broadcast_ps(&*(xs as *const __m128));
+                        for k in 0..4 {
+                            a[k] = _mm256_fmadd_ps(ld(c, k), xv, a[k]);
+                        }
+                        c += 1;
+                    }
+                    finish_avx(out, p, bias, &a, &b, add);
+                }
+            }
+        }
+    };
+}
+
+sse_kernel!(dense_sse, f32, |p: *const f32| (_mm_loadu_ps(p), _mm_loadu_ps(p.add(CHUNK))));
 
 /// AVX2 + FMA; falls back to SSE when the CPU lacks them.
 pub fn dense_avx2_fma(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], add: bool) {
@@ -136,41 +187,7 @@ pub fn dense_avx2_fma(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], 
     unsafe { avx2_fma(out, packed, bias, x, add) }
 }
 
-/// One 256-bit register holds two rows' 4-lane partial sums (rows 2k, 2k + 1), so a chunk of a panel is four
-/// loads and four FMAs against x's chunk broadcast to both halves; two chunks in flight keep 8 FMAs independent.
-#[target_feature(enable = "avx2,fma")]
-unsafe fn avx2_fma(out: &mut [f32], packed: &[f32], bias: &[f32], x: &[f32], add: bool) {
-    let (chunks, panels, full, tail) = layout(out, packed.len(), bias, x);
-    let panel_len = chunks * PANEL_ROWS * CHUNK;
-    for p in 0..panels {
-        // SAFETY: as in `dense_sse`; 8-float loads at (c·8 + 2k)·4 cover rows 2k and 2k + 1 of chunk c.
-        unsafe {
-            let w = packed.as_ptr().add(p * panel_len);
-            let ld = |c: usize, k: usize| _mm256_loadu_ps(w.add((c * PANEL_ROWS + 2 * k) * CHUNK));
-            let mut a = [_mm256_setzero_ps(); 4];
-            let mut b = [_mm256_setzero_ps(); 4];
-            let mut c = 0;
-            while c + 2 <= full {
-                let x0 = _mm256_broadcast_ps(&*(x.as_ptr().add(c * CHUNK) as *const __m128));
-                let x1 = _mm256_broadcast_ps(&*(x.as_ptr().add((c + 1) * CHUNK) as *const __m128));
-                for k in 0..4 {
-                    a[k] = _mm256_fmadd_ps(ld(c, k), x0, a[k]);
-                    b[k] = _mm256_fmadd_ps(ld(c + 1, k), x1, b[k]);
-                }
-                c += 2;
-            }
-            while c < chunks {
-                let xs = if c < full { x.as_ptr().add(c * CHUNK) } else { tail.as_ptr() };
-                let xv = _mm256_broadcast_ps(&*(xs as *const __m128));
-                for k in 0..4 {
-                    a[k] = _mm256_fmadd_ps(ld(c, k), xv, a[k]);
-                }
-                c += 1;
-            }
-            finish_avx(out, p, bias, &a, &b, add);
-        }
-    }
-}
+avx2_kernel!(avx2_fma, f32, |p: *const f32| _mm256_loadu_ps(p));
 
 /// [`dense_packed`] on bfloat16 weights (the upper 16 bits of each `f32`).
 #[inline]
@@ -182,37 +199,17 @@ pub fn dense_packed_bf16(out: &mut [f32], packed: &[u16], bias: &[f32], x: &[f32
     }
 }
 
-/// [`dense_sse`] on bfloat16 weights: one 128-bit load holds rows 2k and 2k + 1 of a chunk; interleaving zeros
-/// below each 16-bit weight makes it the `f32` it stands for.
-pub fn dense_sse_bf16(out: &mut [f32], packed: &[u16], bias: &[f32], x: &[f32], add: bool) {
-    let (chunks, panels, full, tail) = layout(out, packed.len(), bias, x);
-    let panel_len = chunks * PANEL_ROWS * CHUNK;
-    for p in 0..panels {
-        // SAFETY: SSE2 is part of x86_64; 8-weight loads at (c·8 + 2k)·4 stay inside `packed` (checked by
-        // `layout`), x loads inside `x[..4·full]` or `tail`, bias loads inside `bias[8p..8p + 8]`.
-        unsafe {
-            let w = packed.as_ptr().add(p * panel_len);
-            let zero = _mm_setzero_si128();
-            let mut a = [_mm_setzero_ps(); PANEL_ROWS];
-            let mut step = |c: usize, xv: __m128| {
-                for k in 0..PANEL_ROWS / 2 {
-                    let v = _mm_loadu_si128(w.add((c * PANEL_ROWS + 2 * k) * CHUNK) as *const __m128i);
-                    let lo = _mm_castsi128_ps(_mm_unpacklo_epi16(zero, v));
-                    let hi = _mm_castsi128_ps(_mm_unpackhi_epi16(zero, v));
-                    a[2 * k] = _mm_add_ps(a[2 * k], _mm_mul_ps(lo, xv));
-                    a[2 * k + 1] = _mm_add_ps(a[2 * k + 1], _mm_mul_ps(hi, xv));
-                }
-            };
-            for c in 0..full {
-                step(c, _mm_loadu_ps(x.as_ptr().add(c * CHUNK)));
-            }
-            if full < chunks {
-                step(full, _mm_loadu_ps(tail.as_ptr()));
-            }
-            finish_sse(out, p, bias, &a, add);
-        }
+sse_kernel!(
+    /// [`dense_sse`] on bfloat16 weights: one 128-bit load holds rows 2k and 2k + 1 of a chunk; interleaving
+    /// zeros below each 16-bit weight makes it the `f32` it stands for.
+    dense_sse_bf16,
+    u16,
+    |p: *const u16| {
+        let v = _mm_loadu_si128(p as *const __m128i);
+        let zero = _mm_setzero_si128();
+        (_mm_castsi128_ps(_mm_unpacklo_epi16(zero, v)), _mm_castsi128_ps(_mm_unpackhi_epi16(zero, v)))
     }
-}
+);
 
 /// AVX2 + FMA on bfloat16 weights; falls back to SSE when the CPU lacks them.
 pub fn dense_avx2_fma_bf16(out: &mut [f32], packed: &[u16], bias: &[f32], x: &[f32], add: bool) {
@@ -223,40 +220,7 @@ pub fn dense_avx2_fma_bf16(out: &mut [f32], packed: &[u16], bias: &[f32], x: &[f
     unsafe { avx2_fma_bf16(out, packed, bias, x, add) }
 }
 
-/// As [`avx2_fma`]: a 128-bit load of rows 2k, 2k + 1 widened to 32 bits and shifted up is their `f32`s.
-#[target_feature(enable = "avx2,fma")]
-unsafe fn avx2_fma_bf16(out: &mut [f32], packed: &[u16], bias: &[f32], x: &[f32], add: bool) {
-    let (chunks, panels, full, tail) = layout(out, packed.len(), bias, x);
-    let panel_len = chunks * PANEL_ROWS * CHUNK;
-    for p in 0..panels {
-        // SAFETY: as in `dense_sse_bf16`.
-        unsafe {
-            let w = packed.as_ptr().add(p * panel_len);
-            let ld = |c: usize, k: usize| {
-                let v = _mm_loadu_si128(w.add((c * PANEL_ROWS + 2 * k) * CHUNK) as *const __m128i);
-                _mm256_castsi256_ps(_mm256_slli_epi32::<16>(_mm256_cvtepu16_epi32(v)))
-            };
-            let mut a = [_mm256_setzero_ps(); 4];
-            let mut b = [_mm256_setzero_ps(); 4];
-            let mut c = 0;
-            while c + 2 <= full {
-                let x0 = _mm256_broadcast_ps(&*(x.as_ptr().add(c * CHUNK) as *const __m128));
-                let x1 = _mm256_broadcast_ps(&*(x.as_ptr().add((c + 1) * CHUNK) as *const __m128));
-                for k in 0..4 {
-                    a[k] = _mm256_fmadd_ps(ld(c, k), x0, a[k]);
-                    b[k] = _mm256_fmadd_ps(ld(c + 1, k), x1, b[k]);
-                }
-                c += 2;
-            }
-            while c < chunks {
-                let xs = if c < full { x.as_ptr().add(c * CHUNK) } else { tail.as_ptr() };
-                let xv = _mm256_broadcast_ps(&*(xs as *const __m128));
-                for k in 0..4 {
-                    a[k] = _mm256_fmadd_ps(ld(c, k), xv, a[k]);
-                }
-                c += 1;
-            }
-            finish_avx(out, p, bias, &a, &b, add);
-        }
-    }
-}
+// As `avx2_fma`: a 128-bit load of rows 2k, 2k + 1 widened to 32 bits and shifted up is their `f32`s.
+avx2_kernel!(avx2_fma_bf16, u16, |p: *const u16| {
+    _mm256_castsi256_ps(_mm256_slli_epi32::<16>(_mm256_cvtepu16_epi32(_mm_loadu_si128(p as *const __m128i))))
+});
