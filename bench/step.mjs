@@ -1,6 +1,7 @@
 // Per-frame cost of the full step (model + intention + RGF + forward kinematics) in the WASM build under Node,
 // against onnxruntime-node and onnxruntime-web (wasm backend) running the same ONNX file in this process, and
-// the native engine; plus the style-GMM fit time of a 10-s clip at K = 50 in WASM. Single thread everywhere.
+// the native engine, without and with intention guidance; plus the style-GMM fit time of a 10-s clip at K = 50
+// in WASM. Single thread everywhere.
 // Usage: node bench/step.mjs [--model models] [--frames 2000]. The last line printed is one JSON object.
 import { createRequire } from 'node:module';
 import { execFileSync } from 'node:child_process';
@@ -28,13 +29,23 @@ const core = require(join(root, 'pkg', 'node', 'comet.js'));
 const studio = new core.Studio(onnxBytes, metaJson, gmmJson, new Float32Array(golden.initial.pose),
   new Float32Array(golden.initial.root), 1n);
 studio.setGoal(0, 1000, 0, 0.9, -1); // far away: the feedback stays on for the whole run
-for (let i = 0; i < warmup; i++) studio.step(1);
-const wasmTimes = [];
-for (let i = 0; i < frames; i++) {
-  const t = performance.now();
-  studio.step(1);
-  wasmTimes.push(performance.now() - t);
-}
+const stepTimes = () => {
+  for (let i = 0; i < warmup; i++) studio.step(1);
+  const times = [];
+  for (let i = 0; i < frames; i++) {
+    const t = performance.now();
+    studio.step(1);
+    times.push(performance.now() - t);
+  }
+  return times;
+};
+// The paper's step (one decoder pass: the work of one onnxruntime run), then the default intention guidance
+// (a second Transformer pass without the intention; the pose MLP is shared).
+const defaultGuidance = Array.from(studio.guidance());
+studio.setGuidance(0, 0);
+const wasmTimes = stepTimes();
+studio.setGuidance(defaultGuidance[0], defaultGuidance[1]);
+const wasmGuidedTimes = stepTimes();
 const diag = studio.diagnostics();
 
 // --- the bare decoder in WASM, for the model-only comparison ---
@@ -53,6 +64,7 @@ for (let i = 0; i < frames; i++) {
 }
 
 // --- onnxruntime (node and web/wasm), batch 1, one thread ---
+// Per frame: one run (the paper's step) and, for guidance, a second with every intention token masked.
 async function ortTimes(ort, options) {
   const session = await ort.InferenceSession.create(onnxBytes, options);
   const tensors = {
@@ -61,14 +73,25 @@ async function ortTimes(ort, options) {
     mask: new ort.Tensor('float32', feed.mask, [1, 7]),
     z: new ort.Tensor('float32', feed.z, [1, 64]),
   };
+  const goalFree = {
+    ...tensors,
+    intention: new ort.Tensor('float32', new Float32Array(21), [1, 7, 3]),
+    mask: new ort.Tensor('float32', new Float32Array(7), [1, 7]),
+  };
   for (let i = 0; i < warmup; i++) await session.run(tensors);
-  const times = [];
+  const plain = [], guided = [];
   for (let i = 0; i < frames; i++) {
     const t = performance.now();
     await session.run(tensors);
-    times.push(performance.now() - t);
+    plain.push(performance.now() - t);
   }
-  return times;
+  for (let i = 0; i < frames; i++) {
+    const t = performance.now();
+    await session.run(tensors);
+    await session.run(goalFree);
+    guided.push(performance.now() - t);
+  }
+  return { plain, guided };
 }
 const ortNode = require('onnxruntime-node');
 const nodeTimes = await ortTimes(ortNode, { executionProviders: ['cpu'], intraOpNumThreads: 1, interOpNumThreads: 1 });
@@ -77,11 +100,13 @@ ortWeb.env.wasm.numThreads = 1;
 const webTimes = await ortTimes(ortWeb, { executionProviders: ['wasm'] });
 
 // --- native engine (the CLI) ---
-let nativeMs = null;
+let nativeMs = null, nativeGuidedMs = null;
 const cli = join(root, 'wasm', 'target', 'release', 'comet');
 if (existsSync(cli)) {
   const out = execFileSync(cli, ['bench-step', '--model', modelDir, '--frames', String(frames)], { encoding: 'utf8' });
-  nativeMs = JSON.parse(out.trim().split('\n').pop()).engine_native_ms;
+  const native = JSON.parse(out.trim().split('\n').pop());
+  nativeMs = native.engine_native_ms;
+  nativeGuidedMs = native.engine_native_guided_ms ?? null;
 }
 
 // --- style GMM fit, K = 50, on a 10-s clip (a real one when the mocap is there, else the engine's own) ---
@@ -112,8 +137,13 @@ const result = {
   engine_wasm_ms: median(wasmTimes),
   decoder_wasm_ms: median(decoderTimes),
   engine_native_ms: nativeMs,
-  ort_node_ms: median(nodeTimes),
-  ort_web_ms: median(webTimes),
+  ort_node_ms: median(nodeTimes.plain),
+  ort_web_ms: median(webTimes.plain),
+  guidance: defaultGuidance,
+  engine_wasm_guided_ms: median(wasmGuidedTimes),
+  engine_native_guided_ms: nativeGuidedMs,
+  ort_node_guided_ms: median(nodeTimes.guided),
+  ort_web_guided_ms: median(webTimes.guided),
   gmm_fit_ms: median(fitTimes),
   gmm_fit: { frames: fitFrames, clip: clipSource, components_used: fitReport.components_used, iterations: fitReport.iterations },
   rgf: Boolean(gmmJson),
@@ -122,5 +152,8 @@ const result = {
 };
 console.log(`engine (WASM, full step) ${result.engine_wasm_ms.toFixed(3)} ms; decoder only ${result.decoder_wasm_ms.toFixed(3)} ms`);
 console.log(`onnxruntime-node ${result.ort_node_ms.toFixed(3)} ms; onnxruntime-web ${result.ort_web_ms.toFixed(3)} ms; native ${nativeMs?.toFixed(3)} ms`);
+console.log(`with guidance ${defaultGuidance.join('/')}: engine (WASM) ${result.engine_wasm_guided_ms.toFixed(3)} ms; `
+  + `onnxruntime-node ×2 ${result.ort_node_guided_ms.toFixed(3)} ms; onnxruntime-web ×2 ${result.ort_web_guided_ms.toFixed(3)} ms; `
+  + `native ${nativeGuidedMs?.toFixed(3)} ms`);
 console.log(`style GMM fit (K = 50 requested, ${fitFrames} frames) ${result.gmm_fit_ms.toFixed(1)} ms`);
 console.log(JSON.stringify(result));

@@ -88,12 +88,8 @@ for (const backend of BACKENDS) {
       await page.screenshot({ path: join(artifacts, `${backend.name}-loaded.png`) });
     });
 
-    // Known gap, kept visible rather than hidden: the committed model (4 epochs of CPU training, models/README.md)
-    // does not yet walk to click goals. The check runs and reports; node:test counts a failing todo as not passed
-    // without failing the suite. Remove the todo once a retrained model reaches the goal.
-    test('a floor click brings the pelvis within 20 cm of the target in under 10 simulated seconds', {
-      todo: 'the committed model is undertrained and does not yet reach click goals (models/README.md)',
-    }, async () => {
+    // With the engine's default intention guidance (models/README.md): the bare decoder steers too weakly.
+    test('a floor click brings the pelvis within 20 cm of the target in under 10 simulated seconds', async () => {
       const box = await page.locator('#stage canvas[aria-label]:not([hidden])').boundingBox();
       // The default reference arrives after the first frame; start once it is in (or known missing).
       await page.waitForFunction(() => window.__comet.referenceState !== 'loading', null, { timeout: 30_000, polling: 100 });

@@ -46,9 +46,9 @@ def free_rollout(decoder, ds, row, seconds, trials, seed, rgf=None):
     }
 
 
-def goal_reaching(decoder, ds, row, trials, seed, distance=3.0, seconds=8.0, radius=0.2, rgf=None):
+def goal_reaching(decoder, ds, row, trials, seed, distance=3.0, seconds=8.0, radius=0.2, rgf=None, guidance=(0, 0)):
     """Pelvis goal `distance` away in a random direction (at the start pelvis height); success = within
-    `radius` (3D) at any frame of `seconds`."""
+    `radius` (3D) at any frame of `seconds`. `guidance`: intention guidance weights (rollout.guided)."""
     rng = np.random.default_rng(seed)
     pose = ds.poses[row : row + 1].repeat(trials, 1)
     root = ds.roots[row : row + 1].repeat(trials, 1)
@@ -60,11 +60,14 @@ def goal_reaching(decoder, ds, row, trials, seed, distance=3.0, seconds=8.0, rad
     mask = torch.zeros(trials, 6)
     mask[:, 0] = 1.0
     gen = torch.Generator().manual_seed(seed)
-    pos, _, poses, _ = rollout(decoder, ds.stats, pose, root, goals, mask, int(seconds * 30), gen, rgf=rgf)
+    pos, _, poses, _ = rollout(
+        decoder, ds.stats, pose, root, goals, mask, int(seconds * 30), gen, rgf=rgf, guidance=guidance
+    )
     d3 = torch.linalg.vector_norm(pos[:, :, 0] - goals[:, 0], dim=-1).amin(0)
     dxy = torch.linalg.vector_norm(pos[:, :, 0, :2] - goals[:, 0, :2], dim=-1).amin(0)
     return {
         "trials": trials,
+        "guidance": list(guidance),
         "distance_m": distance,
         "seconds": seconds,
         "radius_m": radius,
@@ -88,6 +91,15 @@ def main(argv=None):
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--gmm", default="", help="RGF reference (rgf-walk-gmm.json): also evaluate with feedback")
     p.add_argument("--alpha", type=float, default=0.01)
+    p.add_argument(
+        "--guidance",
+        type=float,
+        nargs=2,
+        default=(5.0, 0.5),
+        metavar=("TRAJECTORY", "POSE"),
+        help="intention guidance weights of the runtime's default (engine.rs DEFAULT_GUIDANCE); goal reaching is "
+        "reported with them and without (0 0)",
+    )
     a = p.parse_args(argv)
     torch.set_num_threads(a.threads)
     model, _ = load_model(Path(a.checkpoint))
@@ -98,11 +110,18 @@ def main(argv=None):
         "free_rollout": free_rollout(model.decoder, ds, row, a.seconds, a.free_trials, a.seed),
         "pelvis_goal": goal_reaching(model.decoder, ds, row, a.goal_trials, a.seed),
     }
+    guidance = tuple(a.guidance)
+    if any(guidance):
+        result["pelvis_goal_guided"] = goal_reaching(model.decoder, ds, row, a.goal_trials, a.seed, guidance=guidance)
     if a.gmm:
         rgf = Feedback(json.loads(Path(a.gmm).read_text()), a.alpha)
         result["rgf"] = {"alpha": a.alpha, "stop_m": rgf.stop_m}
         result["free_rollout_rgf"] = free_rollout(model.decoder, ds, row, a.seconds, a.free_trials, a.seed, rgf)
         result["pelvis_goal_rgf"] = goal_reaching(model.decoder, ds, row, a.goal_trials, a.seed, rgf=rgf)
+        if any(guidance):
+            result["pelvis_goal_rgf_guided"] = goal_reaching(
+                model.decoder, ds, row, a.goal_trials, a.seed, rgf=rgf, guidance=guidance
+            )
     Path(a.out).write_text(json.dumps(result, indent=1))
     print(json.dumps(result, indent=1))
 

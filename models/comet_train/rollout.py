@@ -5,15 +5,46 @@ import torch
 from . import features as F
 
 
+# δ channels of the root's trajectory (pelvis XY step, turn): the runtime's `TRAJECTORY_CHANNELS`.
+TRAJECTORY_CHANNELS = 3
+
+
+def guided(step, pose_s, tokens, mask, z, guidance):
+    """Intention guidance, as the runtime's `Model::predict_guided`: δ = δ(I) + w·(δ(I) − δ(∅)), with
+    w = guidance[0] on the trajectory channels and guidance[1] on the rest; rows without an active token and
+    w = (0, 0) are the plain step."""
+    cond = step(pose_s, tokens, mask, z)
+    w_path, w_pose = guidance
+    if w_path == 0 and w_pose == 0:
+        return cond
+    free = step(pose_s, torch.zeros_like(tokens), torch.zeros_like(mask), z)
+    w = torch.full((cond.shape[-1],), float(w_pose), dtype=cond.dtype)
+    w[:TRAJECTORY_CHANNELS] = float(w_path)
+    any_goal = (mask > 0.5).any(-1, keepdim=True)
+    return torch.where(any_goal, cond + w * (cond - free), cond)
+
+
 @torch.no_grad()
 def rollout(
-    decoder, stats, pose, root, goals, goal_mask, steps: int, gen: torch.Generator, step_fn=None, record=False, rgf=None
+    decoder,
+    stats,
+    pose,
+    root,
+    goals,
+    goal_mask,
+    steps: int,
+    gen: torch.Generator,
+    step_fn=None,
+    record=False,
+    rgf=None,
+    guidance=(0.0, 0.0),
 ):
     """Runs `steps` transitions from pose [B,265] / root [B,3] toward world goals [B,6,3] with goal_mask [B,6]
     (a callable `goal_mask(step)` may switch goals over time). z ~ N(0, I) from `gen` every step.
 
     `step_fn(pose_std, intention, mask, z) -> delta_std` replaces the torch decoder (e.g. onnxruntime).
-    `rgf` (a `Feedback`) applies Reference-Guided Feedback after each update.
+    `rgf` (a `Feedback`) applies Reference-Guided Feedback after each update. `guidance` = (w trajectory,
+    w pose) of `guided` (the default (0, 0) is the paper's plain step).
     Returns per-step world positions [T+1,B,22,3], roots [T+1,B,3], poses [T+1,B,265] and, with `record`, the
     decoder inputs/outputs of every step.
     """
@@ -25,7 +56,7 @@ def rollout(
         tokens, mask = F.intention(positions[-1], root, goals, m)
         z = torch.randn(pose.shape[0], 64, generator=gen)
         pose_s = stats.pose(pose)
-        delta_s = step_fn(pose_s, tokens, mask, z) if step_fn else decoder(pose_s, tokens, mask, z)
+        delta_s = guided(step_fn or decoder, pose_s, tokens, mask, z, guidance)
         if record:
             steps_log.append({"pose": pose_s, "intention": tokens, "mask": mask, "z": z, "delta": delta_s})
         delta = stats.delta_raw(delta_s)

@@ -91,6 +91,8 @@ def test_evaluation_and_gmm_run(trained, tmp_path):
     assert free["finite"] in (True, False) and len(free["pelvis_height_m"]) == 2
     goal = evaluate.goal_reaching(model.decoder, ds, 0, 4, 0, seconds=1.0)
     assert 0.0 <= goal["success_rate"] <= 1.0
+    goal = evaluate.goal_reaching(model.decoder, ds, 0, 4, 0, seconds=1.0, guidance=(5.0, 0.5))
+    assert goal["finite"] and goal["guidance"] == [5.0, 0.5]
     target = tmp_path / "gmm.json"
     gmm.main(["--data", str(data), "--out", str(target), "--k", "2", "--max-frames", "100"])
     g = json.loads(target.read_text())
@@ -155,3 +157,23 @@ def test_near_goals_stay_within_their_horizon(trained):
         lo = int(starts[idx][b]) + 4
         window = controlled[lo : min(lo + 3, int(ends[idx][b]))]
         assert any(torch.allclose(goals[b], w) for w in window), f"sample {b}: goal from outside the horizon"
+
+
+def test_guidance_extrapolates_from_the_goal_free_step():
+    """rollout.guided is the runtime's Model::predict_guided: δ(I) + w·(δ(I) − δ(∅)), w per channel group, and
+    the plain step for rows without an active token."""
+    from comet_train import features as F
+    from comet_train.rollout import TRAJECTORY_CHANNELS, guided
+
+    def step(pose_s, tokens, mask, z):  # a stand-in decoder: δ = 1 + (sum of the active tokens)
+        return torch.ones(pose_s.shape[0], F.DELTA_DIM) + (tokens * mask[..., None]).sum((1, 2))[:, None]
+
+    tokens = torch.zeros(2, 7, 3)
+    tokens[:, 0, 0] = 0.5
+    mask = torch.tensor([[1.0, 0, 0, 0, 0, 0, 0], [0.0] * 7])
+    out = guided(step, torch.zeros(2, 5), tokens, mask, torch.zeros(2, 64), (4.0, 0.5))
+    assert torch.allclose(out[0, :TRAJECTORY_CHANNELS], torch.full((TRAJECTORY_CHANNELS,), 1.5 + 4.0 * 0.5))
+    assert torch.allclose(out[0, TRAJECTORY_CHANNELS:], torch.full((F.DELTA_DIM - TRAJECTORY_CHANNELS,), 1.75))
+    assert torch.allclose(out[1], torch.ones(F.DELTA_DIM))
+    plain = guided(step, torch.zeros(2, 5), tokens, mask, torch.zeros(2, 64), (0.0, 0.0))
+    assert torch.equal(plain, step(torch.zeros(2, 5), tokens, mask, None))

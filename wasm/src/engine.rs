@@ -7,7 +7,7 @@ use crate::features::{PoseState, DELTA_DIM, RGF_DIM};
 use crate::feedback::{Feedback, FeedbackConfig, FeedbackReport, Reference, INBETWEEN_ALPHA};
 use crate::gmm::GmmError;
 use crate::intention::{self, GoalSequence, GoalSet, InbetweenTarget, Intention, JOINT_TOKENS};
-use crate::model::{Model, LATENT_DIM};
+use crate::model::{Guidance, Model, LATENT_DIM};
 use crate::rng::Rng;
 use crate::skeleton::{CONTROLLABLE_JOINTS, JOINT_COUNT};
 
@@ -36,11 +36,17 @@ pub struct EngineConfig {
     pub feedback: FeedbackConfig,
     /// Scale of the latent sample z ~ N(0, s²I); 1 is the model's prior, 0 its mean motion.
     pub latent_scale: f32,
+    /// Intention guidance ([`Model::predict_guided`]); [`Guidance::OFF`] is Algorithm 1's plain decoder step.
+    pub guidance: Guidance,
 }
+
+/// The default guidance: our model, trained for 30 epochs where the paper trained 1,800, steers weakly on its
+/// own; this makes it reach most goals (`models/README.md`, "Intention guidance").
+pub const DEFAULT_GUIDANCE: Guidance = Guidance { trajectory: 5.0, pose: 0.5 };
 
 impl Default for EngineConfig {
     fn default() -> Self {
-        EngineConfig { seed: 1, feedback: FeedbackConfig::default(), latent_scale: 1.0 }
+        EngineConfig { seed: 1, feedback: FeedbackConfig::default(), latent_scale: 1.0, guidance: DEFAULT_GUIDANCE }
     }
 }
 
@@ -129,6 +135,11 @@ impl Engine {
         self.config.latent_scale = if scale.is_finite() { scale.clamp(0.0, 4.0) } else { 1.0 };
     }
 
+    /// Intention guidance weights, each clamped to 0…[`Guidance::MAX`] (non-finite counts as 0).
+    pub fn set_guidance(&mut self, guidance: Guidance) {
+        self.config.guidance = guidance.sanitised();
+    }
+
     /// Swaps the feedback reference (a style GMM, a keyframe or none).
     pub fn set_reference(&mut self, reference: Option<Reference>) -> Result<(), GmmError> {
         self.feedback.set_reference(reference)
@@ -214,7 +225,13 @@ impl Engine {
         for v in self.z.iter_mut() {
             *v *= scale;
         }
-        self.model.predict(&mut self.delta, &self.state.pose, &self.diagnostics.intention, &self.z);
+        self.model.predict_guided(
+            &mut self.delta,
+            &self.state.pose,
+            &self.diagnostics.intention,
+            &self.z,
+            self.config.guidance,
+        );
         self.previous_state.clone_from(&self.state);
         self.state.apply_delta(&self.delta, fps);
         self.diagnostics.feedback = self.feedback.apply(&mut self.state, goals.mean_goal_xy(self.frame), fps);

@@ -6,7 +6,7 @@
 
 use std::collections::HashMap;
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::features::{DELTA_DIM, POSE_DIM};
 use crate::intention::{Intention, TOKEN_COUNT, TOKEN_DIM};
@@ -255,10 +255,14 @@ impl Decoder {
 
     /// One decoder step on standardised inputs; writes the standardised δ. Allocates nothing.
     pub fn step(&mut self, delta_std: &mut [f32], pose_std: &[f32], intention: &Intention, z: &[f32]) {
-        let d = self.arch.d_model;
-        let s = &mut self.scratch;
+        self.embed_pose(pose_std);
+        self.attend(delta_std, intention, z);
+    }
 
-        // Pose MLP: input projection, residual pairs, final norm and projection → slot 1.
+    /// The pose MLP (input projection, residual pairs, final norm) into the scratch, for [`Decoder::attend`].
+    /// It depends on the pose alone, so guidance's two passes share it.
+    fn embed_pose(&mut self, pose_std: &[f32]) {
+        let s = &mut self.scratch;
         self.mlp_input.forward(&mut s.mlp_x, pose_std);
         for b in &self.blocks {
             b.norm.forward(&mut s.mlp_h, &s.mlp_x);
@@ -267,6 +271,12 @@ impl Decoder {
             b.fc2.forward_add(&mut s.mlp_x, &s.mlp_g);
         }
         self.mlp_norm.forward(&mut s.mlp_h, &s.mlp_x);
+    }
+
+    /// The Transformer over the z, pose and active intention slots, after [`Decoder::embed_pose`].
+    fn attend(&mut self, delta_std: &mut [f32], intention: &Intention, z: &[f32]) {
+        let d = self.arch.d_model;
+        let s = &mut self.scratch;
 
         // Active slots only: z, pose, and the intention tokens whose mask is set.
         let mut active = 0;
@@ -333,12 +343,48 @@ impl Decoder {
     }
 }
 
+/// δ channels of the root's trajectory: the pelvis XY step and the turn (FORMAT.md, "Delta").
+pub const TRAJECTORY_CHANNELS: usize = 3;
+
+/// Intention guidance weights of [`Model::predict_guided`]; zero is the paper's plain decoder step.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Guidance {
+    /// On the pelvis XY step and the turn: where the character goes.
+    pub trajectory: f32,
+    /// On the pelvis height and the joint rotations: what the body does to reach.
+    pub pose: f32,
+}
+
+impl Guidance {
+    pub const OFF: Guidance = Guidance { trajectory: 0.0, pose: 0.0 };
+    /// Weights beyond this extrapolate so far from the data that the motion breaks down.
+    pub const MAX: f32 = 8.0;
+
+    /// Clamped to 0…[`Guidance::MAX`]; a non-finite weight counts as 0.
+    pub fn sanitised(self) -> Guidance {
+        let clean = |w: f32| if w.is_finite() { w.clamp(0.0, Guidance::MAX) } else { 0.0 };
+        Guidance { trajectory: clean(self.trajectory), pose: clean(self.pose) }
+    }
+
+    pub fn is_off(&self) -> bool {
+        self.trajectory == 0.0 && self.pose == 0.0
+    }
+}
+
+impl Default for Guidance {
+    fn default() -> Self {
+        Guidance::OFF
+    }
+}
+
 /// The decoder with its standardisation: raw features in, raw δ out.
 pub struct Model {
     pub decoder: Decoder,
     pub meta: Metadata,
     pose_std: Vec<f32>,
     delta_std: Vec<f32>,
+    /// δ(∅) of [`Model::predict_guided`].
+    delta_std_unconditioned: Vec<f32>,
     /// [`Stats::constant_delta_channels`], resolved once.
     delta_constant: Vec<usize>,
 }
@@ -446,21 +492,111 @@ impl Model {
             return Err(ModelError::Metadata(format!("constant δ channel {bad} is out of range")));
         }
         let decoder = Decoder::from_initializers(initializers, &meta)?;
-        Ok(Model { decoder, meta, pose_std: vec![0.0; POSE_DIM], delta_std: vec![0.0; DELTA_DIM], delta_constant })
+        Ok(Model {
+            decoder,
+            meta,
+            pose_std: vec![0.0; POSE_DIM],
+            delta_std: vec![0.0; DELTA_DIM],
+            delta_std_unconditioned: vec![0.0; DELTA_DIM],
+            delta_constant,
+        })
     }
 
     /// δ for the raw pose `pose`, the intention and the latent `z`, written into `delta` (raw units).
     pub fn predict(&mut self, delta: &mut [f32; DELTA_DIM], pose: &[f32; POSE_DIM], intention: &Intention, z: &[f32]) {
+        self.predict_guided(delta, pose, intention, z, Guidance::OFF);
+    }
+
+    /// [`Model::predict`] with intention guidance (classifier-free guidance, Ho & Salimans 2022):
+    /// `δ = δ(I) + w·(δ(I) − δ(∅))`, where δ(∅) is the same pose and z with every intention token masked out.
+    /// Training masks all tokens of about one sample in nine, so δ(∅) is the model's own goal-free motion and
+    /// `w > 0` amplifies what the intention changes: [`Guidance::trajectory`] on the root's step and turn,
+    /// [`Guidance::pose`] on the rest. Without guidance, or without an active token, this is one plain decoder
+    /// pass; otherwise the pose MLP is shared and only the Transformer runs twice.
+    pub fn predict_guided(
+        &mut self,
+        delta: &mut [f32; DELTA_DIM],
+        pose: &[f32; POSE_DIM],
+        intention: &Intention,
+        z: &[f32],
+        guidance: Guidance,
+    ) {
         let st = &self.meta.stats;
         for i in 0..POSE_DIM {
             self.pose_std[i] = (pose[i] - st.pose_mean[i]) / st.pose_std[i];
         }
-        self.decoder.step(&mut self.delta_std, &self.pose_std, intention, z);
+        self.decoder.embed_pose(&self.pose_std);
+        self.decoder.attend(&mut self.delta_std, intention, z);
+        let guidance = guidance.sanitised();
+        if !guidance.is_off() && intention.mask.iter().any(|&m| m > 0.5) {
+            self.decoder.attend(&mut self.delta_std_unconditioned, &Intention::default(), z);
+            for (i, (c, u)) in self.delta_std.iter_mut().zip(&self.delta_std_unconditioned).enumerate() {
+                let w = if i < TRAJECTORY_CHANNELS { guidance.trajectory } else { guidance.pose };
+                *c += w * (*c - u);
+            }
+        }
         for i in 0..DELTA_DIM {
             delta[i] = self.delta_std[i] * st.delta_std[i] + st.delta_mean[i];
         }
         for &i in &self.delta_constant {
             delta[i] = st.delta_mean[i];
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn inputs(seed: u64) -> ([f32; POSE_DIM], Intention, Vec<f32>) {
+        let mut rng = crate::rng::Rng::new(seed);
+        let mut pose = [0.0; POSE_DIM];
+        rng.fill_normal(&mut pose);
+        let mut z = vec![0.0; LATENT_DIM];
+        rng.fill_normal(&mut z);
+        let mut intention = Intention::default();
+        intention.tokens[0] = [0.6, -0.2, 0.0];
+        intention.tokens[TOKEN_COUNT - 1] = [-0.3, 0.5, 0.0];
+        intention.mask[0] = 1.0;
+        intention.mask[TOKEN_COUNT - 1] = 1.0;
+        (pose, intention, z)
+    }
+
+    #[test]
+    fn guidance_extrapolates_from_the_goal_free_prediction() {
+        let mut model = Model::untrained(3);
+        let (pose, intention, z) = inputs(4);
+        let (mut with, mut without, mut guided) = ([0.0; DELTA_DIM], [0.0; DELTA_DIM], [0.0; DELTA_DIM]);
+        model.predict(&mut with, &pose, &intention, &z);
+        model.predict(&mut without, &pose, &Intention::default(), &z);
+        let guidance = Guidance { trajectory: 3.0, pose: 0.5 };
+        model.predict_guided(&mut guided, &pose, &intention, &z, guidance);
+        let constant = model.meta.stats.constant_delta_channels();
+        let mut moved = 0;
+        for i in (0..DELTA_DIM).filter(|i| !constant.contains(i)) {
+            let w = if i < TRAJECTORY_CHANNELS { guidance.trajectory } else { guidance.pose };
+            let expected = with[i] + w * (with[i] - without[i]);
+            let tolerance = 1e-5 * (1.0 + expected.abs()) + 1e-6 * model.meta.stats.delta_std[i];
+            assert!((guided[i] - expected).abs() <= tolerance, "channel {i}: {} vs {expected}", guided[i]);
+            moved += usize::from((with[i] - without[i]).abs() > 1e-9);
+        }
+        assert!(moved > DELTA_DIM / 2, "the intention should change most channels ({moved})");
+    }
+
+    #[test]
+    fn no_guidance_or_no_goal_is_the_plain_step() {
+        let mut model = Model::untrained(5);
+        let (pose, intention, z) = inputs(6);
+        let (mut plain, mut off) = ([0.0; DELTA_DIM], [0.0; DELTA_DIM]);
+        model.predict(&mut plain, &pose, &intention, &z);
+        model.predict_guided(&mut off, &pose, &intention, &z, Guidance::OFF);
+        assert_eq!(plain, off);
+        let free = Intention::default();
+        model.predict(&mut plain, &pose, &free, &z);
+        model.predict_guided(&mut off, &pose, &free, &z, Guidance { trajectory: 4.0, pose: 4.0 });
+        assert_eq!(plain, off);
+        // Non-finite weights count as none rather than poisoning δ.
+        model.predict_guided(&mut off, &pose, &intention, &z, Guidance { trajectory: f32::NAN, pose: f32::INFINITY });
+        assert!(off.iter().all(|v| v.is_finite()));
     }
 }

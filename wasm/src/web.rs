@@ -305,6 +305,18 @@ impl Studio {
         self.engine.set_latent_scale(scale);
     }
 
+    /// Intention guidance weights on the trajectory and on the pose (0, 0 = the paper's plain decoder step).
+    #[wasm_bindgen(js_name = setGuidance)]
+    pub fn set_guidance(&mut self, trajectory: f32, pose: f32) {
+        self.engine.set_guidance(crate::model::Guidance { trajectory, pose });
+    }
+
+    /// The guidance weights in use, [trajectory, pose].
+    pub fn guidance(&self) -> Vec<f32> {
+        let g = self.engine.config().guidance;
+        vec![g.trajectory, g.pose]
+    }
+
     /// Fits a style GMM (K components requested; fewer on short clips, see the report) on frames
     /// `[start, end)` of a clip and uses it as the feedback reference. Returns the fit report as JSON.
     #[wasm_bindgen(js_name = fitStyle)]

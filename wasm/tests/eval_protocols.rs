@@ -33,6 +33,7 @@ fn request<'a>(settings: Settings, model: &'a ModelSource, shard: Shard, threads
             seed: 1,
             feedback: FeedbackConfig { enabled: false, ..FeedbackConfig::default() },
             latent_scale: 1.0,
+            guidance: comet::engine::DEFAULT_GUIDANCE,
         },
         threads,
         shard,

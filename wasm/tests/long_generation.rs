@@ -9,12 +9,12 @@
 
 use std::path::PathBuf;
 
-use comet::engine::{Engine, EngineConfig};
+use comet::engine::{Engine, EngineConfig, DEFAULT_GUIDANCE};
 use comet::features::{PoseState, Root, POSE_DIM};
 use comet::feedback::{FeedbackConfig, Reference, DEFAULT_ALPHA};
 use comet::gmm::Gmm;
 use comet::intention::{Goal, GoalSet};
-use comet::model::Model;
+use comet::model::{Guidance, Model};
 use comet::rng::Rng;
 use comet::skeleton::CanonicalJoint;
 use glam::{Vec2, Vec3};
@@ -30,10 +30,10 @@ const SINK_M: f32 = 0.05;
 const FLOAT_M: f32 = 0.15;
 /// Share of frames that must be grounded (the target)…
 const GROUNDED_SHARE: f64 = 0.95;
-/// …which the committed model does not reach yet (open gap, models/README.md "Limitations"): it measured
-/// 94.2 % with RGF on; the test holds it to 90 % (float paths differ between CPUs, and long rollouts amplify
-/// them), so a regression still fails. RGF off has no floor: the bare decoder
-/// drifts off the floor within a minute (reported, not asserted).
+/// …which the committed model reaches with RGF on (97.8 % with the default intention guidance, 94.2 % without);
+/// the test holds it to 90 % (float paths differ between CPUs, and long rollouts amplify them), so a regression
+/// still fails. RGF off has no floor: the bare decoder drifts off the floor within a minute (open gap,
+/// models/README.md "Limitations"; reported, not asserted).
 const GROUNDED_FLOOR_RGF_ON: f64 = 0.90;
 
 fn model_dir() -> PathBuf {
@@ -74,7 +74,15 @@ fn run(model: Model, initial: &PoseState, reference: Option<Reference>, seed: u6
     // COMET_LONG_ALPHA overrides α for experiments (the default run uses the paper's).
     let alpha = std::env::var("COMET_LONG_ALPHA").ok().and_then(|a| a.parse().ok()).unwrap_or(DEFAULT_ALPHA);
     let feedback = FeedbackConfig { enabled: rgf, alpha, ..Default::default() };
-    let config = EngineConfig { seed, feedback, latent_scale: 1.0 };
+    // COMET_LONG_GUIDANCE=trajectory,pose overrides the intention guidance likewise.
+    let guidance = std::env::var("COMET_LONG_GUIDANCE")
+        .ok()
+        .and_then(|g| {
+            let (t, p) = g.split_once(',')?;
+            Some(Guidance { trajectory: t.trim().parse().ok()?, pose: p.trim().parse().ok()? })
+        })
+        .unwrap_or(DEFAULT_GUIDANCE);
+    let config = EngineConfig { seed, feedback, guidance, ..EngineConfig::default() };
     let mut engine = Engine::new(model, initial.clone(), config, reference).expect("engine");
     let mut rng = Rng::new(seed ^ 0x9e37_79b9);
     let height = initial.pose[0];

@@ -133,6 +133,17 @@ class App {
     this.bindSlider('dgoal', 1, () => this.applyFeedback());
     this.bindSlider('k', 0, () => {});
     this.bindSlider('zscale', 2, () => this.studio.setLatentScale(Number($<HTMLInputElement>('zscale').value)));
+    const applyGuidance = () => this.studio.setGuidance(
+      Number($<HTMLInputElement>('guide-path').value), Number($<HTMLInputElement>('guide-pose').value),
+    );
+    // The sliders start at the engine's defaults.
+    const [path, pose] = Array.from(this.studio.guidance());
+    $<HTMLInputElement>('guide-path').value = String(path);
+    $('guide-path-v').textContent = path.toFixed(1);
+    $<HTMLInputElement>('guide-pose').value = String(pose);
+    $('guide-pose-v').textContent = pose.toFixed(2);
+    this.bindSlider('guide-path', 1, applyGuidance);
+    this.bindSlider('guide-pose', 2, applyGuidance);
     this.bindSlider('seed', 0, () => {});
     this.bindSlider('ib-frames', 0, () => {});
     $('fb-on').addEventListener('change', () => this.applyFeedback());

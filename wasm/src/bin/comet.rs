@@ -169,6 +169,12 @@ struct GenerateArgs {
     /// Turn Reference-Guided Feedback off.
     #[arg(long)]
     no_rgf: bool,
+    /// Intention guidance weight on the trajectory (pelvis step and turn); 0 = the paper's plain decoder step.
+    #[arg(long, default_value_t = comet::engine::DEFAULT_GUIDANCE.trajectory)]
+    guidance: f32,
+    /// Intention guidance weight on the pose (pelvis height and joint rotations).
+    #[arg(long, default_value_t = comet::engine::DEFAULT_GUIDANCE.pose)]
+    pose_guidance: f32,
     /// A style clip (any supported rig): its GMM replaces the default reference.
     #[arg(long)]
     style: Option<PathBuf>,
@@ -274,6 +280,7 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
         seed: a.seed,
         feedback: FeedbackConfig { enabled: !a.no_rgf, alpha: a.alpha, stop_distance_m: a.d_goal },
         latent_scale: 1.0,
+        guidance: comet::model::Guidance { trajectory: a.guidance, pose: a.pose_guidance }.sanitised(),
     };
     let mut engine =
         Engine::new(model, initial_state(model_dir, &a.init)?, config, reference).map_err(|e| e.to_string())?;
@@ -424,8 +431,10 @@ fn bench_step(model_dir: &Path, frames: usize) -> Result<(), String> {
         Some(comet::feedback::Reference::Mixture(g)) => Some(g.clone()),
         _ => None,
     };
-    let mut engine = Engine::new(model, bench_initial_state(model_dir), EngineConfig::default(), reference)
-        .map_err(|e| e.to_string())?;
+    // The paper's step first (one decoder pass, the work onnxruntime does per run), guidance after.
+    let config = EngineConfig { guidance: comet::model::Guidance::OFF, ..EngineConfig::default() };
+    let mut engine =
+        Engine::new(model, bench_initial_state(model_dir), config, reference).map_err(|e| e.to_string())?;
     let far = glam::Vec3::new(1000.0, 0.0, 0.9);
     engine.set_goals(
         GoalSet::default()
@@ -453,6 +462,16 @@ fn bench_step(model_dir: &Path, frames: usize) -> Result<(), String> {
         v[v.len() / 2]
     };
     let engine_ms = median(times_ms);
+    engine.set_guidance(comet::engine::DEFAULT_GUIDANCE);
+    let guided_ms = median(
+        (0..frames)
+            .map(|_| {
+                let t = std::time::Instant::now();
+                engine.step();
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect(),
+    );
     let z = [0.0f32; comet::model::LATENT_DIM];
     let mut delta = [0.0f32; comet::features::DELTA_DIM];
     let decoder_ms = median(
@@ -497,6 +516,7 @@ fn bench_step(model_dir: &Path, frames: usize) -> Result<(), String> {
     emit(
         &serde_json::json!({
             "engine_native_ms": engine_ms,
+            "engine_native_guided_ms": guided_ms,
             "decoder_native_ms": decoder_ms,
             "gmm_nearest_native_ms": nearest_ms,
             "gmm_full_scan_native_ms": gmm_scan_ms,

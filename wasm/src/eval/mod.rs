@@ -50,6 +50,7 @@ pub fn evaluate(request: &Request, setup: &Setup, progress: &mut dyn FnMut(Progr
         rgf: request.rgf.clone(),
         feedback: request.engine.feedback,
         latent_scale: request.engine.latent_scale,
+        guidance: request.engine.guidance,
         settings: request.settings.clone(),
         commit: request.commit.clone(),
         machine: report::Machine::this(),

@@ -75,6 +75,9 @@ pub struct Report {
     pub rgf: RgfInfo,
     pub feedback: FeedbackConfig,
     pub latent_scale: f32,
+    /// Intention guidance; reports written before it existed ran without.
+    #[serde(default)]
+    pub guidance: crate::model::Guidance,
     pub settings: Settings,
     pub commit: String,
     pub machine: Machine,
@@ -416,13 +419,15 @@ fn provenance(out: &mut String, r: &Report) {
     };
     let _ = writeln!(
         out,
-        "Model {model}; RGF K = {} ({}), α = {}, d_goal = {} m, latent scale {}; commit `{}`; {} cases of {} (shard {}); \
+        "Model {model}; RGF K = {} ({}), α = {}, d_goal = {} m, latent scale {}, guidance w = {} (trajectory) / {} (pose); commit `{}`; {} cases of {} (shard {}); \
          seed {}; {} threads on {} cores ({} {}); wall time {:.1} s.{}\n",
         r.rgf.k,
         r.rgf.source,
         r.feedback.alpha,
         r.feedback.stop_distance_m,
         r.latent_scale,
+        r.guidance.trajectory,
+        r.guidance.pose,
         r.commit,
         r.cases_run,
         r.cases_total,

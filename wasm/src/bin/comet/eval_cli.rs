@@ -98,6 +98,12 @@ pub struct EvalArgs {
     /// Scale of the latent sample.
     #[arg(long, default_value_t = 1.0)]
     latent_scale: f32,
+    /// Intention guidance weight on the trajectory (pelvis step and turn); 0 = the paper's plain decoder step.
+    #[arg(long, default_value_t = comet::engine::DEFAULT_GUIDANCE.trajectory)]
+    guidance: f32,
+    /// Intention guidance weight on the pose (pelvis height and joint rotations).
+    #[arg(long, default_value_t = comet::engine::DEFAULT_GUIDANCE.pose)]
+    pose_guidance: f32,
     /// The shipped walking GMM, used for K = 50 when present.
     #[arg(long, default_value = "models/rgf-walk-gmm.json")]
     gmm: PathBuf,
@@ -271,7 +277,12 @@ pub fn run(args: EvalArgs) -> Result<(), String> {
         model_info,
         reference: reference.as_ref(),
         rgf,
-        engine: EngineConfig { seed: args.seed, feedback, latent_scale: args.latent_scale },
+        engine: EngineConfig {
+            seed: args.seed,
+            feedback,
+            latent_scale: args.latent_scale,
+            guidance: comet::model::Guidance { trajectory: args.guidance, pose: args.pose_guidance }.sanitised(),
+        },
         threads,
         shard,
         dump_dir: args.dump.clone(),
