@@ -64,7 +64,8 @@ for (let i = 0; i < frames; i++) {
 }
 
 // --- onnxruntime (node and web/wasm), batch 1, one thread ---
-// Per frame: one run (the paper's step) and, for guidance, a second with every intention token masked.
+// Per frame: one run (the paper's step) and, for guidance, one run of batch 2: the inputs and the same inputs
+// with every intention token masked (cheaper here than two runs).
 async function ortTimes(ort, options) {
   const session = await ort.InferenceSession.create(onnxBytes, options);
   const tensors = {
@@ -73,10 +74,14 @@ async function ortTimes(ort, options) {
     mask: new ort.Tensor('float32', feed.mask, [1, 7]),
     z: new ort.Tensor('float32', feed.z, [1, 64]),
   };
-  const goalFree = {
-    ...tensors,
-    intention: new ort.Tensor('float32', new Float32Array(21), [1, 7, 3]),
-    mask: new ort.Tensor('float32', new Float32Array(7), [1, 7]),
+  const twice = (a) => { const x = new Float32Array(a.length * 2); x.set(a); x.set(a, a.length); return x; };
+  const masks = new Float32Array(14);
+  masks.set(feed.mask);
+  const withGoalFree = {
+    pose: new ort.Tensor('float32', twice(feed.pose), [2, 265]),
+    intention: new ort.Tensor('float32', twice(feed.intention), [2, 7, 3]),
+    mask: new ort.Tensor('float32', masks, [2, 7]),
+    z: new ort.Tensor('float32', twice(feed.z), [2, 64]),
   };
   for (let i = 0; i < warmup; i++) await session.run(tensors);
   const plain = [], guided = [];
@@ -87,8 +92,7 @@ async function ortTimes(ort, options) {
   }
   for (let i = 0; i < frames; i++) {
     const t = performance.now();
-    await session.run(tensors);
-    await session.run(goalFree);
+    await session.run(withGoalFree);
     guided.push(performance.now() - t);
   }
   return { plain, guided };
@@ -153,7 +157,7 @@ const result = {
 console.log(`engine (WASM, full step) ${result.engine_wasm_ms.toFixed(3)} ms; decoder only ${result.decoder_wasm_ms.toFixed(3)} ms`);
 console.log(`onnxruntime-node ${result.ort_node_ms.toFixed(3)} ms; onnxruntime-web ${result.ort_web_ms.toFixed(3)} ms; native ${nativeMs?.toFixed(3)} ms`);
 console.log(`with guidance ${defaultGuidance.join('/')}: engine (WASM) ${result.engine_wasm_guided_ms.toFixed(3)} ms; `
-  + `onnxruntime-node ×2 ${result.ort_node_guided_ms.toFixed(3)} ms; onnxruntime-web ×2 ${result.ort_web_guided_ms.toFixed(3)} ms; `
+  + `onnxruntime-node, batch 2 ${result.ort_node_guided_ms.toFixed(3)} ms; onnxruntime-web, batch 2 ${result.ort_web_guided_ms.toFixed(3)} ms; `
   + `native ${nativeGuidedMs?.toFixed(3)} ms`);
 console.log(`style GMM fit (K = 50 requested, ${fitFrames} frames) ${result.gmm_fit_ms.toFixed(1)} ms`);
 console.log(JSON.stringify(result));
