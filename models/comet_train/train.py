@@ -44,6 +44,16 @@ def parse_args(argv=None):
     )
     p.add_argument("--near-goal-frac", type=float, default=0.0, help="share of samples whose pseudo-goal frame is near")
     p.add_argument("--goal-horizon-s", type=float, default=2.0, help="how far past the rollout a near goal may be, seconds")
+    p.add_argument(
+        "--drift-pool",
+        type=int,
+        default=0,
+        help="goal-free free-running rollouts (z ~ N(0, I)) kept across iterations, so they drift as long runs do; "
+        "their frames get the ground loss. 0 = off",
+    )
+    p.add_argument("--drift-steps", type=int, default=10, help="frames the drift pool advances (with gradients) per iteration")
+    p.add_argument("--drift-life-s", type=float, default=20.0, help="mean life of a drift rollout before it restarts from data, seconds")
+    p.add_argument("--w-ground", type=float, default=100.0, help="weight of the ground loss on the drift pool (m²)")
     p.add_argument("--free-bits", type=float, default=0.02, help="KL floor per latent dimension, nats")
     p.add_argument("--w-pos", type=float, default=100.0, help="weight of the all-joint position MSE (m²)")
     p.add_argument("--w-ctrl", type=float, default=100.0, help="extra weight on the controlled joints")
@@ -118,6 +128,56 @@ def rollout_losses(model, ds, start, goals, goal_mask, steps, p_ar, args, gen, p
     return out
 
 
+def ground_bounds(ds, rng: np.random.Generator, samples: int = 50_000) -> dict:
+    """The training split's range of the lowest foot joint's height and of the pelvis height (0.1–99.9 %), m."""
+    rows = ds.rows("train")
+    pick = torch.from_numpy(rng.choice(rows, size=min(samples, len(rows)), replace=False)).to(ds.poses.device)
+    lowest = ds.positions[pick][:, F.FOOT_JOINTS, 2].amin(-1)
+    height = ds.poses[pick, F.POSE_HEIGHT]
+    q = torch.tensor([0.001, 0.999], device=lowest.device)
+    (f_lo, f_hi), (h_lo, h_hi) = torch.quantile(lowest, q).tolist(), torch.quantile(height, q).tolist()
+    return {"foot": (f_lo, f_hi), "pelvis": (h_lo, h_hi)}
+
+
+def outside(x: torch.Tensor, lo: float, hi: float) -> torch.Tensor:
+    """Squared distance of x outside [lo, hi] (0 inside)."""
+    return torch.relu(x - hi) ** 2 + torch.relu(lo - x) ** 2
+
+
+def drift_losses(model, ds, pool, args, gen, bounds):
+    """Advances the drift pool (pose [P,265], root [P,3]) by `--drift-steps` goal-free frames with z ~ N(0, I)
+    and returns the ground loss (lowest foot joint and pelvis height outside the data's range, m², mean per
+    frame) and the detached new pool. These states are the model's own after seconds of free running, where the
+    bare decoder drifts off the floor (models/README.md); the loss is zero wherever the data's range holds."""
+    st = ds.stats
+    pose, root = pool
+    p = pose.shape[0]
+    no_goals = torch.zeros(p, 6, 3, device=pose.device)
+    no_mask = torch.zeros(p, 6, device=pose.device)
+    total = 0.0
+    for _ in range(args.drift_steps):
+        tokens, mask = F.intention(F.world_positions(pose, root), root, no_goals, no_mask)
+        z = torch.randn(p, model.cfg["latent_dim"], generator=gen, device=pose.device)
+        pred_s = model.decoder(st.pose(pose), tokens, mask, z)
+        pose, root, pos = F.apply_delta(pose, root, st.delta_raw(pred_s))
+        lowest = pos[:, F.FOOT_JOINTS, 2].amin(-1)
+        total = total + (outside(lowest, *bounds["foot"]) + outside(pose[:, F.POSE_HEIGHT], *bounds["pelvis"])).mean()
+    return total / args.drift_steps, (pose.detach(), root.detach())
+
+
+def refresh_pool(ds, pool, starts, rng, life_frames: float, steps: int):
+    """Restarts each pool rollout from a random training row with probability steps / life_frames (and any that
+    went non-finite)."""
+    pose, root = pool
+    restart = torch.from_numpy(rng.random(pose.shape[0]) < steps / max(life_frames, 1.0)).to(pose.device)
+    restart |= ~torch.isfinite(pose).all(-1) | ~torch.isfinite(root).all(-1)
+    if restart.any():
+        rows = torch.from_numpy(starts[rng.integers(0, len(starts), size=int(restart.sum()))]).to(pose.device)
+        pose, root = pose.clone(), root.clone()
+        pose[restart], root[restart] = ds.poses[rows], ds.roots[rows]
+    return pose, root
+
+
 def validate(model, ds, val, args, gen):
     """Teacher-forced reconstruction/KL and the free-running position error (prior z) on a fixed val subset."""
     start, goals, goal_mask = val
@@ -182,6 +242,12 @@ def train(args) -> dict:
         f"{rows_per_epoch} training rows, {iters_per_epoch} iterations/epoch, {total_iters} planned",
         flush=True,
     )
+    pool = bounds = None
+    if getattr(args, "drift_pool", 0) > 0:
+        bounds = ground_bounds(ds, np.random.default_rng(7))
+        rows = torch.from_numpy(starts[rng.integers(0, len(starts), size=args.drift_pool)]).to(device)
+        pool = (ds.poses[rows], ds.roots[rows])
+        print(f"drift pool: {args.drift_pool} rollouts; ground bounds {json.dumps(bounds)}", flush=True)
     t_start = time.time() - state["seconds"]
     t_ckpt = time.time()
     t_log, n_log = time.time(), 0
@@ -200,6 +266,10 @@ def train(args) -> dict:
         goals, goal_mask = sample_goals(ds, starts[idx], ends[idx], args.steps, rng, goal_cfg)
         start = torch.from_numpy(starts[idx]).to(device)
         losses = rollout_losses(model, ds, start, goals, goal_mask, args.steps, p_ar, args, gen)
+        if pool is not None:
+            pool = refresh_pool(ds, pool, starts, rng, 30 * args.drift_life_s, args.drift_steps)
+            losses["ground"], pool = drift_losses(model, ds, pool, args, gen, bounds)
+            losses["loss"] = losses["loss"] + args.w_ground * losses["ground"]
         opt.zero_grad(set_to_none=True)
         losses["loss"].backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -221,7 +291,8 @@ def train(args) -> dict:
             print(
                 f"epoch {epoch:.3f} iter {state['iter']} p_ar {p_ar:.2f} loss {line['loss']:.4f} rec {line['rec']:.4f} "
                 f"kl {line['kl']:.3f} pos_cm {100 * math.sqrt(line['pos']):.2f} ctrl_cm {100 * math.sqrt(line['ctrl']):.2f} "
-                f"transitions/s {n_log / max(dt, 1e-9):.0f}",
+                + (f"ground_cm {100 * math.sqrt(line['ground']):.2f} " if "ground" in line else "")
+                + f"transitions/s {n_log / max(dt, 1e-9):.0f}",
                 flush=True,
             )
             acc, t_log, n_log = {}, time.time(), 0

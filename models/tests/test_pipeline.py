@@ -177,3 +177,27 @@ def test_guidance_extrapolates_from_the_goal_free_step():
     assert torch.allclose(out[1], torch.ones(F.DELTA_DIM))
     plain = guided(step, torch.zeros(2, 5), tokens, mask, torch.zeros(2, 64), (0.0, 0.0))
     assert torch.equal(plain, step(torch.zeros(2, 5), tokens, mask, None))
+
+
+def test_drift_pool_training_step_runs_and_the_ground_loss_is_zero_in_range(trained, tmp_path):
+    data, _, _ = trained
+    out = tmp_path / "drift"
+    args = train.parse_args(
+        ["--data", str(data), "--out", str(out), "--max-iters", "2", "--drift-pool", "8", "--drift-steps", "2", *SMALL]
+    )
+    state = train.train(args)
+    assert state["iter"] == 2 and (out / "last.pt").exists()
+    x = torch.tensor([-0.1, 0.0, 0.05, 0.3])
+    assert torch.allclose(train.outside(x, 0.0, 0.1), torch.tensor([0.01, 0.0, 0.0, 0.04]))
+
+
+def test_drift_pool_restarts_non_finite_rollouts(trained):
+    from comet_train.data import Dataset
+
+    data, _, _ = trained
+    ds = Dataset(data)
+    starts, _ = ds.starts("train", 4)
+    pose, root = ds.poses[:4].clone(), ds.roots[:4].clone()
+    pose[2, 0] = float("nan")
+    pose2, root2 = train.refresh_pool(ds, (pose, root), starts, np.random.default_rng(0), 1e9, 1)
+    assert torch.isfinite(pose2).all() and torch.equal(pose2[[0, 1, 3]], pose[[0, 1, 3]])
