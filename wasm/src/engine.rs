@@ -1,5 +1,6 @@
-//! The per-frame loop of Algorithm 1 (supplementary C): intention → decoder → pose update → Reference-Guided
-//! Feedback, seeded so the same seed gives the same motion bit for bit on one build.
+//! The per-frame loop of Algorithm 1 (supplementary C): intention → decoder (with our intention guidance,
+//! [`Model::predict_guided`]) → pose update → Reference-Guided Feedback, seeded so the same seed gives the same
+//! motion bit for bit on one build.
 
 use glam::{Quat, Vec3};
 
