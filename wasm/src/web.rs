@@ -646,9 +646,6 @@ pub struct View {
     renderer: crate::render::Renderer,
     scene: crate::render::Scene,
     has_character: bool,
-    /// Whether goal markers and the skeleton can be drawn: they are instanced draws with a base vertex, which
-    /// WebGL2 lacks (wgpu's GL backend panics on them), so on WebGL2 the page draws them on its overlay.
-    draws_markers: bool,
     /// The next draw puts the camera target on the pelvis instead of easing toward it.
     snap_next: bool,
     /// The studio frame last pushed onto the trail.
@@ -669,14 +666,12 @@ impl View {
             Some(bytes) => renderer.load_character_glb(&bytes).is_ok(),
             None => false,
         };
-        let draws_markers = renderer.backend() != crate::render::RenderBackend::WebGl2;
         let mut scene = crate::render::Scene::default();
         scene.trails.push(crate::render::Trail::new(crate::skeleton::CanonicalJoint::Pelvis, [0.35, 0.15, 0.85, 0.7]));
         Ok(View {
             renderer,
             scene,
             has_character,
-            draws_markers,
             snap_next: true,
             trail_frame: None,
             rotations_scratch: Vec::new(),
@@ -693,12 +688,6 @@ impl View {
     #[wasm_bindgen(getter, js_name = hasCharacter)]
     pub fn has_character(&self) -> bool {
         self.has_character
-    }
-
-    /// False when the page must draw goal markers and skeletons itself (WebGL2; see `draws_markers`).
-    #[wasm_bindgen(getter, js_name = drawsMarkers)]
-    pub fn draws_markers(&self) -> bool {
-        self.draws_markers
     }
 
     pub fn resize(&mut self, width_px: u32, height_px: u32) {
@@ -769,10 +758,6 @@ impl View {
     }
 
     fn present(&mut self) -> Result<(), JsError> {
-        if !self.draws_markers {
-            self.scene.goals.clear();
-            self.scene.show_skeleton = false;
-        }
         self.renderer.update(&self.scene);
         self.renderer.render().map_err(js)
     }

@@ -44,7 +44,6 @@ export interface GpuView {
   readonly backend: string;
   readonly hasCharacter: boolean;
   /** False when the page draws goal markers and skeletons on its overlay (WebGL2). */
-  readonly drawsMarkers: boolean;
   drawStudio(studio: Studio, showSkeleton: boolean): void;
   drawClipFrame(clip: MotionClip, frame: number, snap: boolean): void;
   drawPositions(positions: Float32Array): void;
@@ -65,7 +64,6 @@ export async function createGpuView(canvas: HTMLCanvasElement, characterGlb: Uin
     return {
       backend: v.backendName(),
       hasCharacter: v.hasCharacter,
-      drawsMarkers: v.drawsMarkers,
       drawStudio: (s, sk) => v.drawStudio(s, sk),
       drawClipFrame: (c, f, snap) => v.drawClipFrame(c, f, snap),
       drawPositions: (p) => v.drawPositions(p),

@@ -379,12 +379,11 @@ class App {
       } catch (e) {
         setStatus(`Rendering failed: ${(e as Error).message}`, true);
       }
-      const own = !gpu.drawsMarkers;
-      const skeleton = (own && !live && !this.preview?.playing) || (own && this.preview?.playing && !gpu.hasCharacter) || (own && live && !gpu.hasCharacter);
+      // The wgpu view draws goals and the skeleton itself (on WebGL2 too); the overlay adds the arrows.
       drawOverlay($('view-overlay'), {
         arrows: live && showIntention ? this.studio.intentionArrows() : null,
-        goals: live && own ? this.studio.goalMarkers() : null,
-        skeleton: skeleton ? pose : null,
+        goals: null,
+        skeleton: null,
       }, (p) => gpu.project(p));
     } else {
       this.view2d.follow(pose);
