@@ -178,6 +178,24 @@ for (const backend of BACKENDS) {
       await page.screenshot({ path: join(artifacts, `${backend.name}-invalid-upload.png`) });
     });
 
+    test('a user\'s GLB character loads; a file that is not one shows an error and keeps the character', async () => {
+      const before = await page.evaluate(() => window.__comet.hasCharacter());
+      assert.equal(before, true, 'the committed character is in');
+      await page.setInputFiles('#character-file', { name: 'notes.glb', mimeType: 'model/gltf-binary', buffer: Buffer.from('not a glTF binary') });
+      await page.waitForFunction(() => /notes\.glb/.test(document.getElementById('status').textContent), null, { timeout: 10_000, polling: 100 });
+      assert.match(await page.textContent('#status'), /"notes\.glb" was not loaded: .+/);
+      assert.equal(await page.evaluate(() => document.getElementById('status').classList.contains('error')), true);
+      assert.equal(await page.evaluate(() => window.__comet.hasCharacter()), true);
+      // A real skinned character (ours, as a user would pick it from disk).
+      const glb = readFileSync(join(root, 'web', 'public', 'character.glb'));
+      await page.setInputFiles('#character-file', { name: 'my-character.glb', mimeType: 'model/gltf-binary', buffer: glb });
+      await page.waitForFunction(() => /my-character\.glb/.test(document.getElementById('status').textContent), null, { timeout: 10_000, polling: 100 });
+      assert.match(await page.textContent('#status'), /"my-character\.glb" loaded \(\d+ vertices, \d+ triangles\)/);
+      assert.equal(await page.evaluate(() => document.getElementById('status').classList.contains('error')), false);
+      await page.evaluate(() => window.__comet.stepFrames(1));
+      await page.screenshot({ path: join(artifacts, `${backend.name}-character.png`) });
+    });
+
     test('missing model files give a clear message', async () => {
       const other = await browser.newContext();
       try {

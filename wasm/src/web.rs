@@ -690,6 +690,15 @@ impl View {
         self.has_character
     }
 
+    /// Replaces the character with a user's skinned GLB whose joints map onto the canonical rig (canonical or
+    /// Mixamo joint names). On any error the current character stays. Returns a one-line summary.
+    #[wasm_bindgen(js_name = loadCharacter)]
+    pub fn load_character(&mut self, glb: &[u8]) -> Result<String, JsError> {
+        let stats = self.renderer.load_character_glb(glb).map_err(js)?;
+        self.has_character = true;
+        Ok(format!("{} vertices, {} triangles", stats.vertices, stats.triangles))
+    }
+
     pub fn resize(&mut self, width_px: u32, height_px: u32) {
         self.renderer.resize(width_px.max(1), height_px.max(1));
     }

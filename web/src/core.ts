@@ -43,7 +43,9 @@ export function hasGpuRenderer(): boolean {
 export interface GpuView {
   readonly backend: string;
   readonly hasCharacter: boolean;
-  /** False when the page draws goal markers and skeletons on its overlay (WebGL2). */
+  /** Replaces the character with a skinned GLB (canonical or Mixamo joint names); throws, keeping the current
+   * one, on a file it cannot use. Returns a summary ("N vertices, M triangles"). */
+  loadCharacter(glb: Uint8Array): string;
   drawStudio(studio: Studio, showSkeleton: boolean): void;
   drawClipFrame(clip: MotionClip, frame: number, snap: boolean): void;
   drawPositions(positions: Float32Array): void;
@@ -63,7 +65,8 @@ export async function createGpuView(canvas: HTMLCanvasElement, characterGlb: Uin
     const v = await wasm.View.create(canvas, characterGlb ?? undefined);
     return {
       backend: v.backendName(),
-      hasCharacter: v.hasCharacter,
+      get hasCharacter() { return v.hasCharacter; },
+      loadCharacter: (glb) => v.loadCharacter(glb),
       drawStudio: (s, sk) => v.drawStudio(s, sk),
       drawClipFrame: (c, f, snap) => v.drawClipFrame(c, f, snap),
       drawPositions: (p) => v.drawPositions(p),

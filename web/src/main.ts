@@ -223,6 +223,11 @@ class App {
       const f = input.files?.[0];
       if (f) void this.importLibrary(f).finally(() => { input.value = ''; });
     });
+    $<HTMLInputElement>('character-file').addEventListener('change', (e) => {
+      const input = e.target as HTMLInputElement;
+      const f = input.files?.[0];
+      if (f) void this.loadCharacter(f).finally(() => { input.value = ''; });
+    });
     $('export-bvh').addEventListener('click', () => this.exportMotion('bvh'));
     $('export-glb').addEventListener('click', () => this.exportMotion('glb'));
     $('screenshot').addEventListener('click', () => this.screenshot());
@@ -431,6 +436,18 @@ class App {
   }
 
   // ---- styles ---------------------------------------------------------------------------------------------
+
+  /** A user's glTF character (never uploaded anywhere); a file it cannot use changes nothing. */
+  async loadCharacter(file: File) {
+    if (!this.gpu) { setStatus('Characters need the WebGPU or WebGL2 view, which this browser does not offer.', true); return; }
+    try {
+      const summary = this.gpu.loadCharacter(await readFile(file));
+      setStatus(`Character "${file.name}" loaded (${summary}).`);
+      this.render();
+    } catch (e) {
+      setStatus(`"${file.name}" was not loaded: ${(e as Error).message ?? e}`, true);
+    }
+  }
 
   async openBvh(file: File) {
     const bytes = await readFile(file);
@@ -670,6 +687,7 @@ function installTestHook(app: App, tti: number, startup: Record<string, number>)
     pelvis: () => Array.from(app.studio.positions().subarray(0, 3)),
     frame: () => app.studio.frame,
     lastTarget: () => app.lastTarget,
+    hasCharacter: () => app.gpu?.hasCharacter ?? null,
     diagnostics: () => Array.from(app.studio.diagnostics()),
     styles: () => Array.from(document.querySelectorAll('#styles li')).map((li) => (li as HTMLElement).dataset.name),
     activeStyle: () => app.activeStyle,
