@@ -53,6 +53,13 @@ def parse_args(argv=None):
     )
     p.add_argument("--drift-steps", type=int, default=10, help="frames the drift pool advances (with gradients) per iteration")
     p.add_argument("--drift-life-s", type=float, default=20.0, help="mean life of a drift rollout before it restarts from data, seconds")
+    p.add_argument(
+        "--drift-perturb-m",
+        type=float,
+        default=0.0,
+        help="a restarted drift rollout starts this far (uniform, up or down) off its data height, so the pool "
+        "always holds states on both sides of the floor",
+    )
     p.add_argument("--w-ground", type=float, default=100.0, help="weight of the ground loss on the drift pool (m²)")
     p.add_argument("--free-bits", type=float, default=0.02, help="KL floor per latent dimension, nats")
     p.add_argument("--w-pos", type=float, default=100.0, help="weight of the all-joint position MSE (m²)")
@@ -165,16 +172,25 @@ def drift_losses(model, ds, pool, args, gen, bounds):
     return total / args.drift_steps, (pose.detach(), root.detach())
 
 
-def refresh_pool(ds, pool, starts, rng, life_frames: float, steps: int):
+def shift_height(pose: torch.Tensor, dz: torch.Tensor) -> torch.Tensor:
+    """p with the whole body moved up by dz [B] (pelvis height and every joint's z; velocities unchanged)."""
+    pose = pose.clone()
+    pose[:, F.POSE_HEIGHT] += dz
+    pose[:, F.POSE_POSITIONS + 2 : F.POSE_VELOCITIES : 3] += dz[:, None]
+    return pose
+
+
+def refresh_pool(ds, pool, starts, rng, life_frames: float, steps: int, perturb_m: float = 0.0):
     """Restarts each pool rollout from a random training row with probability steps / life_frames (and any that
-    went non-finite)."""
+    went non-finite), moved up or down by up to `perturb_m`."""
     pose, root = pool
     restart = torch.from_numpy(rng.random(pose.shape[0]) < steps / max(life_frames, 1.0)).to(pose.device)
     restart |= ~torch.isfinite(pose).all(-1) | ~torch.isfinite(root).all(-1)
     if restart.any():
         rows = torch.from_numpy(starts[rng.integers(0, len(starts), size=int(restart.sum()))]).to(pose.device)
         pose, root = pose.clone(), root.clone()
-        pose[restart], root[restart] = ds.poses[rows], ds.roots[rows]
+        dz = torch.from_numpy(rng.uniform(-perturb_m, perturb_m, size=len(rows)).astype(np.float32)).to(pose.device)
+        pose[restart], root[restart] = shift_height(ds.poses[rows], dz), ds.roots[rows]
     return pose, root
 
 
@@ -267,7 +283,9 @@ def train(args) -> dict:
         start = torch.from_numpy(starts[idx]).to(device)
         losses = rollout_losses(model, ds, start, goals, goal_mask, args.steps, p_ar, args, gen)
         if pool is not None:
-            pool = refresh_pool(ds, pool, starts, rng, 30 * args.drift_life_s, args.drift_steps)
+            pool = refresh_pool(
+                ds, pool, starts, rng, 30 * args.drift_life_s, args.drift_steps, getattr(args, "drift_perturb_m", 0.0)
+            )
             losses["ground"], pool = drift_losses(model, ds, pool, args, gen, bounds)
             losses["loss"] = losses["loss"] + args.w_ground * losses["ground"]
         opt.zero_grad(set_to_none=True)

@@ -201,3 +201,19 @@ def test_drift_pool_restarts_non_finite_rollouts(trained):
     pose[2, 0] = float("nan")
     pose2, root2 = train.refresh_pool(ds, (pose, root), starts, np.random.default_rng(0), 1e9, 1)
     assert torch.isfinite(pose2).all() and torch.equal(pose2[[0, 1, 3]], pose[[0, 1, 3]])
+
+
+def test_a_height_shift_moves_every_joint_and_keeps_velocities(trained):
+    from comet_train import features as F
+    from comet_train.data import Dataset
+
+    data, _, _ = trained
+    ds = Dataset(data)
+    pose, root = ds.poses[:3], ds.roots[:3]
+    dz = torch.tensor([0.1, -0.05, 0.0])
+    shifted = train.shift_height(pose, dz)
+    moved = F.world_positions(shifted, root) - F.world_positions(pose, root)  # [3, 22, 3]
+    assert torch.allclose(moved[..., :2], torch.zeros(3, 22, 2), atol=1e-6)
+    assert torch.allclose(moved[..., 2], dz[:, None].expand(3, 22), atol=1e-6)
+    assert torch.allclose(shifted[:, F.POSE_HEIGHT] - pose[:, F.POSE_HEIGHT], dz)
+    assert torch.equal(shifted[:, F.POSE_VELOCITIES :], pose[:, F.POSE_VELOCITIES :])
