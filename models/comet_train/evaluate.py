@@ -95,7 +95,7 @@ def main(argv=None):
         "--guidance",
         type=float,
         nargs=2,
-        default=(5.0, 0.5),
+        default=(7.0, 0.5),
         metavar=("TRAJECTORY", "POSE"),
         help="intention guidance weights of the runtime's default (engine.rs DEFAULT_GUIDANCE); goal reaching is "
         "reported with them and without (0 0)",
