@@ -159,11 +159,11 @@ def drift_losses(model, ds, pool, args, gen, bounds):
     st = ds.stats
     pose, root = pool
     p = pose.shape[0]
-    no_goals = torch.zeros(p, 6, 3, device=pose.device)
-    no_mask = torch.zeros(p, 6, device=pose.device)
+    # Goal-free: every intention token is inactive (zero features, mask 0) at every step.
+    tokens = torch.zeros(p, F.INTENTION_TOKENS, 3, device=pose.device)
+    mask = torch.zeros(p, F.INTENTION_TOKENS, device=pose.device)
     total = 0.0
     for _ in range(args.drift_steps):
-        tokens, mask = F.intention(F.world_positions(pose, root), root, no_goals, no_mask)
         z = torch.randn(p, model.cfg["latent_dim"], generator=gen, device=pose.device)
         pred_s = model.decoder(st.pose(pose), tokens, mask, z)
         pose, root, pos = F.apply_delta(pose, root, st.delta_raw(pred_s))

@@ -346,8 +346,8 @@ impl Decoder {
 /// δ channels of the root's trajectory: the pelvis XY step and the turn (FORMAT.md, "Delta").
 pub const TRAJECTORY_CHANNELS: usize = 3;
 
-/// Intention guidance weights of [`Model::predict_guided`]; zero is the paper's plain decoder step.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+/// Intention guidance weights of [`Model::predict_guided`]; zero (the default) is the paper's plain decoder step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Guidance {
     /// On the pelvis XY step and the turn: where the character goes.
     pub trajectory: f32,
@@ -368,12 +368,6 @@ impl Guidance {
 
     pub fn is_off(&self) -> bool {
         self.trajectory == 0.0 && self.pose == 0.0
-    }
-}
-
-impl Default for Guidance {
-    fn default() -> Self {
-        Guidance::OFF
     }
 }
 

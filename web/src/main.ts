@@ -384,11 +384,8 @@ class App {
       } catch (e) {
         setStatus(`Rendering failed: ${(e as Error).message}`, true);
       }
-      // The wgpu view draws goals and the skeleton itself (on WebGL2 too); the overlay adds the arrows.
       drawOverlay($('view-overlay'), {
         arrows: live && showIntention ? this.studio.intentionArrows() : null,
-        goals: null,
-        skeleton: null,
       }, (p) => gpu.project(p));
     } else {
       this.view2d.follow(pose);

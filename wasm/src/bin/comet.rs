@@ -139,6 +139,24 @@ fn write_positions(path: &Path, motion: &comet::motion::Motion) -> Result<(), St
     Ok(())
 }
 
+/// Intention guidance flags, shared by `generate` and `eval`.
+#[derive(clap::Args, Clone, Copy)]
+pub(crate) struct GuidanceArgs {
+    /// Intention guidance weight on the trajectory (pelvis step and turn); 0 = the paper's plain decoder step.
+    #[arg(long, default_value_t = comet::engine::DEFAULT_GUIDANCE.trajectory)]
+    guidance: f32,
+    /// Intention guidance weight on the pose (pelvis height and joint rotations).
+    #[arg(long, default_value_t = comet::engine::DEFAULT_GUIDANCE.pose)]
+    pose_guidance: f32,
+}
+
+impl GuidanceArgs {
+    /// The weights as the engine uses them (clamped, non-finite as 0), so reports show what ran.
+    pub(crate) fn weights(self) -> comet::model::Guidance {
+        comet::model::Guidance { trajectory: self.guidance, pose: self.pose_guidance }.sanitised()
+    }
+}
+
 #[derive(clap::Args)]
 struct GenerateArgs {
     /// Folder with comet.onnx, comet.json, rgf-walk-gmm.json (default reference) and keyframes.json.
@@ -169,12 +187,8 @@ struct GenerateArgs {
     /// Turn Reference-Guided Feedback off.
     #[arg(long)]
     no_rgf: bool,
-    /// Intention guidance weight on the trajectory (pelvis step and turn); 0 = the paper's plain decoder step.
-    #[arg(long, default_value_t = comet::engine::DEFAULT_GUIDANCE.trajectory)]
-    guidance: f32,
-    /// Intention guidance weight on the pose (pelvis height and joint rotations).
-    #[arg(long, default_value_t = comet::engine::DEFAULT_GUIDANCE.pose)]
-    pose_guidance: f32,
+    #[command(flatten)]
+    guidance: GuidanceArgs,
     /// A style clip (any supported rig): its GMM replaces the default reference.
     #[arg(long)]
     style: Option<PathBuf>,
@@ -280,7 +294,7 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
         seed: a.seed,
         feedback: FeedbackConfig { enabled: !a.no_rgf, alpha: a.alpha, stop_distance_m: a.d_goal },
         latent_scale: 1.0,
-        guidance: comet::model::Guidance { trajectory: a.guidance, pose: a.pose_guidance }.sanitised(),
+        guidance: a.guidance.weights(),
     };
     let mut engine =
         Engine::new(model, initial_state(model_dir, &a.init)?, config, reference).map_err(|e| e.to_string())?;

@@ -98,12 +98,8 @@ pub struct EvalArgs {
     /// Scale of the latent sample.
     #[arg(long, default_value_t = 1.0)]
     latent_scale: f32,
-    /// Intention guidance weight on the trajectory (pelvis step and turn); 0 = the paper's plain decoder step.
-    #[arg(long, default_value_t = comet::engine::DEFAULT_GUIDANCE.trajectory)]
-    guidance: f32,
-    /// Intention guidance weight on the pose (pelvis height and joint rotations).
-    #[arg(long, default_value_t = comet::engine::DEFAULT_GUIDANCE.pose)]
-    pose_guidance: f32,
+    #[command(flatten)]
+    guidance: crate::GuidanceArgs,
     /// The shipped walking GMM, used for K = 50 when present.
     #[arg(long, default_value = "models/rgf-walk-gmm.json")]
     gmm: PathBuf,
@@ -281,7 +277,7 @@ pub fn run(args: EvalArgs) -> Result<(), String> {
             seed: args.seed,
             feedback,
             latent_scale: args.latent_scale,
-            guidance: comet::model::Guidance { trajectory: args.guidance, pose: args.pose_guidance }.sanitised(),
+            guidance: args.guidance.weights(),
         },
         threads,
         shard,
