@@ -18,7 +18,7 @@ def guided(step, pose_s, tokens, mask, z, guidance):
     if w_path == 0 and w_pose == 0:
         return cond
     free = step(pose_s, torch.zeros_like(tokens), torch.zeros_like(mask), z)
-    w = torch.full((cond.shape[-1],), float(w_pose), dtype=cond.dtype)
+    w = torch.full((cond.shape[-1],), float(w_pose), dtype=cond.dtype, device=cond.device)
     w[:TRAJECTORY_CHANNELS] = float(w_path)
     any_goal = (mask > 0.5).any(-1, keepdim=True)
     return torch.where(any_goal, cond + w * (cond - free), cond)

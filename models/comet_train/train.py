@@ -12,6 +12,7 @@ import argparse
 import json
 import math
 import time
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ import torch
 from . import features as F
 from .data import Dataset, sample_goals
 from .model import DEFAULT_CONFIG, Comet, parameter_count
+from .rollout import guided
 
 
 def parse_args(argv=None):
@@ -59,6 +61,23 @@ def parse_args(argv=None):
         default=0.0,
         help="a restarted drift rollout starts this far (uniform, up or down) off its data height, so the pool "
         "always holds states on both sides of the floor",
+    )
+    p.add_argument(
+        "--drift-goal-frac",
+        type=float,
+        default=0.0,
+        help="share of the drift pool that walks toward pelvis goals (1-3 m away, a new one every "
+        "--drift-goal-every-s), as the long runs and the app do",
+    )
+    p.add_argument("--drift-goal-every-s", type=float, default=4.0, help="a drift goal is replaced this often, seconds")
+    p.add_argument(
+        "--drift-guidance",
+        type=float,
+        nargs=2,
+        default=(0.0, 0.0),
+        metavar=("W_PATH", "W_POSE"),
+        help="intention guidance of the drift pool's goal-carrying rollouts (rollout.guided; the runtime's default "
+        "is 7 0.5), so the ground loss sees the states the guided step reaches",
     )
     p.add_argument("--w-ground", type=float, default=100.0, help="weight of the ground loss on the drift pool (m²)")
     p.add_argument("--free-bits", type=float, default=0.02, help="KL floor per latent dimension, nats")
@@ -151,25 +170,80 @@ def outside(x: torch.Tensor, lo: float, hi: float) -> torch.Tensor:
     return torch.relu(x - hi) ** 2 + torch.relu(lo - x) ** 2
 
 
-def drift_losses(model, ds, pool, args, gen, bounds):
-    """Advances the drift pool (pose [P,265], root [P,3]) by `--drift-steps` goal-free frames with z ~ N(0, I)
-    and returns the ground loss (lowest foot joint and pelvis height outside the data's range, m², mean per
-    frame) and the detached new pool. These states are the model's own after seconds of free running, where the
-    bare decoder drifts off the floor (models/README.md); the loss is zero wherever the data's range holds."""
+@dataclass
+class DriftPool:
+    """Free-running rollouts kept across iterations: pose [P,265], root [P,3], pelvis goals [P,6,3] with
+    goal_mask [P,6] (all zero for the goal-free share) and the frames until each goal is replaced [P]."""
+
+    pose: torch.Tensor
+    root: torch.Tensor
+    goals: torch.Tensor
+    goal_mask: torch.Tensor
+    goal_frames_left: torch.Tensor
+    walkers: torch.Tensor  # [P] bool: this rollout carries goals
+
+    @staticmethod
+    def start(ds, rows: torch.Tensor, goal_frac: float, rng: np.random.Generator) -> "DriftPool":
+        p, device = len(rows), ds.poses.device
+        walkers = torch.from_numpy(rng.random(p) < goal_frac).to(device)
+        return DriftPool(
+            ds.poses[rows],
+            ds.roots[rows],
+            torch.zeros(p, 6, 3, device=device),
+            torch.zeros(p, 6, device=device),
+            torch.zeros(p, device=device),
+            walkers,
+        )
+
+
+def new_goals(pool: DriftPool, rng: np.random.Generator, every_frames: float) -> DriftPool:
+    """Gives each goal-carrying rollout whose goal has run out a pelvis goal 1-3 m away in a random direction,
+    at its current pelvis height (as the long-run test and the app's clicks do)."""
+    due = pool.walkers & (pool.goal_frames_left <= 0)
+    if not due.any():
+        return pool
+    n, device = int(due.sum()), pool.pose.device
+    angle = torch.from_numpy(rng.uniform(-math.pi, math.pi, n).astype(np.float32)).to(device)
+    dist = torch.from_numpy(rng.uniform(1.0, 3.0, n).astype(np.float32)).to(device)
+    goals, mask, left = pool.goals.clone(), pool.goal_mask.clone(), pool.goal_frames_left.clone()
+    goals[due] = 0.0
+    goals[due, 0, 0] = pool.root[due, 0] + dist * torch.cos(angle)
+    goals[due, 0, 1] = pool.root[due, 1] + dist * torch.sin(angle)
+    goals[due, 0, 2] = pool.pose[due, F.POSE_HEIGHT]
+    mask[due] = 0.0
+    mask[due, 0] = 1.0
+    left[due] = every_frames
+    return replace(pool, goals=goals, goal_mask=mask, goal_frames_left=left)
+
+
+def drift_losses(model, ds, pool: DriftPool, args, gen, bounds):
+    """Advances the drift pool by `--drift-steps` free-running frames with z ~ N(0, I) (the goal-carrying share
+    toward its goals, with `--drift-guidance`) and returns the ground loss (lowest foot joint and pelvis height
+    outside the data's range, m², mean per frame) and the detached new pool. These states are the model's own
+    after seconds of free running, where the bare decoder drifts off the floor (models/README.md); the loss is
+    zero wherever the data's range holds."""
     st = ds.stats
-    pose, root = pool
+    pose, root = pool.pose, pool.root
     p = pose.shape[0]
-    # Goal-free: every intention token is inactive (zero features, mask 0) at every step.
+    guidance = tuple(getattr(args, "drift_guidance", (0.0, 0.0)))
+    walking = bool(pool.walkers.any())
+    # Goal-free rollouts: every intention token is inactive (zero features, mask 0) at every step.
     tokens = torch.zeros(p, F.INTENTION_TOKENS, 3, device=pose.device)
     mask = torch.zeros(p, F.INTENTION_TOKENS, device=pose.device)
+    pos = F.world_positions(pose, root) if walking else None
     total = 0.0
     for _ in range(args.drift_steps):
         z = torch.randn(p, model.cfg["latent_dim"], generator=gen, device=pose.device)
-        pred_s = model.decoder(st.pose(pose), tokens, mask, z)
+        if walking:
+            tokens, mask = F.intention(pos, root, pool.goals, pool.goal_mask)
+            pred_s = guided(model.decoder, st.pose(pose), tokens, mask, z, guidance)
+        else:
+            pred_s = model.decoder(st.pose(pose), tokens, mask, z)
         pose, root, pos = F.apply_delta(pose, root, st.delta_raw(pred_s))
         lowest = pos[:, F.FOOT_JOINTS, 2].amin(-1)
         total = total + (outside(lowest, *bounds["foot"]) + outside(pose[:, F.POSE_HEIGHT], *bounds["pelvis"])).mean()
-    return total / args.drift_steps, (pose.detach(), root.detach())
+    left = pool.goal_frames_left - args.drift_steps
+    return total / args.drift_steps, replace(pool, pose=pose.detach(), root=root.detach(), goal_frames_left=left)
 
 
 def shift_height(pose: torch.Tensor, dz: torch.Tensor) -> torch.Tensor:
@@ -180,18 +254,22 @@ def shift_height(pose: torch.Tensor, dz: torch.Tensor) -> torch.Tensor:
     return pose
 
 
-def refresh_pool(ds, pool, starts, rng, life_frames: float, steps: int, perturb_m: float = 0.0):
+def refresh_pool(
+    ds, pool: DriftPool, starts, rng, life_frames: float, steps: int, perturb_m: float = 0.0, goal_every_frames=120.0
+) -> DriftPool:
     """Restarts each pool rollout from a random training row with probability steps / life_frames (and any that
-    went non-finite), moved up or down by up to `perturb_m`."""
-    pose, root = pool
+    went non-finite), moved up or down by up to `perturb_m`; a restarted walker gets a new goal, as does one
+    whose goal ran out."""
+    pose, root, left = pool.pose, pool.root, pool.goal_frames_left
     restart = torch.from_numpy(rng.random(pose.shape[0]) < steps / max(life_frames, 1.0)).to(pose.device)
     restart |= ~torch.isfinite(pose).all(-1) | ~torch.isfinite(root).all(-1)
     if restart.any():
         rows = torch.from_numpy(starts[rng.integers(0, len(starts), size=int(restart.sum()))]).to(pose.device)
-        pose, root = pose.clone(), root.clone()
+        pose, root, left = pose.clone(), root.clone(), left.clone()
         dz = torch.from_numpy(rng.uniform(-perturb_m, perturb_m, size=len(rows)).astype(np.float32)).to(pose.device)
         pose[restart], root[restart] = shift_height(ds.poses[rows], dz), ds.roots[rows]
-    return pose, root
+        left[restart] = 0.0
+    return new_goals(replace(pool, pose=pose, root=root, goal_frames_left=left), rng, goal_every_frames)
 
 
 def validate(model, ds, val, args, gen):
@@ -262,7 +340,7 @@ def train(args) -> dict:
     if getattr(args, "drift_pool", 0) > 0:
         bounds = ground_bounds(ds, np.random.default_rng(7))
         rows = torch.from_numpy(starts[rng.integers(0, len(starts), size=args.drift_pool)]).to(device)
-        pool = (ds.poses[rows], ds.roots[rows])
+        pool = DriftPool.start(ds, rows, getattr(args, "drift_goal_frac", 0.0), rng)
         print(f"drift pool: {args.drift_pool} rollouts; ground bounds {json.dumps(bounds)}", flush=True)
     t_start = time.time() - state["seconds"]
     t_ckpt = time.time()
@@ -284,7 +362,14 @@ def train(args) -> dict:
         losses = rollout_losses(model, ds, start, goals, goal_mask, args.steps, p_ar, args, gen)
         if pool is not None:
             pool = refresh_pool(
-                ds, pool, starts, rng, 30 * args.drift_life_s, args.drift_steps, getattr(args, "drift_perturb_m", 0.0)
+                ds,
+                pool,
+                starts,
+                rng,
+                30 * args.drift_life_s,
+                args.drift_steps,
+                getattr(args, "drift_perturb_m", 0.0),
+                30 * getattr(args, "drift_goal_every_s", 4.0),
             )
             losses["ground"], pool = drift_losses(model, ds, pool, args, gen, bounds)
             losses["loss"] = losses["loss"] + args.w_ground * losses["ground"]

@@ -197,10 +197,44 @@ def test_drift_pool_restarts_non_finite_rollouts(trained):
     data, _, _ = trained
     ds = Dataset(data)
     starts, _ = ds.starts("train", 4)
-    pose, root = ds.poses[:4].clone(), ds.roots[:4].clone()
+    pool = train.DriftPool.start(ds, torch.arange(4), 0.0, np.random.default_rng(0))
+    pose = pool.pose.clone()
     pose[2, 0] = float("nan")
-    pose2, root2 = train.refresh_pool(ds, (pose, root), starts, np.random.default_rng(0), 1e9, 1)
-    assert torch.isfinite(pose2).all() and torch.equal(pose2[[0, 1, 3]], pose[[0, 1, 3]])
+    pool = train.replace(pool, pose=pose)
+    fresh = train.refresh_pool(ds, pool, starts, np.random.default_rng(0), 1e9, 1)
+    assert torch.isfinite(fresh.pose).all() and torch.equal(fresh.pose[[0, 1, 3]], pose[[0, 1, 3]])
+    assert not fresh.goal_mask.any(), "a goal-free pool gets no goals"
+
+
+def test_drift_walkers_get_pelvis_goals_1_to_3_m_away_and_a_new_one_when_due(trained, tmp_path):
+    from comet_train import features as F
+    from comet_train.data import Dataset
+
+    data, _, _ = trained
+    ds = Dataset(data)
+    starts, _ = ds.starts("train", 4)
+    rng = np.random.default_rng(3)
+    pool = train.DriftPool.start(ds, torch.arange(16), 0.5, np.random.default_rng(1))
+    walkers = pool.walkers
+    assert 0 < int(walkers.sum()) < 16
+    pool = train.refresh_pool(ds, pool, starts, rng, 1e9, 1, goal_every_frames=30.0)
+    assert torch.equal(pool.goal_mask[:, 0] > 0, walkers) and not pool.goal_mask[:, 1:].any()
+    d = torch.linalg.vector_norm(pool.goals[walkers, 0, :2] - pool.root[walkers, :2], dim=-1)
+    assert ((d >= 1.0 - 1e-5) & (d <= 3.0 + 1e-5)).all()
+    assert torch.allclose(pool.goals[walkers, 0, 2], pool.pose[walkers, F.POSE_HEIGHT])
+    # A goal that has not run out stays; one that has is replaced.
+    kept = train.refresh_pool(ds, pool, starts, rng, 1e9, 1, goal_every_frames=30.0)
+    assert torch.equal(kept.goals, pool.goals)
+    due = train.replace(pool, goal_frames_left=torch.zeros(16))
+    moved = train.refresh_pool(ds, due, starts, rng, 1e9, 1, goal_every_frames=30.0)
+    assert not torch.equal(moved.goals[walkers], pool.goals[walkers])
+    # A guided training step with walkers runs end to end.
+    out = tmp_path / "walk"
+    args = train.parse_args(
+        ["--data", str(data), "--out", str(out), "--max-iters", "2", "--drift-pool", "8", "--drift-steps", "2",
+         "--drift-goal-frac", "0.5", "--drift-guidance", "7", "0.5", *SMALL]
+    )
+    assert train.train(args)["iter"] == 2
 
 
 def test_a_height_shift_moves_every_joint_and_keeps_velocities(trained):
