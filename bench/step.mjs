@@ -1,7 +1,7 @@
 // Per-frame cost of the full step (model + intention + RGF + forward kinematics) in the WASM build under Node,
 // against onnxruntime-node and onnxruntime-web (wasm backend) running the same ONNX file in this process, and
 // the native engine, without and with intention guidance; plus the style-GMM fit time of a 10-s clip at K = 50
-// in WASM. Single thread everywhere.
+// in WASM. Single thread everywhere; the contenders alternate in short blocks (see `contenders`).
 // Usage: node bench/step.mjs [--model models] [--frames 2000]. The last line printed is one JSON object.
 import { createRequire } from 'node:module';
 import { execFileSync } from 'node:child_process';
@@ -29,24 +29,9 @@ const core = require(join(root, 'pkg', 'node', 'comet.js'));
 const studio = new core.Studio(onnxBytes, metaJson, gmmJson, new Float32Array(golden.initial.pose),
   new Float32Array(golden.initial.root), 1n);
 studio.setGoal(0, 1000, 0, 0.9, -1); // far away: the feedback stays on for the whole run
-const stepTimes = () => {
-  for (let i = 0; i < warmup; i++) studio.step(1);
-  const times = [];
-  for (let i = 0; i < frames; i++) {
-    const t = performance.now();
-    studio.step(1);
-    times.push(performance.now() - t);
-  }
-  return times;
-};
 // The paper's step (one decoder pass: the work of one onnxruntime run), then the default intention guidance
 // (a second Transformer pass without the intention; the pose MLP is shared).
 const defaultGuidance = Array.from(studio.guidance());
-studio.setGuidance(0, 0);
-const wasmTimes = stepTimes();
-studio.setGuidance(defaultGuidance[0], defaultGuidance[1]);
-const wasmGuidedTimes = stepTimes();
-const diag = studio.diagnostics();
 
 // --- the bare decoder in WASM, for the model-only comparison ---
 const decoder = new core.DecoderStep(onnxBytes, metaJson);
@@ -55,18 +40,11 @@ const feed = {
   pose: new Float32Array(s0.pose), intention: new Float32Array(s0.intention.flat()),
   mask: new Float32Array(s0.mask), z: new Float32Array(s0.z),
 };
-for (let i = 0; i < warmup; i++) decoder.run(feed.pose, feed.intention, feed.mask, feed.z);
-const decoderTimes = [];
-for (let i = 0; i < frames; i++) {
-  const t = performance.now();
-  decoder.run(feed.pose, feed.intention, feed.mask, feed.z);
-  decoderTimes.push(performance.now() - t);
-}
 
 // --- onnxruntime (node and web/wasm), batch 1, one thread ---
 // Per frame: one run (the paper's step) and, for guidance, one run of batch 2: the inputs and the same inputs
 // with every intention token masked (cheaper here than two runs).
-async function ortTimes(ort, options) {
+async function ortRunners(ort, options) {
   const session = await ort.InferenceSession.create(onnxBytes, options);
   const tensors = {
     pose: new ort.Tensor('float32', feed.pose, [1, 265]),
@@ -83,25 +61,40 @@ async function ortTimes(ort, options) {
     mask: new ort.Tensor('float32', masks, [2, 7]),
     z: new ort.Tensor('float32', twice(feed.z), [2, 64]),
   };
-  for (let i = 0; i < warmup; i++) await session.run(tensors);
-  const plain = [], guided = [];
-  for (let i = 0; i < frames; i++) {
-    const t = performance.now();
-    await session.run(tensors);
-    plain.push(performance.now() - t);
-  }
-  for (let i = 0; i < frames; i++) {
-    const t = performance.now();
-    await session.run(withGoalFree);
-    guided.push(performance.now() - t);
-  }
-  return { plain, guided };
+  return { plain: () => session.run(tensors), guided: () => session.run(withGoalFree) };
 }
 const ortNode = require('onnxruntime-node');
-const nodeTimes = await ortTimes(ortNode, { executionProviders: ['cpu'], intraOpNumThreads: 1, interOpNumThreads: 1 });
+const node = await ortRunners(ortNode, { executionProviders: ['cpu'], intraOpNumThreads: 1, interOpNumThreads: 1 });
 const ortWeb = require('onnxruntime-web');
 ortWeb.env.wasm.numThreads = 1;
-const webTimes = await ortTimes(ortWeb, { executionProviders: ['wasm'] });
+const web = await ortRunners(ortWeb, { executionProviders: ['wasm'] });
+
+// Every contender runs in short blocks, round after round, so all of them see the same machine: a busy host
+// slows them alike and their ratios hold (one long block each made the ratios swing by ±20 % here).
+const contenders = {
+  engine_wasm_ms: { before: () => studio.setGuidance(0, 0), run: () => studio.step(1) },
+  engine_wasm_guided_ms: { before: () => studio.setGuidance(defaultGuidance[0], defaultGuidance[1]), run: () => studio.step(1) },
+  decoder_wasm_ms: { run: () => decoder.run(feed.pose, feed.intention, feed.mask, feed.z) },
+  ort_node_ms: { run: node.plain, async: true },
+  ort_node_guided_ms: { run: node.guided, async: true },
+  ort_web_ms: { run: web.plain, async: true },
+  ort_web_guided_ms: { run: web.guided, async: true },
+};
+const rounds = 20;
+const block = Math.max(1, Math.round(frames / rounds));
+const times = Object.fromEntries(Object.keys(contenders).map((k) => [k, []]));
+for (let round = -1; round < rounds; round++) {
+  for (const [name, c] of Object.entries(contenders)) {
+    c.before?.();
+    for (let i = 0; i < (round < 0 ? warmup : block); i++) {
+      const t = performance.now();
+      if (c.async) await c.run(); else c.run();
+      if (round >= 0) times[name].push(performance.now() - t);
+    }
+  }
+}
+studio.setGuidance(defaultGuidance[0], defaultGuidance[1]);
+const diag = studio.diagnostics();
 
 // --- native engine (the CLI) ---
 let nativeMs = null, nativeGuidedMs = null;
@@ -137,22 +130,31 @@ for (let i = 0; i < 5; i++) {
   fitTimes.push(performance.now() - t);
 }
 
+const m = Object.fromEntries(Object.entries(times).map(([k, v]) => [k, median(v)]));
 const result = {
-  engine_wasm_ms: median(wasmTimes),
-  decoder_wasm_ms: median(decoderTimes),
+  engine_wasm_ms: m.engine_wasm_ms,
+  decoder_wasm_ms: m.decoder_wasm_ms,
   engine_native_ms: nativeMs,
-  ort_node_ms: median(nodeTimes.plain),
-  ort_web_ms: median(webTimes.plain),
+  ort_node_ms: m.ort_node_ms,
+  ort_web_ms: m.ort_web_ms,
   guidance: defaultGuidance,
-  engine_wasm_guided_ms: median(wasmGuidedTimes),
+  engine_wasm_guided_ms: m.engine_wasm_guided_ms,
   engine_native_guided_ms: nativeGuidedMs,
-  ort_node_guided_ms: median(nodeTimes.guided),
-  ort_web_guided_ms: median(webTimes.guided),
+  ort_node_guided_ms: m.ort_node_guided_ms,
+  ort_web_guided_ms: m.ort_web_guided_ms,
+  // onnxruntime's time over ours, same work, same rounds (the targets: 3 for web, 2 for node).
+  speedup: {
+    ort_web: m.ort_web_ms / m.engine_wasm_ms,
+    ort_node: m.ort_node_ms / m.engine_wasm_ms,
+    ort_web_guided: m.ort_web_guided_ms / m.engine_wasm_guided_ms,
+    ort_node_guided: m.ort_node_guided_ms / m.engine_wasm_guided_ms,
+  },
   gmm_fit_ms: median(fitTimes),
   gmm_fit: { frames: fitFrames, clip: clipSource, components_used: fitReport.components_used, iterations: fitReport.iterations },
   rgf: Boolean(gmmJson),
   feedback_active_during_bench: diag[28] === 1,
   frames,
+  rounds,
 };
 console.log(`engine (WASM, full step) ${result.engine_wasm_ms.toFixed(3)} ms; decoder only ${result.decoder_wasm_ms.toFixed(3)} ms`);
 console.log(`onnxruntime-node ${result.ort_node_ms.toFixed(3)} ms; onnxruntime-web ${result.ort_web_ms.toFixed(3)} ms; native ${nativeMs?.toFixed(3)} ms`);
@@ -160,4 +162,7 @@ console.log(`with guidance ${defaultGuidance.join('/')}: engine (WASM) ${result.
   + `onnxruntime-node, batch 2 ${result.ort_node_guided_ms.toFixed(3)} ms; onnxruntime-web, batch 2 ${result.ort_web_guided_ms.toFixed(3)} ms; `
   + `native ${nativeGuidedMs?.toFixed(3)} ms`);
 console.log(`style GMM fit (K = 50 requested, ${fitFrames} frames) ${result.gmm_fit_ms.toFixed(1)} ms`);
+const x = (v) => `${v.toFixed(2)}×`;
+console.log(`onnxruntime / engine (WASM): web ${x(result.speedup.ort_web)}, node ${x(result.speedup.ort_node)}; `
+  + `guided: web ${x(result.speedup.ort_web_guided)}, node ${x(result.speedup.ort_node_guided)} (${rounds} interleaved rounds)`);
 console.log(JSON.stringify(result));
