@@ -1,13 +1,16 @@
 // Per-frame cost of the full step (model + intention + RGF + forward kinematics) in the WASM build under Node,
 // against onnxruntime-node and onnxruntime-web (wasm backend) running the same ONNX file in this process, and
 // the native engine, without and with intention guidance; plus the style-GMM fit time of a 10-s clip at K = 50
-// in WASM. Single thread everywhere; the contenders alternate in short blocks (see `contenders`).
+// in WASM. The engine is the relaxed-SIMD build where Node runs it (as the app picks), the simd128 build beside
+// it. Single thread everywhere; the contenders alternate in short blocks (see `contenders`).
 // Usage: node bench/step.mjs [--model models] [--frames 2000]. The last line printed is one JSON object.
 import { createRequire } from 'node:module';
 import { execFileSync } from 'node:child_process';
 import { existsSync, readFileSync, readdirSync } from 'node:fs';
 import { join, dirname, resolve } from 'node:path';
 import { fileURLToPath } from 'node:url';
+import { setFlagsFromString } from 'node:v8';
+import { hasRelaxedSimd } from '../web/src/relaxed-simd.js';
 
 const root = join(dirname(fileURLToPath(import.meta.url)), '..');
 const require = createRequire(import.meta.url);
@@ -24,11 +27,20 @@ const gmmPath = join(modelDir, 'rgf-walk-gmm.json');
 const gmmJson = existsSync(gmmPath) ? readFileSync(gmmPath, 'utf8') : undefined;
 const golden = JSON.parse(readFileSync(join(modelDir, 'goldens', 'decoder.json'), 'utf8'));
 
-// --- our engine in WASM ---
-const core = require(join(root, 'pkg', 'node', 'comet.js'));
-const studio = new core.Studio(onnxBytes, metaJson, gmmJson, new Float32Array(golden.initial.pose),
-  new Float32Array(golden.initial.root), 1n);
-studio.setGoal(0, 1000, 0, 0.9, -1); // far away: the feedback stays on for the whole run
+// --- our engine in WASM: the build a browser with relaxed SIMD loads (web/src/core.ts), and the simd128 one ---
+// Node 20's V8 has relaxed SIMD behind this flag (Chromium since 114 and Node 22 have it on, and ignore it).
+if (!hasRelaxedSimd()) setFlagsFromString('--experimental-wasm-relaxed-simd');
+const relaxedPkg = join(root, 'pkg', 'node-relaxed', 'comet.js');
+const coreBuild = hasRelaxedSimd() && existsSync(relaxedPkg) ? 'relaxed-simd' : 'simd128';
+const simd128Core = require(join(root, 'pkg', 'node', 'comet.js'));
+const core = coreBuild === 'relaxed-simd' ? require(relaxedPkg) : simd128Core;
+const newStudio = (c) => {
+  const s = new c.Studio(onnxBytes, metaJson, gmmJson, new Float32Array(golden.initial.pose), new Float32Array(golden.initial.root), 1n);
+  s.setGoal(0, 1000, 0, 0.9, -1); // far away: the feedback stays on for the whole run
+  return s;
+};
+const studio = newStudio(core);
+const simd128Studio = coreBuild === 'simd128' ? null : newStudio(simd128Core);
 // The paper's step (one decoder pass: the work of one onnxruntime run), then the default intention guidance
 // (a second Transformer pass without the intention; the pose MLP is shared).
 const defaultGuidance = Array.from(studio.guidance());
@@ -75,6 +87,13 @@ const contenders = {
   engine_wasm_ms: { before: () => studio.setGuidance(0, 0), run: () => studio.step(1) },
   engine_wasm_guided_ms: { before: () => studio.setGuidance(defaultGuidance[0], defaultGuidance[1]), run: () => studio.step(1) },
   decoder_wasm_ms: { run: () => decoder.run(feed.pose, feed.intention, feed.mask, feed.z) },
+  ...(simd128Studio && {
+    engine_wasm_simd128_ms: { before: () => simd128Studio.setGuidance(0, 0), run: () => simd128Studio.step(1) },
+    engine_wasm_simd128_guided_ms: {
+      before: () => simd128Studio.setGuidance(defaultGuidance[0], defaultGuidance[1]),
+      run: () => simd128Studio.step(1),
+    },
+  }),
   ort_node_ms: { run: node.plain, async: true },
   ort_node_guided_ms: { run: node.guided, async: true },
   ort_web_ms: { run: web.plain, async: true },
@@ -132,6 +151,7 @@ for (let i = 0; i < 5; i++) {
 
 const m = Object.fromEntries(Object.entries(times).map(([k, v]) => [k, median(v)]));
 const result = {
+  core_build: coreBuild,
   engine_wasm_ms: m.engine_wasm_ms,
   decoder_wasm_ms: m.decoder_wasm_ms,
   engine_native_ms: nativeMs,
@@ -142,6 +162,9 @@ const result = {
   engine_native_guided_ms: nativeGuidedMs,
   ort_node_guided_ms: m.ort_node_guided_ms,
   ort_web_guided_ms: m.ort_web_guided_ms,
+  // The simd128 build (browsers without relaxed SIMD), where the one above is the relaxed-SIMD build.
+  engine_wasm_simd128_ms: m.engine_wasm_simd128_ms ?? null,
+  engine_wasm_simd128_guided_ms: m.engine_wasm_simd128_guided_ms ?? null,
   // onnxruntime's time over ours, same work, same rounds (the targets: 3 for web, 2 for node).
   speedup: {
     ort_web: m.ort_web_ms / m.engine_wasm_ms,
@@ -156,7 +179,8 @@ const result = {
   frames,
   rounds,
 };
-console.log(`engine (WASM, full step) ${result.engine_wasm_ms.toFixed(3)} ms; decoder only ${result.decoder_wasm_ms.toFixed(3)} ms`);
+console.log(`engine (WASM ${coreBuild}, full step) ${result.engine_wasm_ms.toFixed(3)} ms; decoder only ${result.decoder_wasm_ms.toFixed(3)} ms`
+  + (simd128Studio ? `; simd128 build ${result.engine_wasm_simd128_ms.toFixed(3)} ms, guided ${result.engine_wasm_simd128_guided_ms.toFixed(3)} ms` : ''));
 console.log(`onnxruntime-node ${result.ort_node_ms.toFixed(3)} ms; onnxruntime-web ${result.ort_web_ms.toFixed(3)} ms; native ${nativeMs?.toFixed(3)} ms`);
 console.log(`with guidance ${defaultGuidance.join('/')}: engine (WASM) ${result.engine_wasm_guided_ms.toFixed(3)} ms; `
   + `onnxruntime-node, batch 2 ${result.ort_node_guided_ms.toFixed(3)} ms; onnxruntime-web, batch 2 ${result.ort_web_guided_ms.toFixed(3)} ms; `

@@ -76,7 +76,7 @@ for (const backend of BACKENDS) {
       const info = await page.evaluate(async () => {
         const adapter = navigator.gpu ? await navigator.gpu.requestAdapter() : null;
         const gl = document.createElement('canvas').getContext('webgl2');
-        return { adapter: !!adapter, webgl2: !!gl, backend: window.__comet.backend, gpuBuild: window.__comet.gpuBuild, tti: window.__comet.tti };
+        return { adapter: !!adapter, webgl2: !!gl, backend: window.__comet.backend, gpuBuild: window.__comet.gpuBuild, coreBuild: window.__comet.coreBuild, tti: window.__comet.tti };
       });
       t.timeToInteractiveMs = Math.round(info.tti);
       t.startup = await page.evaluate(() => Object.fromEntries(Object.entries(window.__comet.startup).map(([k, v]) => [k, Math.round(v)])));
@@ -85,6 +85,9 @@ for (const backend of BACKENDS) {
       else assert.ok(!info.adapter && info.webgl2, 'only WebGL2 is offered without the WebGPU flags');
       // The wgpu view reports the API it got; a build without the renderer uses the 2D canvas view.
       assert.equal(info.backend, info.gpuBuild ? backend.name : '2D canvas');
+      // Chromium has relaxed SIMD (since 114): the fused multiply-add build of the core is the one that runs.
+      assert.equal(info.coreBuild, 'relaxed-simd');
+      t.coreBuild = info.coreBuild;
       await page.screenshot({ path: join(artifacts, `${backend.name}-loaded.png`) });
     });
 

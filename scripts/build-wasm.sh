@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Builds the core for the browser (web/pkg, ES module) and for Node tests (pkg/node, CommonJS).
+# Builds the core for the browser (web/pkg, ES module) and for Node tests (pkg/node, CommonJS), each as a simd128
+# module and a relaxed-SIMD one (pkg/node-relaxed for Node).
 # Usage: build-wasm.sh [web|node|all] [--debug]
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -9,10 +10,28 @@ profile=wasm-release
 bash "$root/scripts/ensure-tools.sh" wasm
 cd "$root/wasm"
 cargo build --lib --target wasm32-unknown-unknown --no-default-features --profile "$profile"
+# The same module with relaxed SIMD's fused multiply-add in the dense kernels (nn/simd128.rs), loaded where the
+# engine validates it (web/src/relaxed-simd.js); its own target folder, since the flags differ.
+RUSTFLAGS="-C target-feature=+simd128,+relaxed-simd" CARGO_TARGET_DIR="$root/wasm/target/relaxed" \
+  cargo build --lib --target wasm32-unknown-unknown --no-default-features --profile "$profile"
 dir=$([ "$profile" = dev ] && echo debug || echo "$profile")
 module="$root/wasm/target/wasm32-unknown-unknown/$dir/comet.wasm"
+relaxed="$root/wasm/target/relaxed/wasm32-unknown-unknown/$dir/comet.wasm"
+scratch=$(mktemp -d)
+trap 'rm -rf "$scratch"' EXIT
+# Binds `$2` into `$3` for wasm-bindgen target `$1`, then adds the relaxed build's module beside it as
+# comet_relaxed_bg.wasm. One glue serves both: the build refuses if the two modules' bindings differ.
+bind() {
+  wasm-bindgen --target "$1" --out-dir "$3" "$2"
+  wasm-bindgen --target "$1" --out-dir "$scratch/$1" "$relaxed"
+  if ! cmp -s "$3/comet.js" "$scratch/$1/comet.js"; then
+    echo "[wasm] the simd128 and relaxed-SIMD builds have different bindings ($1)" >&2
+    exit 1
+  fi
+  cp "$scratch/$1/comet_bg.wasm" "$3/comet_relaxed_bg.wasm"
+}
 if [ "$target" = web ] || [ "$target" = all ]; then
-  wasm-bindgen --target web --out-dir "$root/web/pkg" "$module"
+  bind web "$module" "$root/web/pkg"
   # The app fetches the model from /models/ (web/public/models, not committed). COMET_MODEL_DIR overrides the
   # source folder (e.g. a training run's export); keyframes.json always exists in models/.
   models=${COMET_MODEL_DIR:-$root/models}
@@ -25,8 +44,15 @@ if [ "$target" = web ] || [ "$target" = all ]; then
   done
 fi
 if [ "$target" = node ] || [ "$target" = all ]; then
-  wasm-bindgen --target nodejs --out-dir "$root/pkg/node" "$module"
+  bind nodejs "$module" "$root/pkg/node"
+  # The nodejs glue reads comet_bg.wasm beside itself: the relaxed build gets a folder of its own.
+  mkdir -p "$root/pkg/node-relaxed"
+  cp "$root/pkg/node/comet.js" "$root/pkg/node/comet.d.ts" "$root/pkg/node-relaxed/"
+  cp "$root/pkg/node/comet_relaxed_bg.wasm" "$root/pkg/node-relaxed/comet_bg.wasm"
   # The root package is an ES module; the nodejs target is CommonJS.
   echo '{"type": "commonjs"}' > "$root/pkg/node/package.json"
+  echo '{"type": "commonjs"}' > "$root/pkg/node-relaxed/package.json"
 fi
-echo "[wasm] $(du -h "$module" | cut -f1) raw, $(gzip -9c "$module" | wc -c | awk '{printf "%.0f KB", $1/1024}') gzipped"
+size() { echo "[wasm] $1: $(du -h "$2" | cut -f1) raw, $(gzip -9c "$2" | wc -c | awk '{printf "%.0f KB", $1/1024}') gzipped"; }
+size simd128 "$module"
+size relaxed-SIMD "$relaxed"

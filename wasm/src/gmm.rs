@@ -177,6 +177,8 @@ impl GmmParams {
 /// Per-call scratch for evaluation, so the per-frame queries allocate nothing. Make one with [`Gmm::scratch`].
 #[derive(Clone, Debug, Default)]
 pub struct GmmScratch {
+    /// The query in the factors' feature order (gathered once per query, not once per component).
+    ordered: Vec<f32>,
     centred: Vec<f32>,
     /// The last answer of [`Gmm::nearest`], tried first next time: consecutive frames mostly share a component.
     last_nearest: usize,
@@ -313,46 +315,62 @@ impl Gmm {
 
     /// Scratch sized for this model; reuse it for every query.
     pub fn scratch(&self) -> GmmScratch {
-        GmmScratch { centred: vec![0.0; self.dim], last_nearest: 0 }
+        GmmScratch { ordered: vec![0.0; self.dim], centred: vec![0.0; self.dim], last_nearest: 0 }
     }
 
-    fn check_input<'s>(&self, features: &[f32], scratch: &'s mut GmmScratch) -> Result<&'s mut [f32], GmmError> {
+    /// Checks `features` and returns them in the factors' order, with the buffer the distances centre into.
+    fn check_input<'s>(
+        &self,
+        features: &[f32],
+        scratch: &'s mut GmmScratch,
+    ) -> Result<(&'s [f32], &'s mut [f32]), GmmError> {
         check_len("features", self.dim, features.len())?;
         if features.iter().any(|v| !v.is_finite()) {
             return Err(GmmError::NonFiniteInput);
         }
-        // A no-op after the first call with a scratch from `scratch()`.
+        // No-ops after the first call with a scratch from `scratch()`.
+        scratch.ordered.resize(self.dim, 0.0);
         scratch.centred.resize(self.dim, 0.0);
-        Ok(&mut scratch.centred)
+        for (o, &j) in scratch.ordered.iter_mut().zip(&self.order) {
+            *o = features[j];
+        }
+        Ok((&scratch.ordered, &mut scratch.centred))
     }
 
     /// Squared Mahalanobis distance to component `k`; inputs already checked.
-    fn mahalanobis_sq_unchecked(&self, k: usize, features: &[f32], centred: &mut [f32]) -> f32 {
-        self.mahalanobis_sq_bounded(k, features, centred, f32::INFINITY, false).unwrap_or(f32::INFINITY)
+    fn mahalanobis_sq_unchecked(&self, k: usize, ordered: &[f32], centred: &mut [f32]) -> f32 {
+        self.mahalanobis_sq_bounded(k, ordered, centred, f32::INFINITY, false).unwrap_or(f32::INFINITY)
     }
 
     /// As [`Self::mahalanobis_sq_unchecked`], but `None` as soon as the running sum passes `bound` (or reaches
     /// it, with `stop_at_bound`). The sum of squares only grows row by row (rounding is monotone too), so an
     /// abandoned component's full distance would have passed the bound as well: the cut is exact.
+    /// `ordered` is the query in the factors' feature order ([`Self::check_input`]).
     fn mahalanobis_sq_bounded(
         &self,
         k: usize,
-        features: &[f32],
+        ordered: &[f32],
         centred: &mut [f32],
         bound: f32,
         stop_at_bound: bool,
     ) -> Option<f32> {
         let d = self.dim;
         let mean = &self.ordered_means[k * d..(k + 1) * d];
-        for ((c, &j), &m) in centred.iter_mut().zip(&self.order).zip(mean) {
-            *c = features[j] - m;
-        }
         let size = self.precision_factors.len() / self.components();
         let factor = &self.precision_factors[k * size..(k + 1) * size];
         let mut total = 0.0f32;
         let mut start = 0;
+        let mut centred_to = 0;
         for b in 0..panel_count(d) {
-            let len = panel_columns(d, b) * PANEL_ROWS;
+            // Centre only the columns this panel adds: a component cut early never centres the rest.
+            let columns = panel_columns(d, b);
+            for ((c, &x), &m) in
+                centred[centred_to..columns].iter_mut().zip(&ordered[centred_to..]).zip(&mean[centred_to..])
+            {
+                *c = x - m;
+            }
+            centred_to = columns;
+            let len = columns * PANEL_ROWS;
             let panel = &factor[start..start + len];
             start += len;
             let mut rows = [0.0f32; PANEL_ROWS];
@@ -375,8 +393,8 @@ impl Gmm {
         if k >= self.components() {
             return Err(GmmError::ShapeMismatch { what: "component index", expected: self.components(), got: k });
         }
-        let centred = self.check_input(features, scratch)?;
-        Ok(self.mahalanobis_sq_unchecked(k, features, centred).sqrt())
+        let (ordered, centred) = self.check_input(features, scratch)?;
+        Ok(self.mahalanobis_sq_unchecked(k, ordered, centred).sqrt())
     }
 
     /// The component with the smallest Mahalanobis distance and that distance (Algorithm 1, line 8). Ties go to
@@ -389,11 +407,11 @@ impl Gmm {
     pub fn nearest(&self, features: &[f32], scratch: &mut GmmScratch) -> Result<(usize, f32), GmmError> {
         let components = self.components();
         let first = if scratch.last_nearest < components { scratch.last_nearest } else { 0 };
-        let centred = self.check_input(features, scratch)?;
-        let mut best = (first, self.mahalanobis_sq_unchecked(first, features, centred));
+        let (ordered, centred) = self.check_input(features, scratch)?;
+        let mut best = (first, self.mahalanobis_sq_unchecked(first, ordered, centred));
         for k in (0..components).filter(|&k| k != first) {
             // A tie with a lower index wins, so a higher index must beat the best strictly.
-            if let Some(distance_sq) = self.mahalanobis_sq_bounded(k, features, centred, best.1, k > best.0) {
+            if let Some(distance_sq) = self.mahalanobis_sq_bounded(k, ordered, centred, best.1, k > best.0) {
                 if distance_sq < best.1 || (distance_sq == best.1 && k < best.0) {
                     best = (k, distance_sq);
                 }
@@ -411,10 +429,10 @@ impl Gmm {
 
     /// `ln p(x) = ln Σ_k w_k N(x | μ_k, Σ_k)`, by a streaming log-sum-exp (no buffer of K values).
     pub fn log_likelihood(&self, features: &[f32], scratch: &mut GmmScratch) -> Result<f64, GmmError> {
-        let centred = self.check_input(features, scratch)?;
+        let (ordered, centred) = self.check_input(features, scratch)?;
         let (mut max, mut sum) = (f64::NEG_INFINITY, 0.0f64);
         for k in 0..self.components() {
-            let distance_sq = f64::from(self.mahalanobis_sq_unchecked(k, features, centred));
+            let distance_sq = f64::from(self.mahalanobis_sq_unchecked(k, ordered, centred));
             let log_term = self.log_weights[k] + self.log_normalisers[k] - 0.5 * distance_sq;
             if log_term > max {
                 sum = sum * (max - log_term).exp() + 1.0;

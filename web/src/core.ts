@@ -1,6 +1,7 @@
 // The one module that imports the WASM core; everything else talks to it through these types.
 import init, * as wasm from '../pkg/comet.js';
 import { MotionClip, Studio, jointNames } from '../pkg/comet.js';
+import { hasRelaxedSimd } from './relaxed-simd.js';
 
 export type { MotionClip, Studio };
 
@@ -17,8 +18,13 @@ export interface ModelFiles { onnx: Uint8Array; metadata: string; keyframes: Key
 
 let ready: Promise<void> | null = null;
 
+/** Which build of the core runs: `relaxed-simd` (fused multiply-add kernels) where the engine has it. */
+export const coreBuild: 'relaxed-simd' | 'simd128' = hasRelaxedSimd() ? 'relaxed-simd' : 'simd128';
+
 export function loadCore(): Promise<void> {
-  ready ??= init().then(() => wasm.installPanicHook());
+  // Both modules share one set of bindings (scripts/build-wasm.sh checks it); the default is comet_bg.wasm.
+  const module_or_path = coreBuild === 'relaxed-simd' ? new URL('../pkg/comet_relaxed_bg.wasm', import.meta.url) : undefined;
+  ready ??= init({ module_or_path }).then(() => wasm.installPanicHook());
   return ready;
 }
 

@@ -1,7 +1,7 @@
 // The page: the live character (click to send it somewhere, waypoints, WASD, in-betweening), RGF settings,
 // style capture from BVH with a persistent library, teaching overlays, export and a frame-time readout.
 import {
-  CONTROLLABLE, DIAG, canonicalJointNames, hasGpuRenderer, clipFromBvh, createGpuView, createStudio, loadCore,
+  CONTROLLABLE, DIAG, canonicalJointNames, coreBuild, hasGpuRenderer, clipFromBvh, createGpuView, createStudio, loadCore,
   type GpuView, type Keyframe, type ModelFiles, type MotionClip, type Studio,
 } from './core';
 import { SkeletonView, SLOT_COLOURS } from './ui/skeleton-view';
@@ -407,7 +407,7 @@ class App {
     const recent = Array.from(this.stepTimes.subarray(0, Math.min(this.stepCount, this.stepTimes.length))).sort((a, b) => a - b);
     const step = recent.length ? recent[recent.length >> 1] : 0;
     $('readout').textContent =
-      `view: ${this.backend}   sim step (model + RGF), median: ${step.toFixed(3)} ms   RGF search: ${this.rgfMs.toFixed(3)} ms   ` +
+      `view: ${this.backend}   core: ${coreBuild}   sim step (model + RGF), median: ${step.toFixed(3)} ms   RGF search: ${this.rgfMs.toFixed(3)} ms   ` +
       `model ≈ ${Math.max(0, step - this.rgfMs).toFixed(3)} ms   render: ${this.renderEma.toFixed(2)} ms`;
     const d = this.studio.diagnostics();
     const names = [...CONTROLLABLE, 'facing'];
@@ -675,6 +675,7 @@ function installTestHook(app: App, tti: number, startup: Record<string, number>)
     ready: true,
     tti,
     gpuBuild: hasGpuRenderer(),
+    coreBuild,
     get backend() { return app.backend; },
     get referenceState() { return app.referenceState; },
     pause: () => app.setPaused(true),

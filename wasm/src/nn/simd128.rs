@@ -1,10 +1,22 @@
 //! wasm `simd128` dense kernels on the packed layout of [`super::Dense`]: eight output rows per panel, eight
 //! independent accumulators (enough to hide the add latency without FMA), contiguous weight loads; `f32` or
-//! bfloat16 weights.
+//! bfloat16 weights; a fused multiply-add where the build has relaxed SIMD.
 
 use core::arch::wasm32::*;
 
 use super::{CHUNK, PANEL_ROWS};
+
+/// `a·b + c`. The relaxed-SIMD build (`scripts/build-wasm.sh`: the module loaded where the engine validates
+/// it) makes it one fused multiply-add, about a tenth off the step; whether it rounds once or twice is the
+/// CPU's choice, fixed on one machine, so a seed still replays bit for bit there. Otherwise a multiply and an
+/// add.
+#[inline(always)]
+fn madd(a: v128, b: v128, c: v128) -> v128 {
+    #[cfg(target_feature = "relaxed-simd")]
+    return f32x4_relaxed_madd(a, b, c);
+    #[cfg(not(target_feature = "relaxed-simd"))]
+    return f32x4_add(c, f32x4_mul(a, b));
+}
 
 /// `[Σ a0, Σ a1, Σ a2, Σ a3]`: a 4 × 4 transpose-and-add.
 #[inline(always)]
@@ -101,14 +113,14 @@ fn dense_with<W>(
                 let (w2, w3) = ld(c, 1);
                 let (w4, w5) = ld(c, 2);
                 let (w6, w7) = ld(c, 3);
-                a0 = f32x4_add(a0, f32x4_mul(w0, xv));
-                a1 = f32x4_add(a1, f32x4_mul(w1, xv));
-                a2 = f32x4_add(a2, f32x4_mul(w2, xv));
-                a3 = f32x4_add(a3, f32x4_mul(w3, xv));
-                a4 = f32x4_add(a4, f32x4_mul(w4, xv));
-                a5 = f32x4_add(a5, f32x4_mul(w5, xv));
-                a6 = f32x4_add(a6, f32x4_mul(w6, xv));
-                a7 = f32x4_add(a7, f32x4_mul(w7, xv));
+                a0 = madd(w0, xv, a0);
+                a1 = madd(w1, xv, a1);
+                a2 = madd(w2, xv, a2);
+                a3 = madd(w3, xv, a3);
+                a4 = madd(w4, xv, a4);
+                a5 = madd(w5, xv, a5);
+                a6 = madd(w6, xv, a6);
+                a7 = madd(w7, xv, a7);
             };
             for c in 0..full {
                 step(c, v128_load(x.as_ptr().add(c * CHUNK) as *const v128));
