@@ -71,6 +71,13 @@ def parse_args(argv=None):
     )
     p.add_argument("--drift-goal-every-s", type=float, default=4.0, help="a drift goal is replaced this often, seconds")
     p.add_argument(
+        "--drift-rest-frac",
+        type=float,
+        default=0.0,
+        help="share of drift restarts from a clip's first frame (most clips start at rest, as the app and the "
+        "evaluation do), so the first steps out of a standing pose get the ground loss too",
+    )
+    p.add_argument(
         "--drift-guidance",
         type=float,
         nargs=2,
@@ -254,17 +261,36 @@ def shift_height(pose: torch.Tensor, dz: torch.Tensor) -> torch.Tensor:
     return pose
 
 
+def clip_first_rows(ds, split: str = "train") -> np.ndarray:
+    """The first row of every clip of `split` (a clip's start, mostly a standing pose)."""
+    return np.array([c["first_row"] for c in ds.clips if c.get("split") == split and "first_row" in c], dtype=np.int64)
+
+
 def refresh_pool(
-    ds, pool: DriftPool, starts, rng, life_frames: float, steps: int, perturb_m: float = 0.0, goal_every_frames=120.0
+    ds,
+    pool: DriftPool,
+    starts,
+    rng,
+    life_frames: float,
+    steps: int,
+    perturb_m: float = 0.0,
+    goal_every_frames=120.0,
+    rest_starts: np.ndarray | None = None,
+    rest_frac: float = 0.0,
 ) -> DriftPool:
     """Restarts each pool rollout from a random training row with probability steps / life_frames (and any that
-    went non-finite), moved up or down by up to `perturb_m`; a restarted walker gets a new goal, as does one
-    whose goal ran out."""
+    went non-finite), moved up or down by up to `perturb_m`; a share `rest_frac` of the restarts begins at one
+    of `rest_starts` instead. A restarted walker gets a new goal, as does one whose goal ran out."""
     pose, root, left = pool.pose, pool.root, pool.goal_frames_left
     restart = torch.from_numpy(rng.random(pose.shape[0]) < steps / max(life_frames, 1.0)).to(pose.device)
     restart |= ~torch.isfinite(pose).all(-1) | ~torch.isfinite(root).all(-1)
     if restart.any():
-        rows = torch.from_numpy(starts[rng.integers(0, len(starts), size=int(restart.sum()))]).to(pose.device)
+        n = int(restart.sum())
+        picked = starts[rng.integers(0, len(starts), size=n)]
+        if rest_starts is not None and len(rest_starts) and rest_frac > 0:
+            at_rest = rng.random(n) < rest_frac
+            picked = np.where(at_rest, rest_starts[rng.integers(0, len(rest_starts), size=n)], picked)
+        rows = torch.from_numpy(picked).to(pose.device)
         pose, root, left = pose.clone(), root.clone(), left.clone()
         dz = torch.from_numpy(rng.uniform(-perturb_m, perturb_m, size=len(rows)).astype(np.float32)).to(pose.device)
         pose[restart], root[restart] = shift_height(ds.poses[rows], dz), ds.roots[rows]
@@ -336,11 +362,13 @@ def train(args) -> dict:
         f"{rows_per_epoch} training rows, {iters_per_epoch} iterations/epoch, {total_iters} planned",
         flush=True,
     )
-    pool = bounds = None
+    pool = bounds = rest_starts = None
     if getattr(args, "drift_pool", 0) > 0:
         bounds = ground_bounds(ds, np.random.default_rng(7))
         rows = torch.from_numpy(starts[rng.integers(0, len(starts), size=args.drift_pool)]).to(device)
         pool = DriftPool.start(ds, rows, getattr(args, "drift_goal_frac", 0.0), rng)
+        # Clip starts that leave room for a drift step inside the clip.
+        rest_starts = np.intersect1d(clip_first_rows(ds), starts)
         print(f"drift pool: {args.drift_pool} rollouts; ground bounds {json.dumps(bounds)}", flush=True)
     t_start = time.time() - state["seconds"]
     t_ckpt = time.time()
@@ -370,6 +398,8 @@ def train(args) -> dict:
                 args.drift_steps,
                 getattr(args, "drift_perturb_m", 0.0),
                 30 * getattr(args, "drift_goal_every_s", 4.0),
+                rest_starts,
+                getattr(args, "drift_rest_frac", 0.0),
             )
             losses["ground"], pool = drift_losses(model, ds, pool, args, gen, bounds)
             losses["loss"] = losses["loss"] + args.w_ground * losses["ground"]

@@ -237,6 +237,21 @@ def test_drift_walkers_get_pelvis_goals_1_to_3_m_away_and_a_new_one_when_due(tra
     assert train.train(args)["iter"] == 2
 
 
+def test_drift_restarts_can_begin_at_clip_starts(trained):
+    from comet_train.data import Dataset
+
+    data, _, _ = trained
+    ds = Dataset(data)
+    starts, _ = ds.starts("train", 4)
+    rest = np.intersect1d(train.clip_first_rows(ds), starts)
+    assert len(rest) > 0 and set(rest.tolist()) <= {c["first_row"] for c in ds.clips if c["split"] == "train"}
+    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:32] + 1), 0.0, np.random.default_rng(0))
+    fresh = train.refresh_pool(ds, pool, starts, np.random.default_rng(1), 1.0, 1, rest_starts=rest, rest_frac=1.0)
+    rest_poses = ds.poses[torch.from_numpy(rest)]
+    for pose in fresh.pose:
+        assert (rest_poses == pose).all(-1).any(), "every restart is a clip's first frame"
+
+
 def test_a_height_shift_moves_every_joint_and_keeps_velocities(trained):
     from comet_train import features as F
     from comet_train.data import Dataset
