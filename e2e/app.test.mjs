@@ -199,6 +199,41 @@ for (const backend of BACKENDS) {
       await page.screenshot({ path: join(artifacts, `${backend.name}-character.png`) });
     });
 
+    test('an engine without relaxed SIMD gets the simd128 build, which moves the same', async () => {
+      // Two fresh pages, one of them in an engine without relaxed SIMD (it rejects any module using it: here
+      // the app's probe). Same seed, same start, default settings once the reference is in.
+      const run = async (withoutRelaxed) => {
+        const other = await browser.newContext();
+        try {
+          if (withoutRelaxed) {
+            await other.addInitScript(() => {
+              const validate = WebAssembly.validate.bind(WebAssembly);
+              WebAssembly.validate = (bytes) => {
+                const b = new Uint8Array(bytes.buffer ?? bytes, bytes.byteOffset ?? 0, bytes.byteLength);
+                for (let i = 0; i + 2 < b.length; i++) if (b[i] === 0xfd && b[i + 1] === 0x85 && b[i + 2] === 0x02) return false;
+                return validate(bytes);
+              };
+            });
+          }
+          const p = await other.newPage();
+          await openApp(p);
+          await p.waitForFunction(() => window.__comet.referenceState !== 'loading', null, { timeout: 30_000, polling: 100 });
+          await p.evaluate(() => window.__comet.reset());
+          return { build: await p.evaluate(() => window.__comet.coreBuild), pelvis: await p.evaluate(() => window.__comet.stepFrames(30)) };
+        } finally {
+          await other.close();
+        }
+      };
+      const relaxed = await run(false);
+      const plain = await run(true);
+      assert.equal(relaxed.build, 'relaxed-simd');
+      assert.equal(plain.build, 'simd128');
+      // The builds differ only in rounding (fused or separate multiply-add).
+      const gap = Math.hypot(...plain.pelvis.map((v, i) => v - relaxed.pelvis[i]));
+      assert.ok(plain.pelvis.every(Number.isFinite) && gap < 0.01, `pelvis ${plain.pelvis} vs ${relaxed.pelvis}: ${gap} m apart`);
+      t.simd128PelvisGapM = gap;
+    });
+
     test('missing model files give a clear message', async () => {
       const other = await browser.newContext();
       try {
