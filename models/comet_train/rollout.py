@@ -15,13 +15,15 @@ def guided(step, pose_s, tokens, mask, z, guidance):
     w = (0, 0) are the plain step."""
     cond = step(pose_s, tokens, mask, z)
     w_path, w_pose = guidance
-    if w_path == 0 and w_pose == 0:
+    with_goal = (mask > 0.5).any(-1)
+    if (w_path == 0 and w_pose == 0) or not with_goal.any():
         return cond
-    free = step(pose_s, torch.zeros_like(tokens), torch.zeros_like(mask), z)
+    # The goal-free pass only for the rows it changes (as the runtime, which skips it without a goal).
+    rows = with_goal.nonzero(as_tuple=True)[0]
+    free = step(pose_s[rows], torch.zeros_like(tokens[rows]), torch.zeros_like(mask[rows]), z[rows])
     w = torch.full((cond.shape[-1],), float(w_pose), dtype=cond.dtype, device=cond.device)
     w[:TRAJECTORY_CHANNELS] = float(w_path)
-    any_goal = (mask > 0.5).any(-1, keepdim=True)
-    return torch.where(any_goal, cond + w * (cond - free), cond)
+    return cond.index_put((rows,), cond[rows] + w * (cond[rows] - free))
 
 
 @torch.no_grad()

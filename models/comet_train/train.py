@@ -50,8 +50,8 @@ def parse_args(argv=None):
         "--drift-pool",
         type=int,
         default=0,
-        help="goal-free free-running rollouts (z ~ N(0, I)) kept across iterations, so they drift as long runs do; "
-        "their frames get the ground loss. 0 = off",
+        help="free-running rollouts (z ~ N(0, I); goal-free unless --drift-goal-frac) kept across iterations, so "
+        "they drift as long runs do; their frames get the ground loss. 0 = off",
     )
     p.add_argument("--drift-steps", type=int, default=10, help="frames the drift pool advances (with gradients) per iteration")
     p.add_argument("--drift-life-s", type=float, default=20.0, help="mean life of a drift rollout before it restarts from data, seconds")
@@ -233,19 +233,13 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds):
     pose, root = pool.pose, pool.root
     p = pose.shape[0]
     guidance = tuple(getattr(args, "drift_guidance", (0.0, 0.0)))
-    walking = bool(pool.walkers.any())
-    # Goal-free rollouts: every intention token is inactive (zero features, mask 0) at every step.
-    tokens = torch.zeros(p, F.INTENTION_TOKENS, 3, device=pose.device)
-    mask = torch.zeros(p, F.INTENTION_TOKENS, device=pose.device)
-    pos = F.world_positions(pose, root) if walking else None
+    pos = F.world_positions(pose, root)
     total = 0.0
     for _ in range(args.drift_steps):
         z = torch.randn(p, model.cfg["latent_dim"], generator=gen, device=pose.device)
-        if walking:
-            tokens, mask = F.intention(pos, root, pool.goals, pool.goal_mask)
-            pred_s = guided(model.decoder, st.pose(pose), tokens, mask, z, guidance)
-        else:
-            pred_s = model.decoder(st.pose(pose), tokens, mask, z)
+        # Goal-free rows (mask 0) get inactive tokens and the plain step.
+        tokens, mask = F.intention(pos, root, pool.goals, pool.goal_mask)
+        pred_s = guided(model.decoder, st.pose(pose), tokens, mask, z, guidance)
         pose, root, pos = F.apply_delta(pose, root, st.delta_raw(pred_s))
         lowest = pos[:, F.FOOT_JOINTS, 2].amin(-1)
         total = total + (outside(lowest, *bounds["foot"]) + outside(pose[:, F.POSE_HEIGHT], *bounds["pelvis"])).mean()
