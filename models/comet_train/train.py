@@ -87,6 +87,27 @@ def parse_args(argv=None):
         "is 7 0.5), so the ground loss sees the states the guided step reaches",
     )
     p.add_argument("--w-ground", type=float, default=100.0, help="weight of the ground loss on the drift pool (m²)")
+    p.add_argument(
+        "--drift-skip",
+        type=int,
+        default=0,
+        help="frames the drift pool advances without gradients before its --drift-steps, so with a long "
+        "--drift-life-s the pool reaches the states of minute-long runs at little cost",
+    )
+    p.add_argument(
+        "--w-floor",
+        type=float,
+        default=0.0,
+        help="weight of the floor loss: every foot joint's depth under the floor (m², zero in the data, whose "
+        "feet are planted at z = 0) after each predicted step, in the rollouts and the drift pool",
+    )
+    p.add_argument(
+        "--rest-start-frac",
+        type=float,
+        default=0.0,
+        help="share of the training rollouts that start at a clip's first frame (mostly standing), so the first "
+        "steps out of rest are trained free running",
+    )
     p.add_argument("--free-bits", type=float, default=0.02, help="KL floor per latent dimension, nats")
     p.add_argument("--w-pos", type=float, default=100.0, help="weight of the all-joint position MSE (m²)")
     p.add_argument("--w-ctrl", type=float, default=100.0, help="extra weight on the controlled joints")
@@ -121,7 +142,7 @@ def rollout_losses(model, ds, start, goals, goal_mask, steps, p_ar, args, gen, p
     """Mean losses over a `steps`-transition rollout from dataset rows `start` (LongTensor [B])."""
     st = ds.stats
     pose, root = ds.poses[start], ds.roots[start]
-    totals = {"rec": 0.0, "kl": 0.0, "pos": 0.0, "ctrl": 0.0}
+    totals = {"rec": 0.0, "kl": 0.0, "pos": 0.0, "ctrl": 0.0, "floor": 0.0}
     ctrl_w = goal_mask.unsqueeze(-1)
     for k in range(steps):
         row = start + k
@@ -152,13 +173,22 @@ def rollout_losses(model, ds, start, goals, goal_mask, steps, p_ar, args, gen, p
         totals["kl"] = totals["kl"] + kl
         totals["pos"] = totals["pos"] + pos
         totals["ctrl"] = totals["ctrl"] + ctrl
+        totals["floor"] = totals["floor"] + under_floor(next_pos)
         if k + 1 < steps:
             use = (torch.rand(pose.shape[0], 1, generator=gen, device=pose.device) < p_ar).float()
             pose = use * next_pose + (1 - use) * ds.poses[row + 1]
             root = use * next_root + (1 - use) * ds.roots[row + 1]
     out = {k: v / steps for k, v in totals.items()}
     out["loss"] = out["rec"] + args.beta * out["kl"] + args.w_pos * out["pos"] + args.w_ctrl * out["ctrl"]
+    w_floor = getattr(args, "w_floor", 0.0)
+    if w_floor:
+        out["loss"] = out["loss"] + w_floor * out["floor"]
     return out
+
+
+def under_floor(pos: torch.Tensor) -> torch.Tensor:
+    """Squared depth of the foot joints under the floor, summed over them, mean over the batch (m²)."""
+    return torch.relu(-pos[:, F.FOOT_JOINTS, 2]).pow(2).sum(-1).mean()
 
 
 def ground_bounds(ds, rng: np.random.Generator, samples: int = 50_000) -> dict:
@@ -224,27 +254,38 @@ def new_goals(pool: DriftPool, rng: np.random.Generator, every_frames: float) ->
 
 
 def drift_losses(model, ds, pool: DriftPool, args, gen, bounds):
-    """Advances the drift pool by `--drift-steps` free-running frames with z ~ N(0, I) (the goal-carrying share
-    toward its goals, with `--drift-guidance`) and returns the ground loss (lowest foot joint and pelvis height
-    outside the data's range, m², mean per frame) and the detached new pool. These states are the model's own
-    after seconds of free running, where the bare decoder drifts off the floor (models/README.md); the loss is
-    zero wherever the data's range holds."""
+    """Advances the drift pool by `--drift-skip` frames without gradients, then `--drift-steps` with them, free
+    running with z ~ N(0, I) (the goal-carrying share toward its goals, with `--drift-guidance`). Returns the
+    ground loss (lowest foot joint and pelvis height outside the data's range, m², mean per graded frame), the
+    floor loss of those frames (`under_floor`) and the detached new pool. These states are the model's own
+    after seconds of free running, where the bare decoder drifts off the floor (models/README.md); both losses
+    are zero wherever the data's range holds."""
     st = ds.stats
     pose, root = pool.pose, pool.root
     p = pose.shape[0]
     guidance = tuple(getattr(args, "drift_guidance", (0.0, 0.0)))
-    pos = F.world_positions(pose, root)
-    total = 0.0
-    for _ in range(args.drift_steps):
+    skip = getattr(args, "drift_skip", 0)
+
+    def step(pose, root):
         z = torch.randn(p, model.cfg["latent_dim"], generator=gen, device=pose.device)
         # Goal-free rows (mask 0) get inactive tokens and the plain step.
-        tokens, mask = F.intention(pos, root, pool.goals, pool.goal_mask)
+        tokens, mask = F.intention(F.world_positions(pose, root), root, pool.goals, pool.goal_mask)
         pred_s = guided(model.decoder, st.pose(pose), tokens, mask, z, guidance)
-        pose, root, pos = F.apply_delta(pose, root, st.delta_raw(pred_s))
+        return F.apply_delta(pose, root, st.delta_raw(pred_s))
+
+    if skip > 0:
+        with torch.no_grad():
+            for _ in range(skip):
+                pose, root, _ = step(pose, root)
+    ground = floor = 0.0
+    for _ in range(args.drift_steps):
+        pose, root, pos = step(pose, root)
         lowest = pos[:, F.FOOT_JOINTS, 2].amin(-1)
-        total = total + (outside(lowest, *bounds["foot"]) + outside(pose[:, F.POSE_HEIGHT], *bounds["pelvis"])).mean()
-    left = pool.goal_frames_left - args.drift_steps
-    return total / args.drift_steps, replace(pool, pose=pose.detach(), root=root.detach(), goal_frames_left=left)
+        ground = ground + (outside(lowest, *bounds["foot"]) + outside(pose[:, F.POSE_HEIGHT], *bounds["pelvis"])).mean()
+        floor = floor + under_floor(pos)
+    left = pool.goal_frames_left - skip - args.drift_steps
+    n = args.drift_steps
+    return ground / n, floor / n, replace(pool, pose=pose.detach(), root=root.detach(), goal_frames_left=left)
 
 
 def shift_height(pose: torch.Tensor, dz: torch.Tensor) -> torch.Tensor:
@@ -364,6 +405,8 @@ def train(args) -> dict:
         # Clip starts that leave room for a drift step inside the clip.
         rest_starts = np.intersect1d(clip_first_rows(ds), starts)
         print(f"drift pool: {args.drift_pool} rollouts; ground bounds {json.dumps(bounds)}", flush=True)
+    # Indices into `starts` of the windows that begin a clip (for --rest-start-frac).
+    rest_idx = np.flatnonzero(np.isin(starts, clip_first_rows(ds)))
     t_start = time.time() - state["seconds"]
     t_ckpt = time.time()
     t_log, n_log = time.time(), 0
@@ -378,6 +421,10 @@ def train(args) -> dict:
         for group in opt.param_groups:
             group["lr"] = args.lr * lr_scale
         idx = rng.integers(0, len(starts), size=args.batch)
+        rest_frac = getattr(args, "rest_start_frac", 0.0)
+        if rest_frac > 0 and len(rest_idx):
+            at_rest = rng.random(args.batch) < rest_frac
+            idx = np.where(at_rest, rest_idx[rng.integers(0, len(rest_idx), size=args.batch)], idx)
         goal_cfg = {"near_frac": getattr(args, "near_goal_frac", 0.0), "horizon_frames": round(30 * getattr(args, "goal_horizon_s", 2.0))}
         goals, goal_mask = sample_goals(ds, starts[idx], ends[idx], args.steps, rng, goal_cfg)
         start = torch.from_numpy(starts[idx]).to(device)
@@ -389,14 +436,17 @@ def train(args) -> dict:
                 starts,
                 rng,
                 30 * args.drift_life_s,
-                args.drift_steps,
+                getattr(args, "drift_skip", 0) + args.drift_steps,
                 getattr(args, "drift_perturb_m", 0.0),
                 30 * getattr(args, "drift_goal_every_s", 4.0),
                 rest_starts,
                 getattr(args, "drift_rest_frac", 0.0),
             )
-            losses["ground"], pool = drift_losses(model, ds, pool, args, gen, bounds)
+            losses["ground"], drift_floor, pool = drift_losses(model, ds, pool, args, gen, bounds)
             losses["loss"] = losses["loss"] + args.w_ground * losses["ground"]
+            if getattr(args, "w_floor", 0.0):
+                losses["loss"] = losses["loss"] + args.w_floor * drift_floor
+            losses["drift_floor"] = drift_floor
         opt.zero_grad(set_to_none=True)
         losses["loss"].backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -419,6 +469,8 @@ def train(args) -> dict:
                 f"epoch {epoch:.3f} iter {state['iter']} p_ar {p_ar:.2f} loss {line['loss']:.4f} rec {line['rec']:.4f} "
                 f"kl {line['kl']:.3f} pos_cm {100 * math.sqrt(line['pos']):.2f} ctrl_cm {100 * math.sqrt(line['ctrl']):.2f} "
                 + (f"ground_cm {100 * math.sqrt(line['ground']):.2f} " if "ground" in line else "")
+                + f"floor_cm {100 * math.sqrt(line['floor']):.2f} "
+                + (f"drift_floor_cm {100 * math.sqrt(line['drift_floor']):.2f} " if "drift_floor" in line else "")
                 + f"transitions/s {n_log / max(dt, 1e-9):.0f}",
                 flush=True,
             )

@@ -266,3 +266,50 @@ def test_a_height_shift_moves_every_joint_and_keeps_velocities(trained):
     assert torch.allclose(moved[..., 2], dz[:, None].expand(3, 22), atol=1e-6)
     assert torch.allclose(shifted[:, F.POSE_HEIGHT] - pose[:, F.POSE_HEIGHT], dz)
     assert torch.equal(shifted[:, F.POSE_VELOCITIES :], pose[:, F.POSE_VELOCITIES :])
+
+
+def test_the_floor_loss_counts_only_foot_depth_under_the_floor():
+    from comet_train import features as F
+
+    pos = torch.zeros(2, 22, 3)
+    pos[0, F.FOOT_JOINTS[0], 2] = -0.03
+    pos[0, F.FOOT_JOINTS[1], 2] = 0.2  # above the floor: free
+    pos[1, 0, 2] = -0.5  # the pelvis is not a foot joint
+    assert torch.isclose(train.under_floor(pos), torch.tensor(0.03**2 / 2))
+
+
+def test_floor_loss_rest_starts_and_drift_skip_train(trained, tmp_path):
+    data, _, _ = trained
+    out = tmp_path / "floor"
+    extra = ["--drift-pool", "8", "--drift-steps", "2", "--drift-skip", "3", "--drift-life-s", "60"]
+    args = train.parse_args(
+        ["--data", str(data), "--out", str(out), "--max-iters", "2", "--w-floor", "500", "--rest-start-frac", "1", *extra, *SMALL]
+    )
+    state = train.train(args)
+    assert state["iter"] == 2 and (out / "last.pt").exists()
+
+
+def test_the_drift_pool_skips_frames_without_gradients(trained):
+    from comet_train.data import Dataset
+    from comet_train.model import Comet
+
+    data, ckpt, _ = trained
+    ds = Dataset(data)
+    ck = torch.load(ckpt / "last.pt", weights_only=False)
+    model = Comet(ck["cfg"])
+    model.load_state_dict(ck["model"])
+    starts, _ = ds.starts("train", 4)
+    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 0.0, np.random.default_rng(0))
+    bounds = {"foot": (0.0, 0.2), "pelvis": (0.5, 1.2)}
+    base = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "2", *SMALL])
+    outs = {}
+    for skip in (0, 3):
+        args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "2", "--drift-skip", str(skip), *SMALL])
+        gen = torch.Generator().manual_seed(0)
+        ground, floor, moved = train.drift_losses(model, ds, pool, args, gen, bounds)
+        assert ground.requires_grad and torch.isfinite(ground) and torch.isfinite(floor)
+        assert torch.equal(moved.goal_frames_left, pool.goal_frames_left - skip - 2)
+        outs[skip] = moved.pose
+    assert base.drift_skip == 0
+    # Three more frames (same seed, different draws): the pool ends elsewhere.
+    assert not torch.allclose(outs[0], outs[3])
