@@ -79,16 +79,18 @@ class Feedback:
     `stop_m` of the mean XY of the active goals. The correction is added to δ's f channels and the update re-run
     from the previous state (so velocities stay relative to the previous frame)."""
 
-    def __init__(self, gmm: dict, alpha: float = 0.01, stop_m: float = 1.0):
+    def __init__(self, gmm: dict, alpha: float = 0.01, stop_m: float = 1.0, dtype=torch.float64, device=None):
         self.means = torch.tensor(gmm["means"], dtype=torch.float64)
         cov = torch.tensor(gmm["covariances"], dtype=torch.float64)
         chol = torch.linalg.cholesky(cov)
         eye = torch.eye(cov.shape[-1], dtype=torch.float64).expand_as(cov)
         self.whiten = torch.linalg.solve_triangular(chol, eye, upper=False)  # C^-1: |C^-1 (f - mu)| = Mahalanobis
+        # The factors are computed in float64; training runs them in float32 for speed.
+        self.means, self.whiten = self.means.to(dtype=dtype, device=device), self.whiten.to(dtype=dtype, device=device)
         self.alpha, self.stop_m = alpha, stop_m
 
     def correct(self, delta, next_pose, next_root, goals, goal_mask, active):
-        f = next_pose[:, : F.RGF_DIM].double()
+        f = next_pose[:, : F.RGF_DIM].to(self.means.dtype)
         diff = f[:, None, :] - self.means[None]
         d2 = torch.einsum("kij,bkj->bki", self.whiten, diff).pow(2).sum(-1)
         nearest = d2.argmin(-1)

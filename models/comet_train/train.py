@@ -21,7 +21,7 @@ import torch
 from . import features as F
 from .data import Dataset, sample_goals
 from .model import DEFAULT_CONFIG, Comet, parameter_count
-from .rollout import guided
+from .rollout import Feedback, guided
 
 
 def parse_args(argv=None):
@@ -94,6 +94,23 @@ def parse_args(argv=None):
         help="frames the drift pool advances without gradients before its --drift-steps, so with a long "
         "--drift-life-s the pool reaches the states of minute-long runs at little cost",
     )
+    p.add_argument(
+        "--drift-rgf",
+        default=None,
+        metavar="GMM_JSON",
+        help="run a share (--drift-rgf-frac) of the drift pool with Reference-Guided Feedback toward this GMM "
+        "(alpha 0.01, off within 1 m of the goal, as the runtime), so the losses see the states the default "
+        "runtime reaches",
+    )
+    p.add_argument("--drift-rgf-frac", type=float, default=0.5, help="share of the drift pool run with --drift-rgf")
+    p.add_argument(
+        "--w-progress",
+        type=float,
+        default=0.0,
+        help="weight of the progress loss on the drift pool's goal-carrying rollouts: farther than 1 m from the "
+        "goal, the pelvis speed toward it short of --progress-mps ((m/s)², mean over those frames)",
+    )
+    p.add_argument("--progress-mps", type=float, default=0.6, help="pace the progress loss asks for, m/s")
     p.add_argument(
         "--w-floor",
         type=float,
@@ -218,11 +235,14 @@ class DriftPool:
     goal_mask: torch.Tensor
     goal_frames_left: torch.Tensor
     walkers: torch.Tensor  # [P] bool: this rollout carries goals
+    rgf: torch.Tensor | None = None  # [P] bool: this rollout runs with feedback (--drift-rgf)
+    rgf_active: torch.Tensor | None = None  # [P] bool: Algorithm 1's feedback_active (set on new goals)
 
     @staticmethod
-    def start(ds, rows: torch.Tensor, goal_frac: float, rng: np.random.Generator) -> "DriftPool":
+    def start(ds, rows: torch.Tensor, goal_frac: float, rng: np.random.Generator, rgf_frac: float = 0.0) -> "DriftPool":
         p, device = len(rows), ds.poses.device
         walkers = torch.from_numpy(rng.random(p) < goal_frac).to(device)
+        rgf = torch.from_numpy(rng.random(p) < rgf_frac).to(device)
         return DriftPool(
             ds.poses[rows],
             ds.roots[rows],
@@ -230,6 +250,8 @@ class DriftPool:
             torch.zeros(p, 6, device=device),
             torch.zeros(p, device=device),
             walkers,
+            rgf,
+            torch.ones(p, dtype=torch.bool, device=device),
         )
 
 
@@ -250,42 +272,69 @@ def new_goals(pool: DriftPool, rng: np.random.Generator, every_frames: float) ->
     mask[due] = 0.0
     mask[due, 0] = 1.0
     left[due] = every_frames
-    return replace(pool, goals=goals, goal_mask=mask, goal_frames_left=left)
+    active = pool.rgf_active
+    if active is not None:
+        active = active.clone()
+        active[due] = True
+    return replace(pool, goals=goals, goal_mask=mask, goal_frames_left=left, rgf_active=active)
 
 
-def drift_losses(model, ds, pool: DriftPool, args, gen, bounds):
+def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedback | None = None):
     """Advances the drift pool by `--drift-skip` frames without gradients, then `--drift-steps` with them, free
-    running with z ~ N(0, I) (the goal-carrying share toward its goals, with `--drift-guidance`). Returns the
-    ground loss (lowest foot joint and pelvis height outside the data's range, m², mean per graded frame), the
-    floor loss of those frames (`under_floor`) and the detached new pool. These states are the model's own
-    after seconds of free running, where the bare decoder drifts off the floor (models/README.md); both losses
-    are zero wherever the data's range holds."""
+    running with z ~ N(0, I) (the goal-carrying share toward its goals, with `--drift-guidance`; the `pool.rgf`
+    share with `feedback` applied, as rollout.rollout does). Returns a dict of the graded frames' losses, m²
+    or (m/s)², each a mean per frame: `ground` (lowest foot joint and pelvis height outside the data's range),
+    `floor` (`under_floor`), `progress` (goal-carrying rollouts farther than 1 m from their goal: pelvis speed
+    toward it short of `--progress-mps`), and the detached new pool. These states are the model's own after
+    seconds of free running, where the bare decoder drifts off the floor (models/README.md); the ground and
+    floor losses are zero wherever the data's range holds."""
     st = ds.stats
-    pose, root = pool.pose, pool.root
-    p = pose.shape[0]
+    p = pool.pose.shape[0]
     guidance = tuple(getattr(args, "drift_guidance", (0.0, 0.0)))
     skip = getattr(args, "drift_skip", 0)
+    pace = getattr(args, "progress_mps", 0.6)
+    rgf_rows = None
+    if feedback is not None and pool.rgf is not None and pool.rgf.any():
+        rgf_rows = pool.rgf.nonzero(as_tuple=True)[0]
 
-    def step(pose, root):
+    def step(pose, root, active):
         z = torch.randn(p, model.cfg["latent_dim"], generator=gen, device=pose.device)
         # Goal-free rows (mask 0) get inactive tokens and the plain step.
         tokens, mask = F.intention(F.world_positions(pose, root), root, pool.goals, pool.goal_mask)
-        pred_s = guided(model.decoder, st.pose(pose), tokens, mask, z, guidance)
-        return F.apply_delta(pose, root, st.delta_raw(pred_s))
+        delta = st.delta_raw(guided(model.decoder, st.pose(pose), tokens, mask, z, guidance))
+        next_pose, next_root, pos = F.apply_delta(pose, root, delta)
+        if rgf_rows is not None:
+            r = rgf_rows
+            d, a = feedback.correct(delta[r], next_pose[r], next_root[r], pool.goals[r], pool.goal_mask[r], active[r])
+            fp, fr, fpos = F.apply_delta(pose[r], root[r], d)
+            next_pose, next_root, pos = next_pose.index_put((r,), fp), next_root.index_put((r,), fr), pos.index_put((r,), fpos)
+            active = active.index_put((r,), a)
+        return next_pose, next_root, pos, active
 
+    pose, root = pool.pose, pool.root
+    active = pool.rgf_active if pool.rgf_active is not None else torch.ones(p, dtype=torch.bool, device=pose.device)
     if skip > 0:
         with torch.no_grad():
             for _ in range(skip):
-                pose, root, _ = step(pose, root)
-    ground = floor = 0.0
+                pose, root, _, active = step(pose, root, active)
+    ground = floor = progress = 0.0
+    goal_xy = pool.goals[:, 0, :2]
     for _ in range(args.drift_steps):
-        pose, root, pos = step(pose, root)
+        to_goal = goal_xy - root[:, :2].detach()
+        dist = torch.linalg.vector_norm(to_goal, dim=-1)
+        far = (pool.walkers & (dist > 1.0)).float()
+        previous_xy = root[:, :2]
+        pose, root, pos, active = step(pose, root, active)
         lowest = pos[:, F.FOOT_JOINTS, 2].amin(-1)
         ground = ground + (outside(lowest, *bounds["foot"]) + outside(pose[:, F.POSE_HEIGHT], *bounds["pelvis"])).mean()
         floor = floor + under_floor(pos)
+        speed = 30.0 * ((root[:, :2] - previous_xy) * to_goal).sum(-1) / dist.clamp_min(1e-6)
+        progress = progress + (torch.relu(pace - speed) ** 2 * far).sum() / far.sum().clamp_min(1.0)
     left = pool.goal_frames_left - skip - args.drift_steps
     n = args.drift_steps
-    return ground / n, floor / n, replace(pool, pose=pose.detach(), root=root.detach(), goal_frames_left=left)
+    losses = {"ground": ground / n, "floor": floor / n, "progress": progress / n}
+    moved = replace(pool, pose=pose.detach(), root=root.detach(), goal_frames_left=left, rgf_active=active.detach())
+    return losses, moved
 
 
 def shift_height(pose: torch.Tensor, dz: torch.Tensor) -> torch.Tensor:
@@ -330,6 +379,8 @@ def refresh_pool(
         dz = torch.from_numpy(rng.uniform(-perturb_m, perturb_m, size=len(rows)).astype(np.float32)).to(pose.device)
         pose[restart], root[restart] = shift_height(ds.poses[rows], dz), ds.roots[rows]
         left[restart] = 0.0
+        if pool.rgf_active is not None:
+            pool = replace(pool, rgf_active=pool.rgf_active | restart)
     return new_goals(replace(pool, pose=pose, root=root, goal_frames_left=left), rng, goal_every_frames)
 
 
@@ -397,11 +448,15 @@ def train(args) -> dict:
         f"{rows_per_epoch} training rows, {iters_per_epoch} iterations/epoch, {total_iters} planned",
         flush=True,
     )
-    pool = bounds = rest_starts = None
+    pool = bounds = rest_starts = feedback = None
     if getattr(args, "drift_pool", 0) > 0:
         bounds = ground_bounds(ds, np.random.default_rng(7))
         rows = torch.from_numpy(starts[rng.integers(0, len(starts), size=args.drift_pool)]).to(device)
-        pool = DriftPool.start(ds, rows, getattr(args, "drift_goal_frac", 0.0), rng)
+        rgf_path = getattr(args, "drift_rgf", None)
+        feedback = Feedback(json.loads(Path(rgf_path).read_text()), dtype=torch.float32, device=device) if rgf_path else None
+        pool = DriftPool.start(
+            ds, rows, getattr(args, "drift_goal_frac", 0.0), rng, getattr(args, "drift_rgf_frac", 0.5) if feedback else 0.0
+        )
         # Clip starts that leave room for a drift step inside the clip.
         rest_starts = np.intersect1d(clip_first_rows(ds), starts)
         print(f"drift pool: {args.drift_pool} rollouts; ground bounds {json.dumps(bounds)}", flush=True)
@@ -442,11 +497,13 @@ def train(args) -> dict:
                 rest_starts,
                 getattr(args, "drift_rest_frac", 0.0),
             )
-            losses["ground"], drift_floor, pool = drift_losses(model, ds, pool, args, gen, bounds)
-            losses["loss"] = losses["loss"] + args.w_ground * losses["ground"]
+            drift, pool = drift_losses(model, ds, pool, args, gen, bounds, feedback)
+            losses["ground"], losses["drift_floor"], losses["progress"] = drift["ground"], drift["floor"], drift["progress"]
+            losses["loss"] = losses["loss"] + args.w_ground * drift["ground"]
             if getattr(args, "w_floor", 0.0):
-                losses["loss"] = losses["loss"] + args.w_floor * drift_floor
-            losses["drift_floor"] = drift_floor
+                losses["loss"] = losses["loss"] + args.w_floor * drift["floor"]
+            if getattr(args, "w_progress", 0.0):
+                losses["loss"] = losses["loss"] + args.w_progress * drift["progress"]
         opt.zero_grad(set_to_none=True)
         losses["loss"].backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -471,6 +528,7 @@ def train(args) -> dict:
                 + (f"ground_cm {100 * math.sqrt(line['ground']):.2f} " if "ground" in line else "")
                 + f"floor_cm {100 * math.sqrt(line['floor']):.2f} "
                 + (f"drift_floor_cm {100 * math.sqrt(line['drift_floor']):.2f} " if "drift_floor" in line else "")
+                + (f"progress_mps {math.sqrt(line['progress']):.2f} " if "progress" in line else "")
                 + f"transitions/s {n_log / max(dt, 1e-9):.0f}",
                 flush=True,
             )

@@ -298,6 +298,7 @@ def test_the_drift_pool_skips_frames_without_gradients(trained):
     ck = torch.load(ckpt / "last.pt", weights_only=False)
     model = Comet(ck["cfg"])
     model.load_state_dict(ck["model"])
+    model.eval()  # no dropout: same seed, same step
     starts, _ = ds.starts("train", 4)
     pool = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 0.0, np.random.default_rng(0))
     bounds = {"foot": (0.0, 0.2), "pelvis": (0.5, 1.2)}
@@ -306,10 +307,83 @@ def test_the_drift_pool_skips_frames_without_gradients(trained):
     for skip in (0, 3):
         args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "2", "--drift-skip", str(skip), *SMALL])
         gen = torch.Generator().manual_seed(0)
-        ground, floor, moved = train.drift_losses(model, ds, pool, args, gen, bounds)
-        assert ground.requires_grad and torch.isfinite(ground) and torch.isfinite(floor)
+        losses, moved = train.drift_losses(model, ds, pool, args, gen, bounds)
+        assert losses["ground"].requires_grad and all(torch.isfinite(v) for v in losses.values())
         assert torch.equal(moved.goal_frames_left, pool.goal_frames_left - skip - 2)
         outs[skip] = moved.pose
     assert base.drift_skip == 0
     # Three more frames (same seed, different draws): the pool ends elsewhere.
     assert not torch.allclose(outs[0], outs[3])
+
+
+def _gmm_json(tmp_path, ds, k=2):
+    from comet_train import features as F
+
+    f = ds.poses[:, : F.RGF_DIM].double().numpy()
+    g = gmm.GaussianMixture(n_components=k, covariance_type="full", reg_covar=1e-3, random_state=0).fit(f[:200])
+    path = tmp_path / "gmm.json"
+    path.write_text(json.dumps({"means": g.means_.tolist(), "covariances": g.covariances_.tolist()}))
+    return path
+
+
+def test_the_progress_loss_asks_walkers_far_from_their_goal_for_pace(trained, tmp_path):
+    from comet_train.data import Dataset
+    from comet_train.model import Comet
+
+    data, ckpt, _ = trained
+    ds = Dataset(data)
+    ck = torch.load(ckpt / "last.pt", weights_only=False)
+    model = Comet(ck["cfg"])
+    model.load_state_dict(ck["model"])
+    model.eval()  # no dropout: same seed, same step
+    starts, _ = ds.starts("train", 4)
+    args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "2", "--progress-mps", "0.6", *SMALL])
+    bounds = {"foot": (0.0, 0.2), "pelvis": (0.5, 1.2)}
+    walkers = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 1.0, np.random.default_rng(0))
+    # Goals 100 m away: an untrained decoder walks nowhere near 0.6 m/s toward them, so the loss is positive.
+    far = train.new_goals(walkers, np.random.default_rng(0), 30.0)
+    far.goals[:, 0, :2] = far.root[:, :2] + 100.0
+    losses, _ = train.drift_losses(model, ds, far, args, torch.Generator().manual_seed(0), bounds)
+    assert losses["progress"] > 0 and losses["progress"].requires_grad
+    # Goal-free rollouts and goals within 1 m are free.
+    idle = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 0.0, np.random.default_rng(0))
+    losses, _ = train.drift_losses(model, ds, idle, args, torch.Generator().manual_seed(0), bounds)
+    assert float(losses["progress"]) == 0.0
+    near = replace_goals_at_pelvis(far)
+    losses, _ = train.drift_losses(model, ds, near, args, torch.Generator().manual_seed(0), bounds)
+    assert float(losses["progress"]) == 0.0
+
+
+def replace_goals_at_pelvis(pool):
+    goals = pool.goals.clone()
+    goals[:, 0, :2] = pool.root[:, :2]
+    return train.replace(pool, goals=goals)
+
+
+def test_the_drift_pool_runs_its_rgf_share_with_feedback(trained, tmp_path):
+    from comet_train.data import Dataset
+    from comet_train.model import Comet
+    from comet_train.rollout import Feedback
+
+    data, ckpt, _ = trained
+    ds = Dataset(data)
+    ck = torch.load(ckpt / "last.pt", weights_only=False)
+    model = Comet(ck["cfg"])
+    model.load_state_dict(ck["model"])
+    model.eval()  # no dropout: same seed, same step
+    starts, _ = ds.starts("train", 4)
+    args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "1", *SMALL])
+    bounds = {"foot": (0.0, 0.2), "pelvis": (0.5, 1.2)}
+    path = _gmm_json(tmp_path, ds)
+    fb = Feedback(json.loads(path.read_text()), alpha=0.5, dtype=torch.float32)
+    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:6]), 0.0, np.random.default_rng(0), rgf_frac=0.5)
+    assert 0 < int(pool.rgf.sum()) < 6
+    _, plain = train.drift_losses(model, ds, pool, args, torch.Generator().manual_seed(0), bounds)
+    _, fed = train.drift_losses(model, ds, pool, args, torch.Generator().manual_seed(0), bounds, fb)
+    moved = ~torch.isclose(plain.pose, fed.pose, atol=1e-6).all(-1)
+    assert torch.equal(moved, pool.rgf), "feedback changes exactly the rgf share"
+    # And through the trainer's options.
+    out = tmp_path / "rgf"
+    extra = ["--drift-pool", "8", "--drift-steps", "2", "--drift-goal-frac", "0.5", "--drift-rgf", str(path), "--w-progress", "1"]
+    state = train.train(train.parse_args(["--data", str(data), "--out", str(out), "--max-iters", "2", *extra, *SMALL]))
+    assert state["iter"] == 2
