@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Trains the default model in the six stages the committed one went through (models/README.md, "Training"):
+# Trains the default model in the nine stages the committed one went through (models/README.md, "Training"):
 # each stage resumes from OUT/last.pt with new rollout settings. Budgets are in training minutes (the
 # checkpoint's clock, cumulative); on a GPU pass --device cuda and the budgets are far more than needed.
 # Usage: models/train-default.sh DATA OUT [extra train arguments, e.g. --device cuda]
@@ -28,3 +28,18 @@ train --resume --epochs 80 --max-minutes 175 --steps 30 --tf-until 0 --ramp-unti
 #    resumed stage 6 from stage 5's checkpoint at 166.6 minutes (stage 5 stopped there).
 train --resume --epochs 80 --max-minutes 227 --steps 20 --tf-until 0 --ramp-until 0 --prior-z-frac 0.75 --lr 1e-4 \
   --decay-from 0.9 --drift-pool 256 --drift-steps 10 --drift-life-s 10 --drift-perturb-m 0.15 --w-ground 20 "$@"
+# 7-9. Drift pool 2: rollouts also start at clips' first frames, every foot joint pays for going under the
+#    floor, the pool lives 2 minutes (20 frames a step without gradients, 10 with) and half of it walks to pelvis
+#    goals with the runtime's guidance. Stage 7 was planned to 288 minutes and stopped at 259.7; stage 8 runs half
+#    the pool with RGF (the committed reference, models/rgf-walk-gmm.json) and asks walkers for pace, stopped at
+#    287.5; stage 9 asks only the RGF share for pace and weighs the ground loss higher.
+rgf="$here/rgf-walk-gmm.json"
+[ -f "$rgf" ] || { echo "$0: $rgf is missing (fit it: python -m comet_train.gmm, models/README.md)" >&2; exit 1; }
+pool2=(--steps 20 --tf-until 0 --ramp-until 0 --prior-z-frac 0.75 --lr 5e-5 --w-floor 2000 --rest-start-frac 0.2
+  --drift-pool 256 --drift-steps 10 --drift-skip 20 --drift-life-s 120 --drift-perturb-m 0.15 --drift-goal-frac 0.5
+  --drift-guidance 7 0.5)
+train --resume --epochs 80 --max-minutes 288 --stop-minutes 259.7 --decay-from 0.85 "${pool2[@]}" --w-ground 40 "$@"
+train --resume --epochs 80 --max-minutes 305 --stop-minutes 287.5 --decay-from 0.95 "${pool2[@]}" --w-ground 40 \
+  --drift-rgf "$rgf" --drift-rgf-frac 0.5 --w-progress 2 --progress-mps 0.6 "$@"
+train --resume --epochs 80 --max-minutes 313 --decay-from 0.95 "${pool2[@]}" --w-ground 60 \
+  --drift-rgf "$rgf" --drift-rgf-frac 0.5 --w-progress 2 --progress-mps 0.6 --progress-rgf-only "$@"

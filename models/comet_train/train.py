@@ -30,6 +30,13 @@ def parse_args(argv=None):
     p.add_argument("--out", required=True, help="checkpoint folder (last.pt, args.json, log.jsonl)")
     p.add_argument("--epochs", type=float, default=10.0, help="planned epochs (one epoch = as many transitions as training rows)")
     p.add_argument("--max-minutes", type=float, default=0.0, help="stop (and checkpoint) after this many minutes; 0 = no limit")
+    p.add_argument(
+        "--stop-minutes",
+        type=float,
+        default=0.0,
+        help="stop (and checkpoint) at this many training minutes without changing the schedules, which "
+        "--max-minutes sets; 0 = at --max-minutes",
+    )
     p.add_argument("--batch", type=int, default=512)
     p.add_argument("--lr", type=float, default=1e-4)
     p.add_argument("--steps", type=int, default=10, help="transitions per rollout (scheduled-sampling horizon)")
@@ -111,6 +118,12 @@ def parse_args(argv=None):
         "goal, the pelvis speed toward it short of --progress-mps ((m/s)², mean over those frames)",
     )
     p.add_argument("--progress-mps", type=float, default=0.6, help="pace the progress loss asks for, m/s")
+    p.add_argument(
+        "--progress-rgf-only",
+        action="store_true",
+        help="the progress loss only for the pool's --drift-rgf share (where feedback slows the walk down); the "
+        "rest get the ground losses alone",
+    )
     p.add_argument(
         "--w-floor",
         type=float,
@@ -322,7 +335,10 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     for _ in range(args.drift_steps):
         to_goal = goal_xy - root[:, :2].detach()
         dist = torch.linalg.vector_norm(to_goal, dim=-1)
-        far = (pool.walkers & (dist > 1.0)).float()
+        far = pool.walkers & (dist > 1.0)
+        if getattr(args, "progress_rgf_only", False):
+            far = far & (pool.rgf if pool.rgf is not None and rgf_rows is not None else torch.zeros_like(far))
+        far = far.float()
         previous_xy = root[:, :2]
         pose, root, pos, active = step(pose, root, active)
         lowest = pos[:, F.FOOT_JOINTS, 2].amin(-1)
@@ -516,8 +532,11 @@ def train(args) -> dict:
         acc["n"] = acc.get("n", 0) + 1
         epoch = state["transitions"] / rows_per_epoch
         end_of_epoch = state["iter"] % iters_per_epoch == 0
-        stop = (args.max_iters and state["iter"] >= args.max_iters) or (
-            args.max_minutes and time.time() - t_start > args.max_minutes * 60
+        elapsed = time.time() - t_start
+        stop = (
+            (args.max_iters and state["iter"] >= args.max_iters)
+            or (args.max_minutes and elapsed > args.max_minutes * 60)
+            or (getattr(args, "stop_minutes", 0.0) and elapsed > args.stop_minutes * 60)
         )
         if state["iter"] % args.log_every == 0 or end_of_epoch or stop or state["iter"] >= total_iters:
             dt = time.time() - t_log

@@ -349,6 +349,10 @@ def test_the_progress_loss_asks_walkers_far_from_their_goal_for_pace(trained, tm
     idle = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 0.0, np.random.default_rng(0))
     losses, _ = train.drift_losses(model, ds, idle, args, torch.Generator().manual_seed(0), bounds)
     assert float(losses["progress"]) == 0.0
+    # --progress-rgf-only: rollouts without feedback are free.
+    only = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "2", "--progress-rgf-only", *SMALL])
+    losses, _ = train.drift_losses(model, ds, far, only, torch.Generator().manual_seed(0), bounds)
+    assert float(losses["progress"]) == 0.0
     near = replace_goals_at_pelvis(far)
     losses, _ = train.drift_losses(model, ds, near, args, torch.Generator().manual_seed(0), bounds)
     assert float(losses["progress"]) == 0.0
@@ -387,3 +391,12 @@ def test_the_drift_pool_runs_its_rgf_share_with_feedback(trained, tmp_path):
     extra = ["--drift-pool", "8", "--drift-steps", "2", "--drift-goal-frac", "0.5", "--drift-rgf", str(path), "--w-progress", "1"]
     state = train.train(train.parse_args(["--data", str(data), "--out", str(out), "--max-iters", "2", *extra, *SMALL]))
     assert state["iter"] == 2
+
+
+def test_stop_minutes_ends_a_run_that_has_already_passed_it(trained, tmp_path):
+    data, _, _ = trained
+    out = tmp_path / "stop"
+    # A tiny budget already spent: the first iteration stops and checkpoints, though 50 epochs are planned.
+    args = train.parse_args(["--data", str(data), "--out", str(out), "--epochs", "50", "--stop-minutes", "1e-9", *SMALL])
+    state = train.train(args)
+    assert state["iter"] == 1 and (out / "last.pt").exists()

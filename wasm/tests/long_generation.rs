@@ -30,10 +30,10 @@ const SINK_M: f32 = 0.05;
 const FLOAT_M: f32 = 0.15;
 /// Share of frames that must be grounded (the target)…
 const GROUNDED_SHARE: f64 = 0.95;
-/// …which the committed model reaches with RGF on (99.3 % with the default intention guidance); the test holds
+/// …which the committed model reaches with RGF on (96.1 % with the default intention guidance); the test holds
 /// it to 90 % (float paths differ between CPUs, and long rollouts amplify them), so a regression still fails.
-/// RGF off has no floor: with goals the decoder still loses the floor (28.6 %; open gap, models/README.md
-/// "Limitations"; reported, not asserted).
+/// RGF off has no floor: with goals the decoder still lifts both feet off the floor for long stretches (48.0 %
+/// grounded; open gap, models/README.md "Limitations"; reported, not asserted).
 const GROUNDED_FLOOR_RGF_ON: f64 = 0.90;
 
 fn model_dir() -> PathBuf {
