@@ -41,7 +41,7 @@ pub struct EngineConfig {
     pub guidance: Guidance,
 }
 
-/// The default guidance: our model, trained for 48 epochs where the paper trained 1,800, steers weakly on its
+/// The default guidance: our model, trained for 59 epochs where the paper trained 1,800, steers weakly on its
 /// own; this makes it reach most goals (`models/README.md`, "Intention guidance").
 pub const DEFAULT_GUIDANCE: Guidance = Guidance { trajectory: 7.0, pose: 0.5 };
 
