@@ -291,14 +291,10 @@ def test_floor_loss_rest_starts_and_drift_skip_train(trained, tmp_path):
 
 def test_the_drift_pool_skips_frames_without_gradients(trained):
     from comet_train.data import Dataset
-    from comet_train.model import Comet
 
     data, ckpt, _ = trained
     ds = Dataset(data)
-    ck = torch.load(ckpt / "last.pt", weights_only=False)
-    model = Comet(ck["cfg"])
-    model.load_state_dict(ck["model"])
-    model.eval()  # no dropout: same seed, same step
+    model = _eval_model(ckpt)
     starts, _ = ds.starts("train", 4)
     pool = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 0.0, np.random.default_rng(0))
     bounds = {"foot": (0.0, 0.2), "pelvis": (0.5, 1.2)}
@@ -328,14 +324,10 @@ def _gmm_json(tmp_path, ds, k=2):
 
 def test_the_progress_loss_asks_walkers_far_from_their_goal_for_pace(trained, tmp_path):
     from comet_train.data import Dataset
-    from comet_train.model import Comet
 
     data, ckpt, _ = trained
     ds = Dataset(data)
-    ck = torch.load(ckpt / "last.pt", weights_only=False)
-    model = Comet(ck["cfg"])
-    model.load_state_dict(ck["model"])
-    model.eval()  # no dropout: same seed, same step
+    model = _eval_model(ckpt)
     starts, _ = ds.starts("train", 4)
     args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "2", "--progress-mps", "0.6", *SMALL])
     bounds = {"foot": (0.0, 0.2), "pelvis": (0.5, 1.2)}
@@ -366,15 +358,11 @@ def replace_goals_at_pelvis(pool):
 
 def test_the_drift_pool_runs_its_rgf_share_with_feedback(trained, tmp_path):
     from comet_train.data import Dataset
-    from comet_train.model import Comet
     from comet_train.rollout import Feedback
 
     data, ckpt, _ = trained
     ds = Dataset(data)
-    ck = torch.load(ckpt / "last.pt", weights_only=False)
-    model = Comet(ck["cfg"])
-    model.load_state_dict(ck["model"])
-    model.eval()  # no dropout: same seed, same step
+    model = _eval_model(ckpt)
     starts, _ = ds.starts("train", 4)
     args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "1", *SMALL])
     bounds = {"foot": (0.0, 0.2), "pelvis": (0.5, 1.2)}
@@ -400,3 +388,13 @@ def test_stop_minutes_ends_a_run_that_has_already_passed_it(trained, tmp_path):
     args = train.parse_args(["--data", str(data), "--out", str(out), "--epochs", "50", "--stop-minutes", "1e-9", *SMALL])
     state = train.train(args)
     assert state["iter"] == 1 and (out / "last.pt").exists()
+
+
+def _eval_model(ckpt):
+    """The fixture's checkpoint as a model in eval mode (no dropout: the same seed gives the same step)."""
+    from comet_train.model import Comet
+
+    ck = torch.load(ckpt / "last.pt", weights_only=False)
+    model = Comet(ck["cfg"])
+    model.load_state_dict(ck["model"])
+    return model.eval()
