@@ -332,13 +332,14 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
                 pose, root, _, active = step(pose, root, active)
     ground = floor = progress = 0.0
     goal_xy = pool.goals[:, 0, :2]
+    # Who pays the progress loss: the walkers, or with --progress-rgf-only those of them run with feedback.
+    pacers = pool.walkers
+    if getattr(args, "progress_rgf_only", False):
+        pacers = pacers & pool.rgf if rgf_rows is not None else torch.zeros_like(pacers)
     for _ in range(args.drift_steps):
         to_goal = goal_xy - root[:, :2].detach()
         dist = torch.linalg.vector_norm(to_goal, dim=-1)
-        far = pool.walkers & (dist > 1.0)
-        if getattr(args, "progress_rgf_only", False):
-            far = far & (pool.rgf if pool.rgf is not None and rgf_rows is not None else torch.zeros_like(far))
-        far = far.float()
+        far = (pacers & (dist > 1.0)).float()
         previous_xy = root[:, :2]
         pose, root, pos, active = step(pose, root, active)
         lowest = pos[:, F.FOOT_JOINTS, 2].amin(-1)
