@@ -95,6 +95,13 @@ def parse_args(argv=None):
     )
     p.add_argument("--w-ground", type=float, default=100.0, help="weight of the ground loss on the drift pool (m²)")
     p.add_argument(
+        "--w-ground-free",
+        type=float,
+        default=None,
+        help="weight of the ground loss on the drift pool's rollouts run without feedback (default --w-ground): "
+        "RGF pulls its share back to the pose manifold, the bare decoder must learn to stay on the floor alone",
+    )
+    p.add_argument(
         "--drift-skip",
         type=int,
         default=0,
@@ -296,7 +303,9 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     """Advances the drift pool by `--drift-skip` frames without gradients, then `--drift-steps` with them, free
     running with z ~ N(0, I) (the goal-carrying share toward its goals, with `--drift-guidance`; the `pool.rgf`
     share with `feedback` applied, as rollout.rollout does). Returns a dict of the graded frames' losses, m²
-    or (m/s)², each a mean per frame: `ground` (lowest foot joint and pelvis height outside the data's range),
+    or (m/s)², each a mean per frame: `ground` (lowest foot joint and pelvis height outside the data's range;
+    `ground_weighted` with the per-share weights of --w-ground / --w-ground-free, `ground_free` over the
+    rollouts without feedback),
     `floor` (`under_floor`), `progress` (goal-carrying rollouts farther than 1 m from their goal: pelvis speed
     toward it short of `--progress-mps`), and the detached new pool. These states are the model's own after
     seconds of free running, where the bare decoder drifts off the floor (models/README.md); the ground and
@@ -331,6 +340,12 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
             for _ in range(skip):
                 pose, root, _, active = step(pose, root, active)
     ground = floor = progress = 0.0
+    # Per-rollout ground weights: the share run without feedback may weigh more (--w-ground-free).
+    w_ground = torch.full((p,), float(getattr(args, "w_ground", 100.0)), device=pose.device)
+    free = ~pool.rgf if rgf_rows is not None else torch.ones(p, dtype=torch.bool, device=pose.device)
+    if getattr(args, "w_ground_free", None) is not None:
+        w_ground = torch.where(free, torch.full_like(w_ground, float(args.w_ground_free)), w_ground)
+    ground_weighted = ground_free = 0.0
     goal_xy = pool.goals[:, 0, :2]
     # Who pays the progress loss: the walkers, or with --progress-rgf-only those of them run with feedback.
     pacers = pool.walkers
@@ -343,13 +358,22 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         previous_xy = root[:, :2]
         pose, root, pos, active = step(pose, root, active)
         lowest = pos[:, F.FOOT_JOINTS, 2].amin(-1)
-        ground = ground + (outside(lowest, *bounds["foot"]) + outside(pose[:, F.POSE_HEIGHT], *bounds["pelvis"])).mean()
+        off_ground = outside(lowest, *bounds["foot"]) + outside(pose[:, F.POSE_HEIGHT], *bounds["pelvis"])
+        ground = ground + off_ground.mean()
+        ground_weighted = ground_weighted + (w_ground * off_ground).mean()
+        ground_free = ground_free + (off_ground * free).sum() / free.sum().clamp_min(1)
         floor = floor + under_floor(pos)
         speed = 30.0 * ((root[:, :2] - previous_xy) * to_goal).sum(-1) / dist.clamp_min(1e-6)
         progress = progress + (torch.relu(pace - speed) ** 2 * far).sum() / far.sum().clamp_min(1.0)
     left = pool.goal_frames_left - skip - args.drift_steps
     n = args.drift_steps
-    losses = {"ground": ground / n, "floor": floor / n, "progress": progress / n}
+    losses = {
+        "ground": ground / n,
+        "ground_weighted": ground_weighted / n,
+        "ground_free": ground_free / n,
+        "floor": floor / n,
+        "progress": progress / n,
+    }
     moved = replace(pool, pose=pose.detach(), root=root.detach(), goal_frames_left=left, rgf_active=active.detach())
     return losses, moved
 
@@ -516,7 +540,8 @@ def train(args) -> dict:
             )
             drift, pool = drift_losses(model, ds, pool, args, gen, bounds, feedback)
             losses["ground"], losses["drift_floor"], losses["progress"] = drift["ground"], drift["floor"], drift["progress"]
-            losses["loss"] = losses["loss"] + args.w_ground * drift["ground"]
+            losses["ground_free"] = drift["ground_free"]
+            losses["loss"] = losses["loss"] + drift["ground_weighted"]
             if getattr(args, "w_floor", 0.0):
                 losses["loss"] = losses["loss"] + args.w_floor * drift["floor"]
             if getattr(args, "w_progress", 0.0):
@@ -546,6 +571,7 @@ def train(args) -> dict:
                 f"epoch {epoch:.3f} iter {state['iter']} p_ar {p_ar:.2f} loss {line['loss']:.4f} rec {line['rec']:.4f} "
                 f"kl {line['kl']:.3f} pos_cm {100 * math.sqrt(line['pos']):.2f} ctrl_cm {100 * math.sqrt(line['ctrl']):.2f} "
                 + (f"ground_cm {100 * math.sqrt(line['ground']):.2f} " if "ground" in line else "")
+                + (f"ground_free_cm {100 * math.sqrt(line['ground_free']):.2f} " if "ground_free" in line else "")
                 + f"floor_cm {100 * math.sqrt(line['floor']):.2f} "
                 + (f"drift_floor_cm {100 * math.sqrt(line['drift_floor']):.2f} " if "drift_floor" in line else "")
                 + (f"progress_mps {math.sqrt(line['progress']):.2f} " if "progress" in line else "")

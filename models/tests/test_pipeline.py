@@ -381,6 +381,36 @@ def test_the_drift_pool_runs_its_rgf_share_with_feedback(trained, tmp_path):
     assert state["iter"] == 2
 
 
+def test_the_ground_loss_weighs_the_share_without_feedback_by_w_ground_free(trained, tmp_path):
+    from comet_train.data import Dataset
+    from comet_train.rollout import Feedback
+
+    data, ckpt, _ = trained
+    ds = Dataset(data)
+    model = _eval_model(ckpt)
+    starts, _ = ds.starts("train", 4)
+    # Bounds no pose of the fixture meets, so every rollout pays the ground loss.
+    bounds = {"foot": (5.0, 6.0), "pelvis": (5.0, 6.0)}
+    fb = Feedback(json.loads(_gmm_json(tmp_path, ds).read_text()), dtype=torch.float32)
+    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:6]), 0.0, np.random.default_rng(0), rgf_frac=0.5)
+    free = ~pool.rgf
+    assert 0 < int(free.sum()) < 6
+
+    def losses(*weights):
+        args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "2", *weights, *SMALL])
+        return train.drift_losses(model, ds, pool, args, torch.Generator().manual_seed(0), bounds, fb)[0]
+
+    same = losses("--w-ground", "3")
+    assert float(same["ground"]) > 0
+    assert torch.isclose(same["ground_weighted"], 3 * same["ground"])
+    rgf_only = losses("--w-ground", "1", "--w-ground-free", "0")
+    free_only = losses("--w-ground", "0", "--w-ground-free", "1")
+    assert float(rgf_only["ground_weighted"]) > 0 and float(free_only["ground_weighted"]) > 0
+    assert torch.isclose(rgf_only["ground_weighted"] + free_only["ground_weighted"], same["ground"])
+    # ground_free is the mean over the share without feedback alone.
+    assert torch.isclose(free_only["ground_weighted"] * 6 / int(free.sum()), free_only["ground_free"])
+
+
 def test_stop_minutes_ends_a_run_that_has_already_passed_it(trained, tmp_path):
     data, _, _ = trained
     out = tmp_path / "stop"
