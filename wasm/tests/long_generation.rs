@@ -154,7 +154,9 @@ fn ten_minutes_with_goals_stay_finite_and_grounded() {
     }
     for (name, reference) in configs {
         let model = Model::load(&onnx, &meta).expect("model");
-        let r = run(model, &initial, reference, 7);
+        // COMET_LONG_SEED overrides the seed (engine and goals) for experiments.
+        let seed = std::env::var("COMET_LONG_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(7);
+        let r = run(model, &initial, reference, seed);
         println!(
             "long-run: {{\"rgf\": \"{name}\", \"minutes\": {MINUTES}, \"grounded_share\": {:.4}, \"floating_share\": {:.4}, \
              \"sunk_share\": {:.4}, \"lowest_foot_m\": [{:.3}, {:.3}], \"pelvis_height_m\": [{:.3}, {:.3}], \
