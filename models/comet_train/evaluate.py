@@ -15,6 +15,20 @@ from .rollout import Feedback, rollout
 from .verify import held_out_start
 
 
+# A pose no person stands or walks in (as wasm/tests/long_generation.rs): the head under 1 m or an ankle over
+# 0.7 m (the training data's extremes: 1.06 m, 0.1 % quantile, and 0.64 m, the maximum).
+HEAD_MIN_M = 1.0
+ANKLE_MAX_M = 0.7
+HEAD, ANKLES = F.JOINT_NAMES.index("head"), [F.JOINT_NAMES.index("left_ankle"), F.JOINT_NAMES.index("right_ankle")]
+
+
+def off_body_share(pos: torch.Tensor) -> float:
+    """Share of the frames of pos [..., 22, 3] whose body leaves the heights a standing or walking person
+    reaches: one foot can be down while the other leg is raised above the pelvis, which the floor misses."""
+    off = (pos[..., HEAD, 2] < HEAD_MIN_M) | (pos[..., ANKLES, 2] > ANKLE_MAX_M).any(-1)
+    return float(off.float().mean())
+
+
 def free_rollout(decoder, ds, row, seconds, trials, seed, rgf=None):
     """`trials` goal-free rollouts of `seconds` from one held-out pose: finiteness, heights, floor contact."""
     steps = int(seconds * 30)
@@ -42,6 +56,7 @@ def free_rollout(decoder, ds, row, seconds, trials, seed, rgf=None):
         "lowest_foot_z_m": float(feet_z.min()),
         "mean_lowest_joint_z_m": float(lowest.mean()),
         "feet_above_floor": bool(feet_z.min() > -0.05),
+        "off_body_share": off_body_share(pos),
         "distance_travelled_m": [float(travel.min()), float(travel.max())],
     }
 
@@ -76,6 +91,7 @@ def goal_reaching(decoder, ds, row, trials, seed, distance=3.0, seconds=8.0, rad
         "min_distance_m_median": float(d3.median()),
         "min_distance_m_mean": float(d3.mean()),
         "finite": bool(torch.isfinite(poses).all()),
+        "off_body_share": off_body_share(pos),
     }
 
 

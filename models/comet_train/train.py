@@ -95,6 +95,12 @@ def parse_args(argv=None):
     )
     p.add_argument("--w-ground", type=float, default=100.0, help="weight of the ground loss on the drift pool (m²)")
     p.add_argument(
+        "--ground-every-joint",
+        action="store_true",
+        help="the ground loss also counts every joint's height outside the data's range, so a pose with one foot "
+        "down and the other leg raised above the pelvis pays as a floating one does",
+    )
+    p.add_argument(
         "--w-ground-free",
         type=float,
         default=None,
@@ -229,14 +235,16 @@ def under_floor(pos: torch.Tensor) -> torch.Tensor:
 
 
 def ground_bounds(ds, rng: np.random.Generator, samples: int = 50_000) -> dict:
-    """The training split's range of the lowest foot joint's height and of the pelvis height (0.1–99.9 %), m."""
+    """The training split's range (0.1–99.9 %, m) of the lowest foot joint's height, of the pelvis height and of
+    every joint's height (`joints`, [22][lo, hi])."""
     rows = ds.rows("train")
     pick = torch.from_numpy(rng.choice(rows, size=min(samples, len(rows)), replace=False)).to(ds.poses.device)
     lowest = ds.positions[pick][:, F.FOOT_JOINTS, 2].amin(-1)
     height = ds.poses[pick, F.POSE_HEIGHT]
     q = torch.tensor([0.001, 0.999], device=lowest.device)
     (f_lo, f_hi), (h_lo, h_hi) = torch.quantile(lowest, q).tolist(), torch.quantile(height, q).tolist()
-    return {"foot": (f_lo, f_hi), "pelvis": (h_lo, h_hi)}
+    joints = torch.quantile(ds.positions[pick][:, :, 2], q, dim=0).T.tolist()
+    return {"foot": (f_lo, f_hi), "pelvis": (h_lo, h_hi), "joints": joints}
 
 
 def outside(x: torch.Tensor, lo: float, hi: float) -> torch.Tensor:
@@ -303,7 +311,8 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     """Advances the drift pool by `--drift-skip` frames without gradients, then `--drift-steps` with them, free
     running with z ~ N(0, I) (the goal-carrying share toward its goals, with `--drift-guidance`; the `pool.rgf`
     share with `feedback` applied, as rollout.rollout does). Returns a dict of the graded frames' losses, m²
-    or (m/s)², each a mean per frame: `ground` (lowest foot joint and pelvis height outside the data's range;
+    or (m/s)², each a mean per frame: `ground` (lowest foot joint and pelvis height outside the data's range, with
+    --ground-every-joint every joint's height too;
     `ground_weighted` with the per-share weights of --w-ground / --w-ground-free, `ground_free` over the
     rollouts without feedback),
     `floor` (`under_floor`), `progress` (goal-carrying rollouts farther than 1 m from their goal: pelvis speed
@@ -346,6 +355,9 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     if getattr(args, "w_ground_free", None) is not None:
         w_ground = torch.where(free, torch.full_like(w_ground, float(args.w_ground_free)), w_ground)
     ground_weighted = ground_free = 0.0
+    joint_lo = joint_hi = None
+    if getattr(args, "ground_every_joint", False):
+        joint_lo, joint_hi = torch.tensor(bounds["joints"], dtype=pose.dtype, device=pose.device).unbind(-1)
     goal_xy = pool.goals[:, 0, :2]
     # Who pays the progress loss: the walkers, or with --progress-rgf-only those of them run with feedback.
     pacers = pool.walkers
@@ -359,6 +371,8 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         pose, root, pos, active = step(pose, root, active)
         lowest = pos[:, F.FOOT_JOINTS, 2].amin(-1)
         off_ground = outside(lowest, *bounds["foot"]) + outside(pose[:, F.POSE_HEIGHT], *bounds["pelvis"])
+        if joint_lo is not None:
+            off_ground = off_ground + outside(pos[..., 2], joint_lo, joint_hi).sum(-1)
         ground = ground + off_ground.mean()
         ground_weighted = ground_weighted + (w_ground * off_ground).mean()
         ground_free = ground_free + (off_ground * free).sum() / free.sum().clamp_min(1)

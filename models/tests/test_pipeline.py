@@ -411,6 +411,30 @@ def test_the_ground_loss_weighs_the_share_without_feedback_by_w_ground_free(trai
     assert torch.isclose(free_only["ground_weighted"] * 6 / int(free.sum()), free_only["ground_free"])
 
 
+def test_ground_every_joint_counts_each_joint_height_outside_the_data_range(trained):
+    from comet_train.data import Dataset
+
+    data, ckpt, _ = trained
+    ds = Dataset(data)
+    model = _eval_model(ckpt)
+    starts, _ = ds.starts("train", 4)
+    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 0.0, np.random.default_rng(0))
+    # The lowest foot and the pelvis are in range; every joint's range is far above the fixture's poses.
+    bounds = {"foot": (-10.0, 10.0), "pelvis": (-10.0, 10.0), "joints": [[5.0, 6.0]] * 22}
+
+    def ground(*flags):
+        args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "1", *flags, *SMALL])
+        return train.drift_losses(model, ds, pool, args, torch.Generator().manual_seed(0), bounds)
+
+    assert float(ground()[0]["ground"]) == 0.0
+    losses, moved = ground("--ground-every-joint")
+    z = train.F.world_positions(moved.pose, moved.root)[..., 2]
+    assert torch.isclose(losses["ground"], (torch.relu(5.0 - z) ** 2).sum(-1).mean())
+    # The bounds the trainer computes hold the data's own poses.
+    b = train.ground_bounds(ds, np.random.default_rng(0))
+    assert len(b["joints"]) == 22 and all(lo <= hi for lo, hi in b["joints"])
+
+
 def test_stop_minutes_ends_a_run_that_has_already_passed_it(trained, tmp_path):
     data, _, _ = trained
     out = tmp_path / "stop"

@@ -4,7 +4,9 @@
 //!
 //! Grounded, per frame: the lowest of the four foot joints (ankles, toes) lies between [`SINK_M`] below and
 //! [`FLOAT_M`] above the floor; walking always keeps one foot down, so a frame outside that band is a sunk or
-//! floating character. The report line (`long-run: {...}`) carries the numbers for docs/benchmarks.md.
+//! floating character. Grounded is not enough: one foot can stay down while the other leg is raised above the
+//! pelvis, so the run also counts the frames whose body is off (see [`off_body`]). The report line
+//! (`long-run: {...}`) carries the numbers for docs/benchmarks.md.
 //! `COMET_MODEL_DIR` points at another model folder.
 
 use std::path::PathBuf;
@@ -28,6 +30,8 @@ const GOAL_EVERY_FRAMES: usize = 4 * FPS;
 const GOAL_DISTANCE_M: (f32, f32) = (1.0, 3.0);
 const SINK_M: f32 = 0.05;
 const FLOAT_M: f32 = 0.15;
+const HEAD_MIN_M: f32 = 1.0;
+const ANKLE_MAX_M: f32 = 0.7;
 /// Share of frames that must be grounded (the target)…
 const GROUNDED_SHARE: f64 = 0.95;
 /// …which the committed model reaches with RGF on (96.1 % with the default intention guidance); the test holds
@@ -67,6 +71,17 @@ struct Run {
     goals_reached: usize,
     goals: usize,
     recovered_steps: u64,
+    /// Frames whose body leaves the heights a standing or walking person reaches (see [`off_body`]).
+    off_body_share: f64,
+}
+
+/// A pose no person walks in: the head under [`HEAD_MIN_M`] or an ankle over [`ANKLE_MAX_M`] (the training
+/// data's extremes are 1.06 m and 0.64 m, 0.1 % and 100 % quantiles). A frame can be grounded and still off:
+/// one foot down, the other leg raised above the pelvis.
+fn off_body(p: &[Vec3]) -> bool {
+    p[CanonicalJoint::Head.index()].z < HEAD_MIN_M
+        || p[CanonicalJoint::LeftAnkle.index()].z > ANKLE_MAX_M
+        || p[CanonicalJoint::RightAnkle.index()].z > ANKLE_MAX_M
 }
 
 fn run(model: Model, initial: &PoseState, reference: Option<Reference>, seed: u64) -> Run {
@@ -89,7 +104,7 @@ fn run(model: Model, initial: &PoseState, reference: Option<Reference>, seed: u6
     let frames = MINUTES * 60 * FPS;
     let feet =
         [CanonicalJoint::LeftAnkle, CanonicalJoint::RightAnkle, CanonicalJoint::LeftFoot, CanonicalJoint::RightFoot];
-    let (mut grounded, mut floating, mut sunk) = (0usize, 0usize, 0usize);
+    let (mut grounded, mut floating, mut sunk, mut off) = (0usize, 0usize, 0usize, 0usize);
     let mut lowest_range = (f32::INFINITY, f32::NEG_INFINITY);
     let mut height_range = (f32::INFINITY, f32::NEG_INFINITY);
     let (mut goals, mut reached, mut goal_xy, mut this_reached) = (0, 0, Vec2::ZERO, false);
@@ -111,6 +126,7 @@ fn run(model: Model, initial: &PoseState, reference: Option<Reference>, seed: u6
         let pelvis: Vec3 = p[CanonicalJoint::Pelvis.index()];
         lowest_range = (lowest_range.0.min(lowest), lowest_range.1.max(lowest));
         height_range = (height_range.0.min(pelvis.z), height_range.1.max(pelvis.z));
+        off += usize::from(off_body(p));
         if lowest < -SINK_M {
             sunk += 1;
         } else if lowest > FLOAT_M {
@@ -133,6 +149,7 @@ fn run(model: Model, initial: &PoseState, reference: Option<Reference>, seed: u6
         goals_reached: reached,
         goals,
         recovered_steps: engine.recovered_steps,
+        off_body_share: off as f64 / frames as f64,
     }
 }
 
@@ -160,7 +177,7 @@ fn ten_minutes_with_goals_stay_finite_and_grounded() {
         println!(
             "long-run: {{\"rgf\": \"{name}\", \"minutes\": {MINUTES}, \"grounded_share\": {:.4}, \"floating_share\": {:.4}, \
              \"sunk_share\": {:.4}, \"lowest_foot_m\": [{:.3}, {:.3}], \"pelvis_height_m\": [{:.3}, {:.3}], \
-             \"goals_reached\": {}, \"goals\": {}, \"recovered_steps\": {}}}",
+             \"goals_reached\": {}, \"goals\": {}, \"recovered_steps\": {}, \"off_body_share\": {:.4}}}",
             r.grounded_share,
             r.floating_share,
             r.sunk_share,
@@ -170,7 +187,8 @@ fn ten_minutes_with_goals_stay_finite_and_grounded() {
             r.pelvis_height_m.1,
             r.goals_reached,
             r.goals,
-            r.recovered_steps
+            r.recovered_steps,
+            r.off_body_share
         );
         assert_eq!(r.frames, MINUTES * 60 * FPS);
         if r.recovered_steps > 0 {
