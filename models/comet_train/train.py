@@ -101,6 +101,13 @@ def parse_args(argv=None):
         "down and the other leg raised above the pelvis pays as a floating one does",
     )
     p.add_argument(
+        "--joint-quantile",
+        type=float,
+        default=0.001,
+        help="--ground-every-joint's range of each joint's height: from this quantile of the data to 1 minus it "
+        "(0.01 also counts the crouched, hunched walk that the data's extremes still allow)",
+    )
+    p.add_argument(
         "--w-ground-free",
         type=float,
         default=None,
@@ -234,16 +241,17 @@ def under_floor(pos: torch.Tensor) -> torch.Tensor:
     return torch.relu(-pos[:, F.FOOT_JOINTS, 2]).pow(2).sum(-1).mean()
 
 
-def ground_bounds(ds, rng: np.random.Generator, samples: int = 50_000) -> dict:
-    """The training split's range (0.1–99.9 %, m) of the lowest foot joint's height, of the pelvis height and of
-    every joint's height (`joints`, [22][lo, hi])."""
+def ground_bounds(ds, rng: np.random.Generator, samples: int = 50_000, joint_quantile: float = 0.001) -> dict:
+    """The training split's range (0.1–99.9 %, m) of the lowest foot joint's height and of the pelvis height, and
+    of every joint's height (`joints`, [22][lo, hi], between the `joint_quantile` and 1 − `joint_quantile`)."""
     rows = ds.rows("train")
     pick = torch.from_numpy(rng.choice(rows, size=min(samples, len(rows)), replace=False)).to(ds.poses.device)
     lowest = ds.positions[pick][:, F.FOOT_JOINTS, 2].amin(-1)
     height = ds.poses[pick, F.POSE_HEIGHT]
     q = torch.tensor([0.001, 0.999], device=lowest.device)
     (f_lo, f_hi), (h_lo, h_hi) = torch.quantile(lowest, q).tolist(), torch.quantile(height, q).tolist()
-    joints = torch.quantile(ds.positions[pick][:, :, 2], q, dim=0).T.tolist()
+    qj = torch.tensor([joint_quantile, 1.0 - joint_quantile], device=lowest.device)
+    joints = torch.quantile(ds.positions[pick][:, :, 2], qj, dim=0).T.tolist()
     return {"foot": (f_lo, f_hi), "pelvis": (h_lo, h_hi), "joints": joints}
 
 
@@ -505,7 +513,7 @@ def train(args) -> dict:
     )
     pool = bounds = rest_starts = feedback = None
     if getattr(args, "drift_pool", 0) > 0:
-        bounds = ground_bounds(ds, np.random.default_rng(7))
+        bounds = ground_bounds(ds, np.random.default_rng(7), joint_quantile=getattr(args, "joint_quantile", 0.001))
         rows = torch.from_numpy(starts[rng.integers(0, len(starts), size=args.drift_pool)]).to(device)
         rgf_path = getattr(args, "drift_rgf", None)
         feedback = Feedback(json.loads(Path(rgf_path).read_text()), dtype=torch.float32, device=device) if rgf_path else None

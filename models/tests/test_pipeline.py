@@ -433,6 +433,8 @@ def test_ground_every_joint_counts_each_joint_height_outside_the_data_range(trai
     # The bounds the trainer computes hold the data's own poses.
     b = train.ground_bounds(ds, np.random.default_rng(0))
     assert len(b["joints"]) == 22 and all(lo <= hi for lo, hi in b["joints"])
+    narrow = train.ground_bounds(ds, np.random.default_rng(0), joint_quantile=0.1)
+    assert all(w[0] >= b_[0] and w[1] <= b_[1] for w, b_ in zip(narrow["joints"], b["joints"]))
 
 
 def test_stop_minutes_ends_a_run_that_has_already_passed_it(trained, tmp_path):

@@ -73,6 +73,8 @@ struct Run {
     recovered_steps: u64,
     /// Frames whose body leaves the heights a standing or walking person reaches (see [`off_body`]).
     off_body_share: f64,
+    /// Median head height (the data's median: 1.33 m standing or walking upright; lower is hunched).
+    head_median_m: f32,
 }
 
 /// A pose no person walks in: the head under [`HEAD_MIN_M`] or an ankle over [`ANKLE_MAX_M`] (the training
@@ -107,6 +109,7 @@ fn run(model: Model, initial: &PoseState, reference: Option<Reference>, seed: u6
     let (mut grounded, mut floating, mut sunk, mut off) = (0usize, 0usize, 0usize, 0usize);
     let mut lowest_range = (f32::INFINITY, f32::NEG_INFINITY);
     let mut height_range = (f32::INFINITY, f32::NEG_INFINITY);
+    let mut head_heights = Vec::with_capacity(frames);
     let (mut goals, mut reached, mut goal_xy, mut this_reached) = (0, 0, Vec2::ZERO, false);
     for frame in 0..frames {
         if frame % GOAL_EVERY_FRAMES == 0 {
@@ -127,6 +130,7 @@ fn run(model: Model, initial: &PoseState, reference: Option<Reference>, seed: u6
         lowest_range = (lowest_range.0.min(lowest), lowest_range.1.max(lowest));
         height_range = (height_range.0.min(pelvis.z), height_range.1.max(pelvis.z));
         off += usize::from(off_body(p));
+        head_heights.push(p[CanonicalJoint::Head.index()].z);
         if lowest < -SINK_M {
             sunk += 1;
         } else if lowest > FLOAT_M {
@@ -150,7 +154,13 @@ fn run(model: Model, initial: &PoseState, reference: Option<Reference>, seed: u6
         goals,
         recovered_steps: engine.recovered_steps,
         off_body_share: off as f64 / frames as f64,
+        head_median_m: median(&mut head_heights),
     }
+}
+
+fn median(values: &mut [f32]) -> f32 {
+    values.sort_by(f32::total_cmp);
+    values.get(values.len() / 2).copied().unwrap_or(f32::NAN)
 }
 
 #[test]
@@ -177,7 +187,7 @@ fn ten_minutes_with_goals_stay_finite_and_grounded() {
         println!(
             "long-run: {{\"rgf\": \"{name}\", \"minutes\": {MINUTES}, \"grounded_share\": {:.4}, \"floating_share\": {:.4}, \
              \"sunk_share\": {:.4}, \"lowest_foot_m\": [{:.3}, {:.3}], \"pelvis_height_m\": [{:.3}, {:.3}], \
-             \"goals_reached\": {}, \"goals\": {}, \"recovered_steps\": {}, \"off_body_share\": {:.4}}}",
+             \"goals_reached\": {}, \"goals\": {}, \"recovered_steps\": {}, \"off_body_share\": {:.4}, \"head_median_m\": {:.3}}}",
             r.grounded_share,
             r.floating_share,
             r.sunk_share,
@@ -188,7 +198,8 @@ fn ten_minutes_with_goals_stay_finite_and_grounded() {
             r.goals_reached,
             r.goals,
             r.recovered_steps,
-            r.off_body_share
+            r.off_body_share,
+            r.head_median_m
         );
         assert_eq!(r.frames, MINUTES * 60 * FPS);
         if r.recovered_steps > 0 {
