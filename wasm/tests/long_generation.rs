@@ -39,6 +39,12 @@ const GROUNDED_SHARE: f64 = 0.95;
 /// RGF off has no floor: with goals the decoder still lifts both feet off the floor for long stretches (48.0 %
 /// grounded; open gap, models/README.md "Limitations"; reported, not asserted).
 const GROUNDED_FLOOR_RGF_ON: f64 = 0.90;
+/// The demo page's α (web/index.html): with the paper's 0.01 the shipped decoder walks with one leg raised above
+/// the pelvis (98 % of the frames off, reported, not asserted); with 0.1 it walks upright, grounded on 99.5–99.9 %
+/// of the frames and off on 0.9–4.5 % over six seeds. That run is held to the grounded target and to
+/// [`OFF_BODY_MAX_APP`].
+const APP_ALPHA: f32 = 0.1;
+const OFF_BODY_MAX_APP: f64 = 0.10;
 
 fn model_dir() -> PathBuf {
     std::env::var_os("COMET_MODEL_DIR")
@@ -86,10 +92,8 @@ fn off_body(p: &[Vec3]) -> bool {
         || p[CanonicalJoint::RightAnkle.index()].z > ANKLE_MAX_M
 }
 
-fn run(model: Model, initial: &PoseState, reference: Option<Reference>, seed: u64) -> Run {
+fn run(model: Model, initial: &PoseState, reference: Option<Reference>, alpha: f32, seed: u64) -> Run {
     let rgf = reference.is_some();
-    // COMET_LONG_ALPHA overrides α for experiments (the default run uses the paper's).
-    let alpha = std::env::var("COMET_LONG_ALPHA").ok().and_then(|a| a.parse().ok()).unwrap_or(DEFAULT_ALPHA);
     let feedback = FeedbackConfig { enabled: rgf, alpha, ..Default::default() };
     // COMET_LONG_GUIDANCE=trajectory,pose overrides the intention guidance likewise.
     let guidance = std::env::var("COMET_LONG_GUIDANCE")
@@ -174,18 +178,23 @@ fn ten_minutes_with_goals_stay_finite_and_grounded() {
     };
     let gmm = std::fs::read_to_string(dir.join("rgf-walk-gmm.json")).ok().map(|t| Gmm::from_json(&t).expect("gmm"));
     let mut failures = Vec::new();
-    let mut configs = vec![("off", None)];
+    // COMET_LONG_ALPHA overrides the paper's α for experiments.
+    let alpha = std::env::var("COMET_LONG_ALPHA").ok().and_then(|a| a.parse().ok()).unwrap_or(DEFAULT_ALPHA);
+    let mut configs = vec![("off", None, alpha)];
     match gmm {
-        Some(g) => configs.push(("on", Some(Reference::Mixture(g)))),
-        None => eprintln!("no rgf-walk-gmm.json: RGF-on run skipped"),
+        Some(g) => {
+            configs.push(("on", Some(Reference::Mixture(g.clone())), alpha));
+            configs.push(("on, app alpha", Some(Reference::Mixture(g)), APP_ALPHA));
+        }
+        None => eprintln!("no rgf-walk-gmm.json: RGF-on runs skipped"),
     }
-    for (name, reference) in configs {
+    for (name, reference, alpha) in configs {
         let model = Model::load(&onnx, &meta).expect("model");
         // COMET_LONG_SEED overrides the seed (engine and goals) for experiments.
         let seed = std::env::var("COMET_LONG_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(7);
-        let r = run(model, &initial, reference, seed);
+        let r = run(model, &initial, reference, alpha, seed);
         println!(
-            "long-run: {{\"rgf\": \"{name}\", \"minutes\": {MINUTES}, \"grounded_share\": {:.4}, \"floating_share\": {:.4}, \
+            "long-run: {{\"rgf\": \"{name}\", \"alpha\": {alpha}, \"minutes\": {MINUTES}, \"grounded_share\": {:.4}, \"floating_share\": {:.4}, \
              \"sunk_share\": {:.4}, \"lowest_foot_m\": [{:.3}, {:.3}], \"pelvis_height_m\": [{:.3}, {:.3}], \
              \"goals_reached\": {}, \"goals\": {}, \"recovered_steps\": {}, \"off_body_share\": {:.4}, \"head_median_m\": {:.3}}}",
             r.grounded_share,
@@ -205,7 +214,21 @@ fn ten_minutes_with_goals_stay_finite_and_grounded() {
         if r.recovered_steps > 0 {
             failures.push(format!("RGF {name}: {} steps recovered from a non-finite update", r.recovered_steps));
         }
-        let floor = if name == "on" { GROUNDED_FLOOR_RGF_ON.min(GROUNDED_SHARE) } else { 0.0 };
+        let floor = match name {
+            "off" => 0.0,
+            "on" => GROUNDED_FLOOR_RGF_ON,
+            _ => GROUNDED_SHARE,
+        };
+        if name != "on, app alpha" && r.off_body_share > OFF_BODY_MAX_APP {
+            eprintln!("open gap: RGF {name}: the body is off in {:.1}% of frames", 100.0 * r.off_body_share);
+        }
+        if name == "on, app alpha" && r.off_body_share > OFF_BODY_MAX_APP {
+            failures.push(format!(
+                "RGF {name}: the body is off in {:.1}% of frames (head {:.2} m median)",
+                100.0 * r.off_body_share,
+                r.head_median_m
+            ));
+        }
         if r.grounded_share < GROUNDED_SHARE {
             eprintln!(
                 "open gap: RGF {name} grounded on {:.1}% of frames, target {:.0}%",
