@@ -89,11 +89,15 @@ class Feedback:
         self.means, self.whiten = self.means.to(dtype=dtype, device=device), self.whiten.to(dtype=dtype, device=device)
         self.alpha, self.stop_m = alpha, stop_m
 
+    def distances2(self, pose):
+        """Squared Mahalanobis distance of each pose's f to every component, [B, K]."""
+        f = pose[:, : F.RGF_DIM].to(self.means.dtype)
+        diff = f[:, None, :] - self.means[None]
+        return torch.einsum("kij,bkj->bki", self.whiten, diff).pow(2).sum(-1)
+
     def correct(self, delta, next_pose, next_root, goals, goal_mask, active):
         f = next_pose[:, : F.RGF_DIM].to(self.means.dtype)
-        diff = f[:, None, :] - self.means[None]
-        d2 = torch.einsum("kij,bkj->bki", self.whiten, diff).pow(2).sum(-1)
-        nearest = d2.argmin(-1)
+        nearest = self.distances2(next_pose).argmin(-1)
         corr = (self.alpha * (self.means[nearest] - f)).float() * active[:, None].float()
         delta = delta.clone()
         delta[:, F.DELTA_HEIGHT] += corr[:, 0]

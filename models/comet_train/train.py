@@ -131,6 +131,20 @@ def parse_args(argv=None):
     )
     p.add_argument("--drift-rgf-frac", type=float, default=0.5, help="share of the drift pool run with --drift-rgf")
     p.add_argument(
+        "--w-manifold",
+        type=float,
+        default=0.0,
+        help="weight of the manifold loss on the drift pool (needs --drift-rgf): per frame, how far the log of the "
+        "squared Mahalanobis distance to the nearest component of that GMM lies above the log of the data's "
+        "--manifold-quantile of it, squared; a pose with one leg raised above the pelvis is grounded but far off",
+    )
+    p.add_argument(
+        "--manifold-quantile",
+        type=float,
+        default=0.99,
+        help="--w-manifold's threshold: this quantile of the training frames' squared distance to the nearest component",
+    )
+    p.add_argument(
         "--w-progress",
         type=float,
         default=0.0,
@@ -255,6 +269,16 @@ def ground_bounds(ds, rng: np.random.Generator, samples: int = 50_000, joint_qua
     return {"foot": (f_lo, f_hi), "pelvis": (h_lo, h_hi), "joints": joints}
 
 
+def manifold_threshold(ds, feedback: Feedback, rng: np.random.Generator, quantile: float, samples: int = 20_000) -> float:
+    """The `quantile` of the training frames' squared Mahalanobis distance to the nearest component of `feedback`'s
+    GMM (the floor under which --w-manifold charges nothing)."""
+    rows = ds.rows("train")
+    pick = torch.from_numpy(rng.choice(rows, size=min(samples, len(rows)), replace=False)).to(ds.poses.device)
+    with torch.no_grad():
+        d2 = torch.cat([feedback.distances2(ds.poses[c]).amin(-1) for c in pick.split(2048)])
+    return float(torch.quantile(d2.double(), quantile))
+
+
 def outside(x: torch.Tensor, lo: float, hi: float) -> torch.Tensor:
     """Squared distance of x outside [lo, hi] (0 inside)."""
     return torch.relu(x - hi) ** 2 + torch.relu(lo - x) ** 2
@@ -324,7 +348,8 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     `ground_weighted` with the per-share weights of --w-ground / --w-ground-free, `ground_free` over the
     rollouts without feedback),
     `floor` (`under_floor`), `progress` (goal-carrying rollouts farther than 1 m from their goal: pelvis speed
-    toward it short of `--progress-mps`), and the detached new pool. These states are the model's own after
+    toward it short of `--progress-mps`), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the
+    nearest component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), and the detached new pool. These states are the model's own after
     seconds of free running, where the bare decoder drifts off the floor (models/README.md); the ground and
     floor losses are zero wherever the data's range holds."""
     st = ds.stats
@@ -356,7 +381,10 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         with torch.no_grad():
             for _ in range(skip):
                 pose, root, _, active = step(pose, root, active)
-    ground = floor = progress = 0.0
+    ground = floor = progress = manifold = 0.0
+    w_manifold = getattr(args, "w_manifold", 0.0)
+    if w_manifold and (feedback is None or bounds.get("manifold_d2") is None):
+        raise ValueError("--w-manifold needs --drift-rgf (the GMM it measures against)")
     # Per-rollout ground weights: the share run without feedback may weigh more (--w-ground-free).
     w_ground = torch.full((p,), float(getattr(args, "w_ground", 100.0)), device=pose.device)
     free = ~pool.rgf if rgf_rows is not None else torch.ones(p, dtype=torch.bool, device=pose.device)
@@ -385,6 +413,9 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         ground_weighted = ground_weighted + (w_ground * off_ground).mean()
         ground_free = ground_free + (off_ground * free).sum() / free.sum().clamp_min(1)
         floor = floor + under_floor(pos)
+        if w_manifold:
+            d2 = feedback.distances2(pose).amin(-1).clamp_min(1e-12)
+            manifold = manifold + torch.relu(torch.log(d2) - math.log(bounds["manifold_d2"])).pow(2).mean()
         speed = 30.0 * ((root[:, :2] - previous_xy) * to_goal).sum(-1) / dist.clamp_min(1e-6)
         progress = progress + (torch.relu(pace - speed) ** 2 * far).sum() / far.sum().clamp_min(1.0)
     left = pool.goal_frames_left - skip - args.drift_steps
@@ -395,6 +426,7 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         "ground_free": ground_free / n,
         "floor": floor / n,
         "progress": progress / n,
+        "manifold": manifold / n,
     }
     moved = replace(pool, pose=pose.detach(), root=root.detach(), goal_frames_left=left, rgf_active=active.detach())
     return losses, moved
@@ -522,6 +554,8 @@ def train(args) -> dict:
         )
         # Clip starts that leave room for a drift step inside the clip.
         rest_starts = np.intersect1d(clip_first_rows(ds), starts)
+        if getattr(args, "w_manifold", 0.0) and feedback is not None:
+            bounds["manifold_d2"] = manifold_threshold(ds, feedback, np.random.default_rng(7), args.manifold_quantile)
         print(f"drift pool: {args.drift_pool} rollouts; ground bounds {json.dumps(bounds)}", flush=True)
     # Indices into `starts` of the windows that begin a clip (for --rest-start-frac).
     rest_idx = np.flatnonzero(np.isin(starts, clip_first_rows(ds)))
@@ -568,6 +602,9 @@ def train(args) -> dict:
                 losses["loss"] = losses["loss"] + args.w_floor * drift["floor"]
             if getattr(args, "w_progress", 0.0):
                 losses["loss"] = losses["loss"] + args.w_progress * drift["progress"]
+            if getattr(args, "w_manifold", 0.0):
+                losses["manifold"] = drift["manifold"]
+                losses["loss"] = losses["loss"] + args.w_manifold * drift["manifold"]
         opt.zero_grad(set_to_none=True)
         losses["loss"].backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -597,6 +634,7 @@ def train(args) -> dict:
                 + f"floor_cm {100 * math.sqrt(line['floor']):.2f} "
                 + (f"drift_floor_cm {100 * math.sqrt(line['drift_floor']):.2f} " if "drift_floor" in line else "")
                 + (f"progress_mps {math.sqrt(line['progress']):.2f} " if "progress" in line else "")
+                + (f"manifold {line['manifold']:.3f} " if "manifold" in line else "")
                 + f"transitions/s {n_log / max(dt, 1e-9):.0f}",
                 flush=True,
             )

@@ -1,6 +1,7 @@
 """Train -> resume -> export -> onnxruntime -> verify -> GMM on a tiny synthetic dataset the test writes itself."""
 
 import json
+import math
 
 import numpy as np
 import onnx
@@ -435,6 +436,42 @@ def test_ground_every_joint_counts_each_joint_height_outside_the_data_range(trai
     assert len(b["joints"]) == 22 and all(lo <= hi for lo, hi in b["joints"])
     narrow = train.ground_bounds(ds, np.random.default_rng(0), joint_quantile=0.1)
     assert all(w[0] >= b_[0] and w[1] <= b_[1] for w, b_ in zip(narrow["joints"], b["joints"]))
+
+
+def test_the_manifold_loss_charges_the_log_mahalanobis_distance_above_the_data_threshold(trained, tmp_path):
+    from comet_train.data import Dataset
+    from comet_train.rollout import Feedback
+
+    data, ckpt, _ = trained
+    ds = Dataset(data)
+    model = _eval_model(ckpt)
+    starts, _ = ds.starts("train", 4)
+    path = _gmm_json(tmp_path, ds)
+    fb = Feedback(json.loads(path.read_text()), dtype=torch.float32)
+    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 0.0, np.random.default_rng(0))
+    args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "1", "--w-manifold", "1", *SMALL])
+
+    def manifold(threshold):
+        bounds = {"foot": (-10.0, 10.0), "pelvis": (-10.0, 10.0), "manifold_d2": threshold}
+        return train.drift_losses(model, ds, pool, args, torch.Generator().manual_seed(0), bounds, fb)
+
+    losses, moved = manifold(1e-3)
+    d2 = fb.distances2(moved.pose).amin(-1)
+    assert torch.isclose(losses["manifold"], (torch.log(d2) - math.log(1e-3)).pow(2).mean())
+    assert float(manifold(float(d2.max()) * 2)[0]["manifold"]) == 0.0
+    # Without the GMM there is nothing to measure against.
+    with pytest.raises(ValueError, match="--drift-rgf"):
+        train.drift_losses(model, ds, pool, args, torch.Generator().manual_seed(0), {"foot": (0, 1), "pelvis": (0, 1)})
+    # The threshold is the data's own quantile: most training frames lie under the 0.99 one.
+    t = train.manifold_threshold(ds, fb, np.random.default_rng(0), 0.99)
+    rows = torch.from_numpy(ds.rows("train"))
+    share = float((fb.distances2(ds.poses[rows]).amin(-1) <= t).double().mean())
+    assert 0.9 < share <= 1.0
+    # And through the trainer's options.
+    out = tmp_path / "manifold"
+    extra = ["--drift-pool", "4", "--drift-steps", "1", "--drift-rgf", str(path), "--w-manifold", "1"]
+    state = train.train(train.parse_args(["--data", str(data), "--out", str(out), "--max-iters", "1", *extra, *SMALL]))
+    assert state["iter"] == 1
 
 
 def test_stop_minutes_ends_a_run_that_has_already_passed_it(trained, tmp_path):
