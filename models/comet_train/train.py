@@ -131,12 +131,6 @@ def parse_args(argv=None):
     )
     p.add_argument("--drift-rgf-frac", type=float, default=0.5, help="share of the drift pool run with --drift-rgf")
     p.add_argument(
-        "--drift-no-dropout",
-        action="store_true",
-        help="run the drift pool's decoder without dropout, as the runtime does: with it, the pool's rollouts are "
-        "another model's and drift elsewhere than the exported decoder does",
-    )
-    p.add_argument(
         "--w-manifold",
         type=float,
         default=0.0,
@@ -358,12 +352,6 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     nearest component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), and the detached new pool. These states are the model's own after
     seconds of free running, where the bare decoder drifts off the floor (models/README.md); the ground and
     floor losses are zero wherever the data's range holds."""
-    if getattr(args, "drift_no_dropout", False) and model.training:
-        model.eval()
-        try:
-            return drift_losses(model, ds, pool, args, gen, bounds, feedback)
-        finally:
-            model.train()
     st = ds.stats
     p = pool.pose.shape[0]
     guidance = tuple(getattr(args, "drift_guidance", (0.0, 0.0)))

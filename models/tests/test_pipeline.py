@@ -474,29 +474,6 @@ def test_the_manifold_loss_charges_the_log_mahalanobis_distance_above_the_data_t
     assert state["iter"] == 1
 
 
-def test_drift_no_dropout_runs_the_pool_as_the_runtime_does(trained):
-    from comet_train.data import Dataset
-
-    data, ckpt, _ = trained
-    ds = Dataset(data)
-    model = _eval_model(ckpt)
-    starts, _ = ds.starts("train", 4)
-    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 0.0, np.random.default_rng(0))
-    bounds = {"foot": (-10.0, 10.0), "pelvis": (-10.0, 10.0)}
-
-    def moved(*flags, training):
-        args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "2", *flags, *SMALL])
-        model.train(training)
-        out = train.drift_losses(model, ds, pool, args, torch.Generator().manual_seed(0), bounds)[1].pose
-        return out, model.training
-
-    reference, _ = moved(training=False)
-    plain, _ = moved(training=True)
-    assert not torch.allclose(plain, reference), "dropout changes the pool's rollouts"
-    fixed, still_training = moved("--drift-no-dropout", training=True)
-    assert torch.equal(fixed, reference) and still_training
-
-
 def test_stop_minutes_ends_a_run_that_has_already_passed_it(trained, tmp_path):
     data, _, _ = trained
     out = tmp_path / "stop"
