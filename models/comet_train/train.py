@@ -426,8 +426,9 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         "ground_free": ground_free / n,
         "floor": floor / n,
         "progress": progress / n,
-        "manifold": manifold / n,
     }
+    if w_manifold:
+        losses["manifold"] = manifold / n
     moved = replace(pool, pose=pose.detach(), root=root.detach(), goal_frames_left=left, rgf_active=active.detach())
     return losses, moved
 
