@@ -349,8 +349,8 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     rollouts without feedback),
     `floor` (`under_floor`), `progress` (goal-carrying rollouts farther than 1 m from their goal: pelvis speed
     toward it short of `--progress-mps`), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the
-    nearest component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), and the detached new pool. These states are the model's own after
-    seconds of free running, where the bare decoder drifts off the floor (models/README.md); the ground and
+    nearest component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), and the detached new pool.
+    These states are the model's own after seconds of free running, where the bare decoder drifts off the floor (models/README.md); the ground and
     floor losses are zero wherever the data's range holds."""
     st = ds.stats
     p = pool.pose.shape[0]
