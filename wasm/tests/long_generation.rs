@@ -180,15 +180,22 @@ fn ten_minutes_with_goals_stay_finite_and_grounded() {
     let mut failures = Vec::new();
     // COMET_LONG_ALPHA overrides the paper's α for experiments.
     let alpha = std::env::var("COMET_LONG_ALPHA").ok().and_then(|a| a.parse().ok()).unwrap_or(DEFAULT_ALPHA);
-    let mut configs = vec![("off", None, alpha)];
+    // Each run with the grounded share it is held to and, where asserted, its off-body limit.
+    let mut configs = vec![("off", None, alpha, 0.0, None)];
     match gmm {
         Some(g) => {
-            configs.push(("on", Some(Reference::Mixture(g.clone())), alpha));
-            configs.push(("on, app alpha", Some(Reference::Mixture(g)), APP_ALPHA));
+            configs.push(("on", Some(Reference::Mixture(g.clone())), alpha, GROUNDED_FLOOR_RGF_ON, None));
+            configs.push((
+                "on, app alpha",
+                Some(Reference::Mixture(g)),
+                APP_ALPHA,
+                GROUNDED_SHARE,
+                Some(OFF_BODY_MAX_APP),
+            ));
         }
         None => eprintln!("no rgf-walk-gmm.json: RGF-on runs skipped"),
     }
-    for (name, reference, alpha) in configs {
+    for (name, reference, alpha, floor, off_body_max) in configs {
         let model = Model::load(&onnx, &meta).expect("model");
         // COMET_LONG_SEED overrides the seed (engine and goals) for experiments.
         let seed = std::env::var("COMET_LONG_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(7);
@@ -214,20 +221,16 @@ fn ten_minutes_with_goals_stay_finite_and_grounded() {
         if r.recovered_steps > 0 {
             failures.push(format!("RGF {name}: {} steps recovered from a non-finite update", r.recovered_steps));
         }
-        let floor = match name {
-            "off" => 0.0,
-            "on" => GROUNDED_FLOOR_RGF_ON,
-            _ => GROUNDED_SHARE,
-        };
-        if name != "on, app alpha" && r.off_body_share > OFF_BODY_MAX_APP {
-            eprintln!("open gap: RGF {name}: the body is off in {:.1}% of frames", 100.0 * r.off_body_share);
-        }
-        if name == "on, app alpha" && r.off_body_share > OFF_BODY_MAX_APP {
-            failures.push(format!(
+        if r.off_body_share > off_body_max.unwrap_or(OFF_BODY_MAX_APP) {
+            let message = format!(
                 "RGF {name}: the body is off in {:.1}% of frames (head {:.2} m median)",
                 100.0 * r.off_body_share,
                 r.head_median_m
-            ));
+            );
+            match off_body_max {
+                Some(_) => failures.push(message),
+                None => eprintln!("open gap: {message}"),
+            }
         }
         if r.grounded_share < GROUNDED_SHARE {
             eprintln!(
