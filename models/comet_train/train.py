@@ -145,6 +145,22 @@ def parse_args(argv=None):
         help="--w-manifold's threshold: this quantile of the training frames' squared distance to the nearest component",
     )
     p.add_argument(
+        "--w-nearest",
+        type=float,
+        default=0.0,
+        help="weight of the nearest-frame loss on the drift pool: per frame, how far the RMS distance of its joint "
+        "positions (heading frame) to the nearest of --nearest-bank training frames lies above the held-out frames' "
+        "--nearest-quantile of it (m², squared); tighter than a 50-component GMM, whose wide components admit a leg "
+        "raised above the pelvis",
+    )
+    p.add_argument("--nearest-bank", type=int, default=60_000, help="training frames --w-nearest compares against")
+    p.add_argument(
+        "--nearest-quantile",
+        type=float,
+        default=0.99,
+        help="--w-nearest's threshold: this quantile of the validation frames' distance to the nearest bank frame",
+    )
+    p.add_argument(
         "--w-progress",
         type=float,
         default=0.0,
@@ -279,6 +295,34 @@ def manifold_threshold(ds, feedback: Feedback, rng: np.random.Generator, quantil
     return float(torch.quantile(d2.double(), quantile))
 
 
+JOINT_POSITIONS = slice(F.POSE_POSITIONS, F.POSE_VELOCITIES)
+
+
+def nearest_rms(pose: torch.Tensor, bank: torch.Tensor, chunk: int = 512) -> torch.Tensor:
+    """Per pose [B, 265]: the RMS distance over the 22 joints (m) of its heading-frame joint positions to the
+    nearest row of `bank` [M, 66]. The search runs without gradients; the distance to the chosen row keeps them."""
+    q = pose[:, JOINT_POSITIONS]
+    with torch.no_grad():
+        b2 = bank.pow(2).sum(-1)
+        idx = torch.cat([(b2 - 2.0 * c @ bank.T).argmin(-1) for c in q.detach().split(chunk)])
+    return ((q - bank[idx]).pow(2).sum(-1) / F.JOINT_COUNT).clamp_min(1e-12).sqrt()
+
+
+def nearest_bank(ds, rng: np.random.Generator, frames: int, quantile: float, queries: int = 5_000):
+    """`frames` random training frames' heading-frame joint positions [M, 66], and the `quantile` of the
+    validation frames' `nearest_rms` to them (m): the floor under which --w-nearest charges nothing."""
+    rows = ds.rows("train")
+    bank = ds.poses[torch.from_numpy(rng.choice(rows, size=min(frames, len(rows)), replace=False)).to(ds.poses.device)]
+    bank = bank[:, JOINT_POSITIONS].contiguous()
+    held = ds.rows("val")
+    if len(held) == 0:
+        held = rows
+    pick = torch.from_numpy(rng.choice(held, size=min(queries, len(held)), replace=False)).to(ds.poses.device)
+    with torch.no_grad():
+        d = nearest_rms(ds.poses[pick], bank)
+    return bank, float(torch.quantile(d.double(), quantile))
+
+
 def outside(x: torch.Tensor, lo: float, hi: float) -> torch.Tensor:
     """Squared distance of x outside [lo, hi] (0 inside)."""
     return torch.relu(x - hi) ** 2 + torch.relu(lo - x) ** 2
@@ -339,7 +383,7 @@ def new_goals(pool: DriftPool, rng: np.random.Generator, every_frames: float) ->
     return replace(pool, goals=goals, goal_mask=mask, goal_frames_left=left, rgf_active=active)
 
 
-def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedback | None = None):
+def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedback | None = None, bank=None):
     """Advances the drift pool by `--drift-skip` frames without gradients, then `--drift-steps` with them, free
     running with z ~ N(0, I) (the goal-carrying share toward its goals, with `--drift-guidance`; the `pool.rgf`
     share with `feedback` applied, as rollout.rollout does). Returns a dict of the graded frames' losses, m²
@@ -349,7 +393,8 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     rollouts without feedback),
     `floor` (`under_floor`), `progress` (goal-carrying rollouts farther than 1 m from their goal: pelvis speed
     toward it short of `--progress-mps`), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the
-    nearest component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), and the detached new pool.
+    nearest component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), `nearest` (with --w-nearest:
+    `nearest_rms` to `bank` above `bounds["nearest_m"]`, squared, m²), and the detached new pool.
     These states are the model's own after seconds of free running, where the bare decoder drifts off the floor (models/README.md); the ground and
     floor losses are zero wherever the data's range holds."""
     st = ds.stats
@@ -381,7 +426,10 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         with torch.no_grad():
             for _ in range(skip):
                 pose, root, _, active = step(pose, root, active)
-    ground = floor = progress = manifold = 0.0
+    ground = floor = progress = manifold = nearest = 0.0
+    w_nearest = getattr(args, "w_nearest", 0.0)
+    if w_nearest and (bank is None or bounds.get("nearest_m") is None):
+        raise ValueError("--w-nearest needs the bank of training frames (nearest_bank)")
     w_manifold = getattr(args, "w_manifold", 0.0)
     if w_manifold and (feedback is None or bounds.get("manifold_d2") is None):
         raise ValueError("--w-manifold needs --drift-rgf (the GMM it measures against)")
@@ -416,6 +464,8 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         if w_manifold:
             d2 = feedback.distances2(pose).amin(-1).clamp_min(1e-12)
             manifold = manifold + torch.relu(torch.log(d2) - math.log(bounds["manifold_d2"])).pow(2).mean()
+        if w_nearest:
+            nearest = nearest + torch.relu(nearest_rms(pose, bank) - bounds["nearest_m"]).pow(2).mean()
         speed = 30.0 * ((root[:, :2] - previous_xy) * to_goal).sum(-1) / dist.clamp_min(1e-6)
         progress = progress + (torch.relu(pace - speed) ** 2 * far).sum() / far.sum().clamp_min(1.0)
     left = pool.goal_frames_left - skip - args.drift_steps
@@ -429,6 +479,8 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     }
     if w_manifold:
         losses["manifold"] = manifold / n
+    if w_nearest:
+        losses["nearest"] = nearest / n
     moved = replace(pool, pose=pose.detach(), root=root.detach(), goal_frames_left=left, rgf_active=active.detach())
     return losses, moved
 
@@ -544,7 +596,7 @@ def train(args) -> dict:
         f"{rows_per_epoch} training rows, {iters_per_epoch} iterations/epoch, {total_iters} planned",
         flush=True,
     )
-    pool = bounds = rest_starts = feedback = None
+    pool = bounds = rest_starts = feedback = bank = None
     if getattr(args, "drift_pool", 0) > 0:
         bounds = ground_bounds(ds, np.random.default_rng(7), joint_quantile=getattr(args, "joint_quantile", 0.001))
         rows = torch.from_numpy(starts[rng.integers(0, len(starts), size=args.drift_pool)]).to(device)
@@ -557,6 +609,8 @@ def train(args) -> dict:
         rest_starts = np.intersect1d(clip_first_rows(ds), starts)
         if getattr(args, "w_manifold", 0.0) and feedback is not None:
             bounds["manifold_d2"] = manifold_threshold(ds, feedback, np.random.default_rng(7), args.manifold_quantile)
+        if getattr(args, "w_nearest", 0.0):
+            bank, bounds["nearest_m"] = nearest_bank(ds, np.random.default_rng(7), args.nearest_bank, args.nearest_quantile)
         print(f"drift pool: {args.drift_pool} rollouts; ground bounds {json.dumps(bounds)}", flush=True)
     # Indices into `starts` of the windows that begin a clip (for --rest-start-frac).
     rest_idx = np.flatnonzero(np.isin(starts, clip_first_rows(ds)))
@@ -595,7 +649,7 @@ def train(args) -> dict:
                 rest_starts,
                 getattr(args, "drift_rest_frac", 0.0),
             )
-            drift, pool = drift_losses(model, ds, pool, args, gen, bounds, feedback)
+            drift, pool = drift_losses(model, ds, pool, args, gen, bounds, feedback, bank)
             losses["ground"], losses["drift_floor"], losses["progress"] = drift["ground"], drift["floor"], drift["progress"]
             losses["ground_free"] = drift["ground_free"]
             losses["loss"] = losses["loss"] + drift["ground_weighted"]
@@ -606,6 +660,9 @@ def train(args) -> dict:
             if getattr(args, "w_manifold", 0.0):
                 losses["manifold"] = drift["manifold"]
                 losses["loss"] = losses["loss"] + args.w_manifold * drift["manifold"]
+            if getattr(args, "w_nearest", 0.0):
+                losses["nearest"] = drift["nearest"]
+                losses["loss"] = losses["loss"] + args.w_nearest * drift["nearest"]
         opt.zero_grad(set_to_none=True)
         losses["loss"].backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -636,6 +693,7 @@ def train(args) -> dict:
                 + (f"drift_floor_cm {100 * math.sqrt(line['drift_floor']):.2f} " if "drift_floor" in line else "")
                 + (f"progress_mps {math.sqrt(line['progress']):.2f} " if "progress" in line else "")
                 + (f"manifold {line['manifold']:.3f} " if "manifold" in line else "")
+                + (f"nearest_cm {100 * math.sqrt(line['nearest']):.2f} " if "nearest" in line else "")
                 + f"transitions/s {n_log / max(dt, 1e-9):.0f}",
                 flush=True,
             )

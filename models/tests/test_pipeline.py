@@ -474,6 +474,43 @@ def test_the_manifold_loss_charges_the_log_mahalanobis_distance_above_the_data_t
     assert state["iter"] == 1
 
 
+def test_the_nearest_frame_loss_charges_the_distance_to_the_data_above_its_threshold(trained, tmp_path):
+    from comet_train.data import Dataset
+
+    data, ckpt, _ = trained
+    ds = Dataset(data)
+    model = _eval_model(ckpt)
+    starts, _ = ds.starts("train", 4)
+    bank, threshold = train.nearest_bank(ds, np.random.default_rng(0), 1_000, 0.99)
+    assert bank.shape[1] == 66 and threshold > 0.0
+    # A bank frame is its own nearest frame; lifted 10 cm, no frame is farther than itself.
+    frame = torch.zeros(1, 265)
+    frame[:, train.JOINT_POSITIONS] = bank[:1]
+    assert float(train.nearest_rms(frame, bank)) < 1e-5
+    lifted = float(train.nearest_rms(train.shift_height(frame, torch.tensor([0.1])), bank))
+    assert 0.0 < lifted <= 0.1 + 1e-6
+    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 0.0, np.random.default_rng(0))
+    args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "1", "--w-nearest", "1", *SMALL])
+
+    def nearest(threshold_m):
+        bounds = {"foot": (-10.0, 10.0), "pelvis": (-10.0, 10.0), "nearest_m": threshold_m}
+        return train.drift_losses(model, ds, pool, args, torch.Generator().manual_seed(0), bounds, bank=bank)
+
+    losses, moved = nearest(0.0)
+    d = train.nearest_rms(moved.pose, bank)
+    assert torch.isclose(losses["nearest"], d.pow(2).mean())
+    assert losses["nearest"].requires_grad
+    assert float(nearest(float(d.max()) + 1.0)[0]["nearest"].detach()) == 0.0
+    # Without the bank there is nothing to measure against.
+    with pytest.raises(ValueError, match="bank"):
+        train.drift_losses(model, ds, pool, args, torch.Generator().manual_seed(0), {"foot": (0, 1), "pelvis": (0, 1)})
+    # And through the trainer's options.
+    out = tmp_path / "nearest"
+    extra = ["--drift-pool", "4", "--drift-steps", "1", "--w-nearest", "1", "--nearest-bank", "500"]
+    state = train.train(train.parse_args(["--data", str(data), "--out", str(out), "--max-iters", "1", *extra, *SMALL]))
+    assert state["iter"] == 1
+
+
 def test_stop_minutes_ends_a_run_that_has_already_passed_it(trained, tmp_path):
     data, _, _ = trained
     out = tmp_path / "stop"
