@@ -265,6 +265,9 @@ def training_summary(ck: dict, data: Path) -> dict:
         "final_validation": hist[-1] if hist else None,
         "data_minutes": minutes,
         "data_rows": int(rows),
+        # comet_train.average: the weights are the mean of these snapshots (training minutes); the validation
+        # above is the last one's.
+        **({"averaged_snapshots": st["averaged"]} if st.get("averaged") else {}),
     }
 
 

@@ -202,6 +202,11 @@ def parse_args(argv=None):
     p.add_argument("--log-every", type=int, default=20, help="iterations between progress lines")
     p.add_argument("--max-iters", type=int, default=0, help="stop after this many iterations (tests, benchmarks)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    p.add_argument(
+        "--keep-snapshots",
+        action="store_true",
+        help="also keep the weights of every checkpoint in OUT/snapshots/MINUTES.pt (for comet_train.average)",
+    )
     return p.parse_args(argv)
 
 
@@ -554,6 +559,11 @@ def save_checkpoint(out: Path, model, opt, state, args):
     tmp = out / "last.pt.tmp"
     torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "state": state, "cfg": model.cfg}, tmp)
     tmp.replace(out / "last.pt")
+    if getattr(args, "keep_snapshots", False):
+        # The weights alone, named by training minute, for comet_train.average.
+        snaps = out / "snapshots"
+        snaps.mkdir(exist_ok=True)
+        torch.save({"model": model.state_dict(), "state": state, "cfg": model.cfg}, snaps / f"{state['seconds'] / 60:08.2f}.pt")
     (out / "args.json").write_text(json.dumps(vars(args), indent=1))
 
 

@@ -511,6 +511,38 @@ def test_the_nearest_frame_loss_charges_the_distance_to_the_data_above_its_thres
     assert state["iter"] == 1
 
 
+def test_average_takes_the_mean_of_the_snapshots_in_the_window(trained, tmp_path):
+    from comet_train import average
+
+    data, _, _ = trained
+    run = tmp_path / "run"
+    extra = ["--keep-snapshots", "--ckpt-minutes", "0"]
+    train.train(train.parse_args(["--data", str(data), "--out", str(run), "--max-iters", "3", *extra, *SMALL]))
+    snaps = sorted((run / "snapshots").glob("*.pt"))
+    assert len(snaps) >= 2
+    cks = [torch.load(p, weights_only=False) for p in snaps]
+    minutes = [float(p.stem) for p in snaps]
+    assert minutes == sorted(minutes) and all(abs(m - ck["state"]["seconds"] / 60) < 0.01 for m, ck in zip(minutes, cks))
+    picked = average.snapshots(run, minutes[1], minutes[-1])
+    assert picked == snaps[1:]
+    ck = average.average(picked)
+    name = next(k for k, v in ck["model"].items() if v.is_floating_point())
+    expected = sum(c["model"][name].double() for c in cks[1:]) / len(picked)
+    assert torch.allclose(ck["model"][name].double(), expected, atol=1e-7)
+    assert ck["state"]["averaged"] == [p.stem for p in picked] and "opt" not in ck
+    # The averaged checkpoint exports like any other, and says what it averaged.
+    out = tmp_path / "avg.pt"
+    average.main(["--run", str(run), "--from-minutes", "0", "--to-minutes", "1e9", "--out", str(out)])
+    from comet_train import export
+
+    (tmp_path / "m").mkdir()
+    export.main(["--checkpoint", str(out), "--data", str(data), "--out", str(tmp_path / "m" / "comet.onnx")])
+    meta = json.loads((tmp_path / "m" / "comet.json").read_text())
+    assert meta["training"]["averaged_snapshots"] == [p.stem for p in snaps]
+    with pytest.raises(ValueError, match="no snapshots"):
+        average.average(average.snapshots(run, 1e8, 1e9))
+
+
 def test_stop_minutes_ends_a_run_that_has_already_passed_it(trained, tmp_path):
     data, _, _ = trained
     out = tmp_path / "stop"
