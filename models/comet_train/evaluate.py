@@ -56,6 +56,8 @@ def free_rollout(decoder, ds, row, seconds, trials, seed, rgf=None):
         "lowest_foot_z_m": float(feet_z.min()),
         "mean_lowest_joint_z_m": float(lowest.mean()),
         "feet_above_floor": bool(feet_z.min() > -0.05),
+        # As the 10-minute run counts it: the lowest foot joint within 5 cm under and 15 cm over the floor.
+        "grounded_share": float(((feet_z >= -0.05) & (feet_z <= 0.15)).float().mean()),
         "off_body_share": off_body_share(pos),
         "distance_travelled_m": [float(travel.min()), float(travel.max())],
     }

@@ -90,6 +90,7 @@ def test_evaluation_and_gmm_run(trained, tmp_path):
     ds = verify.Dataset(data)
     free = evaluate.free_rollout(model.decoder, ds, 0, 1.0, 2, 0)
     assert free["finite"] in (True, False) and len(free["pelvis_height_m"]) == 2
+    assert 0.0 <= free["grounded_share"] <= 1.0
     goal = evaluate.goal_reaching(model.decoder, ds, 0, 4, 0, seconds=1.0)
     assert 0.0 <= goal["success_rate"] <= 1.0
     goal = evaluate.goal_reaching(model.decoder, ds, 0, 4, 0, seconds=1.0, guidance=(5.0, 0.5))
