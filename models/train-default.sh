@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Trains the default model in the nine stages the committed one went through (models/README.md, "Training"):
+# Trains the default model in the ten stages the committed one went through (models/README.md, "Training"):
 # each stage resumes from OUT/last.pt with new rollout settings. Budgets are in training minutes (the
 # checkpoint's clock, cumulative); on a GPU pass --device cuda and the budgets are far more than needed.
 # Usage: models/train-default.sh DATA OUT [extra train arguments, e.g. --device cuda]
@@ -43,3 +43,10 @@ train --resume --epochs 80 --max-minutes 305 --stop-minutes 287.5 --decay-from 0
   --drift-rgf "$rgf" --drift-rgf-frac 0.5 --w-progress 2 --progress-mps 0.6 "$@"
 train --resume --epochs 80 --max-minutes 313 --decay-from 0.95 "${pool2[@]}" --w-ground 60 \
   --drift-rgf "$rgf" --drift-rgf-frac 0.5 --w-progress 2 --progress-mps 0.6 --progress-rgf-only "$@"
+# 10. The nearest-frame loss on the pool (every joint's distance to the closest of 60,000 training frames), with
+#     snapshots kept; the shipped weights are the mean of the snapshots from 354 to 382 training minutes (the
+#     committed run, on two threads, was stopped at 392): CKPT/stage10.pt, the checkpoint to export.
+train --resume --epochs 80 --max-minutes 430 --stop-minutes 392 --decay-from 0.9 "${pool2[@]}" --w-ground 60 \
+  --drift-rgf "$rgf" --drift-rgf-frac 0.5 --w-progress 2 --progress-mps 0.6 --progress-rgf-only --w-nearest 30 --threads 2 \
+  --keep-snapshots "$@"
+"$py" -m comet_train.average --run "$out" --from-minutes 354 --to-minutes 382 --out "$out/stage10.pt"

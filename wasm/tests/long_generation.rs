@@ -34,17 +34,18 @@ const HEAD_MIN_M: f32 = 1.0;
 const ANKLE_MAX_M: f32 = 0.7;
 /// Share of frames that must be grounded (the target)…
 const GROUNDED_SHARE: f64 = 0.95;
-/// …which the committed model reaches with RGF on (96.1 % with the default intention guidance); the test holds
-/// it to 90 % (float paths differ between CPUs, and long rollouts amplify them), so a regression still fails.
-/// RGF off has no floor: with goals the decoder still lifts both feet off the floor for long stretches (48.0 %
-/// grounded; open gap, models/README.md "Limitations"; reported, not asserted).
+/// …which the committed model reaches with RGF on (100.0 % at both α, six seeds); the test holds it to 90 % (float
+/// paths differ between CPUs, and long rollouts amplify them), so a regression still fails.
 const GROUNDED_FLOOR_RGF_ON: f64 = 0.90;
-/// The demo page's α (web/index.html): with the paper's 0.01 the shipped decoder walks with one leg raised above
-/// the pelvis (98 % of the frames off, reported, not asserted); with 0.1 it walks upright, grounded on 99.5–99.9 %
-/// of the frames and off on 0.9–4.5 % over six seeds. That run is held to the grounded target and to
-/// [`OFF_BODY_MAX_APP`].
+/// RGF off, the committed model grounds 88.0–96.8 % of the frames (six seeds; 93.2 % at the default seed), short
+/// of the target, and walks crouched (head at 0.78–0.80 m, 74–82 % of the frames off-body; open gap,
+/// models/README.md "Limitations"). The floor catches a return to the floating of earlier models (48.0 %).
+const GROUNDED_FLOOR_RGF_OFF: f64 = 0.80;
+/// The demo page's α (web/index.html). With the paper's 0.01 the committed decoder walks upright with RGF
+/// (head 1.21–1.23 m, 0.0 % off-body over six seeds); with 0.1 it stands straighter still (head 1.32 m, 0.0 %).
+/// Both RGF-on runs are held to the grounded target's floor and to [`OFF_BODY_MAX`].
 const APP_ALPHA: f32 = 0.1;
-const OFF_BODY_MAX_APP: f64 = 0.10;
+const OFF_BODY_MAX: f64 = 0.10;
 
 fn model_dir() -> PathBuf {
     std::env::var_os("COMET_MODEL_DIR")
@@ -181,17 +182,11 @@ fn ten_minutes_with_goals_stay_finite_and_grounded() {
     // COMET_LONG_ALPHA overrides the paper's α for experiments.
     let alpha = std::env::var("COMET_LONG_ALPHA").ok().and_then(|a| a.parse().ok()).unwrap_or(DEFAULT_ALPHA);
     // Each run with the grounded share it is held to and, where asserted, its off-body limit.
-    let mut configs = vec![("off", None, alpha, 0.0, None)];
+    let mut configs = vec![("off", None, alpha, GROUNDED_FLOOR_RGF_OFF, None)];
     match gmm {
         Some(g) => {
-            configs.push(("on", Some(Reference::Mixture(g.clone())), alpha, GROUNDED_FLOOR_RGF_ON, None));
-            configs.push((
-                "on, app alpha",
-                Some(Reference::Mixture(g)),
-                APP_ALPHA,
-                GROUNDED_SHARE,
-                Some(OFF_BODY_MAX_APP),
-            ));
+            configs.push(("on", Some(Reference::Mixture(g.clone())), alpha, GROUNDED_FLOOR_RGF_ON, Some(OFF_BODY_MAX)));
+            configs.push(("on, app alpha", Some(Reference::Mixture(g)), APP_ALPHA, GROUNDED_SHARE, Some(OFF_BODY_MAX)));
         }
         None => eprintln!("no rgf-walk-gmm.json: RGF-on runs skipped"),
     }
@@ -221,7 +216,7 @@ fn ten_minutes_with_goals_stay_finite_and_grounded() {
         if r.recovered_steps > 0 {
             failures.push(format!("RGF {name}: {} steps recovered from a non-finite update", r.recovered_steps));
         }
-        if r.off_body_share > off_body_max.unwrap_or(OFF_BODY_MAX_APP) {
+        if r.off_body_share > off_body_max.unwrap_or(OFF_BODY_MAX) {
             let message = format!(
                 "RGF {name}: the body is off in {:.1}% of frames (head {:.2} m median)",
                 100.0 * r.off_body_share,

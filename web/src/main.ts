@@ -148,7 +148,7 @@ class App {
     this.bindSlider('ib-frames', 0, () => {});
     $('fb-on').addEventListener('change', () => this.applyFeedback());
     // The page starts at its own α (0.1, index.html), not the engine's paper default (0.01): with 0.01 the
-    // shipped decoder drifts into a pose with one leg raised within seconds of walking (models/README.md).
+    // shipped decoder walks stooped a little, its head 11 cm lower (models/README.md).
     this.applyFeedback();
 
     const pause = $<HTMLButtonElement>('pause');
