@@ -59,10 +59,13 @@ def main(argv=None):
     p.add_argument("--out", required=True, type=Path, help="the averaged checkpoint (for export and verify)")
     args = p.parse_args(argv)
     paths = snapshots(args.run, args.from_minutes, args.to_minutes)
-    ck = average(paths)
+    try:
+        ck = average(paths)
+    except ValueError as e:
+        raise SystemExit(f"{args.run}: {e} between {args.from_minutes} and {args.to_minutes} minutes") from e
     args.out.parent.mkdir(parents=True, exist_ok=True)
     torch.save(ck, args.out)
-    print(f"averaged {len(paths)} snapshots ({paths[0].stem if paths else '-'} to {paths[-1].stem if paths else '-'} minutes) into {args.out}")
+    print(f"averaged {len(paths)} snapshots ({paths[0].stem} to {paths[-1].stem} minutes) into {args.out}")
 
 
 if __name__ == "__main__":
