@@ -49,4 +49,4 @@ train --resume --epochs 80 --max-minutes 313 --decay-from 0.95 "${pool2[@]}" --w
 train --resume --epochs 80 --max-minutes 430 --stop-minutes 392 --decay-from 0.9 "${pool2[@]}" --w-ground 60 \
   --drift-rgf "$rgf" --drift-rgf-frac 0.5 --w-progress 2 --progress-mps 0.6 --progress-rgf-only --w-nearest 30 --threads 2 \
   --keep-snapshots "$@"
-"$py" -m comet_train.average --run "$out" --from-minutes 354 --to-minutes 382 --out "$out/stage10.pt"
+"$py" -m comet_train.average --run "$out" --from-minutes 354 --to-minutes 382 --out "$out/stage10.pt" --data "$data"

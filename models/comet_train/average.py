@@ -6,11 +6,14 @@ of the weights over a stretch of the run is steadier than any one checkpoint (mo
     python -m comet_train.average --run OUT --from-minutes A --to-minutes B --out CKPT
 
 averages every `OUT/snapshots/*.pt` (written by `train --keep-snapshots`) whose training minute lies in [A, B].
+With `--data DATA` the averaged weights are also scored on the trainer's validation subset (the run's
+`args.json`), so the exported `comet.json` reports the shipped weights, not the last snapshot's.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import torch
@@ -51,21 +54,41 @@ def average(paths: list[Path]) -> dict:
     return {"model": weights, "state": state, "cfg": last["cfg"]}
 
 
+def validate(ck: dict, run: Path, data: Path) -> dict:
+    """The trainer's validation numbers for `ck`'s weights (float32, as during training), on the run's
+    validation subset with its `args.json` (a fresh z generator, seeded as the run was)."""
+    from . import train
+    from .data import Dataset
+    from .model import Comet
+
+    args = argparse.Namespace(**json.loads((run / "args.json").read_text()))
+    ds = Dataset(data)
+    model = Comet(ck["cfg"])
+    model.load_state_dict(ck["model"])
+    gen = torch.Generator().manual_seed(args.seed)
+    return train.validate(model, ds, train.validation_subset(ds, args, torch.device("cpu")), args, gen)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--run", required=True, type=Path, help="the training run's output folder")
     p.add_argument("--from-minutes", type=float, required=True)
     p.add_argument("--to-minutes", type=float, required=True)
     p.add_argument("--out", required=True, type=Path, help="the averaged checkpoint (for export and verify)")
+    p.add_argument("--data", type=Path, help="the prepared dataset: validate the averaged weights on it")
     args = p.parse_args(argv)
     paths = snapshots(args.run, args.from_minutes, args.to_minutes)
     try:
         ck = average(paths)
     except ValueError as e:
         raise SystemExit(f"{args.run}: {e} between {args.from_minutes} and {args.to_minutes} minutes") from e
+    if args.data is not None:
+        ck["state"]["averaged_validation"] = validate(ck, args.run, args.data)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     torch.save(ck, args.out)
     print(f"averaged {len(paths)} snapshots ({paths[0].stem} to {paths[-1].stem} minutes) into {args.out}")
+    if args.data is not None:
+        print("validation of the averaged weights " + json.dumps(ck["state"]["averaged_validation"]))
 
 
 if __name__ == "__main__":

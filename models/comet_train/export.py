@@ -262,12 +262,14 @@ def training_summary(ck: dict, data: Path) -> dict:
         "transitions": st.get("transitions"),
         "minutes": round(st.get("seconds", 0.0) / 60, 1),
         "epochs": hist[-1]["epoch"] if hist else None,
-        "final_validation": hist[-1] if hist else None,
+        # The shipped weights' validation: an average's own (comet_train.average --data) where it has one.
+        "final_validation": st.get("averaged_validation") or (hist[-1] if hist else None),
         "data_minutes": minutes,
         "data_rows": int(rows),
-        # comet_train.average: the weights are the mean of these snapshots (training minutes); the validation
-        # above is the last one's.
+        # comet_train.average: the weights are the mean of these snapshots (training minutes); without
+        # --data the validation above is the last snapshot's, and says so.
         **({"averaged_snapshots": st["averaged"]} if st.get("averaged") else {}),
+        **({"validation_of": "last snapshot"} if st.get("averaged") and not st.get("averaged_validation") else {}),
     }
 
 

@@ -537,6 +537,18 @@ def refresh_pool(
     return new_goals(replace(pool, pose=pose, root=root, goal_frames_left=left), rng, goal_every_frames)
 
 
+def validation_subset(ds, args, device) -> tuple:
+    """The fixed validation windows and their goals (seeded apart from training, so every run and
+    `comet_train.average` score the same subset): starts, goals, goal mask."""
+    vrng = np.random.default_rng(12345)
+    vs, ve = ds.starts("val", args.steps)
+    if len(vs) == 0:
+        vs, ve = ds.starts("train", args.steps)
+    pick = vrng.choice(len(vs), size=min(args.val_samples, len(vs)), replace=False)
+    vg, vm = sample_goals(ds, vs[pick], ve[pick], args.steps, vrng, {})
+    return torch.from_numpy(vs[pick]).to(device), vg, vm
+
+
 def validate(model, ds, val, args, gen):
     """Teacher-forced reconstruction/KL and the free-running position error (prior z) on a fixed val subset."""
     start, goals, goal_mask = val
@@ -593,13 +605,7 @@ def train(args) -> dict:
 
     rng = np.random.default_rng(args.seed + state["iter"])
     gen = torch.Generator(device=device).manual_seed(args.seed + state["iter"])
-    vrng = np.random.default_rng(12345)
-    vs, ve = ds.starts("val", args.steps)
-    if len(vs) == 0:
-        vs, ve = starts, ends
-    pick = vrng.choice(len(vs), size=min(args.val_samples, len(vs)), replace=False)
-    vg, vm = sample_goals(ds, vs[pick], ve[pick], args.steps, vrng, {})
-    val = (torch.from_numpy(vs[pick]).to(device), vg, vm)
+    val = validation_subset(ds, args, device)
 
     print(
         f"params: decoder {parameter_count(model.decoder)}, encoder {parameter_count(model.encoder)}; "

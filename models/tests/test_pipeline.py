@@ -540,6 +540,17 @@ def test_average_takes_the_mean_of_the_snapshots_in_the_window(trained, tmp_path
     export.main(["--checkpoint", str(out), "--data", str(data), "--out", str(tmp_path / "m" / "comet.onnx")])
     meta = json.loads((tmp_path / "m" / "comet.json").read_text())
     assert meta["training"]["averaged_snapshots"] == [p.stem for p in snaps]
+    assert meta["training"]["validation_of"] == "last snapshot"
+    # With the data, the averaged weights are validated themselves, and the export reports that.
+    average.main(["--run", str(run), "--from-minutes", "0", "--to-minutes", "1e9", "--out", str(out), "--data", str(data)])
+    own = torch.load(out, weights_only=False)["state"]["averaged_validation"]
+    assert {"val_rec", "val_kl", "val_pos_cm", "val_ar_rec", "val_ar_pos_cm"} == set(own)
+    assert all(np.isfinite(v) for v in own.values())
+    # Not the last snapshot's numbers copied over: the mean's weights score differently.
+    assert own["val_rec"] != cks[-1]["state"]["history"][-1]["val_rec"]
+    export.main(["--checkpoint", str(out), "--data", str(data), "--out", str(tmp_path / "m" / "comet.onnx")])
+    meta = json.loads((tmp_path / "m" / "comet.json").read_text())
+    assert meta["training"]["final_validation"] == own and "validation_of" not in meta["training"]
     with pytest.raises(ValueError, match="no snapshots"):
         average.average(average.snapshots(run, 1e8, 1e9))
 
