@@ -364,6 +364,29 @@ class DriftPool:
         )
 
 
+POOL_FIELDS = ("pose", "root", "goals", "goal_mask", "goal_frames_left", "walkers", "rgf", "rgf_active")
+
+
+def pool_state(pool: DriftPool, goal_frac: float, rgf_frac: float) -> dict:
+    """The pool as saved in `last.pt`, with the shares it was drawn with."""
+    return {"goal_frac": goal_frac, "rgf_frac": rgf_frac, **{k: getattr(pool, k) for k in POOL_FIELDS}}
+
+
+def restore_pool(fresh: DriftPool, saved: dict | None, goal_frac: float, rgf_frac: float) -> tuple[DriftPool, str]:
+    """`--resume` continues the saved pool, whose rollouts may be minutes into their lives, instead of starting
+    them all over from data (the pool losses see no drifted state until they have drifted again). A pool of
+    another size is not restored; with other walker or RGF shares only the poses and roots are kept, and the
+    shares, goals and feedback flags are drawn afresh."""
+    if saved is None:
+        return fresh, "new"
+    if saved["pose"].shape != fresh.pose.shape:
+        return fresh, f"new (the saved pool holds {saved['pose'].shape[0]} rollouts)"
+    device = fresh.pose.device
+    if saved["goal_frac"] == goal_frac and saved["rgf_frac"] == rgf_frac and (saved["rgf"] is None) == (fresh.rgf is None):
+        return DriftPool(**{k: None if saved[k] is None else saved[k].to(device) for k in POOL_FIELDS}), "restored"
+    return replace(fresh, pose=saved["pose"].to(device), root=saved["root"].to(device)), "restored poses (new shares)"
+
+
 def new_goals(pool: DriftPool, rng: np.random.Generator, every_frames: float) -> DriftPool:
     """Gives each goal-carrying rollout whose goal has run out a pelvis goal 1-3 m away in a random direction,
     at its current pelvis height (as the long-run test and the app's clicks do)."""
@@ -566,10 +589,13 @@ def validate(model, ds, val, args, gen):
     }
 
 
-def save_checkpoint(out: Path, model, opt, state, args):
+def save_checkpoint(out: Path, model, opt, state, args, pool: dict | None = None):
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / "last.pt.tmp"
-    torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "state": state, "cfg": model.cfg}, tmp)
+    ck = {"model": model.state_dict(), "opt": opt.state_dict(), "state": state, "cfg": model.cfg}
+    if pool is not None:
+        ck["pool"] = pool
+    torch.save(ck, tmp)
     tmp.replace(out / "last.pt")
     if getattr(args, "keep_snapshots", False):
         # The weights alone, named by training minute, for comet_train.average.
@@ -595,13 +621,15 @@ def train(args) -> dict:
     model = Comet(model_config(args)).to(device)
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
     state = {"iter": 0, "transitions": 0, "seconds": 0.0, "history": []}
+    saved_pool = None
     if args.resume and (out / "last.pt").exists():
         ck = torch.load(out / "last.pt", map_location=device, weights_only=False)
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["opt"])
         state = ck["state"]
+        saved_pool = ck.get("pool")
         print(f"resumed at iteration {state['iter']} ({state['transitions']} transitions)", flush=True)
-    save_checkpoint(out, model, opt, state, args)
+    save_checkpoint(out, model, opt, state, args, saved_pool)
 
     rng = np.random.default_rng(args.seed + state["iter"])
     gen = torch.Generator(device=device).manual_seed(args.seed + state["iter"])
@@ -618,16 +646,16 @@ def train(args) -> dict:
         rows = torch.from_numpy(starts[rng.integers(0, len(starts), size=args.drift_pool)]).to(device)
         rgf_path = getattr(args, "drift_rgf", None)
         feedback = Feedback(json.loads(Path(rgf_path).read_text()), dtype=torch.float32, device=device) if rgf_path else None
-        pool = DriftPool.start(
-            ds, rows, getattr(args, "drift_goal_frac", 0.0), rng, getattr(args, "drift_rgf_frac", 0.5) if feedback else 0.0
-        )
+        goal_frac = getattr(args, "drift_goal_frac", 0.0)
+        rgf_frac = getattr(args, "drift_rgf_frac", 0.5) if feedback else 0.0
+        pool, how = restore_pool(DriftPool.start(ds, rows, goal_frac, rng, rgf_frac), saved_pool, goal_frac, rgf_frac)
         # Clip starts that leave room for a drift step inside the clip.
         rest_starts = np.intersect1d(clip_first_rows(ds), starts)
         if getattr(args, "w_manifold", 0.0) and feedback is not None:
             bounds["manifold_d2"] = manifold_threshold(ds, feedback, np.random.default_rng(7), args.manifold_quantile)
         if getattr(args, "w_nearest", 0.0):
             bank, bounds["nearest_m"] = nearest_bank(ds, np.random.default_rng(7), args.nearest_bank, args.nearest_quantile)
-        print(f"drift pool: {args.drift_pool} rollouts; ground bounds {json.dumps(bounds)}", flush=True)
+        print(f"drift pool: {args.drift_pool} rollouts ({how}); ground bounds {json.dumps(bounds)}", flush=True)
     # Indices into `starts` of the windows that begin a clip (for --rest-start-frac).
     rest_idx = np.flatnonzero(np.isin(starts, clip_first_rows(ds)))
     t_start = time.time() - state["seconds"]
@@ -722,11 +750,11 @@ def train(args) -> dict:
             print("validation " + json.dumps(record), flush=True)
             with open(out / "log.jsonl", "a") as f:
                 f.write(json.dumps(record) + "\n")
-            save_checkpoint(out, model, opt, state, args)
+            save_checkpoint(out, model, opt, state, args, None if pool is None else pool_state(pool, goal_frac, rgf_frac))
             t_ckpt = time.time()
         elif time.time() - t_ckpt > args.ckpt_minutes * 60:
             state["seconds"] = time.time() - t_start
-            save_checkpoint(out, model, opt, state, args)
+            save_checkpoint(out, model, opt, state, args, None if pool is None else pool_state(pool, goal_frac, rgf_frac))
             t_ckpt = time.time()
         if stop:
             break

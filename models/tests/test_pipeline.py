@@ -555,6 +555,34 @@ def test_average_takes_the_mean_of_the_snapshots_in_the_window(trained, tmp_path
         average.average(average.snapshots(run, 1e8, 1e9))
 
 
+def test_resume_continues_the_drift_pool(trained, tmp_path, capsys):
+    data, _, _ = trained
+    out = tmp_path / "pool"
+    extra = ["--drift-pool", "4", "--drift-steps", "2", "--drift-goal-frac", "0.5", "--drift-life-s", "1e6", *SMALL]
+    train.train(train.parse_args(["--data", str(data), "--out", str(out), "--max-iters", "2", *extra]))
+    saved = torch.load(out / "last.pt", weights_only=False)["pool"]
+    assert saved["pose"].shape == (4, 265) and saved["goal_frac"] == 0.5
+    capsys.readouterr()
+    train.train(train.parse_args(["--data", str(data), "--out", str(out), "--max-iters", "3", "--resume", *extra]))
+    assert "4 rollouts (restored)" in capsys.readouterr().out
+    # The restored rollouts ran on from where they were (no restart: a life of 1e6 s), not from fresh data rows.
+    after = torch.load(out / "last.pt", weights_only=False)["pool"]
+    assert not torch.equal(after["pose"], saved["pose"]) and torch.equal(after["walkers"], saved["walkers"])
+
+    # Directly: a pool of another size is not restored; other shares keep only the poses and roots.
+    rng = np.random.default_rng(0)
+    ds = train.Dataset(data)
+    fresh = train.DriftPool.start(ds, torch.arange(4), 0.5, rng)
+    pool, how = train.restore_pool(fresh, saved, 0.5, 0.0)
+    assert how == "restored" and torch.equal(pool.pose, saved["pose"]) and torch.equal(pool.goals, saved["goals"])
+    pool, how = train.restore_pool(fresh, saved, 0.25, 0.0)
+    assert how.startswith("restored poses") and torch.equal(pool.pose, saved["pose"]) and pool.walkers is fresh.walkers
+    small = train.DriftPool.start(ds, torch.arange(3), 0.5, rng)
+    pool, how = train.restore_pool(small, saved, 0.5, 0.0)
+    assert pool is small and "holds 4" in how
+    assert train.restore_pool(fresh, None, 0.5, 0.0) == (fresh, "new")
+
+
 def test_stop_minutes_ends_a_run_that_has_already_passed_it(trained, tmp_path):
     data, _, _ = trained
     out = tmp_path / "stop"
