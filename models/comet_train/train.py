@@ -656,6 +656,10 @@ def train(args) -> dict:
         if getattr(args, "w_nearest", 0.0):
             bank, bounds["nearest_m"] = nearest_bank(ds, np.random.default_rng(7), args.nearest_bank, args.nearest_quantile)
         print(f"drift pool: {args.drift_pool} rollouts ({how}); ground bounds {json.dumps(bounds)}", flush=True)
+
+    def saved_pool_state():
+        return None if pool is None else pool_state(pool, goal_frac, rgf_frac)
+
     # Indices into `starts` of the windows that begin a clip (for --rest-start-frac).
     rest_idx = np.flatnonzero(np.isin(starts, clip_first_rows(ds)))
     t_start = time.time() - state["seconds"]
@@ -750,11 +754,11 @@ def train(args) -> dict:
             print("validation " + json.dumps(record), flush=True)
             with open(out / "log.jsonl", "a") as f:
                 f.write(json.dumps(record) + "\n")
-            save_checkpoint(out, model, opt, state, args, None if pool is None else pool_state(pool, goal_frac, rgf_frac))
+            save_checkpoint(out, model, opt, state, args, saved_pool_state())
             t_ckpt = time.time()
         elif time.time() - t_ckpt > args.ckpt_minutes * 60:
             state["seconds"] = time.time() - t_start
-            save_checkpoint(out, model, opt, state, args, None if pool is None else pool_state(pool, goal_frac, rgf_frac))
+            save_checkpoint(out, model, opt, state, args, saved_pool_state())
             t_ckpt = time.time()
         if stop:
             break
