@@ -203,6 +203,13 @@ def parse_args(argv=None):
     p.add_argument("--max-iters", type=int, default=0, help="stop after this many iterations (tests, benchmarks)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     p.add_argument(
+        "--encoder-warmup-minutes",
+        type=float,
+        default=0.0,
+        help="train only the encoder (no drift pool) for this many minutes after the start or resume: for a "
+        "checkpoint rebuilt from a model file (comet_train.from_onnx), whose encoder is fresh",
+    )
+    p.add_argument(
         "--keep-snapshots",
         action="store_true",
         help="also keep the weights of every checkpoint in OUT/snapshots/MINUTES.pt (for comet_train.average)",
@@ -663,6 +670,8 @@ def train(args) -> dict:
     # Indices into `starts` of the windows that begin a clip (for --rest-start-frac).
     rest_idx = np.flatnonzero(np.isin(starts, clip_first_rows(ds)))
     t_start = time.time() - state["seconds"]
+    warmup_until = time.time() + 60 * getattr(args, "encoder_warmup_minutes", 0.0)
+    warming = False
     t_ckpt = time.time()
     t_log, n_log = time.time(), 0
     acc = {}
@@ -683,8 +692,13 @@ def train(args) -> dict:
         goal_cfg = {"near_frac": getattr(args, "near_goal_frac", 0.0), "horizon_frames": round(30 * getattr(args, "goal_horizon_s", 2.0))}
         goals, goal_mask = sample_goals(ds, starts[idx], ends[idx], args.steps, rng, goal_cfg)
         start = torch.from_numpy(starts[idx]).to(device)
+        if warming != (time.time() < warmup_until):
+            # A fixed decoder while the encoder learns to explain the data to it (Adam skips gradient-less weights).
+            warming = not warming
+            model.decoder.requires_grad_(not warming)
+            print(f"encoder warm-up {'starts' if warming else 'ends'} at iteration {state['iter']}", flush=True)
         losses = rollout_losses(model, ds, start, goals, goal_mask, args.steps, p_ar, args, gen)
-        if pool is not None:
+        if pool is not None and not warming:
             pool = refresh_pool(
                 ds,
                 pool,

@@ -600,3 +600,43 @@ def _eval_model(ckpt):
     model = Comet(ck["cfg"])
     model.load_state_dict(ck["model"])
     return model.eval()
+
+
+def test_a_checkpoint_rebuilt_from_the_model_file_resumes_with_the_shipped_decoder(trained, tmp_path):
+    from comet_train import from_onnx
+
+    data, out, _ = trained
+    model, ck = export.load_model(out / "last.pt")
+    onnx_path = tmp_path / "model" / "comet.onnx"
+    onnx_path.parent.mkdir()
+    export.export_onnx(model.decoder, onnx_path)
+    meta = export.metadata(model, json.loads((data / "stats.json").read_text()), export.training_summary(ck, data))
+    (onnx_path.parent / "comet.json").write_text(dumps_f32(meta))
+
+    run = tmp_path / "run"
+    from_onnx.main(["--onnx", str(onnx_path), "--out", str(run)])
+    rebuilt = torch.load(run / "last.pt", weights_only=False)
+    shipped = model.decoder.state_dict()
+    for k, v in shipped.items():
+        assert torch.equal(rebuilt["model"][f"decoder.{k}"], v), k
+    assert rebuilt["state"]["iter"] == ck["state"]["iter"] and rebuilt["cfg"]["mlp_width"] == 32
+
+    # The warm-up trains the encoder alone; afterwards the decoder moves too.
+    extra = ["--data", str(data), "--out", str(run), "--resume", *SMALL]
+    train.train(train.parse_args([*extra, "--max-iters", str(ck["state"]["iter"] + 2), "--encoder-warmup-minutes", "60"]))
+    warmed = torch.load(run / "last.pt", weights_only=False)["model"]
+    assert all(torch.equal(warmed[f"decoder.{k}"], v) for k, v in shipped.items())
+    assert any(not torch.equal(warmed[k], rebuilt["model"][k]) for k in warmed if k.startswith("encoder."))
+    train.train(train.parse_args([*extra, "--max-iters", str(ck["state"]["iter"] + 3)]))
+    tuned = torch.load(run / "last.pt", weights_only=False)["model"]
+    assert any(not torch.equal(tuned[f"decoder.{k}"], v) for k, v in shipped.items())
+
+    # A run is not overwritten, and a file that is not a model is refused with a message.
+    with pytest.raises(SystemExit, match="exists"):
+        from_onnx.main(["--onnx", str(onnx_path), "--out", str(run)])
+    broken = tmp_path / "broken" / "comet.onnx"
+    broken.parent.mkdir()
+    broken.write_bytes(b"not a model")
+    (broken.parent / "comet.json").write_text(dumps_f32(meta))
+    with pytest.raises(SystemExit, match="cannot rebuild"):
+        from_onnx.main(["--onnx", str(broken), "--out", str(tmp_path / "other")])
