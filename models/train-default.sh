@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Trains the default model in the ten stages the committed one went through (models/README.md, "Training"):
-# each stage resumes from OUT/last.pt with new rollout settings. Budgets are in training minutes (the
+# Trains the default model in the eleven stages the committed one went through (models/README.md, "Training"):
+# each stage resumes from OUT/last.pt (stage 11: OUT/stage11/last.pt) with new rollout settings. Budgets are in training minutes (the
 # checkpoint's clock, cumulative); on a GPU pass --device cuda and the budgets are far more than needed.
 # Usage: models/train-default.sh DATA OUT [extra train arguments, e.g. --device cuda]
 set -euo pipefail
@@ -45,8 +45,20 @@ train --resume --epochs 80 --max-minutes 313 --decay-from 0.95 "${pool2[@]}" --w
   --drift-rgf "$rgf" --drift-rgf-frac 0.5 --w-progress 2 --progress-mps 0.6 --progress-rgf-only "$@"
 # 10. The nearest-frame loss on the pool (every joint's distance to the closest of 60,000 training frames), with
 #     snapshots kept; the shipped weights are the mean of the snapshots from 354 to 382 training minutes (the
-#     committed run, on two threads, was stopped at 392): CKPT/stage10.pt, the checkpoint to export.
+#     committed run, on two threads, was stopped at 392): CKPT/stage10.pt, which stage 11 starts from.
 train --resume --epochs 80 --max-minutes 430 --stop-minutes 392 --decay-from 0.9 "${pool2[@]}" --w-ground 60 \
   --drift-rgf "$rgf" --drift-rgf-frac 0.5 --w-progress 2 --progress-mps 0.6 --progress-rgf-only --w-nearest 30 --threads 2 \
   --keep-snapshots "$@"
 "$py" -m comet_train.average --run "$out" --from-minutes 354 --to-minutes 382 --out "$out/stage10.pt" --data "$data"
+# 11. From the stage-10 model file (comet_train.from_onnx: the decoder as exported, a fresh encoder trained alone
+#     for the first 10 minutes): a pool that lives 10 minutes of motion and moves 6 s of it an iteration
+#     (--drift-skip 170), the nearest-frame loss at 100 and 30 % of the pool under RGF. The shipped weights are the
+#     mean of the snapshots from 439 to 456 training minutes (the committed run was stopped at 463.8):
+#     CKPT/stage11.pt, the checkpoint to export.
+"$py" -m comet_train.export --checkpoint "$out/stage10.pt" --data "$data" --out "$out/stage10/comet.onnx"
+[ -f "$out/stage11/last.pt" ] || "$py" -m comet_train.from_onnx --onnx "$out/stage10/comet.onnx" --out "$out/stage11"
+"$py" -m comet_train.train --data "$data" --out "$out/stage11" --resume --threads 2 --lr 5e-5 --log-every 5 \
+  --epochs 200 --max-minutes 492 --stop-minutes 463.8 --decay-from 0.99 "${pool2[@]}" --w-ground 60 \
+  --drift-skip 170 --drift-life-s 600 --drift-rgf "$rgf" --drift-rgf-frac 0.3 --w-progress 2 --progress-mps 0.6 \
+  --progress-rgf-only --w-nearest 100 --keep-snapshots --encoder-warmup-minutes 10 "$@"
+"$py" -m comet_train.average --run "$out/stage11" --from-minutes 439 --to-minutes 456 --out "$out/stage11.pt" --data "$data"

@@ -34,15 +34,16 @@ const HEAD_MIN_M: f32 = 1.0;
 const ANKLE_MAX_M: f32 = 0.7;
 /// Share of frames that must be grounded (the target)…
 const GROUNDED_SHARE: f64 = 0.95;
-/// …which the committed model reaches with RGF on (100.0 % at both α, six seeds); the test holds it to 90 % (float
-/// paths differ between CPUs, and long rollouts amplify them), so a regression still fails.
+/// …which the committed model reaches with RGF on and off (six seeds: 100.0 % at both α with RGF, 97.8–99.6 %
+/// without); the test holds each run to 90 % (float paths differ between CPUs, and long rollouts amplify them),
+/// so a return to the floating of earlier models (stage 9 without RGF: 48 %) still fails. Stage 10's crouch
+/// without RGF (80–98 % grounded, head at 0.77 m) shows in the reported head height and off-body share.
 const GROUNDED_FLOOR_RGF_ON: f64 = 0.90;
-/// RGF off, the committed model grounds 88.0–96.8 % of the frames (six seeds; 93.2 % at the default seed), short
-/// of the target, and walks crouched (head at 0.78–0.80 m, 74–82 % of the frames off-body; open gap,
-/// models/README.md "Limitations"). The floor catches a return to the floating of earlier models (48.0 %).
-const GROUNDED_FLOOR_RGF_OFF: f64 = 0.80;
+/// Without RGF the committed model walks slightly hunched (head at 0.99–1.03 m, 31–54 % of the frames off-body,
+/// six seeds; models/README.md "Limitations"), so its off-body share is reported, not asserted.
+const GROUNDED_FLOOR_RGF_OFF: f64 = 0.90;
 /// The demo page's α (web/index.html). With the paper's 0.01 the committed decoder walks upright with RGF
-/// (head 1.21–1.23 m, 0.0 % off-body over six seeds); with 0.1 it stands straighter still (head 1.32 m, 0.0 %).
+/// (head 1.26 m, 0.0 % off-body over six seeds); with 0.1 it stands straighter still (head 1.31–1.32 m, 0.0 %).
 /// Both RGF-on runs are held to the grounded target's floor and to [`OFF_BODY_MAX`].
 const APP_ALPHA: f32 = 0.1;
 const OFF_BODY_MAX: f64 = 0.10;
