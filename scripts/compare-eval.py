@@ -14,6 +14,12 @@ def first_table(path: Path):
     return report["tables"][0], report
 
 
+def mean(cell) -> str:
+    """A cell's mean, or a dash where it has none (e.g. the time to reach a goal no case reached)."""
+    m = cell.get("mean")
+    return "–" if m is None else f"{m:.1f}"
+
+
 def main(argv):
     if len(argv) < 2:
         print(__doc__, file=sys.stderr)
@@ -28,7 +34,9 @@ def main(argv):
         if a["columns"] != b["columns"]:
             print(f"<!-- {protocol}: the tables' columns differ -->\n")
             continue
-        print(f"**{a['title']}** ({ra['cases_run']} cases each)\n")
+        n_a, n_b = ra["cases_run"], rb["cases_run"]
+        counts = f"{n_a} cases each" if n_a == n_b else f"{n_a} → {n_b} cases"
+        print(f"**{a['title']}** ({counts})\n")
         print("| | " + " | ".join(a["columns"]) + " |")
         print("|---|" + "---|" * len(a["columns"]))
         b_rows = {row["label"]: row for row in b["rows"]}
@@ -36,7 +44,7 @@ def main(argv):
             other = b_rows.get(row["label"])
             if other is None:
                 continue
-            cells = [f"{x['mean']:.1f} → {y['mean']:.1f}" for x, y in zip(row["cells"], other["cells"])]
+            cells = [f"{mean(x)} → {mean(y)}" for x, y in zip(row["cells"], other["cells"])]
             print(f"| {row['label']} | " + " | ".join(cells) + " |")
         print()
     return 0
