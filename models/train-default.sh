@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Trains the default model in the eleven stages the committed one went through (models/README.md, "Training"):
-# each stage resumes from OUT/last.pt (stage 11: OUT/stage11/last.pt) with new rollout settings. Budgets are in training minutes (the
-# checkpoint's clock, cumulative); on a GPU pass --device cuda and the budgets are far more than needed.
+# each stage resumes from OUT/last.pt (stage 11: OUT/stage11/last.pt) with new rollout settings. Budgets are in
+# training minutes (the checkpoint's clock, cumulative); on a GPU pass --device cuda and the budgets are far more
+# than needed.
 # Usage: models/train-default.sh DATA OUT [extra train arguments, e.g. --device cuda]
 set -euo pipefail
 if [ $# -lt 2 ]; then
