@@ -58,8 +58,9 @@ train --resume --epochs 80 --max-minutes 430 --stop-minutes 392 --decay-from 0.9
 #     CKPT/stage11.pt, the checkpoint to export.
 "$py" -m comet_train.export --checkpoint "$out/stage10.pt" --data "$data" --out "$out/stage10/comet.onnx"
 [ -f "$out/stage11/last.pt" ] || "$py" -m comet_train.from_onnx --onnx "$out/stage10/comet.onnx" --out "$out/stage11"
-"$py" -m comet_train.train --data "$data" --out "$out/stage11" --resume --threads 2 --lr 5e-5 --log-every 5 \
-  --epochs 200 --max-minutes 492 --stop-minutes 463.8 --decay-from 0.99 "${pool2[@]}" --w-ground 60 \
+# (An argument given twice counts once, the later: this --out replaces the helper's.)
+train --out "$out/stage11" --resume --threads 2 --lr 5e-5 --epochs 200 --max-minutes 492 --stop-minutes 463.8 \
+  --decay-from 0.99 "${pool2[@]}" --w-ground 60 \
   --drift-skip 170 --drift-life-s 600 --drift-rgf "$rgf" --drift-rgf-frac 0.3 --w-progress 2 --progress-mps 0.6 \
   --progress-rgf-only --w-nearest 100 --keep-snapshots --encoder-warmup-minutes 10 "$@"
 "$py" -m comet_train.average --run "$out/stage11" --from-minutes 439 --to-minutes 456 --out "$out/stage11.pt" --data "$data"

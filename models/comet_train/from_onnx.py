@@ -62,12 +62,12 @@ def decoder_weights(onnx_path: Path, model: Comet) -> dict[str, torch.Tensor]:
     return weights
 
 
-def checkpoint(onnx_path: Path, meta: dict, seed: int = 0, lr: float = 1e-4) -> dict:
+def checkpoint(onnx_path: Path, meta: dict, seed: int = 0) -> dict:
     """A `last.pt` dictionary: the file's decoder, a fresh encoder (seeded), Adam's empty state."""
     torch.manual_seed(seed)
     model = Comet(model_config(meta))
     model.decoder.load_state_dict(decoder_weights(onnx_path, model))
-    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    opt = torch.optim.Adam(model.parameters())  # train sets the learning rate every iteration
     training = meta.get("training") or {}
     state = {
         "iter": int(training.get("iterations") or 0),
