@@ -4,6 +4,7 @@
 
 pub mod asf;
 pub mod bvh;
+pub mod contact;
 pub mod engine;
 pub mod eval;
 pub mod features;

@@ -218,6 +218,16 @@ impl Dataset {
         Ok(state_from_row(&self.row(row)?))
     }
 
+    /// World joint positions of every frame of `clip`, as stored.
+    pub fn clip_positions(&mut self, clip: &ClipInfo) -> Result<Vec<[Vec3; JOINT_COUNT]>, DatasetError> {
+        self.positions.read(clip.first_row, clip.frames, &mut self.scratch)?;
+        Ok(self
+            .scratch
+            .chunks_exact(JOINT_COUNT * 3)
+            .map(|row| std::array::from_fn(|j| Vec3::from_slice(&row[j * 3..j * 3 + 3])))
+            .collect())
+    }
+
     /// The first 133 pose channels (the RGF features) of rows `rows`, concatenated.
     pub fn rgf_features(&mut self, rows: &[usize]) -> Result<Vec<f32>, DatasetError> {
         let mut out = Vec::with_capacity(rows.len() * RGF_DIM);

@@ -3,6 +3,7 @@
 
 pub mod dataset;
 pub mod metrics;
+pub mod naturalness;
 pub mod protocol;
 pub mod reference;
 pub mod report;

@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 
 use clap::{Args, ValueEnum};
 use comet::engine::EngineConfig;
-use comet::eval::dataset::Dataset;
+use comet::eval::dataset::{self, Dataset};
+use comet::eval::naturalness;
 use comet::eval::protocol::{self, ModelSource, Progress, Protocol, Settings, Setup, Shard};
 use comet::eval::reference::{self, ReferenceOptions, RgfChoice};
 use comet::eval::report::{self, ModelInfo, Report};
@@ -20,6 +21,8 @@ pub enum ProtocolArg {
     MultiJoint,
     Sequential,
     Inbetween,
+    /// Generated motion beside the held-out data (foot contact, joint angles, reach, idle; page settings).
+    Naturalness,
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq)]
@@ -152,6 +155,26 @@ fn print_progress(p: Progress) {
     let _ = std::io::stderr().flush();
 }
 
+fn load_model(args: &EvalArgs) -> Result<(ModelSource, ModelInfo), String> {
+    Ok(if args.untrained {
+        eprintln!("WARNING: untrained model (random weights): the numbers are not results");
+        (ModelSource::Untrained(7), ModelInfo { untrained: true, path: None, sha256: None, metadata_sha256: None })
+    } else {
+        let bytes = std::fs::read(&args.model).map_err(|e| format!("{}: {e}", args.model.display()))?;
+        let meta_path = args.model.with_file_name("comet.json");
+        let metadata_json = std::fs::read_to_string(&meta_path).map_err(|e| format!("{}: {e}", meta_path.display()))?;
+        let info = ModelInfo {
+            untrained: false,
+            path: Some(args.model.display().to_string()),
+            sha256: Some(sha256::hex_digest(&bytes)),
+            metadata_sha256: Some(sha256::hex_digest(metadata_json.as_bytes())),
+        };
+        let source = ModelSource::Onnx { bytes, metadata_json };
+        source.build().map_err(|e| format!("{}: {e}", args.model.display()))?;
+        (source, info)
+    })
+}
+
 pub fn run(args: EvalArgs) -> Result<(), String> {
     if !args.merge.is_empty() {
         let reports = args.merge.iter().map(|p| read_report(p)).collect::<Result<Vec<_>, _>>()?;
@@ -183,6 +206,7 @@ pub fn run(args: EvalArgs) -> Result<(), String> {
         ProtocolArg::MultiJoint => Protocol::MultiJoint,
         ProtocolArg::Sequential => Protocol::Sequential,
         ProtocolArg::Inbetween => Protocol::Inbetween,
+        ProtocolArg::Naturalness => return run_naturalness(&args),
     };
     let shard =
         Shard::parse(&args.shard).ok_or_else(|| format!("--shard {}: expected i/n with 1 ≤ i ≤ n", args.shard))?;
@@ -213,23 +237,7 @@ pub fn run(args: EvalArgs) -> Result<(), String> {
     if data.is_none() && !args.untrained {
         return Err("the protocols need the held-out poses of the dataset: pass --data or set COMET_DATA_DIR".into());
     }
-    let (model, model_info) = if args.untrained {
-        eprintln!("WARNING: untrained model (random weights): the numbers are not results");
-        (ModelSource::Untrained(7), ModelInfo { untrained: true, path: None, sha256: None, metadata_sha256: None })
-    } else {
-        let bytes = std::fs::read(&args.model).map_err(|e| format!("{}: {e}", args.model.display()))?;
-        let meta_path = args.model.with_file_name("comet.json");
-        let metadata_json = std::fs::read_to_string(&meta_path).map_err(|e| format!("{}: {e}", meta_path.display()))?;
-        let info = ModelInfo {
-            untrained: false,
-            path: Some(args.model.display().to_string()),
-            sha256: Some(sha256::hex_digest(&bytes)),
-            metadata_sha256: Some(sha256::hex_digest(metadata_json.as_bytes())),
-        };
-        let source = ModelSource::Onnx { bytes, metadata_json };
-        source.build().map_err(|e| format!("{}: {e}", args.model.display()))?;
-        (source, info)
-    };
+    let (model, model_info) = load_model(&args)?;
     let choice = match (args.rgf, args.k) {
         (OnOff::Off, _) => RgfChoice::Off,
         (OnOff::On, Some(k)) => RgfChoice::Components(k),
@@ -315,5 +323,119 @@ pub fn run(args: EvalArgs) -> Result<(), String> {
         }
     }
     eprintln!("{} cases in {:.1} s", report.cases_run, report.wall_secs);
+    Ok(())
+}
+
+/// The held-out clips of the test split, as the naturalness report's data baseline.
+fn data_clips(data: &mut Dataset) -> Result<naturalness::DataClips, String> {
+    let clips = data.test_clips(3, |_| true);
+    let mut out = naturalness::DataClips { clips: Vec::new(), standing: Vec::new(), fps: comet::prep::FPS };
+    for c in &clips {
+        out.clips.push(data.clip_positions(c).map_err(|e| e.to_string())?);
+        out.standing.push(c.is_standing());
+    }
+    Ok(out)
+}
+
+/// A named keyframe of `keyframes.json`, at the origin facing +X.
+fn keyframe_states(path: &Path) -> Result<Vec<(String, comet::features::PoseState)>, String> {
+    use comet::features::{PoseState, Root, POSE_DIM};
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let file: serde_json::Value = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    let keyframes: Vec<comet::prep::Keyframe> =
+        serde_json::from_value(file["keyframes"].clone()).map_err(|e| format!("{}: {e}", path.display()))?;
+    keyframes
+        .into_iter()
+        .map(|k| {
+            let pose = <[f32; POSE_DIM]>::try_from(k.pose.as_slice())
+                .map_err(|_| format!("{}: keyframe `{}` has the wrong width", path.display(), k.name))?;
+            let root = Root { pelvis_xy_in_world: glam::Vec2::new(k.root[0], k.root[1]), yaw: k.root[2] };
+            Ok((k.name, dataset::at_origin(&PoseState::from_pose_and_root(&pose, root))))
+        })
+        .collect()
+}
+
+/// `comet eval --protocol naturalness`: the generated side at the page's settings (α defaults to the page's
+/// 0.1), the data side from the held-out split when a dataset is given.
+fn run_naturalness(args: &EvalArgs) -> Result<(), String> {
+    let (model, model_info) = load_model(args)?;
+    let data_dir = args.data.clone().or_else(Dataset::dir_from_env);
+    let mut data = match &data_dir {
+        Some(d) => Some(Dataset::open(d).map_err(|e| e.to_string())?),
+        None => {
+            eprintln!("no dataset (--data or COMET_DATA_DIR): the generated side only, without the data beside it");
+            None
+        }
+    };
+    let choice = match (args.rgf, args.k) {
+        (OnOff::Off, _) => RgfChoice::Off,
+        (OnOff::On, Some(k)) => RgfChoice::Components(k),
+        (OnOff::On, None) => RgfChoice::Default,
+    };
+    let cache_dir = args.gmm_cache.clone().unwrap_or_else(|| std::env::temp_dir().join("comet-eval-gmm"));
+    let reference_options = ReferenceOptions {
+        choice,
+        default_gmm: &args.gmm,
+        cache_dir: Some(&cache_dir),
+        max_frames: args.gmm_frames,
+        max_iter: args.gmm_iter,
+    };
+    let (reference, rgf) =
+        reference::build(&reference_options, data.as_mut(), &mut |m| eprintln!("{m}")).map_err(|e| e.to_string())?;
+    let mut feedback = FeedbackConfig { alpha: naturalness::PAGE_ALPHA, ..FeedbackConfig::default() };
+    if let Some(a) = args.alpha {
+        feedback.alpha = a;
+    }
+    if let Some(d) = args.d_goal {
+        feedback.stop_distance_m = d;
+    }
+    feedback.enabled = args.rgf == OnOff::On;
+    let keyframes = keyframe_states(&args.model.with_file_name("keyframes.json"))?;
+    let standing = keyframes
+        .iter()
+        .find(|(n, _)| n == "standing")
+        .map(|(_, s)| s.clone())
+        .ok_or("keyframes.json has no `standing` keyframe (the page's start)")?;
+    let start = naturalness::Start {
+        standing: standing.clone(),
+        keyframes: keyframes.into_iter().filter(|(n, _)| naturalness::ARM_KEYFRAMES.contains(&n.as_str())).collect(),
+    };
+    let engine_config =
+        EngineConfig { seed: args.seed, feedback, latent_scale: args.latent_scale, guidance: args.guidance.weights() };
+    let mut engine =
+        comet::engine::Engine::new(model.build().map_err(|e| e.to_string())?, standing, engine_config, reference)
+            .map_err(|e| e.to_string())?;
+    let data_clips = match data.as_mut() {
+        Some(d) => Some(data_clips(d)?),
+        None => None,
+    };
+    let mut settings = naturalness::Settings::standard();
+    settings.trials = args.trials;
+    settings.seed = args.seed;
+    eprintln!(
+        "naturalness: {} trials per scenario, RGF K = {} ({}), α = {}",
+        settings.trials, rgf.k, rgf.source, feedback.alpha
+    );
+    let labels = naturalness::Labels {
+        warning: model.is_untrained().then(|| report::UNTRAINED_WARNING.to_string()),
+        model: model_info,
+        rgf,
+        commit: commit_hash(),
+    };
+    let report = naturalness::evaluate(&mut engine, &start, data_clips.as_ref(), &settings, labels);
+    let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
+    match &args.output {
+        Some(o) => write(o, &json)?,
+        None => println!("{json}"),
+    }
+    let md = naturalness::markdown(&report);
+    match &args.markdown {
+        Some(p) => write(p, &md)?,
+        None => eprintln!("{md}"),
+    }
+    if report.recovered_steps > 0 {
+        eprintln!("warning: {} non-finite steps were replaced by the previous pose", report.recovered_steps);
+    }
+    eprintln!("naturalness in {:.1} s", report.wall_secs);
     Ok(())
 }

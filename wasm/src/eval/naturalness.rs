@@ -1,0 +1,958 @@
+//! The naturalness report: statistics of generated motion beside the held-out split's, both computed by the same
+//! code, so every number has its data baseline — foot skate by pelvis speed (NOTES.md's FS), planted-foot height
+//! and penetration, joint angles and arm swing (with Wasserstein-1 distances), the reach envelope, idle drift,
+//! cadence and jerk. Motions come from the engine (Algorithm 1 with the page's settings).
+
+use glam::{Vec2, Vec3};
+use serde::{Deserialize, Serialize};
+
+use crate::engine::Engine;
+use crate::features::PoseState;
+use crate::intention::{Goal, GoalSet, InbetweenTarget};
+use crate::rng::Rng;
+use crate::skeleton::{CanonicalJoint as J, FOOT_JOINTS, JOINT_COUNT};
+
+use super::metrics::{FOOT_SKATE_M_PER_FRAME_AT_30FPS, SUCCESS_RADIUS_M};
+use super::report::{Machine, ModelInfo, RgfInfo};
+
+/// The demo page's default feedback scale (`web/index.html`): the report measures what a visitor sees.
+pub const PAGE_ALPHA: f32 = 0.1;
+
+/// Pelvis-speed bins (m/s) for foot skate: standing, slow, walking (the issue's 0.9–1.4 m/s), fast.
+pub const SPEED_BINS_M_PER_S: [(f32, f32); 4] = [(0.0, 0.1), (0.1, 0.9), (0.9, 1.4), (1.4, f32::INFINITY)];
+const WALK_BIN: usize = 2;
+const STEP_DEAD_BAND_M: f32 = 0.05;
+
+/// Right-wrist goals of the reach envelope: 0.5 m in front of the pelvis, at these heights.
+pub const REACH_HEIGHTS_M: [f32; 7] = [0.3, 0.6, 0.9, 1.2, 1.5, 1.7, 1.9];
+pub const REACH_FORWARD_M: f32 = 0.5;
+
+/// The held-out arm keyframes that the in-betweening check aims at (names in `keyframes.json`).
+pub const ARM_KEYFRAMES: [&str; 3] = ["both hands up", "right hand up", "left hand up"];
+
+/// What a run generates; [`Settings::standard`] is the documented size, tests shrink it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Settings {
+    /// Seeds per scenario (the walk, idle, arrival and each reach height and keyframe).
+    pub trials: usize,
+    /// Length of one goal-driven walk, seconds.
+    pub walk_secs: f32,
+    /// Pelvis goals of the walk lie this far away, metres; a new one when the last is reached or after 8 s.
+    pub walk_goal_distance_m: f32,
+    /// Goal-free run from the standing start, seconds.
+    pub idle_secs: f32,
+    /// Arrival: a pelvis goal this far ahead, then this long held after arriving (within 0.3 m).
+    pub arrival_distance_m: f32,
+    pub arrival_hold_secs: f32,
+    /// Budget of one reach trial, seconds.
+    pub reach_secs: f32,
+    /// Frames of the in-betweening to each arm keyframe (2 s = 60).
+    pub keyframe_frames: usize,
+    pub seed: u64,
+}
+
+impl Settings {
+    pub fn standard() -> Settings {
+        Settings {
+            trials: 10,
+            walk_secs: 30.0,
+            walk_goal_distance_m: 4.0,
+            idle_secs: 10.0,
+            arrival_distance_m: 2.0,
+            arrival_hold_secs: 5.0,
+            reach_secs: 5.0,
+            keyframe_frames: 60,
+            seed: 1,
+        }
+    }
+}
+
+/// Per-frame samples of one set of motions (generated or real), before summarising.
+#[derive(Clone, Debug, Default)]
+pub struct Samples {
+    frames_by_bin: [usize; 4],
+    skating_by_bin: [usize; 4],
+    /// Lowest-foot horizontal slide per frame while walking, cm per 30-fps frame.
+    slide_walk_cm: Vec<f32>,
+    /// Height of the lowest foot joint on frames where it moves slower than the FS threshold, cm.
+    planted_height_cm: Vec<f32>,
+    frames: usize,
+    penetrating: usize,
+    deepest_m: f32,
+    /// Walking frames only.
+    elbow_deg: Vec<f32>,
+    knee_deg: Vec<f32>,
+    trunk_lean_deg: Vec<f32>,
+    head_forward_m: Vec<f32>,
+    head_height_m: Vec<f32>,
+    /// Wrist forward offset from its shoulder in arm lengths, minus the segment's mean (pooled swing).
+    swing_sq_sum: f64,
+    swing_count: usize,
+    /// Seconds and steps at a steady (1-s mean) walking speed.
+    walking_secs: f64,
+    walking_steps: usize,
+    jerk_m_per_s3: Vec<f32>,
+    wrist_height_m: Vec<f32>,
+}
+
+fn angle_deg(a: Vec3, b: Vec3) -> f32 {
+    let d = a.normalize_or_zero().dot(b.normalize_or_zero()).clamp(-1.0, 1.0);
+    d.acos().to_degrees()
+}
+
+/// The body's forward direction from the hips: left hip minus right hip, crossed with up (Z), horizontal.
+fn forward_of(f: &[Vec3; JOINT_COUNT]) -> Vec3 {
+    let across = f[J::LeftHip.index()] - f[J::RightHip.index()];
+    across.cross(Vec3::Z).truncate().normalize_or_zero().extend(0.0)
+}
+
+fn lowest_foot(f: &[Vec3; JOINT_COUNT]) -> usize {
+    FOOT_JOINTS
+        .iter()
+        .map(|j| j.index())
+        .fold(FOOT_JOINTS[0].index(), |best, j| if f[j].z < f[best].z { j } else { best })
+}
+
+fn bin_of(speed_m_per_s: f32) -> Option<usize> {
+    SPEED_BINS_M_PER_S.iter().position(|&(lo, hi)| speed_m_per_s >= lo && speed_m_per_s < hi)
+}
+
+impl Samples {
+    /// Adds one contiguous motion (world positions, Z-up, metres) at `fps`.
+    pub fn add(&mut self, frames: &[[Vec3; JOINT_COUNT]], fps: f32) {
+        let n = frames.len();
+        if n < 3 || !(fps > 0.0) {
+            return;
+        }
+        let finite = |f: &[Vec3; JOINT_COUNT]| f.iter().all(|p| p.is_finite());
+        let skate_threshold_m = FOOT_SKATE_M_PER_FRAME_AT_30FPS * 30.0 / fps;
+        let mut swing = Vec::new();
+        let mut swing_side: Option<bool> = None;
+        for t in 1..n - 1 {
+            let (prev, f, next) = (&frames[t - 1], &frames[t], &frames[t + 1]);
+            if !(finite(prev) && finite(f) && finite(next)) {
+                continue;
+            }
+            let pelvis = J::Pelvis.index();
+            let speed = (next[pelvis] - prev[pelvis]).truncate().length() * fps / 2.0;
+            let Some(bin) = bin_of(speed) else { continue };
+            self.frames += 1;
+            self.frames_by_bin[bin] += 1;
+            let j = lowest_foot(f);
+            let slide_m = (f[j] - prev[j]).truncate().length();
+            if slide_m > skate_threshold_m {
+                self.skating_by_bin[bin] += 1;
+            } else {
+                self.planted_height_cm.push(f[j].z * 100.0);
+            }
+            if f[j].z < -0.01 {
+                self.penetrating += 1;
+            }
+            self.deepest_m = self.deepest_m.min(f[j].z);
+            for w in [J::LeftWrist, J::RightWrist] {
+                self.wrist_height_m.push(f[w.index()].z);
+            }
+            if t + 2 < n && finite(&frames[t + 2]) {
+                let mut jerk = 0.0;
+                for k in 0..JOINT_COUNT {
+                    let d3 = frames[t + 2][k] - 3.0 * next[k] + 3.0 * f[k] - prev[k];
+                    jerk += d3.length() * fps * fps * fps;
+                }
+                self.jerk_m_per_s3.push(jerk / JOINT_COUNT as f32);
+            }
+            let forward = forward_of(f);
+            // Cadence is binned by the pelvis speed over a second: within a stride the speed swings by ±30 %,
+            // in phase with the steps, so the instantaneous bin would over-count them.
+            let half = ((fps * 0.5).round() as usize).max(1);
+            let (a, b) = (t.saturating_sub(half), (t + half).min(n - 1));
+            let steady = (frames[b][pelvis] - frames[a][pelvis]).truncate().length() * fps / (b - a) as f32;
+            let in_walk = bin_of(steady) == Some(WALK_BIN);
+            // A step is the swing foot passing the stance foot: the sign of the ankles' forward gap flips
+            // (with a 5-cm dead band so that standing feet side by side never count).
+            let gap = (f[J::LeftAnkle.index()] - f[J::RightAnkle.index()]).dot(forward);
+            if gap.abs() > STEP_DEAD_BAND_M {
+                let side = gap > 0.0;
+                if in_walk && swing_side.is_some_and(|s| s != side) {
+                    self.walking_steps += 1;
+                }
+                swing_side = Some(side);
+            }
+            if in_walk {
+                self.walking_secs += 1.0 / fps as f64;
+            }
+            if bin != WALK_BIN {
+                continue;
+            }
+            self.slide_walk_cm.push(slide_m * 100.0 * fps / 30.0);
+
+            for (s, e, w) in
+                [(J::LeftShoulder, J::LeftElbow, J::LeftWrist), (J::RightShoulder, J::RightElbow, J::RightWrist)]
+            {
+                let (s, e, w) = (f[s.index()], f[e.index()], f[w.index()]);
+                self.elbow_deg.push(angle_deg(e - s, w - e));
+                let arm_m = (e - s).length() + (w - e).length();
+                if arm_m > 1e-3 {
+                    swing.push((w - s).dot(forward) / arm_m);
+                }
+            }
+            for (h, k, a) in [(J::LeftHip, J::LeftKnee, J::LeftAnkle), (J::RightHip, J::RightKnee, J::RightAnkle)] {
+                let (h, k, a) = (f[h.index()], f[k.index()], f[a.index()]);
+                self.knee_deg.push(angle_deg(k - h, a - k));
+            }
+            let trunk = f[J::Neck.index()] - f[pelvis];
+            self.trunk_lean_deg.push(trunk.dot(forward).atan2(trunk.z).to_degrees());
+            self.head_forward_m.push((f[J::Head.index()] - f[pelvis]).dot(forward));
+            self.head_height_m.push(f[J::Head.index()].z);
+        }
+        if !swing.is_empty() {
+            let mean = swing.iter().sum::<f32>() / swing.len() as f32;
+            self.swing_sq_sum += swing.iter().map(|s| ((s - mean) as f64).powi(2)).sum::<f64>();
+            self.swing_count += swing.len();
+        }
+    }
+
+    pub fn summary(&self) -> Stats {
+        let mean =
+            |v: &[f32]| if v.is_empty() { f64::NAN } else { v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64 };
+        Stats {
+            frames: self.frames,
+            foot_skate_by_speed: SPEED_BINS_M_PER_S
+                .iter()
+                .enumerate()
+                .map(|(i, &(lo, hi))| SpeedBin {
+                    from_m_per_s: lo,
+                    to_m_per_s: hi.is_finite().then_some(hi),
+                    frames: self.frames_by_bin[i],
+                    foot_skate: ratio(self.skating_by_bin[i], self.frames_by_bin[i]),
+                })
+                .collect(),
+            walking_slide_cm_per_frame_median: quantile(&self.slide_walk_cm, 0.5),
+            planted_foot_height_cm_median: quantile(&self.planted_height_cm, 0.5),
+            penetration_fraction: ratio(self.penetrating, self.frames),
+            deepest_foot_cm: if self.frames > 0 { self.deepest_m as f64 * 100.0 } else { f64::NAN },
+            elbow_flexion_deg_mean: mean(&self.elbow_deg),
+            knee_flexion_deg_mean: mean(&self.knee_deg),
+            trunk_lean_deg_mean: mean(&self.trunk_lean_deg),
+            head_forward_m_mean: mean(&self.head_forward_m),
+            head_height_m_mean: mean(&self.head_height_m),
+            arm_swing_arm_lengths: if self.swing_count > 1 {
+                (self.swing_sq_sum / (self.swing_count - 1) as f64).sqrt()
+            } else {
+                f64::NAN
+            },
+            cadence_steps_per_s: if self.walking_secs > 1.0 {
+                self.walking_steps as f64 / self.walking_secs
+            } else {
+                f64::NAN
+            },
+            jerk_m_per_s3_median: quantile(&self.jerk_m_per_s3, 0.5),
+            wrist_height_m_max: self.wrist_height_m.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64,
+            wrist_height_m_min: self.wrist_height_m.iter().copied().fold(f32::INFINITY, f32::min) as f64,
+        }
+    }
+
+    /// Wasserstein-1 distances of the walking-frame distributions, `self` against `data`.
+    pub fn distances_to(&self, data: &Samples) -> Vec<FeatureDistance> {
+        [
+            ("elbow flexion (deg)", &self.elbow_deg, &data.elbow_deg),
+            ("knee flexion (deg)", &self.knee_deg, &data.knee_deg),
+            ("trunk lean (deg)", &self.trunk_lean_deg, &data.trunk_lean_deg),
+            ("head forward of pelvis (m)", &self.head_forward_m, &data.head_forward_m),
+            ("head height (m)", &self.head_height_m, &data.head_height_m),
+            ("lowest-foot slide (cm/frame)", &self.slide_walk_cm, &data.slide_walk_cm),
+        ]
+        .into_iter()
+        .map(|(feature, a, b)| FeatureDistance { feature: feature.to_string(), wasserstein1: wasserstein1(a, b) })
+        .collect()
+    }
+}
+
+fn ratio(a: usize, b: usize) -> f64 {
+    if b == 0 {
+        f64::NAN
+    } else {
+        a as f64 / b as f64
+    }
+}
+
+/// The `q` quantile of `values` (linear interpolation; NaN when empty). Sorts a copy.
+pub fn quantile(values: &[f32], q: f64) -> f64 {
+    let mut v: Vec<f32> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f32::total_cmp);
+    quantile_sorted(&v, q)
+}
+
+fn quantile_sorted(v: &[f32], q: f64) -> f64 {
+    let at = q.clamp(0.0, 1.0) * (v.len() - 1) as f64;
+    let (lo, hi) = (at.floor() as usize, at.ceil() as usize);
+    let w = at - lo as f64;
+    v[lo] as f64 * (1.0 - w) + v[hi] as f64 * w
+}
+
+/// Wasserstein-1 distance of two 1-D empirical distributions: the mean gap of their quantile functions,
+/// on 200 evenly spaced levels (NaN when either is empty).
+pub fn wasserstein1(a: &[f32], b: &[f32]) -> f64 {
+    let sorted = |x: &[f32]| {
+        let mut v: Vec<f32> = x.iter().copied().filter(|x| x.is_finite()).collect();
+        v.sort_by(f32::total_cmp);
+        v
+    };
+    let (a, b) = (sorted(a), sorted(b));
+    if a.is_empty() || b.is_empty() {
+        return f64::NAN;
+    }
+    const LEVELS: usize = 200;
+    (0..LEVELS)
+        .map(|i| {
+            let q = (i as f64 + 0.5) / LEVELS as f64;
+            (quantile_sorted(&a, q) - quantile_sorted(&b, q)).abs()
+        })
+        .sum::<f64>()
+        / LEVELS as f64
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SpeedBin {
+    pub from_m_per_s: f32,
+    /// None: no upper bound.
+    pub to_m_per_s: Option<f32>,
+    pub frames: usize,
+    #[serde(deserialize_with = "super::metrics::nan_from_null")]
+    pub foot_skate: f64,
+}
+
+/// The summary of one set of motions. NaN (JSON null) where a set has no frames of that kind.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Stats {
+    pub frames: usize,
+    pub foot_skate_by_speed: Vec<SpeedBin>,
+    #[serde(deserialize_with = "super::metrics::nan_from_null")]
+    pub walking_slide_cm_per_frame_median: f64,
+    #[serde(deserialize_with = "super::metrics::nan_from_null")]
+    pub planted_foot_height_cm_median: f64,
+    #[serde(deserialize_with = "super::metrics::nan_from_null")]
+    pub penetration_fraction: f64,
+    #[serde(deserialize_with = "super::metrics::nan_from_null")]
+    pub deepest_foot_cm: f64,
+    #[serde(deserialize_with = "super::metrics::nan_from_null")]
+    pub elbow_flexion_deg_mean: f64,
+    #[serde(deserialize_with = "super::metrics::nan_from_null")]
+    pub knee_flexion_deg_mean: f64,
+    #[serde(deserialize_with = "super::metrics::nan_from_null")]
+    pub trunk_lean_deg_mean: f64,
+    #[serde(deserialize_with = "super::metrics::nan_from_null")]
+    pub head_forward_m_mean: f64,
+    #[serde(deserialize_with = "super::metrics::nan_from_null")]
+    pub head_height_m_mean: f64,
+    #[serde(deserialize_with = "super::metrics::nan_from_null")]
+    pub arm_swing_arm_lengths: f64,
+    #[serde(deserialize_with = "super::metrics::nan_from_null")]
+    pub cadence_steps_per_s: f64,
+    #[serde(deserialize_with = "super::metrics::nan_from_null")]
+    pub jerk_m_per_s3_median: f64,
+    #[serde(deserialize_with = "super::metrics::nan_from_null")]
+    pub wrist_height_m_max: f64,
+    #[serde(deserialize_with = "super::metrics::nan_from_null")]
+    pub wrist_height_m_min: f64,
+}
+
+impl Stats {
+    fn walking_foot_skate(&self) -> f64 {
+        self.foot_skate_by_speed.get(WALK_BIN).map_or(f64::NAN, |b| b.foot_skate)
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FeatureDistance {
+    pub feature: String,
+    #[serde(deserialize_with = "super::metrics::nan_from_null")]
+    pub wasserstein1: f64,
+}
+
+/// Right-wrist goals at one height, 0.5 m in front.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReachRow {
+    pub height_m: f32,
+    pub trials: usize,
+    pub reached_fraction: f64,
+    /// Median over trials of the closest approach, cm.
+    pub closest_cm_median: f64,
+    /// Highest and lowest right-wrist height over all trials, metres.
+    pub wrist_height_m_max: f64,
+    pub wrist_height_m_min: f64,
+}
+
+/// Drift of the pelvis (horizontal), metres, over trials.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Drift {
+    pub trials: usize,
+    #[serde(deserialize_with = "super::metrics::nan_from_null")]
+    pub median_m: f64,
+    #[serde(deserialize_with = "super::metrics::nan_from_null")]
+    pub max_m: f64,
+    /// Share of trials under the target's bound.
+    #[serde(deserialize_with = "super::metrics::nan_from_null")]
+    pub within_fraction: f64,
+    pub bound_m: f32,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct KeyframeRow {
+    pub name: String,
+    pub trials: usize,
+    /// Mean over trials of the two wrists' distance to the keyframe's at its frame, cm.
+    pub wrist_error_cm_mean: f64,
+}
+
+/// One of the issue's targets for the model alone, checked.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Target {
+    pub name: String,
+    pub value: f64,
+    pub target: String,
+    pub met: bool,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NaturalnessReport {
+    pub protocol: String,
+    pub warning: Option<String>,
+    pub model: ModelInfo,
+    pub rgf: RgfInfo,
+    pub feedback: crate::feedback::FeedbackConfig,
+    pub guidance: crate::model::Guidance,
+    pub latent_scale: f32,
+    pub settings: Settings,
+    pub commit: String,
+    pub machine: Machine,
+    pub wall_secs: f64,
+    /// Held-out test clips measured as the data baseline (0 without a dataset).
+    pub data_clips: usize,
+    /// The goal-driven walk.
+    pub generated: Stats,
+    pub data: Option<Stats>,
+    pub distances: Vec<FeatureDistance>,
+    pub reach: Vec<ReachRow>,
+    /// Goal-free, from the standing start.
+    pub idle: Drift,
+    /// The data's standing clips (reaching, gestures): pelvis drift over their first 10 s.
+    pub data_idle: Option<Drift>,
+    /// After arriving at a pelvis goal, the largest distance from it while the goal stays.
+    pub arrival: Drift,
+    pub keyframes: Vec<KeyframeRow>,
+    pub targets: Vec<Target>,
+    pub recovered_steps: u64,
+}
+
+/// The data side: held-out clips (world positions per frame) and which of them are standing clips.
+pub struct DataClips {
+    pub clips: Vec<Vec<[Vec3; JOINT_COUNT]>>,
+    pub standing: Vec<bool>,
+    pub fps: f32,
+}
+
+/// What the generated side starts from.
+pub struct Start {
+    /// The page's start pose (`keyframe:standing`), at the origin facing +X.
+    pub standing: PoseState,
+    /// Arm keyframes (name, pose at the origin facing +X) for the in-betweening check.
+    pub keyframes: Vec<(String, PoseState)>,
+}
+
+const IDLE_BOUND_M: f32 = 0.3;
+const ARRIVED_M: f32 = 0.3;
+
+fn pelvis_xy(f: &[Vec3; JOINT_COUNT]) -> Vec2 {
+    f[J::Pelvis.index()].truncate()
+}
+
+fn drift(values: &[f32], bound_m: f32) -> Drift {
+    Drift {
+        trials: values.len(),
+        median_m: quantile(values, 0.5),
+        max_m: values.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64,
+        within_fraction: ratio(values.iter().filter(|&&d| d < bound_m).count(), values.len()),
+        bound_m,
+    }
+}
+
+fn max_distance_from(frames: &[[Vec3; JOINT_COUNT]], origin: Vec2) -> f32 {
+    frames.iter().map(|f| pelvis_xy(f).distance(origin)).filter(|d| d.is_finite()).fold(0.0, f32::max)
+}
+
+fn goal(joint: J, at: Vec3) -> GoalSet {
+    GoalSet::default().with_goal(joint, Goal { position_in_world: at, deadline_frame: None })
+}
+
+/// Everything the generated side measures, before the data is beside it.
+pub struct Generated {
+    pub walk: Samples,
+    pub reach: Vec<ReachRow>,
+    pub idle: Drift,
+    pub arrival: Drift,
+    pub keyframes: Vec<KeyframeRow>,
+    pub recovered_steps: u64,
+}
+
+/// Runs every scenario on `engine` (its configuration is the one reported).
+pub fn generate(engine: &mut Engine, start: &Start, settings: &Settings) -> Generated {
+    let fps = engine.model().meta.fps;
+    let frames_of = |secs: f32| (secs * fps).round().max(2.0) as usize;
+    let recovered_before = engine.recovered_steps;
+    let mut frames: Vec<[Vec3; JOINT_COUNT]> = Vec::new();
+    let seed_of = |scenario: u64, trial: usize| settings.seed.wrapping_mul(1_000_003) ^ (scenario << 32) ^ trial as u64;
+
+    // Goal-driven walk: pelvis goals `walk_goal_distance_m` away in random directions, as a user clicks them.
+    let mut walk = Samples::default();
+    for trial in 0..settings.trials {
+        let seed = seed_of(1, trial);
+        let mut rng = Rng::with_stream(seed, 7);
+        engine.reset(start.standing.clone(), seed);
+        frames.clear();
+        frames.push(start.standing.positions_in_world);
+        let mut goal_xy = Vec2::ZERO;
+        let mut goal_age = usize::MAX;
+        for _ in 1..frames_of(settings.walk_secs) {
+            let here = pelvis_xy(frames.last().unwrap_or(&start.standing.positions_in_world));
+            if goal_age >= frames_of(8.0) || here.distance(goal_xy) < ARRIVED_M {
+                let angle = rng.uniform_f32() * std::f32::consts::TAU;
+                goal_xy = here + Vec2::from_angle(angle) * settings.walk_goal_distance_m;
+                engine.set_goals(goal(J::Pelvis, goal_xy.extend(0.0)));
+                goal_age = 0;
+            }
+            goal_age += 1;
+            frames.push(engine.step().positions_in_world);
+        }
+        walk.add(&frames, fps);
+    }
+
+    // No goal at all, right after load: people stand.
+    let mut idle = Vec::new();
+    for trial in 0..settings.trials {
+        engine.reset(start.standing.clone(), seed_of(2, trial));
+        engine.set_goals(GoalSet::default());
+        frames.clear();
+        for _ in 1..frames_of(settings.idle_secs) {
+            frames.push(engine.step().positions_in_world);
+        }
+        idle.push(max_distance_from(&frames, pelvis_xy(&start.standing.positions_in_world)));
+    }
+
+    // A pelvis goal ahead; once within 0.3 m, how far the pelvis strays while the goal stays.
+    let mut arrival = Vec::new();
+    for trial in 0..settings.trials {
+        engine.reset(start.standing.clone(), seed_of(3, trial));
+        let target = pelvis_xy(&start.standing.positions_in_world) + Vec2::new(settings.arrival_distance_m, 0.0);
+        engine.set_goals(goal(J::Pelvis, target.extend(0.0)));
+        let mut arrived = false;
+        for _ in 0..frames_of(10.0) {
+            if pelvis_xy(&engine.step().positions_in_world).distance(target) < ARRIVED_M {
+                arrived = true;
+                break;
+            }
+        }
+        frames.clear();
+        if arrived {
+            for _ in 0..frames_of(settings.arrival_hold_secs) {
+                frames.push(engine.step().positions_in_world);
+            }
+        }
+        // Never arriving counts as straying by the whole distance.
+        arrival.push(if arrived { max_distance_from(&frames, target) } else { settings.arrival_distance_m });
+    }
+
+    // The reach envelope: a right-wrist goal 0.5 m in front of the pelvis at each height.
+    let mut reach = Vec::new();
+    for (h, &height_m) in REACH_HEIGHTS_M.iter().enumerate() {
+        let (mut reached, mut closest, mut hi, mut lo) = (0, Vec::new(), f32::NEG_INFINITY, f32::INFINITY);
+        for trial in 0..settings.trials {
+            engine.reset(start.standing.clone(), seed_of(4 + h as u64, trial));
+            let pelvis = start.standing.pelvis_in_world();
+            let forward = forward_of(&start.standing.positions_in_world);
+            let target = Vec3::new(pelvis.x, pelvis.y, height_m) + forward * REACH_FORWARD_M;
+            engine.set_goals(goal(J::RightWrist, target));
+            let mut best = f32::INFINITY;
+            for _ in 0..frames_of(settings.reach_secs) {
+                let wrist = engine.step().positions_in_world[J::RightWrist.index()];
+                if wrist.is_finite() {
+                    best = best.min(wrist.distance(target));
+                    hi = hi.max(wrist.z);
+                    lo = lo.min(wrist.z);
+                }
+            }
+            reached += usize::from(best <= SUCCESS_RADIUS_M);
+            closest.push(best * 100.0);
+        }
+        reach.push(ReachRow {
+            height_m,
+            trials: settings.trials,
+            reached_fraction: ratio(reached, settings.trials),
+            closest_cm_median: quantile(&closest, 0.5),
+            wrist_height_m_max: hi as f64,
+            wrist_height_m_min: lo as f64,
+        });
+    }
+
+    // In-betweening from the standing start to each arm keyframe.
+    let mut keyframes = Vec::new();
+    for (k, (name, pose)) in start.keyframes.iter().enumerate() {
+        let mut errors = Vec::new();
+        for trial in 0..settings.trials {
+            engine.reset(start.standing.clone(), seed_of(20 + k as u64, trial));
+            engine.set_inbetween(InbetweenTarget { pose: pose.clone(), frame: settings.keyframe_frames as u64 });
+            let mut last = start.standing.positions_in_world;
+            for _ in 0..settings.keyframe_frames {
+                last = engine.step().positions_in_world;
+            }
+            let e = [J::LeftWrist, J::RightWrist]
+                .iter()
+                .map(|w| last[w.index()].distance(pose.positions_in_world[w.index()]))
+                .sum::<f32>()
+                / 2.0;
+            errors.push(e as f64 * 100.0);
+        }
+        keyframes.push(KeyframeRow {
+            name: name.clone(),
+            trials: errors.len(),
+            wrist_error_cm_mean: if errors.is_empty() {
+                f64::NAN
+            } else {
+                errors.iter().sum::<f64>() / errors.len() as f64
+            },
+        });
+    }
+
+    Generated {
+        walk,
+        reach,
+        idle: drift(&idle, IDLE_BOUND_M),
+        arrival: drift(&arrival, IDLE_BOUND_M),
+        keyframes,
+        recovered_steps: engine.recovered_steps - recovered_before,
+    }
+}
+
+/// The data baseline: the same statistics on held-out clips, and the standing clips' drift over 10 s.
+pub fn data_side(data: &DataClips) -> (Samples, Drift) {
+    let mut samples = Samples::default();
+    let mut standing_drift = Vec::new();
+    let ten_secs = (10.0 * data.fps).round() as usize;
+    for (clip, &standing) in data.clips.iter().zip(&data.standing) {
+        samples.add(clip, data.fps);
+        if standing && !clip.is_empty() {
+            let end = clip.len().min(ten_secs);
+            standing_drift.push(max_distance_from(&clip[..end], pelvis_xy(&clip[0])));
+        }
+    }
+    (samples, drift(&standing_drift, IDLE_BOUND_M))
+}
+
+/// The issue's targets for the model alone (page settings), against the data where they are relative.
+pub fn targets(generated: &Generated, walk: &Stats, data: Option<&Stats>) -> Vec<Target> {
+    let mut out = Vec::new();
+    let mut push = |name: &str, value: f64, target: String, met: bool| {
+        out.push(Target { name: name.to_string(), value, target, met: value.is_finite() && met })
+    };
+    let fs = walk.walking_foot_skate();
+    push("foot skate at 0.9–1.4 m/s", fs, "≤ 0.20".into(), fs <= 0.20);
+    let h = walk.planted_foot_height_cm_median;
+    push("planted-foot height, median (cm)", h, "≤ 1.5".into(), h <= 1.5);
+    if let Some(d) = data {
+        let e = walk.elbow_flexion_deg_mean;
+        let de = d.elbow_flexion_deg_mean;
+        push(
+            "elbow flexion while walking (deg)",
+            e,
+            format!("{:.0}–{:.0} (data {de:.1} ± 15)", de - 15.0, de + 15.0),
+            (e - de).abs() <= 15.0,
+        );
+        let s = walk.arm_swing_arm_lengths;
+        let ds = d.arm_swing_arm_lengths;
+        push("arm swing (arm lengths)", s, format!("≥ {:.3} (70 % of the data's {ds:.3})", 0.7 * ds), s >= 0.7 * ds);
+    }
+    push("idle drift in 10 s, median (m)", generated.idle.median_m, "< 0.3".into(), generated.idle.max_m < 0.3);
+    push("drift after arriving, median (m)", generated.arrival.median_m, "< 0.3".into(), generated.arrival.max_m < 0.3);
+    if let Some(r) = generated.reach.iter().find(|r| (r.height_m - 1.5).abs() < 1e-3) {
+        push(
+            "right wrist 0.5 m ahead at 1.5 m: reached",
+            r.reached_fraction,
+            "≥ 0.50".into(),
+            r.reached_fraction >= 0.5,
+        );
+    }
+    for k in &generated.keyframes {
+        push(
+            &format!("in-betweening to \"{}\": wrists (cm)", k.name),
+            k.wrist_error_cm_mean,
+            "≤ 20".into(),
+            k.wrist_error_cm_mean <= 20.0,
+        );
+    }
+    out
+}
+
+/// Everything but the motions: how the run is labelled in the report.
+pub struct Labels {
+    pub warning: Option<String>,
+    pub model: ModelInfo,
+    pub rgf: RgfInfo,
+    pub commit: String,
+}
+
+/// Runs the generated side on `engine` and measures `data` beside it.
+pub fn evaluate(
+    engine: &mut Engine,
+    start: &Start,
+    data: Option<&DataClips>,
+    settings: &Settings,
+    labels: Labels,
+) -> NaturalnessReport {
+    let started = std::time::Instant::now();
+    let generated = generate(engine, start, settings);
+    let (data_samples, data_idle) = match data {
+        Some(d) => {
+            let (s, idle) = data_side(d);
+            (Some(s), Some(idle))
+        }
+        None => (None, None),
+    };
+    let walk = generated.walk.summary();
+    let data_stats = data_samples.as_ref().map(Samples::summary);
+    let config = engine.config();
+    NaturalnessReport {
+        protocol: "naturalness".into(),
+        warning: labels.warning,
+        model: labels.model,
+        rgf: labels.rgf,
+        feedback: config.feedback,
+        guidance: config.guidance,
+        latent_scale: config.latent_scale,
+        settings: settings.clone(),
+        commit: labels.commit,
+        machine: Machine::this(),
+        wall_secs: started.elapsed().as_secs_f64(),
+        data_clips: data.map_or(0, |d| d.clips.len()),
+        distances: data_samples.as_ref().map(|d| generated.walk.distances_to(d)).unwrap_or_default(),
+        targets: targets(&generated, &walk, data_stats.as_ref()),
+        generated: walk,
+        data: data_stats,
+        reach: generated.reach,
+        idle: generated.idle,
+        data_idle,
+        arrival: generated.arrival,
+        keyframes: generated.keyframes,
+        recovered_steps: generated.recovered_steps,
+    }
+}
+
+fn cell(v: f64, digits: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.digits$}")
+    } else {
+        "–".into()
+    }
+}
+
+/// The report as Markdown: each statistic beside the data's, then the reach envelope, idle and targets.
+pub fn markdown(r: &NaturalnessReport) -> String {
+    let mut s = String::new();
+    s.push_str("## Naturalness: generated motion beside the held-out data\n\n");
+    if let Some(w) = &r.warning {
+        s.push_str(&format!("**{w}**\n\n"));
+    }
+    s.push_str(&format!(
+        "Model `{}` (sha256 {}), RGF {} (K = {}, α = {}, d_goal {} m), guidance {} / {}, latent scale {}; {} trials \
+         per scenario, seed {}; commit {}; {} cores ({}), {:.1} s. Data: {} held-out clips, through the same code.\n\n",
+        r.model.path.as_deref().unwrap_or("untrained"),
+        r.model.sha256.as_deref().map_or("–", |h| &h[..h.len().min(12)]),
+        if r.feedback.enabled { "on" } else { "off" },
+        r.rgf.k,
+        r.feedback.alpha,
+        r.feedback.stop_distance_m,
+        r.guidance.trajectory,
+        r.guidance.pose,
+        r.latent_scale,
+        r.settings.trials,
+        r.settings.seed,
+        &r.commit[..r.commit.len().min(12)],
+        r.machine.cores,
+        r.machine.arch,
+        r.wall_secs,
+        r.data_clips,
+    ));
+    let g = &r.generated;
+    let d = r.data.as_ref();
+    let dv = |f: fn(&Stats) -> f64, digits: usize| d.map_or("–".into(), |d| cell(f(d), digits));
+    s.push_str("| statistic (goal-driven walk; angles on frames at 0.9–1.4 m/s) | generated | data |\n|---|---|---|\n");
+    for (i, b) in g.foot_skate_by_speed.iter().enumerate() {
+        let range = match b.to_m_per_s {
+            Some(hi) => format!("{}–{} m/s", b.from_m_per_s, hi),
+            None => format!("≥ {} m/s", b.from_m_per_s),
+        };
+        let data_cell = d
+            .and_then(|d| d.foot_skate_by_speed.get(i))
+            .map_or("–".into(), |b| format!("{} ({} frames)", cell(b.foot_skate * 100.0, 1), b.frames));
+        s.push_str(&format!(
+            "| foot skate (%), pelvis {range} | {} ({} frames) | {data_cell} |\n",
+            cell(b.foot_skate * 100.0, 1),
+            b.frames
+        ));
+    }
+    let rows: [(&str, fn(&Stats) -> f64, usize); 14] = [
+        ("lowest-foot slide while walking, median (cm/frame)", |s| s.walking_slide_cm_per_frame_median, 3),
+        ("planted lowest foot height, median (cm)", |s| s.planted_foot_height_cm_median, 2),
+        ("frames with a foot > 1 cm under the floor (%)", |s| s.penetration_fraction * 100.0, 1),
+        ("deepest foot (cm)", |s| s.deepest_foot_cm, 1),
+        ("elbow flexion, mean (deg)", |s| s.elbow_flexion_deg_mean, 1),
+        ("knee flexion, mean (deg)", |s| s.knee_flexion_deg_mean, 1),
+        ("trunk lean forward, mean (deg)", |s| s.trunk_lean_deg_mean, 1),
+        ("head forward of pelvis, mean (m)", |s| s.head_forward_m_mean, 3),
+        ("head height, mean (m)", |s| s.head_height_m_mean, 2),
+        ("arm swing: std of wrist forward offset (arm lengths)", |s| s.arm_swing_arm_lengths, 3),
+        ("cadence while walking (steps/s)", |s| s.cadence_steps_per_s, 2),
+        ("jerk, median over frames (m/s³)", |s| s.jerk_m_per_s3_median, 1),
+        ("highest wrist (m)", |s| s.wrist_height_m_max, 2),
+        ("lowest wrist (m)", |s| s.wrist_height_m_min, 2),
+    ];
+    for (name, f, digits) in rows {
+        s.push_str(&format!("| {name} | {} | {} |\n", cell(f(g), digits), dv(f, digits)));
+    }
+    if !r.distances.is_empty() {
+        s.push_str("\n| walking-frame distribution | Wasserstein-1 to the data |\n|---|---|\n");
+        for x in &r.distances {
+            s.push_str(&format!("| {} | {} |\n", x.feature, cell(x.wasserstein1, 3)));
+        }
+    }
+    s.push_str(&format!(
+        "\n**Reach envelope** (right wrist, goal {REACH_FORWARD_M} m in front of the standing pelvis, {} s per trial; the data's \
+         wrists span {}–{} m):\n\n| goal height (m) | reached (%) | closest, median (cm) | wrist height reached (m) |\n|---|---|---|---|\n",
+        r.settings.reach_secs,
+        d.map_or("–".into(), |d| cell(d.wrist_height_m_min, 2)),
+        d.map_or("–".into(), |d| cell(d.wrist_height_m_max, 2)),
+    ));
+    for row in &r.reach {
+        s.push_str(&format!(
+            "| {} | {} | {} | {}–{} |\n",
+            row.height_m,
+            cell(row.reached_fraction * 100.0, 0),
+            cell(row.closest_cm_median, 1),
+            cell(row.wrist_height_m_min, 2),
+            cell(row.wrist_height_m_max, 2)
+        ));
+    }
+    s.push_str(&format!(
+        "\n**Idle.** No goal, {} s from the standing start: pelvis drift median {} m, max {} m ({} of {} trials under {} m). \
+         Data, standing clips over their first 10 s: median {} m, max {} m. After arriving at a pelvis goal {} m ahead \
+         (within {ARRIVED_M} m), over {} s: median {} m, max {} m from the goal.\n",
+        r.settings.idle_secs,
+        cell(r.idle.median_m, 2),
+        cell(r.idle.max_m, 2),
+        (r.idle.within_fraction * r.idle.trials as f64).round(),
+        r.idle.trials,
+        r.idle.bound_m,
+        r.data_idle.as_ref().map_or("–".into(), |x| cell(x.median_m, 2)),
+        r.data_idle.as_ref().map_or("–".into(), |x| cell(x.max_m, 2)),
+        r.settings.arrival_distance_m,
+        r.settings.arrival_hold_secs,
+        cell(r.arrival.median_m, 2),
+        cell(r.arrival.max_m, 2),
+    ));
+    if !r.keyframes.is_empty() {
+        s.push_str(&format!(
+            "\n**In-betweening** from the standing start to the held-out arm keyframes in {} frames: mean wrist error {}.\n",
+            r.settings.keyframe_frames,
+            r.keyframes.iter().map(|k| format!("\"{}\" {} cm", k.name, cell(k.wrist_error_cm_mean, 1))).collect::<Vec<_>>().join(", ")
+        ));
+    }
+    s.push_str("\n| target (model alone) | value | target | met |\n|---|---|---|---|\n");
+    for t in &r.targets {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} |\n",
+            t.name,
+            cell(t.value, 3),
+            t.target,
+            if t.met { "yes" } else { "no" }
+        ));
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::skeleton;
+
+    /// A rest-pose body walking along +X at `speed_m_per_s`, its toes either planted per step or sliding.
+    fn walker(frames: usize, speed_m_per_s: f32, sliding: bool) -> Vec<[Vec3; JOINT_COUNT]> {
+        let probe = PoseState::from_local(&[glam::Quat::IDENTITY; JOINT_COUNT], Vec3::ZERO, None, 30.0);
+        let lowest = FOOT_JOINTS.iter().map(|j| probe.positions_in_world[j.index()].z).fold(f32::INFINITY, f32::min);
+        (0..frames)
+            .map(|t| {
+                let x = t as f32 * speed_m_per_s / 30.0;
+                let mut f = probe.positions_in_world;
+                for p in f.iter_mut() {
+                    *p += Vec3::new(x, 0.0, -lowest);
+                }
+                if !sliding {
+                    // Both feet held at the last multiple of 0.4 m: a planted stance that jumps between steps.
+                    let planted = (x / 0.4).floor() * 0.4;
+                    for j in FOOT_JOINTS {
+                        f[j.index()].x = probe.positions_in_world[j.index()].x + planted;
+                    }
+                }
+                f
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_sliding_walk_skates_on_every_walking_frame_and_a_planted_one_rarely() {
+        let mut sliding = Samples::default();
+        sliding.add(&walker(90, 1.2, true), 30.0);
+        let s = sliding.summary();
+        assert!(s.foot_skate_by_speed[WALK_BIN].frames > 80);
+        assert!(s.foot_skate_by_speed[WALK_BIN].foot_skate > 0.99, "{s:?}");
+        assert!((s.walking_slide_cm_per_frame_median - 4.0).abs() < 0.01);
+        let mut planted = Samples::default();
+        planted.add(&walker(90, 1.2, false), 30.0);
+        let p = planted.summary();
+        assert!(p.foot_skate_by_speed[WALK_BIN].foot_skate < 0.15, "{p:?}");
+        assert!(p.planted_foot_height_cm_median.abs() < 0.01, "toes on the floor");
+    }
+
+    #[test]
+    fn rest_pose_angles_are_straight_and_upright() {
+        let mut s = Samples::default();
+        s.add(&walker(60, 1.2, true), 30.0);
+        let st = s.summary();
+        assert!(st.elbow_flexion_deg_mean.abs() < 1.0 && st.knee_flexion_deg_mean.abs() < 1.0, "{st:?}");
+        assert!(st.trunk_lean_deg_mean.abs() < 1.0);
+        // A rigid glide: no arm swing, no jerk, no steps.
+        assert!(st.arm_swing_arm_lengths < 1e-3);
+        assert!(st.jerk_m_per_s3_median < 1e-2);
+        assert_eq!(st.cadence_steps_per_s, 0.0);
+        let _ = skeleton::JOINT_NAMES;
+    }
+
+    #[test]
+    fn wasserstein_of_shifted_samples_is_the_shift() {
+        let a: Vec<f32> = (0..100).map(|i| i as f32).collect();
+        let b: Vec<f32> = a.iter().map(|x| x + 5.0).collect();
+        assert!((wasserstein1(&a, &b) - 5.0).abs() < 1e-6);
+        assert!(wasserstein1(&a, &[]).is_nan());
+        assert!((quantile(&a, 0.5) - 49.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn empty_and_non_finite_input_summarise_to_nan_not_a_panic() {
+        let mut s = Samples::default();
+        s.add(&[], 30.0);
+        s.add(&[[Vec3::splat(f32::NAN); JOINT_COUNT]; 10], 30.0);
+        let st = s.summary();
+        assert_eq!(st.frames, 0);
+        assert!(st.elbow_flexion_deg_mean.is_nan() && st.foot_skate_by_speed[0].foot_skate.is_nan());
+    }
+}
