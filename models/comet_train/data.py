@@ -10,6 +10,30 @@ from . import features as F
 
 SPLITS = {"train": 0, "val": 1, "test": 2}
 
+# Foot contact, as the runtime's `contact.rs` labels it: per foot the lower of ankle and toes; a contact starts
+# under 4 cm and 0.3 m/s and ends above 7 cm or 0.6 m/s.
+FEET = ((7, 10), (8, 11))
+CONTACT_ENTER_M, CONTACT_EXIT_M = 0.04, 0.07
+CONTACT_ENTER_MPS, CONTACT_EXIT_MPS = 0.3, 0.6
+
+
+def contact_labels(positions: np.ndarray, segments, fps: float = 30.0) -> np.ndarray:
+    """Contacts [rows, 2] (left, right) of world positions [rows, 22, 3], with hysteresis inside each
+    (first_row, frames) segment; a segment's first frame decides by height alone."""
+    out = np.zeros((len(positions), 2), dtype=bool)
+    lowest = np.stack([np.where((positions[:, a, 2] <= positions[:, b, 2])[:, None], positions[:, a], positions[:, b]) for a, b in FEET], 1)
+    speed = np.zeros((len(positions), 2), dtype=np.float32)
+    speed[1:] = np.linalg.norm(lowest[1:, :, :2] - lowest[:-1, :, :2], axis=-1) * fps
+    height = lowest[..., 2]
+    for first, frames in segments:
+        state = np.zeros(2, dtype=bool)
+        for r in range(first, first + frames):
+            v = speed[r] if r > first else np.zeros(2, dtype=np.float32)
+            h = height[r]
+            state = np.where(state, (h <= CONTACT_EXIT_M) & (v <= CONTACT_EXIT_MPS), (h < CONTACT_ENTER_M) & (v < CONTACT_ENTER_MPS))
+            out[r] = state
+    return out
+
 
 def constant_delta_channels(d: dict) -> list[int]:
     """δ channels that never vary in the training data (FORMAT.md, "Constant channels"): the stats' explicit
@@ -58,6 +82,8 @@ class Dataset:
         manifest = folder / "manifest.json"
         self.manifest = json.loads(manifest.read_text()) if manifest.exists() else {}
         self.device = device
+        segments = [(c["first_row"], c["frames"]) for c in self.clips] or [(0, len(self.poses))]
+        self.contacts = torch.from_numpy(contact_labels(self.positions.cpu().numpy(), segments).astype(np.float32)).to(device)
 
     def rows(self, split: str) -> np.ndarray:
         """Unique rows covered by the windows of a split."""
@@ -106,7 +132,26 @@ def sample_goals(ds: Dataset, start: np.ndarray, end: np.ndarray, steps: int, rn
     mask = rng.random((b, 6)) < cfg.get("joint_p", 0.5)
     keep_near = rng.random(b) < cfg.get("near_pelvis_p", 0.3)
     mask[:, 0] &= has_far | keep_near
+    # A share of the samples aims a wrist at the window's highest or lowest point, so that raised hands and low
+    # reaches are asked for as often as the protocols ask for them (a random future frame rarely is one).
+    extreme = rng.random(b) < cfg.get("extreme_frac", 0.0)
+    for i in np.flatnonzero(extreme & (end > lo)):
+        wrist = 20 + int(rng.integers(0, 2))
+        z = ds.positions[lo[i] : end[i], wrist, 2]
+        j[i] = lo[i] + int(z.argmax() if rng.random() < 0.5 else z.argmin())
+        mask[i, 4 + (wrist - 20)] = True
     mask &= (rng.random(b) >= cfg.get("no_goal_p", 0.1))[:, None]
     mask &= (end - lo > 0)[:, None]
+    if cfg.get("stand_when_free", False):
+        # No goal means "stay": a sample left without goals whose pelvis leaves `still_m` of its start within the
+        # window keeps its pelvis goal, so that the bare model never learns to walk off without one.
+        free = np.flatnonzero(~mask.any(1) & (end - lo > 0))
+        if len(free):
+            pel0 = ds.positions[torch.from_numpy(start[free]), 0, :2].cpu().numpy()
+            moves = np.zeros(len(free), dtype=bool)
+            for n, i in enumerate(free):
+                path = ds.positions[start[i] : end[i], 0, :2].cpu().numpy()
+                moves[n] = np.linalg.norm(path - pel0[n], axis=-1).max() > cfg.get("still_m", 0.25)
+            mask[free[moves], 0] = True
     goals = ds.positions[torch.from_numpy(j)][:, F.CONTROLLABLE_JOINTS]
     return goals, torch.from_numpy(mask.astype(np.float32)).to(goals.device)

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from . import features as F
-from .data import Dataset, sample_goals
+from .data import FEET, Dataset, sample_goals
 from .model import DEFAULT_CONFIG, Comet, parameter_count
 from .rollout import Feedback, guided
 
@@ -188,6 +188,30 @@ def parse_args(argv=None):
         help="share of the training rollouts that start at a clip's first frame (mostly standing), so the first "
         "steps out of rest are trained free running",
     )
+    p.add_argument(
+        "--w-contact",
+        type=float,
+        default=0.0,
+        help="foot-contact loss in the rollouts (m²): a foot planted in the data (contact.rs labels) at both ends of "
+        "a transition pays its ankle and toe slide and their height error",
+    )
+    p.add_argument(
+        "--extreme-goal-frac",
+        type=float,
+        default=0.0,
+        help="share of samples whose wrist goal is the window's highest or lowest wrist position",
+    )
+    p.add_argument(
+        "--stand-when-free",
+        action="store_true",
+        help="a sample without goals whose pelvis moves more than 0.25 m in its window keeps a pelvis goal",
+    )
+    p.add_argument(
+        "--still-frac",
+        type=float,
+        default=0.0,
+        help="share of samples drawn from rows whose pelvis stays within 0.25 m for 2 s, with no goal at all",
+    )
     p.add_argument("--free-bits", type=float, default=0.02, help="KL floor per latent dimension, nats")
     p.add_argument("--w-pos", type=float, default=100.0, help="weight of the all-joint position MSE (m²)")
     p.add_argument("--w-ctrl", type=float, default=100.0, help="extra weight on the controlled joints")
@@ -234,12 +258,14 @@ def rollout_losses(model, ds, start, goals, goal_mask, steps, p_ar, args, gen, p
     """Mean losses over a `steps`-transition rollout from dataset rows `start` (LongTensor [B])."""
     st = ds.stats
     pose, root = ds.poses[start], ds.roots[start]
-    totals = {"rec": 0.0, "kl": 0.0, "pos": 0.0, "ctrl": 0.0, "floor": 0.0}
-    ctrl_w = goal_mask.unsqueeze(-1)
+    totals = {"rec": 0.0, "kl": 0.0, "pos": 0.0, "ctrl": 0.0, "floor": 0.0, "contact": 0.0}
+    w_contact = getattr(args, "w_contact", 0.0)
+    feet = torch.tensor(FEET, device=pose.device)  # [2 feet, (ankle, toes)]
     for k in range(steps):
         row = start + k
         gt_delta = ds.deltas[row]
-        tokens, mask = F.intention(F.world_positions(pose, root), root, goals, goal_mask)
+        cur_pos = F.world_positions(pose, root)
+        tokens, mask = F.intention(cur_pos, root, goals, goal_mask)
         pose_s, delta_s = st.pose(pose), st.delta(gt_delta)
         if prior_z:
             z = torch.randn(pose.shape[0], model.cfg["latent_dim"], generator=gen, device=pose.device)
@@ -266,16 +292,39 @@ def rollout_losses(model, ds, start, goals, goal_mask, steps, p_ar, args, gen, p
         totals["pos"] = totals["pos"] + pos
         totals["ctrl"] = totals["ctrl"] + ctrl
         totals["floor"] = totals["floor"] + under_floor(next_pos)
+        if w_contact:
+            # MDM's foot-contact loss: a foot planted at both ends of the transition stays where it is, at the
+            # data's height.
+            planted = ds.contacts[row] * ds.contacts[row + 1]  # [B,2]
+            slide = ((next_pos[:, feet, :2] - cur_pos[:, feet, :2]) ** 2).sum(-1)  # [B,2,2]
+            height = (next_pos[:, feet, 2] - gt_pos[:, feet, 2]) ** 2
+            per_foot = (slide + height).mean(-1)
+            totals["contact"] = totals["contact"] + (per_foot * planted).sum() / planted.sum().clamp_min(1.0)
         if k + 1 < steps:
             use = (torch.rand(pose.shape[0], 1, generator=gen, device=pose.device) < p_ar).float()
             pose = use * next_pose + (1 - use) * ds.poses[row + 1]
             root = use * next_root + (1 - use) * ds.roots[row + 1]
     out = {k: v / steps for k, v in totals.items()}
     out["loss"] = out["rec"] + args.beta * out["kl"] + args.w_pos * out["pos"] + args.w_ctrl * out["ctrl"]
+    if w_contact:
+        out["loss"] = out["loss"] + w_contact * out["contact"]
+    else:
+        del out["contact"]
     w_floor = getattr(args, "w_floor", 0.0)
     if w_floor:
         out["loss"] = out["loss"] + w_floor * out["floor"]
     return out
+
+
+def still_starts(ds, starts: np.ndarray, ends: np.ndarray, horizon: int = 60, still_m: float = 0.25) -> np.ndarray:
+    """Indices into `starts` whose pelvis stays within `still_m` (horizontally) of the start for `horizon`
+    frames, or to the window's end."""
+    pelvis = ds.positions[:, 0, :2].cpu().numpy()
+    far = np.zeros(len(starts), dtype=bool)
+    for k in range(5, horizon + 1, 5):
+        rows = np.minimum(starts + k, ends - 1)
+        far |= np.linalg.norm(pelvis[rows] - pelvis[starts], axis=-1) > still_m
+    return np.flatnonzero(~far)
 
 
 def under_floor(pos: torch.Tensor) -> torch.Tensor:
@@ -669,6 +718,9 @@ def train(args) -> dict:
 
     # Indices into `starts` of the windows that begin a clip (for --rest-start-frac).
     rest_idx = np.flatnonzero(np.isin(starts, clip_first_rows(ds)))
+    still_idx = still_starts(ds, starts, ends) if getattr(args, "still_frac", 0.0) > 0 else np.zeros(0, dtype=np.int64)
+    if len(still_idx):
+        print(f"still starts: {len(still_idx)} of {len(starts)}", flush=True)
     t_start = time.time() - state["seconds"]
     warmup_until = time.time() + 60 * getattr(args, "encoder_warmup_minutes", 0.0)
     warming = False
@@ -689,8 +741,20 @@ def train(args) -> dict:
         if rest_frac > 0 and len(rest_idx):
             at_rest = rng.random(args.batch) < rest_frac
             idx = np.where(at_rest, rest_idx[rng.integers(0, len(rest_idx), size=args.batch)], idx)
-        goal_cfg = {"near_frac": getattr(args, "near_goal_frac", 0.0), "horizon_frames": round(30 * getattr(args, "goal_horizon_s", 2.0))}
+        still_frac = getattr(args, "still_frac", 0.0)
+        still = np.zeros(args.batch, dtype=bool)
+        if still_frac > 0 and len(still_idx):
+            still = rng.random(args.batch) < still_frac
+            idx = np.where(still, still_idx[rng.integers(0, len(still_idx), size=args.batch)], idx)
+        goal_cfg = {
+            "near_frac": getattr(args, "near_goal_frac", 0.0),
+            "horizon_frames": round(30 * getattr(args, "goal_horizon_s", 2.0)),
+            "extreme_frac": getattr(args, "extreme_goal_frac", 0.0),
+            "stand_when_free": getattr(args, "stand_when_free", False),
+        }
         goals, goal_mask = sample_goals(ds, starts[idx], ends[idx], args.steps, rng, goal_cfg)
+        if still.any():
+            goal_mask[torch.from_numpy(still).to(goal_mask.device)] = 0.0
         start = torch.from_numpy(starts[idx]).to(device)
         if warming != (time.time() < warmup_until):
             # A fixed decoder while the encoder learns to explain the data to it (Adam skips gradient-less weights).
@@ -752,6 +816,7 @@ def train(args) -> dict:
                 + (f"ground_cm {100 * math.sqrt(line['ground']):.2f} " if "ground" in line else "")
                 + (f"ground_free_cm {100 * math.sqrt(line['ground_free']):.2f} " if "ground_free" in line else "")
                 + f"floor_cm {100 * math.sqrt(line['floor']):.2f} "
+                + (f"contact_cm {100 * math.sqrt(line['contact']):.2f} " if "contact" in line else "")
                 + (f"drift_floor_cm {100 * math.sqrt(line['drift_floor']):.2f} " if "drift_floor" in line else "")
                 + (f"progress_mps {math.sqrt(line['progress']):.2f} " if "progress" in line else "")
                 + (f"manifold {line['manifold']:.3f} " if "manifold" in line else "")
