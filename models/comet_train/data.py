@@ -41,15 +41,23 @@ class Stats:
         return d_std * self.delta_scale + self.delta_mean
 
 
+def upload(a: torch.Tensor, device) -> torch.Tensor:
+    """`a` as float32 on `device`; to a GPU from pinned host memory (a direct copy, no pageable staging)."""
+    a = a.float()
+    if torch.device(device).type == "cuda":
+        return a.pin_memory().to(device, non_blocking=True)
+    return a.to(device)
+
+
 class Dataset:
     def __init__(self, folder, device="cpu"):
         folder = Path(folder)
         self.folder = folder
-        load = lambda n: torch.from_numpy(np.ascontiguousarray(np.load(folder / n)))  # noqa: E731
-        self.poses = load("poses.npy").float().to(device)
-        self.deltas = load("deltas.npy").float().to(device)
-        self.roots = load("roots.npy").float().to(device)
-        self.positions = load("positions.npy").float().to(device)
+        load = lambda n: upload(torch.from_numpy(np.ascontiguousarray(np.load(folder / n))), device)  # noqa: E731
+        self.poses = load("poses.npy")
+        self.deltas = load("deltas.npy")
+        self.roots = load("roots.npy")
+        self.positions = load("positions.npy")
         self.windows = np.load(folder / "windows.npy").astype(np.int64)
         self.stats_dict = json.loads((folder / "stats.json").read_text())
         self.stats = Stats(self.stats_dict, device)

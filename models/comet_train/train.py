@@ -11,6 +11,7 @@ otherwise. Losses: MSE on standardised δ, β·KL with free bits, and world join
 import argparse
 import json
 import math
+import os
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -20,6 +21,7 @@ import torch
 
 from . import features as F
 from .data import Dataset, sample_goals
+from .distributed import Ranks, autocast_bf16, uses_bf16
 from .model import DEFAULT_CONFIG, Comet, parameter_count
 from .rollout import Feedback, guided
 
@@ -37,8 +39,20 @@ def parse_args(argv=None):
         help="stop (and checkpoint) at this many training minutes without changing the schedules, which "
         "--max-minutes sets; 0 = at --max-minutes",
     )
-    p.add_argument("--batch", type=int, default=512)
-    p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument(
+        "--batch",
+        type=int,
+        default=512,
+        help="rollouts per iteration over all processes (the global batch): under torchrun each of N processes "
+        "runs batch / N of them, so the recipe and its iterations per epoch do not depend on N",
+    )
+    p.add_argument(
+        "--lr",
+        type=float,
+        default=1e-4,
+        help="Adam learning rate at --batch, used as given for any number of processes (the global batch is "
+        "the same); when raising --batch, scale it by hand (models/README.md)",
+    )
     p.add_argument("--steps", type=int, default=10, help="transitions per rollout (scheduled-sampling horizon)")
     p.add_argument("--tf-until", type=float, default=0.2, help="fraction of the epochs trained with teacher forcing")
     p.add_argument("--ramp-until", type=float, default=0.6, help="fraction at which free running is reached")
@@ -195,7 +209,14 @@ def parse_args(argv=None):
     p.add_argument("--mlp-layers", type=int, default=DEFAULT_CONFIG["mlp_layers"])
     p.add_argument("--dropout", type=float, default=DEFAULT_CONFIG["dropout"])
     p.add_argument("--threads", type=int, default=2)
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--device", default="cpu", help="cpu or cuda; under torchrun, cuda is each process's LOCAL_RANK GPU")
+    p.add_argument(
+        "--precision",
+        choices=("auto", "fp32", "bf16"),
+        default="auto",
+        help="the networks' arithmetic: auto is bf16 autocast on CUDA and float32 on the CPU; the pose update and "
+        "the losses stay float32",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--val-samples", type=int, default=1024)
     p.add_argument("--ckpt-minutes", type=float, default=5.0)
@@ -597,6 +618,9 @@ def validate(model, ds, val, args, gen):
 
 
 def save_checkpoint(out: Path, model, opt, state, args, pool: dict | None = None):
+    """Writes OUT/last.pt and args.json (and a snapshot); under torchrun only on rank 0."""
+    if int(os.environ.get("RANK", "0")) != 0:
+        return
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / "last.pt.tmp"
     ck = {"model": model.state_dict(), "opt": opt.state_dict(), "state": state, "cfg": model.cfg}
@@ -615,7 +639,9 @@ def save_checkpoint(out: Path, model, opt, state, args, pool: dict | None = None
 def train(args) -> dict:
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
-    device = torch.device(args.device if args.device != "cuda" or torch.cuda.is_available() else "cpu")
+    ranks = Ranks(args.device)
+    device = ranks.device
+    share = ranks.share(args.batch)
     out = Path(args.out)
     ds = Dataset(args.data, device)
     starts, ends = ds.starts("train", args.steps)
@@ -626,6 +652,12 @@ def train(args) -> dict:
     total_iters = max(1, int(args.epochs * iters_per_epoch))
 
     model = Comet(model_config(args)).to(device)
+    # Every rank starts from the same weights; dropout and the posterior noise then differ per rank.
+    if not ranks.main:
+        torch.manual_seed(ranks.seed(args.seed))
+    if uses_bf16(args.precision, device):
+        autocast_bf16(model.encoder, device)
+        autocast_bf16(model.decoder, device)
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
     state = {"iter": 0, "transitions": 0, "seconds": 0.0, "history": []}
     saved_pool = None
@@ -636,10 +668,14 @@ def train(args) -> dict:
         state = ck["state"]
         saved_pool = ck.get("pool")
         print(f"resumed at iteration {state['iter']} ({state['transitions']} transitions)", flush=True)
+    ranks.agree(state["iter"], "the iteration to start from (every node must see the same OUT)")
+    ranks.barrier()  # every rank has read last.pt before rank 0 rewrites it
     save_checkpoint(out, model, opt, state, args, saved_pool)
 
+    # The shared stream draws the global batch alike on every rank; the noise and pool refreshes are per rank.
     rng = np.random.default_rng(args.seed + state["iter"])
-    gen = torch.Generator(device=device).manual_seed(args.seed + state["iter"])
+    gen = torch.Generator(device=device).manual_seed(ranks.seed(args.seed + state["iter"]))
+    pool_rng = ranks.own_rng(rng, args.seed + state["iter"])
     val = validation_subset(ds, args, device)
 
     print(
@@ -656,6 +692,7 @@ def train(args) -> dict:
         goal_frac = getattr(args, "drift_goal_frac", 0.0)
         rgf_frac = getattr(args, "drift_rgf_frac", 0.5) if feedback else 0.0
         pool, how = restore_pool(DriftPool.start(ds, rows, goal_frac, rng, rgf_frac), saved_pool, goal_frac, rgf_frac)
+        pool = ranks.split(pool)  # the whole pool is drawn and restored alike everywhere; each rank runs its share
         # Clip starts that leave room for a drift step inside the clip.
         rest_starts = np.intersect1d(clip_first_rows(ds), starts)
         if getattr(args, "w_manifold", 0.0) and feedback is not None:
@@ -665,21 +702,21 @@ def train(args) -> dict:
         print(f"drift pool: {args.drift_pool} rollouts ({how}); ground bounds {json.dumps(bounds)}", flush=True)
 
     def saved_pool_state():
-        return None if pool is None else pool_state(pool, goal_frac, rgf_frac)
+        return None if pool is None else pool_state(ranks.gather(pool), goal_frac, rgf_frac)
 
     # Indices into `starts` of the windows that begin a clip (for --rest-start-frac).
     rest_idx = np.flatnonzero(np.isin(starts, clip_first_rows(ds)))
-    t_start = time.time() - state["seconds"]
-    warmup_until = time.time() + 60 * getattr(args, "encoder_warmup_minutes", 0.0)
+    t_start = ranks.now() - state["seconds"]
+    warmup_until = ranks.now() + 60 * getattr(args, "encoder_warmup_minutes", 0.0)
     warming = False
-    t_ckpt = time.time()
+    t_ckpt = ranks.now()
     t_log, n_log = time.time(), 0
     acc = {}
     while state["iter"] < total_iters:
         # Progress drives the schedules; with a time budget, whichever of iterations and time is further along.
         progress = state["iter"] / total_iters
         if args.max_minutes:
-            progress = max(progress, (time.time() - t_start) / (args.max_minutes * 60))
+            progress = max(progress, (ranks.now() - t_start) / (args.max_minutes * 60))
         p_ar = ar_probability(progress, args)
         lr_scale = 1.0 - 0.9 * max(0.0, progress - args.decay_from) / max(1.0 - args.decay_from, 1e-9)
         for group in opt.param_groups:
@@ -692,7 +729,8 @@ def train(args) -> dict:
         goal_cfg = {"near_frac": getattr(args, "near_goal_frac", 0.0), "horizon_frames": round(30 * getattr(args, "goal_horizon_s", 2.0))}
         goals, goal_mask = sample_goals(ds, starts[idx], ends[idx], args.steps, rng, goal_cfg)
         start = torch.from_numpy(starts[idx]).to(device)
-        if warming != (time.time() < warmup_until):
+        start, goals, goal_mask = start[share], goals[share], goal_mask[share]  # this rank's slice
+        if warming != (ranks.now() < warmup_until):
             # A fixed decoder while the encoder learns to explain the data to it (Adam skips gradient-less weights).
             warming = not warming
             model.decoder.requires_grad_(not warming)
@@ -703,7 +741,7 @@ def train(args) -> dict:
                 ds,
                 pool,
                 starts,
-                rng,
+                pool_rng,
                 30 * args.drift_life_s,
                 getattr(args, "drift_skip", 0) + args.drift_steps,
                 getattr(args, "drift_perturb_m", 0.0),
@@ -727,6 +765,7 @@ def train(args) -> dict:
                 losses["loss"] = losses["loss"] + args.w_nearest * drift["nearest"]
         opt.zero_grad(set_to_none=True)
         losses["loss"].backward()
+        ranks.average_gradients(model.parameters())
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         opt.step()
         state["iter"] += 1
@@ -737,7 +776,7 @@ def train(args) -> dict:
         acc["n"] = acc.get("n", 0) + 1
         epoch = state["transitions"] / rows_per_epoch
         end_of_epoch = state["iter"] % iters_per_epoch == 0
-        elapsed = time.time() - t_start
+        elapsed = ranks.now() - t_start
         stop = (
             (args.max_iters and state["iter"] >= args.max_iters)
             or (args.max_minutes and elapsed > args.max_minutes * 60)
@@ -745,7 +784,7 @@ def train(args) -> dict:
         )
         if state["iter"] % args.log_every == 0 or end_of_epoch or stop or state["iter"] >= total_iters:
             dt = time.time() - t_log
-            line = {k: v / acc["n"] for k, v in acc.items()}
+            line = ranks.mean({k: v / acc["n"] for k, v in acc.items()})
             print(
                 f"epoch {epoch:.3f} iter {state['iter']} p_ar {p_ar:.2f} loss {line['loss']:.4f} rec {line['rec']:.4f} "
                 f"kl {line['kl']:.3f} pos_cm {100 * math.sqrt(line['pos']):.2f} ctrl_cm {100 * math.sqrt(line['ctrl']):.2f} "
@@ -762,18 +801,19 @@ def train(args) -> dict:
             acc, t_log, n_log = {}, time.time(), 0
         if end_of_epoch or stop or state["iter"] >= total_iters:
             v = validate(model, ds, val, args, gen)
-            state["seconds"] = time.time() - t_start
+            state["seconds"] = ranks.now() - t_start
             record = {"epoch": round(epoch, 3), "iter": state["iter"], "p_ar": p_ar, "lr": args.lr * lr_scale, "minutes": state["seconds"] / 60, **v}
             state["history"].append(record)
             print("validation " + json.dumps(record), flush=True)
-            with open(out / "log.jsonl", "a") as f:
-                f.write(json.dumps(record) + "\n")
+            if ranks.main:
+                with open(out / "log.jsonl", "a") as f:
+                    f.write(json.dumps(record) + "\n")
             save_checkpoint(out, model, opt, state, args, saved_pool_state())
-            t_ckpt = time.time()
-        elif time.time() - t_ckpt > args.ckpt_minutes * 60:
-            state["seconds"] = time.time() - t_start
+            t_ckpt = ranks.now()
+        elif ranks.now() - t_ckpt > args.ckpt_minutes * 60:
+            state["seconds"] = ranks.now() - t_start
             save_checkpoint(out, model, opt, state, args, saved_pool_state())
-            t_ckpt = time.time()
+            t_ckpt = ranks.now()
         if stop:
             break
     return state
