@@ -462,6 +462,28 @@ pub struct Start {
     pub keyframes: Vec<(String, PoseState)>,
 }
 
+impl Start {
+    /// The page's start and the arm keyframes from `keyframes.json`'s records, each moved to the origin
+    /// facing +X. Fails when there is no `standing` keyframe or a pose has the wrong width.
+    pub fn from_keyframes(keyframes: &[crate::prep::Keyframe]) -> Result<Start, super::protocol::EvalError> {
+        use crate::features::{Root, POSE_DIM};
+        let bad = |m: String| super::protocol::EvalError::Settings(m);
+        let mut states = Vec::new();
+        for k in keyframes {
+            let pose = <[f32; POSE_DIM]>::try_from(k.pose.as_slice())
+                .map_err(|_| bad(format!("keyframe `{}` has {} pose channels, not {POSE_DIM}", k.name, k.pose.len())))?;
+            let root = Root { pelvis_xy_in_world: Vec2::new(k.root[0], k.root[1]), yaw: k.root[2] };
+            states.push((k.name.clone(), super::dataset::at_origin(&PoseState::from_pose_and_root(&pose, root))));
+        }
+        let standing = states
+            .iter()
+            .find(|(n, _)| n == "standing")
+            .map(|(_, s)| s.clone())
+            .ok_or_else(|| bad("no `standing` keyframe (the page's start)".into()))?;
+        Ok(Start { standing, keyframes: states.into_iter().filter(|(n, _)| ARM_KEYFRAMES.contains(&n.as_str())).collect() })
+    }
+}
+
 const IDLE_BOUND_M: f32 = 0.3;
 const ARRIVED_M: f32 = 0.3;
 

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use clap::{Args, ValueEnum};
 use comet::engine::EngineConfig;
-use comet::eval::dataset::{self, Dataset};
+use comet::eval::dataset::Dataset;
 use comet::eval::naturalness;
 use comet::eval::protocol::{self, ModelSource, Progress, Protocol, Settings, Setup, Shard};
 use comet::eval::reference::{self, ReferenceOptions, RgfChoice};
@@ -337,22 +337,11 @@ fn data_clips(data: &mut Dataset) -> Result<naturalness::DataClips, String> {
     Ok(out)
 }
 
-/// A named keyframe of `keyframes.json`, at the origin facing +X.
-fn keyframe_states(path: &Path) -> Result<Vec<(String, comet::features::PoseState)>, String> {
-    use comet::features::{PoseState, Root, POSE_DIM};
+/// The keyframes of `keyframes.json` beside the model.
+fn read_keyframes(path: &Path) -> Result<Vec<comet::prep::Keyframe>, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let file: serde_json::Value = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-    let keyframes: Vec<comet::prep::Keyframe> =
-        serde_json::from_value(file["keyframes"].clone()).map_err(|e| format!("{}: {e}", path.display()))?;
-    keyframes
-        .into_iter()
-        .map(|k| {
-            let pose = <[f32; POSE_DIM]>::try_from(k.pose.as_slice())
-                .map_err(|_| format!("{}: keyframe `{}` has the wrong width", path.display(), k.name))?;
-            let root = Root { pelvis_xy_in_world: glam::Vec2::new(k.root[0], k.root[1]), yaw: k.root[2] };
-            Ok((k.name, dataset::at_origin(&PoseState::from_pose_and_root(&pose, root))))
-        })
-        .collect()
+    serde_json::from_value(file["keyframes"].clone()).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 /// `comet eval --protocol naturalness`: the generated side at the page's settings (α defaults to the page's
@@ -390,20 +379,13 @@ fn run_naturalness(args: &EvalArgs) -> Result<(), String> {
         feedback.stop_distance_m = d;
     }
     feedback.enabled = args.rgf == OnOff::On;
-    let keyframes = keyframe_states(&args.model.with_file_name("keyframes.json"))?;
-    let standing = keyframes
-        .iter()
-        .find(|(n, _)| n == "standing")
-        .map(|(_, s)| s.clone())
-        .ok_or("keyframes.json has no `standing` keyframe (the page's start)")?;
-    let start = naturalness::Start {
-        standing: standing.clone(),
-        keyframes: keyframes.into_iter().filter(|(n, _)| naturalness::ARM_KEYFRAMES.contains(&n.as_str())).collect(),
-    };
+    let keyframes_path = args.model.with_file_name("keyframes.json");
+    let start = naturalness::Start::from_keyframes(&read_keyframes(&keyframes_path)?)
+        .map_err(|e| format!("{}: {e}", keyframes_path.display()))?;
     let engine_config =
         EngineConfig { seed: args.seed, feedback, latent_scale: args.latent_scale, guidance: args.guidance.weights() };
     let mut engine =
-        comet::engine::Engine::new(model.build().map_err(|e| e.to_string())?, standing, engine_config, reference)
+        comet::engine::Engine::new(model.build().map_err(|e| e.to_string())?, start.standing.clone(), engine_config, reference)
             .map_err(|e| e.to_string())?;
     let data_clips = match data.as_mut() {
         Some(d) => Some(data_clips(d)?),
