@@ -13,23 +13,24 @@
 //!   iClone / Character Creator exports instead write the root's position relative to its OFFSET; set
 //!   [`ImportOptions::root_offset_added`] for those.
 //!
-//! The reader never panics and never allocates more than the input justifies: the input size, joint count and
-//! channel count are capped, and a claimed frame count is checked against the actual frame lines.
+//! The reader never panics and never allocates more than the input justifies: the input size, joint count,
+//! channel count, frame count and frame time are checked against the input budget ([`crate::limits`]) before
+//! anything is stored, and a claimed frame count is checked against the actual frame lines.
 
+use crate::limits::{self, BudgetError};
 use crate::motion::{zup_from_yup, Joint, Motion};
 use glam::{EulerRot, Quat, Vec3};
 use serde::Serialize;
 use std::fmt::Write as _;
 
-/// Largest accepted input, in bytes.
-pub const MAX_INPUT_BYTES: usize = 512 * 1024 * 1024;
+/// Largest accepted input, in bytes (the input budget's).
+pub const MAX_INPUT_BYTES: usize = limits::MAX_FILE_BYTES;
 /// Largest accepted number of joints (End Sites not counted).
-pub const MAX_JOINTS: usize = 1024;
+pub const MAX_JOINTS: usize = limits::MAX_JOINTS;
 /// Most channels one joint may have (three positions and three rotations).
 pub const MAX_CHANNELS_PER_JOINT: usize = 6;
-/// Largest accepted magnitude of any number: far beyond any real offset, position or angle, and small enough
-/// that unit scaling, axis conversion and kinematics over [`MAX_JOINTS`] joints stay finite in `f32`.
-pub const MAX_ABS_VALUE: f32 = 1e9;
+/// Largest accepted magnitude of any number (see [`limits::MAX_ABS_VALUE`]).
+pub const MAX_ABS_VALUE: f32 = limits::MAX_ABS_VALUE;
 /// Frames sampled (evenly spaced) to detect units and the up axis.
 const DETECTION_FRAMES: usize = 64;
 
@@ -55,25 +56,57 @@ impl Units {
         }
     }
 
-    /// The unit under which a body `extent` file units tall (feet to head top, the tallest sampled frame)
-    /// is closest, in log scale, to a 1.7 m person. The boundaries are the geometric means of neighbouring
-    /// nominal heights (metres 1.7, CMU 30, inches 67, cm 170, mm 1700).
-    fn from_body_extent(extent: f32) -> Option<Units> {
+    const ALL: [Units; 5] = [Units::Metres, Units::Centimetres, Units::Millimetres, Units::Inches, Units::CmuUnits];
+
+    /// How rare the unit is in BVH files, as a penalty in log-height: a body that fits centimetres about as
+    /// well as inches (a 0.7 m character in cm, a 1.8 m one in inches) is read as centimetres.
+    fn rarity(self) -> f32 {
+        match self {
+            Units::Metres | Units::Centimetres => 0.0,
+            Units::Millimetres => 0.1,
+            Units::CmuUnits => 0.3,
+            Units::Inches => 0.85,
+        }
+    }
+
+    /// The unit under which a body `extent` file units tall (lowest to highest body joint, the tallest sampled
+    /// frame; see [`body_extents`]) is closest, in log scale and after each unit's rarity, to a person's
+    /// [`TYPICAL_BODY_EXTENT_M`], and how sure that is: the margin over the runner-up, and whether the
+    /// height it implies is a plausible body at all.
+    fn from_body_extent(extent: f32) -> Option<(Units, Confidence)> {
         if !(extent.is_finite() && extent > 0.0) {
             return None;
         }
-        Some(if extent < 7.1 {
-            Units::Metres
-        } else if extent < 45.0 {
-            Units::CmuUnits
-        } else if extent < 107.0 {
-            Units::Inches
-        } else if extent < 540.0 {
-            Units::Centimetres
+        let score = |u: Units| (extent * u.metres_per_unit() / TYPICAL_BODY_EXTENT_M).ln().abs() + u.rarity();
+        let mut ranked = Units::ALL;
+        ranked.sort_by(|a, b| score(*a).total_cmp(&score(*b)));
+        let (best, second) = (ranked[0], ranked[1]);
+        let margin = score(second) - score(best);
+        let implied_m = extent * best.metres_per_unit();
+        let confidence = if !(0.5..=2.5).contains(&implied_m) || margin < 0.3 {
+            Confidence::Low
+        } else if margin < 0.7 {
+            Confidence::Medium
         } else {
-            Units::Millimetres
-        })
+            Confidence::High
+        };
+        Some((best, confidence))
     }
+}
+
+/// A person's body extent as measured for unit detection (toe joints to the head joint, no End Sites), metres.
+const TYPICAL_BODY_EXTENT_M: f32 = 1.55;
+
+/// How sure a detection (units, up axis) is; `given` when the caller chose.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Confidence {
+    Given,
+    High,
+    Medium,
+    /// Two readings fit about equally, or the chosen one implies an implausible body: check the result, or give
+    /// the units / up axis explicitly.
+    Low,
 }
 
 /// Which file axis points up.
@@ -152,11 +185,16 @@ pub struct BvhInfo {
     pub units: Units,
     /// False when the caller gave the units.
     pub units_detected: bool,
+    /// How sure the unit detection is.
+    pub units_confidence: Confidence,
     pub metres_per_unit: f32,
     pub up: UpAxis,
     /// False when the caller gave the up axis.
     pub up_detected: bool,
-    /// Tallest sampled body extent along the up axis (joints and End Sites), metres; 0 when unknown.
+    /// How sure the up-axis detection is.
+    pub up_confidence: Confidence,
+    /// Tallest sampled extent of the body joints (hips, spine, neck, head, legs; End Sites, arms and props left
+    /// out) along the up axis, metres: about 0.9 of a person's height; 0 when unknown.
     pub body_height_m: f32,
     pub joints: Vec<JointChannels>,
     pub end_sites: Vec<EndSite>,
@@ -196,6 +234,12 @@ pub enum BvhError {
     MissingFrames { line: usize, found: usize, claimed: usize },
     #[error("line {line}: more frame lines than the {claimed} declared by `Frames:`")]
     ExtraFrames { line: usize, claimed: usize },
+    #[error("line {line}: {source} (input budget)")]
+    OverBudget { line: usize, source: BudgetError },
+}
+
+fn over_budget(line: usize) -> impl Fn(BudgetError) -> BvhError {
+    move |source| BvhError::OverBudget { line, source }
 }
 
 fn syntax(line: usize, message: impl Into<String>) -> BvhError {
@@ -204,7 +248,7 @@ fn syntax(line: usize, message: impl Into<String>) -> BvhError {
 
 /// Parses BVH text given as bytes (it must be UTF-8; a leading byte-order mark is skipped).
 pub fn parse(bytes: &[u8], options: &ImportOptions) -> Result<BvhImport, BvhError> {
-    if bytes.len() > MAX_INPUT_BYTES {
+    if limits::check_file_bytes(bytes.len()).is_err() {
         return Err(BvhError::TooLarge { bytes: bytes.len(), max: MAX_INPUT_BYTES });
     }
     let text = std::str::from_utf8(bytes).map_err(|e| {
@@ -216,7 +260,7 @@ pub fn parse(bytes: &[u8], options: &ImportOptions) -> Result<BvhImport, BvhErro
 
 /// Parses BVH text.
 pub fn parse_str(text: &str, options: &ImportOptions) -> Result<BvhImport, BvhError> {
-    if text.len() > MAX_INPUT_BYTES {
+    if limits::check_file_bytes(text.len()).is_err() {
         return Err(BvhError::TooLarge { bytes: text.len(), max: MAX_INPUT_BYTES });
     }
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
@@ -320,13 +364,9 @@ impl<'a> Tokens<'a> {
     }
 }
 
-/// A token cut to a printable length for error messages.
+/// A token cut to a printable length, control characters escaped, for error messages.
 fn shorten(token: &str) -> String {
-    const MAX: usize = 40;
-    match token.char_indices().nth(MAX) {
-        Some((end, _)) => format!("{}...", &token[..end]),
-        None => token.to_string(),
-    }
+    limits::printable(token, 40)
 }
 
 fn parse_float(token: &str, line: usize, what: &str) -> Result<f32, BvhError> {
@@ -409,7 +449,7 @@ fn parse_hierarchy(tokens: &mut Tokens) -> Result<Hierarchy, BvhError> {
                         *top = b;
                     }
                 };
-                let name = || joints.get(index).map(|j| j.name.clone()).unwrap_or_default();
+                let name = || joints.get(index).map(|j| shorten(&j.name)).unwrap_or_default();
                 if token.eq_ignore_ascii_case("OFFSET") {
                     if has_offset || has_children {
                         return Err(syntax(line, format!("unexpected OFFSET in joint `{}`", name())));
@@ -483,6 +523,7 @@ fn parse_hierarchy(tokens: &mut Tokens) -> Result<Hierarchy, BvhError> {
     if values_per_frame == 0 {
         return Err(syntax(tokens.end_line(), "the hierarchy has no channels"));
     }
+    limits::check_dofs(values_per_frame).map_err(over_budget(tokens.end_line()))?;
     Ok(Hierarchy { joints, end_sites, values_per_frame })
 }
 
@@ -569,10 +610,14 @@ struct RawMotion {
 }
 
 fn parse_motion(tokens: &mut Tokens, h: &Hierarchy, root_offset_added: bool) -> Result<RawMotion, BvhError> {
-    let claimed = read_frames_header(tokens)?;
-    let frame_time_secs = read_frame_time(tokens)?;
+    let (claimed, claimed_line) = read_frames_header(tokens)?;
     let joint_count = h.joints.len();
+    limits::check_frames(claimed, joint_count).map_err(over_budget(claimed_line))?;
+    let (frame_time_secs, time_line) = read_frame_time(tokens)?;
+    // The clip as a whole, the frame count after resampling included, before a single frame is stored.
+    limits::check_clip(claimed, joint_count, frame_time_secs).map_err(over_budget(time_line))?;
     let expected = h.values_per_frame;
+    limits::check_dofs(expected).map_err(over_budget(time_line))?;
 
     // Reserve for what the remaining text can hold at most (each value takes at least two bytes), not for
     // what `Frames:` claims.
@@ -614,8 +659,8 @@ fn parse_motion(tokens: &mut Tokens, h: &Hierarchy, root_offset_added: bool) -> 
     Ok(RawMotion { frame_count, frame_time_secs, local_rotations, local_translations })
 }
 
-/// Reads `Frames: N` (the colon may stand apart).
-fn read_frames_header(tokens: &mut Tokens) -> Result<usize, BvhError> {
+/// Reads `Frames: N` (the colon may stand apart); returns N and its line.
+fn read_frames_header(tokens: &mut Tokens) -> Result<(usize, usize), BvhError> {
     let (token, line) = tokens.expect_any("`Frames:`")?;
     let value_token = if token.eq_ignore_ascii_case("Frames:") {
         tokens.expect_any("a frame count")?
@@ -628,13 +673,15 @@ fn read_frames_header(tokens: &mut Tokens) -> Result<usize, BvhError> {
         return Err(syntax(line, format!("expected `Frames:`, found `{}`", shorten(token))));
     };
     let (value, value_line) = value_token;
-    value.parse::<usize>().map_err(|_| {
+    let count = value.parse::<usize>().map_err(|_| {
         syntax(value_line, format!("expected a non-negative whole frame count, found `{}`", shorten(value)))
-    })
+    })?;
+    Ok((count, value_line))
 }
 
-/// Reads `Frame Time: T` and checks that T is a positive, finite number of seconds.
-fn read_frame_time(tokens: &mut Tokens) -> Result<f32, BvhError> {
+/// Reads `Frame Time: T` and checks that T is a positive, finite number of seconds within the budget's range;
+/// returns T and its line.
+fn read_frame_time(tokens: &mut Tokens) -> Result<(f32, usize), BvhError> {
     tokens.expect("Frame")?;
     let (token, line) = tokens.expect_any("`Time:`")?;
     let value_token = if token.eq_ignore_ascii_case("Time:") {
@@ -655,7 +702,8 @@ fn read_frame_time(tokens: &mut Tokens) -> Result<f32, BvhError> {
     if let Some((extra, extra_line)) = tokens.rest_of_line().next().map(|t| (t, value_line)) {
         return Err(syntax(extra_line, format!("unexpected `{}` after the frame time", shorten(extra))));
     }
-    Ok(secs)
+    limits::check_frame_time(secs).map_err(over_budget(value_line))?;
+    Ok((secs, value_line))
 }
 
 /// One joint's local rotation and translation for one frame of channel values (file units and axes).
@@ -695,16 +743,23 @@ fn finish(h: Hierarchy, raw: RawMotion, options: &ImportOptions) -> BvhImport {
     };
     let mut end_sites = h.end_sites;
 
-    let extents = body_extents(&motion, &end_sites);
-    let (up, up_detected) = match options.up {
-        Some(up) => (up, false),
-        None => (detect_up(&extents), true),
+    // End Sites are left out of the measure: a prop or a stray marker there must not decide the axis or units.
+    let extents = body_extents(&motion);
+    let (up, up_detected, up_confidence) = match options.up {
+        Some(up) => (up, false, Confidence::Given),
+        None => {
+            let (up, confidence) = detect_up(&extents);
+            (up, true, confidence)
+        }
     };
     let height_in_file_units = extents.iter().map(|e| if up == UpAxis::Y { e.y } else { e.z }).fold(0.0, f32::max);
-    let (units, units_detected) = match options.units {
-        Some(units) => (units, false),
+    let (units, units_detected, units_confidence) = match options.units {
+        Some(units) => (units, false, Confidence::Given),
         // Fall back to centimetres, the most common unit, when nothing can be measured.
-        None => (Units::from_body_extent(height_in_file_units).unwrap_or(Units::Centimetres), true),
+        None => match Units::from_body_extent(height_in_file_units) {
+            Some((units, confidence)) => (units, true, confidence),
+            None => (Units::Centimetres, true, Confidence::Low),
+        },
     };
     let scale = units.metres_per_unit();
     let body_height_m = if height_in_file_units.is_finite() { height_in_file_units * scale } else { 0.0 };
@@ -730,9 +785,11 @@ fn finish(h: Hierarchy, raw: RawMotion, options: &ImportOptions) -> BvhImport {
     let info = BvhInfo {
         units,
         units_detected,
+        units_confidence,
         metres_per_unit: scale,
         up,
         up_detected,
+        up_confidence,
         body_height_m,
         joints: h.joints.into_iter().map(|j| JointChannels { name: j.name, channels: j.channels }).collect(),
         end_sites: end_sites
@@ -747,9 +804,21 @@ fn finish(h: Hierarchy, raw: RawMotion, options: &ImportOptions) -> BvhImport {
     BvhImport { motion, info }
 }
 
-/// Per-frame extent (max − min along each file axis) of non-root joints and End Sites, for up to
-/// [`DETECTION_FRAMES`] evenly spaced frames; the rest pose when there are no frames.
-fn body_extents(motion: &Motion, end_sites: &[FileEndSite]) -> Vec<Vec3> {
+/// Whether a joint name is part of the body that sets the up axis and the units: hips, spine, neck, head, legs
+/// (arms reach out and up; props, markers and fingers are no measure of a person).
+fn is_body_joint(name: &str) -> bool {
+    const PARTS: [&str; 19] = [
+        "hip", "pelvis", "spine", "chest", "abdomen", "torso", "waist", "back", "thorax", "neck", "head", "leg",
+        "thigh", "femur", "knee", "shin", "tibia", "calf", "ankle",
+    ];
+    let lower = name.to_ascii_lowercase();
+    PARTS.iter().any(|p| lower.contains(p)) || lower.contains("foot") || lower.contains("toe")
+}
+
+/// Per-frame extent (max − min along each file axis) of the body joints ([`is_body_joint`]; every non-root
+/// joint when fewer than three have body names), for up to [`DETECTION_FRAMES`] evenly spaced frames; the rest
+/// pose when there are no frames. End Sites never count.
+fn body_extents(motion: &Motion) -> Vec<Vec3> {
     let n = motion.joint_count();
     let mut positions = vec![Vec3::ZERO; n];
     let mut rotations = vec![Quat::IDENTITY; n];
@@ -761,6 +830,13 @@ fn body_extents(motion: &Motion, end_sites: &[FileEndSite]) -> Vec<Vec3> {
             if let (Some(flag), Some(parent)) = (skipped.get_mut(p), motion.joints.get(p)) {
                 *flag = parent.parent.is_none();
             }
+        }
+    }
+    let body: Vec<bool> = motion.joints.iter().map(|j| is_body_joint(&j.name)).collect();
+    let named = body.iter().zip(&skipped).filter(|(&b, &s)| b && !s).count();
+    if named >= 3 {
+        for (skip, &is_body) in skipped.iter_mut().zip(&body) {
+            *skip |= !is_body;
         }
     }
     let mut extent_of = |rotations_local: &[Quat], translations_local: &[Vec3]| {
@@ -779,14 +855,11 @@ fn body_extents(motion: &Motion, end_sites: &[FileEndSite]) -> Vec<Vec3> {
                 hi = hi.max(p);
             }
         }
-        for site in end_sites {
-            if let (Some(&p), Some(&q)) = (positions.get(site.parent), rotations.get(site.parent)) {
-                let s = p + q * site.offset;
-                lo = lo.min(s);
-                hi = hi.max(s);
-            }
+        if lo.x <= hi.x {
+            hi - lo
+        } else {
+            Vec3::ZERO
         }
-        hi - lo
     };
     if motion.frame_count == 0 {
         let rest_rotations = vec![Quat::IDENTITY; n];
@@ -807,14 +880,37 @@ fn body_extents(motion: &Motion, end_sites: &[FileEndSite]) -> Vec<Vec3> {
 }
 
 /// Z-up when the body is clearly taller along Z than along Y in most sampled frames; Y-up (the common case)
-/// otherwise. Per-frame extents make this independent of how far the root travels.
-fn detect_up(extents: &[Vec3]) -> UpAxis {
+/// otherwise. Per-frame extents make this independent of how far the root travels. Sure when nearly every
+/// frame agrees and the body is well taller than deep; unsure when the frames split or it is about as deep as
+/// tall (lying down, a crouch seen from above).
+fn detect_up(extents: &[Vec3]) -> (UpAxis, Confidence) {
     let z_votes = extents.iter().filter(|e| e.z > 1.1 * e.y).count();
-    if 2 * z_votes > extents.len() {
-        UpAxis::Z
+    let up = if 2 * z_votes > extents.len() { UpAxis::Z } else { UpAxis::Y };
+    let agreeing = if up == UpAxis::Z { z_votes } else { extents.len() - z_votes };
+    let share = agreeing as f32 / extents.len().max(1) as f32;
+    let mut ratios: Vec<f32> = extents
+        .iter()
+        .map(|e| {
+            let (tall, deep) = if up == UpAxis::Z { (e.z, e.y) } else { (e.y, e.z) };
+            if deep > 0.0 {
+                tall / deep
+            } else if tall > 0.0 {
+                f32::INFINITY
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    ratios.sort_by(f32::total_cmp);
+    let median_ratio = ratios.get(ratios.len() / 2).copied().unwrap_or(1.0);
+    let confidence = if share < 0.7 || median_ratio < 1.1 {
+        Confidence::Low
+    } else if share < 0.9 || median_ratio < 1.5 {
+        Confidence::Medium
     } else {
-        UpAxis::Y
-    }
+        Confidence::High
+    };
+    (up, confidence)
 }
 
 // ---------------------------------------------------------------------------------------------------------
@@ -1105,7 +1201,11 @@ mod tests {
             assert_eq!(import.info.units, units, "scale {scale}");
             assert!(import.info.units_detected);
             assert_eq!(import.info.up, UpAxis::Y);
-            assert!((import.info.body_height_m - 1.7).abs() < 1e-3, "{}", import.info.body_height_m);
+            // Toe joints to the head joint: the head top (an End Site) does not count.
+            assert!((import.info.body_height_m - 1.45).abs() < 1e-3, "{}", import.info.body_height_m);
+            assert_eq!(import.info.up_confidence, Confidence::High);
+            let expected = if units == Units::Inches { Confidence::Low } else { Confidence::High };
+            assert_eq!(import.info.units_confidence, expected, "{units:?}");
             // Converted to Z-up metres: the head is 1.5 m above the floor in frame 0.
             let head = import.motion.joint_index("Head").unwrap();
             assert!((positions(&import.motion, 0)[head].z - 1.5).abs() < 1e-3);
@@ -1205,7 +1305,7 @@ mod tests {
             assert_eq!(a.parent, b.parent);
             assert!(close(Vec3::from_array(a.offset_in_parent_m), Vec3::from_array(b.offset_in_parent_m)));
         }
-        assert!((again.info.body_height_m - 1.7).abs() < 1e-3);
+        assert!((again.info.body_height_m - 1.45).abs() < 1e-3);
     }
 
     #[test]

@@ -13,6 +13,7 @@ pub mod gltf_motion;
 pub mod gmm;
 pub mod import;
 pub mod intention;
+pub mod limits;
 pub mod model;
 pub mod motion;
 pub mod nn;

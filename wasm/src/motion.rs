@@ -6,6 +6,8 @@
 
 use glam::{Quat, Vec3};
 
+use crate::limits;
+
 /// One joint of a hierarchy. Joints are stored parents-first, so a single forward pass does kinematics.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Joint {
@@ -81,22 +83,30 @@ impl Motion {
     }
 
     /// Resamples to `fps` by interpolating between neighbouring frames: translations linearly, rotations by slerp.
+    ///
+    /// At most [`limits::MAX_FRAMES`] frames come out: importers check a clip against that budget
+    /// ([`limits::check_clip`]) before it gets here, so only a motion built in code could be cut. A
+    /// non-positive or non-finite `fps`, or frame time, leaves the frames as they are.
     pub fn resampled(&self, fps: f32) -> Motion {
         let n = self.joint_count();
+        let usable = fps.is_finite() && fps > 0.0 && self.frame_time_secs.is_finite() && self.frame_time_secs > 0.0;
+        if !usable {
+            return self.clone();
+        }
         if self.frame_count == 0 || (self.fps() - fps).abs() < 1e-3 {
             // Already at that rate up to the file's rounding (BVH writes 1/30 s as 0.0333333): keep the frames,
             // state the rate exactly.
             return Motion { frame_time_secs: 1.0 / fps, ..self.clone() };
         }
-        let duration_secs = (self.frame_count - 1) as f32 * self.frame_time_secs;
-        let new_count = (duration_secs * fps).floor() as usize + 1;
+        let duration_secs = (self.frame_count - 1) as f64 * f64::from(self.frame_time_secs);
+        let new_count = limits::resampled_frame_count(duration_secs, fps).min(limits::MAX_FRAMES);
         let mut local_rotations = Vec::with_capacity(new_count * n);
         let mut local_translations = Vec::with_capacity(new_count * n);
         for i in 0..new_count {
             let source_frame = (i as f32 / fps) / self.frame_time_secs;
             let a = (source_frame.floor() as usize).min(self.frame_count - 1);
             let b = (a + 1).min(self.frame_count - 1);
-            let t = (source_frame - a as f32).clamp(0.0, 1.0);
+            let t = limits::clamp_or_lo(source_frame - a as f32, 0.0, 1.0);
             for j in 0..n {
                 let (qa, qb) = (self.local_rotations[a * n + j], self.local_rotations[b * n + j]);
                 local_rotations.push(qa.slerp(qb, t).normalize());

@@ -15,6 +15,7 @@
 use glam::{Mat3, Quat, Vec3};
 use thiserror::Error;
 
+use crate::limits;
 use crate::motion::{Joint, Motion};
 use crate::skeleton::{self, CanonicalJoint as C, JOINT_COUNT, PARENTS};
 
@@ -400,7 +401,8 @@ fn point_at_arc(chain: &[usize], rest: &[Vec3], arc: f32) -> SourcePoint {
     for w in chain.windows(2) {
         let len = (rest[w[1]] - rest[w[0]]).length();
         if len > 1e-6 && walked + len >= arc {
-            return SourcePoint::Between { from: w[0], to: w[1], t: ((arc - walked) / len).clamp(0.0, 1.0) };
+            let t = limits::clamp_or_lo((arc - walked) / len, 0.0, 1.0);
+            return SourcePoint::Between { from: w[0], to: w[1], t };
         }
         walked += len;
     }
@@ -625,13 +627,19 @@ fn solve_frame(
 }
 
 /// Middle joint of a two-bone chain from `start` (bone lengths `l1`, `l2`) reaching for `end`, bending towards
-/// `pole`; the reach is clamped when `end` is out of range.
+/// `pole`; the reach is clamped when `end` is out of range. Degenerate chains (a zero, huge or non-finite bone,
+/// a target on the start) return `pole` unchanged: their lengths come from user data, and the reach range
+/// `[|l1 − l2|, l1 + l2]` is empty or meaningless there.
 fn spine_knee(start: Vec3, end: Vec3, pole: Vec3, l1: f32, l2: f32) -> Vec3 {
     let Some(u) = (end - start).try_normalize() else {
         return pole;
     };
-    let d = (end - start).length().clamp((l1 - l2).abs() + 1e-6, (l1 + l2 - 1e-6).max(1e-6));
-    let cos_a = ((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d).max(1e-9)).clamp(-1.0, 1.0);
+    let (lo, hi) = ((l1 - l2).abs() + 1e-6, l1 + l2 - 1e-6);
+    if !(l1 > 1e-6 && l2 > 1e-6 && lo < hi && hi.is_finite() && start.is_finite() && pole.is_finite()) {
+        return pole;
+    }
+    let d = limits::clamp_or_lo((end - start).length(), lo, hi);
+    let cos_a = limits::clamp_or_lo((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d).max(1e-9), -1.0, 1.0);
     let sin_a = (1.0 - cos_a * cos_a).max(0.0).sqrt();
     let to_pole = pole - start;
     let v = (to_pole - u * u.dot(to_pole)).try_normalize().unwrap_or_else(|| u.any_orthonormal_vector());
@@ -971,7 +979,7 @@ fn level_toes(targets: &mut [Vec3], world_rotations: &[Quat], frame_time_secs: f
         }
         let mut sorted = heights.clone();
         sorted.sort_by(f32::total_cmp);
-        let lift = -sorted[sorted.len() / 2].clamp(-MAX_TOE_LEVELLING_M, MAX_TOE_LEVELLING_M);
+        let lift = -limits::clamp_or_lo(sorted[sorted.len() / 2], -MAX_TOE_LEVELLING_M, MAX_TOE_LEVELLING_M);
         let in_ankle =
             mean_direction(planted.iter().map(|&f| world_rotations[f * JOINT_COUNT + a].conjugate() * Vec3::Z));
         let Some(in_ankle) = in_ankle else { continue };
@@ -1309,5 +1317,17 @@ mod tests {
         }
         assert!(matches!(detect(&flat), Err(RetargetError::Degenerate(_))));
         assert_eq!(retarget(&m.slice(0, 0), &mapping), Err(RetargetError::NoFrames));
+    }
+
+    #[test]
+    fn degenerate_two_bone_chains_keep_the_pole() {
+        let (start, end, pole) = (Vec3::ZERO, Vec3::new(0.0, 0.0, -0.5), Vec3::new(0.1, 0.0, -0.4));
+        // A zero-length shin made the reach range empty (min > max: a panic natively, a trap in WASM).
+        for (l1, l2) in [(0.45, 0.0), (0.0, 0.45), (1e-7, 0.0), (f32::NAN, 0.4), (f32::INFINITY, 0.4), (9e30, 9e30)] {
+            assert_eq!(spine_knee(start, end, pole, l1, l2), pole, "{l1} {l2}");
+        }
+        assert_eq!(spine_knee(Vec3::NAN, end, pole, 0.4, 0.4), pole);
+        let knee = spine_knee(start, end, pole, 0.4, 0.4);
+        assert!((knee.length() - 0.4).abs() < 1e-4 && (knee - end).length() > 0.39, "{knee}");
     }
 }
