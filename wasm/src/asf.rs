@@ -8,12 +8,16 @@
 //! ankle and `ltoes` the ball of the foot. Lengths: `:units length L` means one unit is `1/L` inch; angles
 //! follow `:units angle deg|rad` (the AMC's own `:DEGREES`/`:RADIANS` wins for the frames). The Y-up data
 //! becomes Z-up metres at parse time.
+//!
+//! Both readers stay inside the input budget ([`crate::limits`]): bones, dofs, tokens per line, frames and
+//! magnitudes are checked before anything is stored, and an AMC frame must give every bone that has dofs.
 
 use std::collections::HashMap;
 
 use glam::{Quat, Vec3};
 use thiserror::Error;
 
+use crate::limits::{self, BudgetError};
 use crate::motion::{zup_from_yup, Joint, Motion};
 
 /// HDM05 and CMU AMC files are sampled at 120 Hz; the AMC format does not record it.
@@ -33,7 +37,14 @@ pub enum AsfError {
     NoFrames,
     #[error("frame rate {0} is not positive and finite")]
     BadFps(f32),
+    #[error("{file} line {line}: {source} (input budget)")]
+    OverBudget { file: &'static str, line: usize, source: BudgetError },
 }
+
+/// Most whitespace-separated tokens on one ASF line (a hierarchy line names a parent and its children).
+const MAX_TOKENS_PER_LINE: usize = limits::MAX_JOINTS + 1;
+/// Most dofs of one bone or of the root: each of tx ty tz rx ry rz l at most once.
+const MAX_DOFS_PER_BONE: usize = 7;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Dof {
@@ -96,11 +107,37 @@ fn amc_err(line: usize, message: impl Into<String>) -> AsfError {
     AsfError::Amc { line, message: message.into() }
 }
 
+/// A token for a message: control characters escaped, cut to a printable length.
+fn quoted(token: &str) -> String {
+    format!("\"{}\"", limits::printable(token, 40))
+}
+
+/// A finite number within [`limits::MAX_ABS_VALUE`] (a root translation of 3e38 would turn into zeros and
+/// infinities in the conversion to metres).
+fn bounded(token: &str) -> Option<f32> {
+    token.parse::<f32>().ok().filter(|v| v.is_finite() && v.abs() <= limits::MAX_ABS_VALUE)
+}
+
 fn number(token: &str, line: usize) -> Result<f32, AsfError> {
-    match token.parse::<f32>() {
-        Ok(v) if v.is_finite() => Ok(v),
-        _ => Err(asf_err(line, format!("expected a number, found {token:?}"))),
+    bounded(token).ok_or_else(|| {
+        asf_err(line, format!("expected a number of magnitude at most {}, found {}", limits::MAX_ABS_VALUE, quoted(token)))
+    })
+}
+
+/// The dofs listed on a line: known names, none twice.
+fn dof_list(tokens: &[&str], line: usize, what: &str) -> Result<Vec<Dof>, AsfError> {
+    if tokens.len() > MAX_DOFS_PER_BONE {
+        return Err(asf_err(line, format!("{what} lists {} dofs, at most {MAX_DOFS_PER_BONE} are allowed", tokens.len())));
     }
+    let mut dofs = Vec::with_capacity(tokens.len());
+    for t in tokens {
+        let dof = Dof::parse(t).ok_or_else(|| asf_err(line, format!("unknown {what} dof {}", quoted(t))))?;
+        if dofs.contains(&dof) {
+            return Err(asf_err(line, format!("{what} dof {} listed twice", quoted(t))));
+        }
+        dofs.push(dof);
+    }
+    Ok(dofs)
 }
 
 fn vec3(tokens: &[&str], line: usize) -> Result<Vec3, AsfError> {
@@ -114,20 +151,20 @@ fn axis_order(token: &str, line: usize) -> Result<[usize; 3], AsfError> {
     let mut order = [0usize; 3];
     let bytes = token.as_bytes();
     if bytes.len() != 3 {
-        return Err(asf_err(line, format!("bad axis order {token:?}")));
+        return Err(asf_err(line, format!("bad axis order {}", quoted(token))));
     }
     for (slot, b) in order.iter_mut().zip(bytes) {
         *slot = match b.to_ascii_uppercase() {
             b'X' => 0,
             b'Y' => 1,
             b'Z' => 2,
-            _ => return Err(asf_err(line, format!("bad axis order {token:?}"))),
+            _ => return Err(asf_err(line, format!("bad axis order {}", quoted(token)))),
         };
     }
     let mut seen = order;
     seen.sort_unstable();
     if seen != [0, 1, 2] {
-        return Err(asf_err(line, format!("bad axis order {token:?}")));
+        return Err(asf_err(line, format!("bad axis order {}", quoted(token))));
     }
     Ok(order)
 }
@@ -172,6 +209,7 @@ struct BoneDraft {
 
 /// Parses an ASF skeleton.
 pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
+    limits::check_file_bytes(text.len()).map_err(|source| AsfError::OverBudget { file: "ASF", line: 1, source })?;
     let mut length_scale = 1.0f32;
     let mut angles_in_degrees = true;
     let mut root_dofs = Vec::new();
@@ -179,7 +217,9 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
     let mut root_axis_order = [0, 1, 2];
     let mut root_orientation = Vec3::ZERO;
     let mut drafts: Vec<BoneDraft> = Vec::new();
-    let mut hierarchy: Vec<(String, Vec<String>, usize)> = Vec::new();
+    // Borrowed from the text; at most one child entry per bone (more would be a bone with two parents).
+    let mut hierarchy: Vec<(&str, Vec<&str>, usize)> = Vec::new();
+    let mut hierarchy_children = 0usize;
     let mut section = String::new();
     let mut current: Option<BoneDraft> = None;
     let mut saw_bonedata = false;
@@ -191,7 +231,10 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
         if content.is_empty() {
             continue;
         }
-        let tokens: Vec<&str> = content.split_whitespace().collect();
+        let tokens: Vec<&str> = content.split_whitespace().take(MAX_TOKENS_PER_LINE + 1).collect();
+        if tokens.len() > MAX_TOKENS_PER_LINE {
+            return Err(asf_err(line, format!("more than {MAX_TOKENS_PER_LINE} values on one line")));
+        }
         let Some(&key) = tokens.first() else { continue };
         if let Some(name) = key.strip_prefix(':') {
             section = name.to_ascii_lowercase();
@@ -207,8 +250,9 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
             "units" => match key.to_ascii_lowercase().as_str() {
                 "length" => {
                     let v = number(rest.first().copied().unwrap_or(""), line)?;
-                    if v <= 0.0 {
-                        return Err(asf_err(line, "length unit must be positive"));
+                    // Beyond 1e-6..1e6 the unit would scale bones past what `f32` kinematics keep finite.
+                    if !(1e-6..=1e6).contains(&v) {
+                        return Err(asf_err(line, format!("length unit must be between 1e-6 and 1e6, found {v}")));
                     }
                     length_scale = v;
                 }
@@ -223,10 +267,7 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
             },
             "root" => match key.to_ascii_lowercase().as_str() {
                 "order" => {
-                    root_dofs = rest
-                        .iter()
-                        .map(|t| Dof::parse(t).ok_or_else(|| asf_err(line, format!("unknown root dof {t:?}"))))
-                        .collect::<Result<_, _>>()?;
+                    root_dofs = dof_list(rest, line, "root")?;
                     let rotation_axes: Vec<usize> = root_dofs
                         .iter()
                         .filter_map(|d| match d {
@@ -254,6 +295,9 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
                     if current.is_some() {
                         return Err(asf_err(line, "`begin` inside a bone block"));
                     }
+                    // The root, every bone and a tip per leaf become joints: at most 2 × bones + 1.
+                    limits::check_joints(2 * (drafts.len() + 1) + 1)
+                        .map_err(|source| AsfError::OverBudget { file: "ASF", line, source })?;
                     current = Some(BoneDraft { line, ..Default::default() });
                 }
                 "end" => {
@@ -264,7 +308,7 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
                 }
                 k => {
                     let Some(d) = current.as_mut() else {
-                        return Err(asf_err(line, format!("{k:?} outside a bone block")));
+                        return Err(asf_err(line, format!("{} outside a bone block", quoted(k))));
                     };
                     match k {
                         "name" => d.name = rest.first().map(|s| s.to_string()),
@@ -275,12 +319,7 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
                             let order = axis_order(rest.get(3).copied().unwrap_or("XYZ"), line)?;
                             d.axis = Some((angles, order));
                         }
-                        "dof" => {
-                            d.dofs = rest
-                                .iter()
-                                .map(|t| Dof::parse(t).ok_or_else(|| asf_err(line, format!("unknown dof {t:?}"))))
-                                .collect::<Result<_, _>>()?;
-                        }
+                        "dof" => d.dofs = dof_list(rest, line, "bone")?,
                         // limits, bodymass, cofmass, id and the limit continuation lines carry nothing for FK.
                         _ => {}
                     }
@@ -291,7 +330,11 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
                 if k == "begin" || k == "end" {
                     continue;
                 }
-                hierarchy.push((key.to_string(), rest.iter().map(|s| s.to_string()).collect(), line));
+                hierarchy_children += rest.len();
+                if hierarchy_children > limits::MAX_JOINTS || hierarchy.len() > 2 * limits::MAX_JOINTS {
+                    return Err(AsfError::OverBudget { file: "ASF", line, source: BudgetError::Joints });
+                }
+                hierarchy.push((key, rest.to_vec(), line));
             }
             _ => {}
         }
@@ -311,13 +354,15 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
     // Bones by name, still in file order.
     let mut by_name: HashMap<String, usize> = HashMap::new();
     let mut file_bones = Vec::with_capacity(drafts.len());
+    let mut bone_lines = Vec::with_capacity(drafts.len());
     for d in drafts {
         let name = d.name.ok_or_else(|| asf_err(d.line, "bone without a name"))?;
         if name == "root" || by_name.contains_key(&name) {
-            return Err(asf_err(d.line, format!("duplicate bone {name:?}")));
+            return Err(asf_err(d.line, format!("duplicate bone {}", quoted(&name))));
         }
-        let direction = d.direction.ok_or_else(|| asf_err(d.line, format!("bone {name:?} has no direction")))?;
-        let length = d.length.ok_or_else(|| asf_err(d.line, format!("bone {name:?} has no length")))?;
+        let direction = d.direction.ok_or_else(|| asf_err(d.line, format!("bone {} has no direction", quoted(&name))))?;
+        let length = d.length.ok_or_else(|| asf_err(d.line, format!("bone {} has no length", quoted(&name))))?;
+        bone_lines.push(d.line);
         let (angles, order) = d.axis.unwrap_or((Vec3::ZERO, [0, 1, 2]));
         let direction = direction.try_normalize().unwrap_or(Vec3::ZERO);
         let angles_rad = [
@@ -339,34 +384,36 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
     let mut parent_of: Vec<Option<usize>> = vec![None; file_bones.len()];
     let mut children: Vec<Vec<usize>> = vec![Vec::new(); file_bones.len() + 1];
     for (parent, kids, line) in &hierarchy {
-        let p = if parent == "root" {
+        let p = if *parent == "root" {
             file_bones.len()
         } else {
-            *by_name.get(parent).ok_or_else(|| asf_err(*line, format!("unknown bone {parent:?}")))?
+            *by_name.get(*parent).ok_or_else(|| asf_err(*line, format!("unknown bone {}", quoted(parent))))?
         };
         for kid in kids {
-            let c = *by_name.get(kid).ok_or_else(|| asf_err(*line, format!("unknown bone {kid:?}")))?;
+            let c = *by_name.get(*kid).ok_or_else(|| asf_err(*line, format!("unknown bone {}", quoted(kid))))?;
             if parent_of[c].is_some() {
-                return Err(asf_err(*line, format!("bone {kid:?} has two parents")));
+                return Err(asf_err(*line, format!("bone {} has two parents", quoted(kid))));
             }
             parent_of[c] = Some(p);
             children[p].push(c);
         }
     }
-    // Parents-first order by a walk from the root; a cycle or a detached bone never gets visited.
+    // Parents-first order by a walk from the root; a cycle or a detached bone never gets visited. Each bone has
+    // at most one parent, so each is pushed at most once and the walk is linear.
     let mut order = Vec::with_capacity(file_bones.len());
+    let mut visited = vec![false; file_bones.len()];
     let mut stack: Vec<usize> = children[file_bones.len()].iter().rev().copied().collect();
     while let Some(b) = stack.pop() {
-        if order.len() > file_bones.len() {
-            break;
+        if std::mem::replace(&mut visited[b], true) {
+            continue;
         }
         order.push(b);
         stack.extend(children[b].iter().rev().copied());
     }
-    if order.len() != file_bones.len() {
-        let missing = (0..file_bones.len()).find(|b| !order.contains(b)).unwrap_or(0);
-        let name = file_bones.get(missing).map(|b| b.name.as_str()).unwrap_or("?");
-        return Err(asf_err(0, format!("bone {name:?} is not connected to the root")));
+    if let Some(missing) = visited.iter().position(|&v| !v) {
+        let name = file_bones.get(missing).map(|b| quoted(&b.name)).unwrap_or_default();
+        let line = bone_lines.get(missing).copied().unwrap_or(1);
+        return Err(asf_err(line, format!("bone {name} is not connected to the root")));
     }
     let mut new_index = vec![0usize; file_bones.len()];
     for (new, &old) in order.iter().enumerate() {
@@ -432,6 +479,9 @@ pub fn parse_amc(skeleton: &AsfSkeleton, text: &str, fps: f32) -> Result<Motion,
     if !(fps.is_finite() && fps > 0.0) {
         return Err(AsfError::BadFps(fps));
     }
+    let over = |line: usize| move |source| AsfError::OverBudget { file: "AMC", line, source };
+    limits::check_file_bytes(text.len()).map_err(over(1))?;
+    limits::check_frame_time(1.0 / fps).map_err(over(1))?;
     // Dof values per frame, laid out root first then bone by bone.
     let mut dof_start = Vec::with_capacity(skeleton.bones.len() + 1);
     let mut total = skeleton.root_dofs.len();
@@ -439,10 +489,28 @@ pub fn parse_amc(skeleton: &AsfSkeleton, text: &str, fps: f32) -> Result<Motion,
         dof_start.push(total);
         total += bone.dofs.len();
     }
+    limits::check_dofs(total).map_err(over(1))?;
+    let joint_count = skeleton.joints().len();
     let index: HashMap<&str, usize> = skeleton.bones.iter().enumerate().map(|(i, b)| (b.name.as_str(), i)).collect();
     let mut degrees = skeleton.angles_in_degrees;
     let mut values: Vec<f32> = Vec::new();
     let mut frame_count = 0usize;
+    // Which parts (root last) the current frame has given, and the line of its frame number: a frame that skips
+    // a bone with dofs is truncated, not zero.
+    let mut given = vec![false; skeleton.bones.len() + 1];
+    let mut frame_line = 0usize;
+    let check_complete = |given: &[bool], frame_line: usize| -> Result<(), AsfError> {
+        let root_missing = !skeleton.root_dofs.is_empty() && !given[skeleton.bones.len()];
+        let bone_missing = skeleton.bones.iter().zip(given).position(|(b, &g)| !b.dofs.is_empty() && !g);
+        match (root_missing, bone_missing) {
+            (false, None) => Ok(()),
+            (true, _) => Err(amc_err(frame_line, "frame lacks the root's values (truncated?)")),
+            (false, Some(b)) => Err(amc_err(
+                frame_line,
+                format!("frame lacks bone {} (truncated?)", quoted(&skeleton.bones[b].name)),
+            )),
+        }
+    };
     for (i, raw) in text.lines().enumerate() {
         let line = i + 1;
         let content = raw.split('#').next().unwrap_or("").trim();
@@ -460,39 +528,55 @@ pub fn parse_amc(skeleton: &AsfSkeleton, text: &str, fps: f32) -> Result<Motion,
         let mut tokens = content.split_whitespace();
         let Some(first) = tokens.next() else { continue };
         if first.bytes().all(|b| b.is_ascii_digit()) {
+            if frame_count > 0 {
+                check_complete(&given, frame_line)?;
+            }
+            if let Some(extra) = tokens.next() {
+                return Err(amc_err(line, format!("unexpected {} after the frame number", quoted(extra))));
+            }
+            limits::check_frames(frame_count + 1, joint_count).map_err(over(line))?;
             frame_count += 1;
+            frame_line = line;
+            given.fill(false);
             values.resize(frame_count * total, 0.0);
             continue;
         }
         if frame_count == 0 {
             return Err(amc_err(line, "bone data before the first frame number"));
         }
-        let (start, dofs) = if first == "root" {
-            (0, &skeleton.root_dofs)
+        let (start, dofs, part) = if first == "root" {
+            (0, &skeleton.root_dofs, skeleton.bones.len())
         } else {
-            let b = *index.get(first).ok_or_else(|| amc_err(line, format!("unknown bone {first:?}")))?;
-            (dof_start[b], &skeleton.bones[b].dofs)
+            let b = *index.get(first).ok_or_else(|| amc_err(line, format!("unknown bone {}", quoted(first))))?;
+            (dof_start[b], &skeleton.bones[b].dofs, b)
         };
+        if std::mem::replace(&mut given[part], true) {
+            return Err(amc_err(line, format!("{} given twice in one frame", quoted(first))));
+        }
         let base = (frame_count - 1) * total + start;
         let mut n = 0;
         for token in tokens {
             if n >= dofs.len() {
-                return Err(amc_err(line, format!("{first:?} has more than {} values", dofs.len())));
+                return Err(amc_err(line, format!("{} has more than {} values", quoted(first), dofs.len())));
             }
-            let v = match token.parse::<f32>() {
-                Ok(v) if v.is_finite() => v,
-                _ => return Err(amc_err(line, format!("expected a number, found {token:?}"))),
+            let Some(v) = bounded(token) else {
+                return Err(amc_err(
+                    line,
+                    format!("expected a number of magnitude at most {}, found {}", limits::MAX_ABS_VALUE, quoted(token)),
+                ));
             };
             values[base + n] = v;
             n += 1;
         }
         if n != dofs.len() {
-            return Err(amc_err(line, format!("{first:?} has {n} values, expected {}", dofs.len())));
+            return Err(amc_err(line, format!("{} has {n} values, expected {}", quoted(first), dofs.len())));
         }
     }
     if frame_count == 0 {
         return Err(AsfError::NoFrames);
     }
+    check_complete(&given, frame_line)?;
+    limits::check_clip(frame_count, joint_count, 1.0 / fps).map_err(over(frame_line))?;
 
     let joints = skeleton.joints();
     let n = joints.len();
@@ -542,6 +626,8 @@ fn dof_motion(dofs: &[Dof], values: &[f32], order: [usize; 3], degrees: bool) ->
 
 /// Imports an ASF/AMC pair (bytes as read from disk) into a Z-up, metre [`Motion`] at `fps`.
 pub fn import(asf_bytes: &[u8], amc_bytes: &[u8], fps: f32) -> Result<Motion, AsfError> {
+    limits::check_file_bytes(asf_bytes.len()).map_err(|source| AsfError::OverBudget { file: "ASF", line: 1, source })?;
+    limits::check_file_bytes(amc_bytes.len()).map_err(|source| AsfError::OverBudget { file: "AMC", line: 1, source })?;
     let skeleton = parse_asf(&String::from_utf8_lossy(asf_bytes))?;
     parse_amc(&skeleton, &String::from_utf8_lossy(amc_bytes), fps)
 }

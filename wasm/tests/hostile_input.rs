@@ -190,3 +190,86 @@ fn resampling_is_bounded_for_any_motion() {
         assert_eq!(motion.resampled(fps).frame_count, 3, "{fps}");
     }
 }
+
+/// A small Acclaim skeleton: a root with translation and rotation dofs and a three-bone leg.
+fn asf_text(bones: usize, dofs_per_bone: &str) -> String {
+    let mut s = String::from(":units\n  length 0.45\n  angle deg\n:root\n  order TX TY TZ RX RY RZ\n  axis XYZ\n");
+    s += "  position 0 0 0\n  orientation 0 0 0\n:bonedata\n";
+    for b in 0..bones {
+        s += &format!(
+            "  begin\n    id {b}\n    name bone{b}\n    direction 0 -1 0\n    length 5\n    axis 0 0 0 XYZ\n    dof {dofs_per_bone}\n  end\n"
+        );
+    }
+    s += ":hierarchy\n  begin\n    root bone0\n";
+    for b in 1..bones {
+        s += &format!("    bone{} bone{b}\n", b - 1);
+    }
+    s += "  end\n";
+    s
+}
+
+fn amc_frame(frame: usize, bones: usize, root: &str) -> String {
+    let mut s = format!("{frame}\nroot {root}\n");
+    for b in 0..bones {
+        s += &format!("bone{b} 10 0 0\n");
+    }
+    s
+}
+
+/// Case 4: ASF/AMC amplification, truncated frames and huge values.
+#[test]
+fn asf_and_amc_amplification_is_refused() {
+    let skeleton = asf::parse_asf(&asf_text(3, "rx ry rz")).unwrap();
+    let good: String = (1..=4).map(|f| amc_frame(f, 3, "0 20 0 0 0 0")).collect();
+    assert_eq!(asf::parse_amc(&skeleton, &good, 120.0).unwrap().frame_count, 4);
+
+    // A million dofs on one bone, and a thousand bones: refused while the ASF is read.
+    let many_dofs = asf_text(1, &vec!["rx"; 1_000_000].join(" "));
+    assert!(matches!(asf::parse_asf(&many_dofs), Err(AsfError::Asf { line: 16, .. })), "{:?}", asf::parse_asf(&many_dofs));
+    let repeated = asf_text(1, "rx rx");
+    assert!(asf::parse_asf(&repeated).unwrap_err().to_string().contains("listed twice"));
+    match asf::parse_asf(&asf_text(1000, "rx")) {
+        Err(AsfError::OverBudget { source: BudgetError::Joints, .. }) => {}
+        other => panic!("expected a joint budget error, got {other:?}"),
+    }
+
+    // Bare frame numbers: a frame without its bones is truncated, not a frame of zeros.
+    let bare: String = (1..=2_000_000).map(|f| format!("{f}\n")).collect();
+    let message = asf::parse_amc(&skeleton, &bare, 120.0).unwrap_err().to_string();
+    assert_eq!(message, "AMC line 1: frame lacks the root's values (truncated?)");
+    let truncated = good.replace("4\nroot 0 20 0 0 0 0\nbone0 10 0 0\nbone1 10 0 0\n", "4\nroot 0 20 0 0 0 0\nbone0 10 0 0\n");
+    let message = asf::parse_amc(&skeleton, &truncated, 120.0).unwrap_err().to_string();
+    assert!(message.contains("frame lacks bone \"bone1\""), "{message}");
+    let message = asf::parse_amc(&skeleton, &good.replace("bone2 10 0 0\n2\n", "bone2 10 0 0\nbone2 1 0 0\n2\n"), 120.0)
+        .unwrap_err()
+        .to_string();
+    assert!(message.contains("given twice"), "{message}");
+    // Frames past the budget are refused as they are counted, before their rows are stored.
+    let long: String = (1..=limits::MAX_FRAMES + 1).map(|f| amc_frame(f, 3, "0 20 0 0 0 0")).collect();
+    match asf::parse_amc(&skeleton, &long, 120.0) {
+        Err(AsfError::OverBudget { source: BudgetError::Frames, .. }) => {}
+        other => panic!("expected a frame budget error, got {:?}", other.map(|m| m.frame_count)),
+    }
+
+    // Root translation 3e38 collapsed the body to zeros; magnitudes are bounded like BVH values.
+    let huge = good.replacen("root 0 20 0", "root 3e38 20 0", 1);
+    let message = asf::parse_amc(&skeleton, &huge, 120.0).unwrap_err().to_string();
+    assert!(message.starts_with("AMC line 2: expected a number of magnitude at most"), "{message}");
+    assert!(asf::parse_asf(&asf_text(3, "rx").replace("length 5", "length 1e30")).is_err());
+    assert!(asf::parse_asf(&asf_text(3, "rx").replace("length 0.45", "length 1e-30")).is_err());
+}
+
+/// Case 5: the connectivity check was quadratic (10.7 s on 200k bones) and blamed "line 0".
+#[test]
+fn a_detached_bone_is_named_with_its_line() {
+    let mut text = asf_text(400, "rx");
+    // Detach the last bone: its parent line goes.
+    text = text.replace("    bone398 bone399\n", "");
+    let message = asf::parse_asf(&text).unwrap_err().to_string();
+    // The bone's `begin` line, 1-based: two lines above its name (`begin`, `id`, `name`).
+    let begin_line = text.lines().position(|l| l.contains("name bone399")).unwrap() - 1;
+    assert_eq!(message, format!("ASF line {begin_line}: bone \"bone399\" is not connected to the root"));
+    // 200 000 bones are refused by the budget at the 512th bone, long before any check over all of them.
+    let many = asf_text(200_000, "rx");
+    assert!(matches!(asf::parse_asf(&many), Err(AsfError::OverBudget { .. })));
+}
