@@ -13,8 +13,8 @@ use crate::motion::Motion;
 use crate::retarget::{self, RigMapping};
 use crate::skeleton::{FOOT_JOINTS, JOINT_COUNT};
 
-/// Largest motion file we read from disk (the BVH parser enforces its own cap on text too).
-pub const MAX_FILE_BYTES: u64 = 512 * 1024 * 1024;
+/// Largest motion file we read from disk (the input budget's; the parsers check their text too).
+pub const MAX_FILE_BYTES: u64 = crate::limits::MAX_FILE_BYTES as u64;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ImportError {
@@ -66,8 +66,11 @@ pub struct FileReport {
     pub seconds: f32,
     pub units: Option<bvh::Units>,
     pub units_detected: Option<bool>,
+    /// How sure the unit detection is (`given` when the caller chose them).
+    pub units_confidence: Option<bvh::Confidence>,
     pub up_axis: Option<bvh::UpAxis>,
     pub up_detected: Option<bool>,
+    pub up_confidence: Option<bvh::Confidence>,
     pub body_height_m: Option<f32>,
     pub dropped_calibration_frame: bool,
 }
@@ -218,8 +221,10 @@ pub fn report(source: &SourceMotion) -> FileReport {
         seconds: source.motion.duration_secs(),
         units: info.map(|i| i.units),
         units_detected: info.map(|i| i.units_detected),
+        units_confidence: info.map(|i| i.units_confidence),
         up_axis: info.map(|i| i.up),
         up_detected: info.map(|i| i.up_detected),
+        up_confidence: info.map(|i| i.up_confidence),
         body_height_m: info.map(|i| i.body_height_m),
         dropped_calibration_frame: source.dropped_calibration_frame,
     }

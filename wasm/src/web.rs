@@ -1,6 +1,11 @@
 //! The browser/Node boundary: the only module that knows wasm-bindgen. Opaque handles, typed arrays for bulk
 //! data, JSON strings for small reports; typed errors become `JsError` here and nowhere else.
-#![deny(clippy::unwrap_used)]
+//!
+//! Every argument from JavaScript is checked here before it reaches the core: numbers must be finite and inside
+//! the input budget ([`crate::limits`]), seeds must be integers in 0..2^64 (a BigInt past that used to wrap),
+//! and blocking calls are capped so a stray negative count (which becomes 4 294 967 295) cannot freeze the
+//! page; each message names the argument.
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use wasm_bindgen::prelude::*;
 
@@ -22,6 +27,8 @@ impl MotionClip {
     /// Parses a BVH file (any common rig), retargets it onto the canonical rig and resamples it to 30 fps.
     #[wasm_bindgen(js_name = fromBvh)]
     pub fn from_bvh(bytes: &[u8]) -> Result<MotionClip, JsError> {
+        // Before anything is parsed: the parser checks the budget too, this names the call.
+        crate::limits::check_file_bytes(bytes.len()).map_err(|e| JsError::new(&format!("fromBvh: {e}")))?;
         let source = import::read_bvh(bytes, &ImportOptions::default()).map_err(|e| JsError::new(&e.to_string()))?;
         let report = import::report(&source);
         let report_json = serde_json::to_string(&report).map_err(|e| JsError::new(&e.to_string()))?;
@@ -136,24 +143,48 @@ fn joint_slot(joint: usize) -> Result<usize, JsError> {
 
 fn finite_point(x: f32, y: f32, z: f32) -> Result<glam::Vec3, JsError> {
     let p = glam::Vec3::new(x, y, z);
-    if p.is_finite() {
+    let max = crate::limits::MAX_WORLD_M;
+    if p.is_finite() && p.abs().max_element() <= max {
         Ok(p)
     } else {
-        Err(JsError::new("the target has a non-finite coordinate"))
+        Err(JsError::new(&format!("the target ({x}, {y}, {z}) needs finite coordinates within {max} m")))
     }
 }
 
-fn state_from_arrays(pose: &[f32], root: &[f32]) -> Result<crate::features::PoseState, JsError> {
-    use crate::features::{PoseState, Root, POSE_DIM};
-    let pose: &[f32; POSE_DIM] =
-        pose.try_into().map_err(|_| JsError::new(&format!("a pose has {POSE_DIM} floats, got {}", pose.len())))?;
-    if root.len() != 3 || !pose.iter().chain(root).all(|v| v.is_finite()) {
-        return Err(JsError::new("a keyframe needs a finite pose and root [x, y, yaw]"));
+/// A seed from JavaScript: a BigInt or a safe integer Number in 0..2^64, else an error naming `what` (wasm-bindgen
+/// would wrap -1n or 2n**64n silently).
+fn seed_from_js(seed: &JsValue, what: &str) -> Result<u64, JsError> {
+    if seed.is_bigint() {
+        if let Ok(value) = u64::try_from(seed.clone()) {
+            return Ok(value);
+        }
+    } else if let Some(number) = seed.as_f64() {
+        if number.fract() == 0.0 && (0.0..=9_007_199_254_740_991.0).contains(&number) {
+            return Ok(number as u64);
+        }
     }
-    Ok(PoseState::from_pose_and_root(
-        pose,
-        Root { pelvis_xy_in_world: glam::Vec2::new(root[0], root[1]), yaw: root[2] },
-    ))
+    Err(JsError::new(&format!("{what}: the seed must be an integer in 0..2^64 (a BigInt or a safe integer), got {seed:?}")))
+}
+
+/// A keyframe (265 pose floats, root [x, y, yaw]) checked value by value; `what` names the call in messages.
+fn state_from_arrays(pose: &[f32], root: &[f32], what: &str) -> Result<crate::features::PoseState, JsError> {
+    use crate::features::{PoseState, Root, POSE_DIM};
+    use crate::limits::{MAX_POSE_VALUE, MAX_WORLD_M};
+    let pose: &[f32; POSE_DIM] = pose
+        .try_into()
+        .map_err(|_| JsError::new(&format!("{what}: a pose has {POSE_DIM} floats, got {}", pose.len())))?;
+    let &[x, y, yaw] = root else {
+        return Err(JsError::new(&format!("{what}: the root is [x, y, yaw], got {} floats", root.len())));
+    };
+    if let Some((i, v)) = pose.iter().enumerate().find(|(_, v)| !(v.is_finite() && v.abs() <= MAX_POSE_VALUE)) {
+        return Err(JsError::new(&format!("{what}: pose[{i}] = {v} is not finite or beyond ±{MAX_POSE_VALUE}")));
+    }
+    for (name, v, max) in [("x", x, MAX_WORLD_M), ("y", y, MAX_WORLD_M), ("yaw", yaw, 1e4)] {
+        if !(v.is_finite() && v.abs() <= max) {
+            return Err(JsError::new(&format!("{what}: root {name} = {v} is not finite or beyond ±{max}")));
+        }
+    }
+    Ok(PoseState::from_pose_and_root(pose, Root { pelvis_xy_in_world: glam::Vec2::new(x, y), yaw }))
 }
 
 /// 60 s of history at 30 fps.
@@ -170,8 +201,9 @@ impl Studio {
         gmm_json: Option<String>,
         pose: &[f32],
         root: &[f32],
-        seed: u64,
+        seed: JsValue,
     ) -> Result<Studio, JsError> {
+        let seed = seed_from_js(&seed, "new Studio")?;
         use crate::engine::{Engine, EngineConfig};
         let model = crate::model::Model::load(onnx, metadata_json).map_err(js)?;
         let default_reference = match gmm_json {
@@ -179,7 +211,7 @@ impl Studio {
             None => None,
         };
         let reference = default_reference.clone().map(crate::feedback::Reference::Mixture);
-        let initial = state_from_arrays(pose, root)?;
+        let initial = state_from_arrays(pose, root, "new Studio")?;
         let config = EngineConfig { seed, ..EngineConfig::default() };
         let engine = Engine::new(model, initial, config, reference).map_err(js)?;
         let active_mixture = default_reference.clone();
@@ -204,8 +236,9 @@ impl Studio {
     }
 
     /// Restarts from a keyframe with a seed; goals, reference and settings are kept.
-    pub fn restart(&mut self, pose: &[f32], root: &[f32], seed: u64) -> Result<(), JsError> {
-        let initial = state_from_arrays(pose, root)?;
+    pub fn restart(&mut self, pose: &[f32], root: &[f32], seed: JsValue) -> Result<(), JsError> {
+        let seed = seed_from_js(&seed, "restart")?;
+        let initial = state_from_arrays(pose, root, "restart")?;
         self.engine.reset(initial, seed);
         self.history.clear();
         self.history.push(self.engine.state());
@@ -215,14 +248,15 @@ impl Studio {
 
     /// Restarts from frame `frame` of a clip (on the canonical proportions, re-grounded).
     #[wasm_bindgen(js_name = restartFromClip)]
-    pub fn restart_from_clip(&mut self, clip: &MotionClip, frame: usize, seed: u64) -> Result<(), JsError> {
+    pub fn restart_from_clip(&mut self, clip: &MotionClip, frame: usize, seed: JsValue) -> Result<(), JsError> {
+        let seed = seed_from_js(&seed, "restartFromClip")?;
         let motion = import::reground(crate::retarget::with_canonical_proportions(&clip.motion));
-        if motion.frame_count < 2 {
-            return Err(JsError::new("the clip needs at least two frames"));
-        }
         let states = crate::features::states_from_motion(&motion);
-        let i = frame.clamp(1, states.len() - 1);
-        self.engine.reset(states[i].clone(), seed);
+        // Frame 0 has no velocity; past the end means the last frame.
+        let Some(state) = states.get(frame.min(states.len().saturating_sub(1)).max(1)) else {
+            return Err(JsError::new("restartFromClip: the clip needs at least two frames"));
+        };
+        self.engine.reset(state.clone(), seed);
         self.history.clear();
         self.history.push(self.engine.state());
         self.publish();
@@ -283,7 +317,11 @@ impl Studio {
     /// In-betweening: reach the keyframe (pose 265 floats, root [x, y, yaw]) in `frames` frames.
     #[wasm_bindgen(js_name = setInbetween)]
     pub fn set_inbetween(&mut self, pose: &[f32], root: &[f32], frames: u32) -> Result<(), JsError> {
-        let target = state_from_arrays(pose, root)?;
+        let target = state_from_arrays(pose, root, "setInbetween")?;
+        let max = crate::limits::MAX_STEP_FRAMES * 10;
+        if frames > max {
+            return Err(JsError::new(&format!("setInbetween: frames = {frames} is more than {max} (a negative number?)")));
+        }
         let frame = self.engine.frame() + frames.max(1) as u64;
         self.engine.set_inbetween(crate::intention::InbetweenTarget { pose: target, frame });
         Ok(())
@@ -326,8 +364,9 @@ impl Studio {
         start: usize,
         end: usize,
         k: usize,
-        seed: u64,
+        seed: JsValue,
     ) -> Result<String, JsError> {
+        let seed = seed_from_js(&seed, "fitStyle")?;
         let gmm_and_report = crate::style::fit(&clip.motion, start, end, k, seed).map_err(js)?;
         let report = serde_json::to_string(&gmm_and_report.1).map_err(js)?;
         let gmm = gmm_and_report.0;
@@ -498,19 +537,28 @@ impl Studio {
     /// Milliseconds of the RGF component search alone (Mahalanobis distance to every component of the active
     /// mixture on the current features), averaged over `reps`; 0 without a mixture. Changes nothing.
     #[wasm_bindgen(js_name = rgfCostMs)]
-    pub fn rgf_cost_ms(&mut self, reps: u32) -> f64 {
-        let Some(gmm) = &self.active_mixture else { return 0.0 };
+    pub fn rgf_cost_ms(&mut self, reps: u32) -> Result<f64, JsError> {
+        let max = crate::limits::MAX_TIMING_REPS;
+        if reps > max {
+            return Err(JsError::new(&format!("rgfCostMs: reps = {reps} is more than {max} (a negative number?)")));
+        }
+        let Some(gmm) = &self.active_mixture else { return Ok(0.0) };
         let reps = reps.max(1);
         let features = &self.engine.state().pose[..crate::features::RGF_DIM];
         let start = performance_now();
         for _ in 0..reps {
             let _ = gmm.nearest(features, &mut self.rgf_scratch);
         }
-        (performance_now() - start) / reps as f64
+        Ok((performance_now() - start) / reps as f64)
     }
 
-    /// Advances `frames` frames (at least one); returns the frame number.
-    pub fn step(&mut self, frames: u32) -> f64 {
+    /// Advances `frames` frames (at least one, at most [`crate::limits::MAX_STEP_FRAMES`] per call, so one call
+    /// blocks the page for a bounded time); returns the frame number.
+    pub fn step(&mut self, frames: u32) -> Result<f64, JsError> {
+        let max = crate::limits::MAX_STEP_FRAMES;
+        if frames > max {
+            return Err(JsError::new(&format!("step: frames = {frames} is more than {max} per call (a negative number?)")));
+        }
         let start = performance_now();
         let frames = frames.max(1);
         for _ in 0..frames {
@@ -519,7 +567,7 @@ impl Studio {
         }
         self.last_step_ms = (performance_now() - start) / frames as f64;
         self.publish();
-        self.engine.frame() as f64
+        Ok(self.engine.frame() as f64)
     }
 
     #[wasm_bindgen(getter)]

@@ -273,3 +273,88 @@ fn a_detached_bone_is_named_with_its_line() {
     let many = asf_text(200_000, "rx");
     assert!(matches!(asf::parse_asf(&many), Err(AsfError::OverBudget { .. })));
 }
+
+/// Runs the `comet` command line; returns its exit success and stderr.
+fn comet(args: &[&str]) -> (bool, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_comet")).args(args).output().unwrap();
+    (out.status.success(), String::from_utf8_lossy(&out.stderr).to_string())
+}
+
+/// Cases 3 and 8: `generate` checks its numbers before loading anything; each message names the flag.
+#[test]
+fn generate_refuses_extreme_and_non_finite_flags() {
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models");
+    for (flag, value) in [
+        ("--duration", "1e9"),
+        ("--duration", "inf"),
+        ("--duration", "NaN"),
+        ("--duration", "-1"),
+        ("--alpha", "NaN"),
+        ("--alpha", "2"),
+        ("--d-goal", "inf"),
+        ("--guidance", "NaN"),
+        ("--pose-guidance", "-inf"),
+        ("--random-goals-every", "0"),
+    ] {
+        let (ok, stderr) = comet(&["generate", "--model", model, &format!("{flag}={value}")]);
+        assert!(!ok, "{flag} {value}: succeeded");
+        assert!(stderr.starts_with(&format!("error: {flag}:")), "{flag} {value}: {stderr}");
+    }
+    let (ok, stderr) = comet(&["generate", "--model", model, "--goal", "pelvis=1e30,0,0.9"]);
+    assert!(!ok && stderr.contains("magnitude at most"), "{stderr}");
+    let (ok, stderr) = comet(&["generate", "--model", model, "--goal", "pelvis=1,0,0.9@NaN"]);
+    assert!(!ok && stderr.contains("deadline"), "{stderr}");
+}
+
+/// Case 7: the up axis and the units come from the body (hips, spine, legs), not from End Sites, and
+/// `bvh-info` says how sure it is.
+#[test]
+fn props_on_end_sites_do_not_flip_the_axis_or_the_units() {
+    let info = |text: &str| read(text).unwrap().bvh_info.unwrap();
+    // A 3.5 m End Site straight up the file's Z (a pole held in the hand) made the body Z-up.
+    let pole = Humanoid { head_end_site: Some("0 0 350"), ..Default::default() }.text();
+    let i = info(&pole);
+    assert_eq!((i.up, i.units, i.up_confidence), (UpAxis::Y, Units::Centimetres, Confidence::High));
+    // The body still stands on the floor and walks along the floor, not up a wall.
+    let motion = to_canonical_30fps(&pole).unwrap();
+    let positions = motion.world_positions();
+    let last = &positions[(motion.frame_count - 1) * 22..];
+    assert!(last[0].z > 0.7 && last[0].z < 1.2, "pelvis at {}", last[0]);
+    // One 10 m End Site made a centimetre file read as millimetres.
+    let i = info(&Humanoid { head_end_site: Some("0 1000 0"), ..Default::default() }.text());
+    assert_eq!((i.units, i.units_confidence), (Units::Centimetres, Confidence::High));
+    assert!((i.body_height_m - 1.5).abs() < 0.1, "{}", i.body_height_m);
+    // A 0.8 m character in centimetres was read as a 2 m one in inches: now centimetres, flagged as unsure.
+    let small = info(&Humanoid { height_scale: 0.8 / 1.7, ..Default::default() }.text());
+    assert_eq!((small.units, small.units_confidence), (Units::Centimetres, Confidence::Low));
+    assert!(small.body_height_m < 0.8, "{}", small.body_height_m);
+    // A prop joint beside the body (not a body part by name) does not count either.
+    let prop = "JOINT Sword\n{\nOFFSET 0 400 0\nCHANNELS 3 Zrotation Xrotation Yrotation\nEnd Site\n{\nOFFSET 0 100 0\n}\n}\n";
+    let i = info(&Humanoid { extra: prop, ..Default::default() }.text());
+    assert_eq!((i.up, i.units), (UpAxis::Y, Units::Centimetres));
+    // `bvh-info` prints the confidences.
+    let dir = std::env::temp_dir().join(format!("comet-hostile-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("small.bvh");
+    std::fs::write(&path, Humanoid { height_scale: 0.8 / 1.7, ..Default::default() }.text()).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_comet")).arg("bvh-info").arg(&path).output().unwrap();
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["units_confidence"], "low");
+    assert_eq!(report["up_confidence"], "high");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Case 9: control bytes and ANSI escapes from a file are escaped in messages.
+#[test]
+fn control_bytes_from_files_are_escaped_in_messages() {
+    let text = Humanoid::default().text().replacen("OFFSET 0 0 0", "OFFSET 0 \u{1b}[2J\u{1b}[31m 0", 1);
+    let message = read(&text).unwrap_err().to_string();
+    assert!(!message.chars().any(|c| c.is_control()), "{message:?}");
+    assert!(message.contains("\\u{1b}[2J"), "{message}");
+    let text = Humanoid::default().text().replacen("JOINT Spine\n", "JOINT Sp\u{7}ine\u{1b}]0;owned\u{7}\nJOINT x\n", 1);
+    let message = read(&text).unwrap_err().to_string();
+    assert!(!message.chars().any(|c| c.is_control()), "{message:?}");
+    let skeleton = asf::parse_asf(&asf_text(1, "rx")).unwrap();
+    let message = asf::parse_amc(&skeleton, "1\nroot 0 0 0 0 0 0\nbo\u{1b}[0mne0 1\n", 120.0).unwrap_err().to_string();
+    assert!(!message.chars().any(|c| c.is_control()), "{message:?}");
+}

@@ -203,11 +203,42 @@ struct GenerateArgs {
     positions: Option<PathBuf>,
 }
 
+/// World coordinates, comma-separated, each finite and within the input budget's [`comet::limits::MAX_WORLD_M`].
 fn parse_floats(text: &str, what: &str) -> Result<Vec<f32>, String> {
+    let max = comet::limits::MAX_WORLD_M;
     text.split(',')
-        .map(|v| v.trim().parse::<f32>().ok().filter(|x| x.is_finite()))
+        .map(|v| v.trim().parse::<f32>().ok().filter(|x| x.is_finite() && x.abs() <= max))
         .collect::<Option<Vec<f32>>>()
-        .ok_or_else(|| format!("{what}: `{text}` is not a list of numbers"))
+        .ok_or_else(|| format!("{what}: `{text}` is not a list of numbers of magnitude at most {max} m"))
+}
+
+/// A flag's value checked to be finite and inside `lo..=hi`; the message names the flag.
+fn in_range(flag: &str, value: f32, lo: f32, hi: f32) -> Result<f32, String> {
+    if value.is_finite() && (lo..=hi).contains(&value) {
+        Ok(value)
+    } else {
+        Err(format!("{flag}: expected a finite number in {lo}..={hi}, got {value}"))
+    }
+}
+
+/// Every numeric flag of `generate`, checked before anything is loaded: a NaN α used to switch the feedback off
+/// silently, and a duration of 1e9 s or `inf` to allocate terabytes or never end.
+fn validate_generate_flags(a: &GenerateArgs) -> Result<(), String> {
+    let max_secs = comet::limits::MAX_GENERATE_SECS;
+    if !(a.duration.is_finite() && a.duration > 0.0 && a.duration <= max_secs) {
+        return Err(format!("--duration: expected a finite number of seconds in (0, {max_secs}], got {}", a.duration));
+    }
+    in_range("--alpha", a.alpha, 0.0, 1.0)?;
+    in_range("--d-goal", a.d_goal, 0.0, comet::limits::MAX_WORLD_M)?;
+    in_range("--guidance", a.guidance.guidance, 0.0, comet::model::Guidance::MAX)?;
+    in_range("--pose-guidance", a.guidance.pose_guidance, 0.0, comet::model::Guidance::MAX)?;
+    if let Some(every) = a.random_goals_every {
+        in_range("--random-goals-every", every, 0.01, max_secs)?;
+    }
+    if !(1..=100).contains(&a.k) {
+        return Err(format!("--k: expected 1..=100 mixture components, got {}", a.k));
+    }
+    Ok(())
 }
 
 fn parse_goal(text: &str, fps: f32) -> Result<(usize, comet::intention::Goal), String> {
@@ -216,7 +247,11 @@ fn parse_goal(text: &str, fps: f32) -> Result<(usize, comet::intention::Goal), S
         format!("goal `{text}`: `{joint}` is not one of pelvis, left_ankle, right_ankle, head, left_wrist, right_wrist")
     })?;
     let (point, deadline) = match rest.split_once('@') {
-        Some((p, d)) => (p, Some(d.trim().parse::<f32>().map_err(|_| format!("goal `{text}`: bad deadline"))?)),
+        Some((p, d)) => {
+            let secs = d.trim().parse::<f32>().map_err(|_| format!("goal `{text}`: bad deadline"))?;
+            let max = comet::limits::MAX_GENERATE_SECS;
+            (p, Some(in_range(&format!("goal `{text}`: deadline"), secs, 0.0, max)?))
+        }
         None => (rest, None),
     };
     let xyz = parse_floats(point, "goal")?;
@@ -260,6 +295,7 @@ fn initial_state(model_dir: &Path, init: &str) -> Result<comet::features::PoseSt
 }
 
 fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate::Summary), String> {
+    validate_generate_flags(a)?;
     let model_dir = a.model.as_path();
     use comet::engine::{Engine, EngineConfig};
     use comet::feedback::{FeedbackConfig, Reference};
@@ -271,6 +307,11 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
     let meta = String::from_utf8(read("comet.json")?).map_err(|e| e.to_string())?;
     let model = comet::model::Model::load(&onnx, &meta).map_err(|e| e.to_string())?;
     let fps = model.meta.fps;
+    let frames = (a.duration * fps).round().max(1.0);
+    if !(frames <= comet::limits::MAX_FRAMES as f32) {
+        return Err(format!("--duration: {} s at the model's {fps} fps is more than {} frames", a.duration, comet::limits::MAX_FRAMES));
+    }
+    let frames = frames as usize;
     let reference = if a.no_rgf {
         None
     } else if let Some(style) = &a.style {
@@ -322,7 +363,6 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
         }
         Plan::Goals(goals)
     };
-    let frames = (a.duration.max(0.0) * fps).round() as usize;
     Ok(comet::generate::run(&mut engine, &plan, frames))
 }
 
