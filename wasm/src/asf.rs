@@ -11,6 +11,8 @@
 //!
 //! Both readers stay inside the input budget ([`crate::limits`]): bones, dofs, tokens per line, frames and
 //! magnitudes are checked before anything is stored, and an AMC frame must give every bone that has dofs.
+// User data reaches this module: a panic here is a bug (TESTING.md, "No panics on user data").
+#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
 
 use std::collections::HashMap;
 

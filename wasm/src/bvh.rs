@@ -16,6 +16,8 @@
 //! The reader never panics and never allocates more than the input justifies: the input size, joint count,
 //! channel count, frame count and frame time are checked against the input budget ([`crate::limits`]) before
 //! anything is stored, and a claimed frame count is checked against the actual frame lines.
+// User data reaches this module: a panic here is a bug (TESTING.md, "No panics on user data").
+#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
 
 use crate::limits::{self, BudgetError};
 use crate::motion::{zup_from_yup, Joint, Motion};
@@ -1324,8 +1326,16 @@ mod tests {
             "line 24: value `-2e9` is out of range (magnitude above 1000000000)"
         );
         assert_eq!(
+            err(&ok.replace("Frames: 1", "Frames: 1000")),
+            "line 25: file ends after 1 frames, but `Frames: 1000` was declared"
+        );
+        assert_eq!(
             err(&ok.replace("Frames: 1", "Frames: 1000000000")),
-            "line 25: file ends after 1 frames, but `Frames: 1000000000` was declared"
+            "line 22: more than 120000 frames (input budget)"
+        );
+        assert_eq!(
+            err(&ok.replace("Frame Time: 0.5", "Frame Time: 1e-30")),
+            "line 23: frame time 1e-30 s is outside 0.0001–60 s (input budget)"
         );
         assert_eq!(
             err(&ok.replace("Frames: 1", "Frames: 0")),

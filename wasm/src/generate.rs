@@ -1,5 +1,7 @@
 //! Offline generation (`comet generate`): run the engine (Algorithm 1) from an initial pose under goals for a
 //! duration and collect the motion on the canonical rig, with a summary of how grounded and finite it stayed.
+// User data reaches this module: a panic here is a bug (TESTING.md, "No panics on user data").
+#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
 
 use glam::{Vec2, Vec3};
 use serde::Serialize;

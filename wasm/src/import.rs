@@ -2,6 +2,8 @@
 //! "unified representation"), with what was detected along the way.
 //!
 //! One entry point for the CLI, the dataset builder and the browser, so all three read files identically.
+// User data reaches this module: a panic here is a bug (TESTING.md, "No panics on user data").
+#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
 
 use std::path::{Path, PathBuf};
 

@@ -6,6 +6,8 @@
 //! and after resampling to [`CANONICAL_FPS`], so the canonical clip, the retargeting buffers and the dataset
 //! windows stay bounded too. Real clips use a small fraction of it (the longest real clip here is about 3 % of
 //! the joint-frame budget).
+// User data reaches this module: a panic here is a bug (TESTING.md, "No panics on user data").
+#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
 
 use std::fmt::Write as _;
 
@@ -53,12 +55,21 @@ pub enum BudgetError {
     Frames,
     #[error("{frames} frames of {joints} joints is more than the {MAX_JOINT_FRAMES} joint-frame limit")]
     JointFrames { frames: usize, joints: usize },
-    #[error("frame time {secs} s is outside {MIN_FRAME_TIME_SECS}–{MAX_FRAME_TIME_SECS} s")]
+    #[error("frame time {} s is outside {MIN_FRAME_TIME_SECS}–{MAX_FRAME_TIME_SECS} s", short_number(*secs))]
     FrameTime { secs: f32 },
     #[error(
         "the clip lasts {duration_secs} s, which at {CANONICAL_FPS} fps is more than the {MAX_FRAMES}-frame limit"
     )]
     Duration { duration_secs: f32 },
+}
+
+/// A number for a message: plain where that is short, in exponent notation for extremes (1e-30, 1e20).
+fn short_number(value: f32) -> String {
+    if value == 0.0 || !value.is_finite() || (1e-3..1e7).contains(&value.abs()) {
+        value.to_string()
+    } else {
+        format!("{value:e}")
+    }
 }
 
 /// Checks a file's size before it is read or parsed.

@@ -3,6 +3,8 @@
 //! Every importer (BVH, ASF/AMC) produces a [`Motion`] and every exporter consumes one. Units and axes are
 //! converted once, at parse time: inside the crate a motion is always right-handed, Z-up, in metres, with
 //! rotations as unit quaternions (`parent_from_joint`).
+// User data reaches this module: a panic here is a bug (TESTING.md, "No panics on user data").
+#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
 
 use glam::{Quat, Vec3};
 

@@ -11,6 +11,8 @@
 //! source is scaled so that its leg + torso length matches the canonical rig's, the pelvis and upper-chest
 //! frames come from the hips / shoulders and the spine, and every other joint turns by the shortest arc from its
 //! parent's frame that points its bone at the target (so twist is inherited from the parent and stays smooth).
+// User data reaches this module: a panic here is a bug (TESTING.md, "No panics on user data").
+#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
 
 use glam::{Mat3, Quat, Vec3};
 use thiserror::Error;
@@ -635,7 +637,7 @@ fn spine_knee(start: Vec3, end: Vec3, pole: Vec3, l1: f32, l2: f32) -> Vec3 {
         return pole;
     };
     let (lo, hi) = ((l1 - l2).abs() + 1e-6, l1 + l2 - 1e-6);
-    if !(l1 > 1e-6 && l2 > 1e-6 && lo < hi && hi.is_finite() && start.is_finite() && pole.is_finite()) {
+    if !(l1 > 1e-6 && l2 > 1e-6 && lo < hi && hi <= limits::MAX_WORLD_M && start.is_finite() && pole.is_finite()) {
         return pole;
     }
     let d = limits::clamp_or_lo((end - start).length(), lo, hi);

@@ -147,7 +147,7 @@ fn finite_point(x: f32, y: f32, z: f32) -> Result<glam::Vec3, JsError> {
     if p.is_finite() && p.abs().max_element() <= max {
         Ok(p)
     } else {
-        Err(JsError::new(&format!("the target ({x}, {y}, {z}) needs finite coordinates within {max} m")))
+        Err(JsError::new(&format!("the target ({x}, {y}, {z}) has a non-finite coordinate or one beyond ±{max} m")))
     }
 }
 

@@ -358,3 +358,35 @@ fn control_bytes_from_files_are_escaped_in_messages() {
     let message = asf::parse_amc(&skeleton, "1\nroot 0 0 0 0 0 0\nbo\u{1b}[0mne0 1\n", 120.0).unwrap_err().to_string();
     assert!(!message.chars().any(|c| c.is_control()), "{message:?}");
 }
+
+/// Writes the reduced crash corpus (`tests/corpus/`) from the generators above when `COMET_WRITE_CORPUS` names a
+/// folder; `mutate_real` runs it on every `cargo test`.
+#[test]
+fn write_corpus_when_asked() {
+    let Some(dir) = std::env::var_os("COMET_WRITE_CORPUS").map(std::path::PathBuf::from) else { return };
+    std::fs::create_dir_all(&dir).unwrap();
+    let humanoid = Humanoid { frames: 8, ..Default::default() };
+    let files = [
+        ("offsets-9e8.bvh", Humanoid { offset: Some("9e8 9e8 9e8"), frames: 8, ..Default::default() }.text()),
+        ("zero-shin.bvh", humanoid.text().replacen("OFFSET 0 -40 0", "OFFSET 0 0 0", 1)),
+        ("frame-time-1e5.bvh", Humanoid { frame_time: "1e5", frames: 3, ..Default::default() }.text()),
+        ("frame-time-1e-30.bvh", Humanoid { frame_time: "1e-30", frames: 8, ..Default::default() }.text()),
+        ("pole-end-site.bvh", Humanoid { head_end_site: Some("0 0 350"), frames: 8, ..Default::default() }.text()),
+        ("ansi-escape.bvh", humanoid.text().replacen("OFFSET 0 0 0", "OFFSET 0 \u{1b}[2J 0", 1)),
+        ("frames-claimed-4e6.bvh", humanoid.text().replace("Frames: 8", "Frames: 4000000")),
+    ];
+    for (name, text) in files {
+        std::fs::write(dir.join(name), text).unwrap();
+    }
+    let skeleton = asf_text(3, "rx ry rz");
+    let good: String = (1..=4).map(|f| amc_frame(f, 3, "0 20 0 0 0 0")).collect();
+    let amcs = [
+        ("bare-frames", (1..=2000).map(|f| format!("{f}\n")).collect::<String>()),
+        ("truncated-frame", good.replace("4\nroot 0 20 0 0 0 0\nbone0 10 0 0\nbone1 10 0 0\n", "4\nroot 0 20 0 0 0 0\n")),
+        ("root-3e38", good.replacen("root 0 20 0", "root 3e38 20 0", 1)),
+    ];
+    for (name, amc) in amcs {
+        std::fs::write(dir.join(format!("{name}.asf")), &skeleton).unwrap();
+        std::fs::write(dir.join(format!("{name}.amc")), amc).unwrap();
+    }
+}
