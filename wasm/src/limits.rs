@@ -147,6 +147,8 @@ pub fn resampled_frame_count(duration_secs: f64, fps: f32) -> usize {
 
 /// `value.clamp(lo, hi)` that never panics: degenerate bounds (`lo > hi`, NaN) collapse to `lo` when it is
 /// finite, and a NaN value becomes `lo`. User data (bone lengths, distances) reaches clamps whose bounds it sets.
+// `!(lo <= hi)` on purpose: it is true for NaN bounds too.
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn clamp_or_lo(value: f32, lo: f32, hi: f32) -> f32 {
     if !(lo <= hi) {
         return if lo.is_finite() { lo } else { 0.0 };

@@ -140,7 +140,7 @@ fn huge_offsets_end_in_a_result_or_an_error_not_a_panic() {
     cases.push(humanoid.replace("OFFSET 0 -40 0", "OFFSET 0 0 0").replace("OFFSET 0 -42 0", "OFFSET 0 0 0"));
     for (i, text) in cases.iter().enumerate() {
         let offset = format!("case {i}");
-        match to_canonical_30fps(&text) {
+        match to_canonical_30fps(text) {
             Ok(motion) => {
                 let positions = motion.world_positions();
                 assert!(positions.iter().all(|p| p.is_finite()), "{offset}: non-finite output");
