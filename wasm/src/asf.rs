@@ -122,14 +122,20 @@ fn bounded(token: &str) -> Option<f32> {
 
 fn number(token: &str, line: usize) -> Result<f32, AsfError> {
     bounded(token).ok_or_else(|| {
-        asf_err(line, format!("expected a number of magnitude at most {}, found {}", limits::MAX_ABS_VALUE, quoted(token)))
+        asf_err(
+            line,
+            format!("expected a number of magnitude at most {}, found {}", limits::MAX_ABS_VALUE, quoted(token)),
+        )
     })
 }
 
 /// The dofs listed on a line: known names, none twice.
 fn dof_list(tokens: &[&str], line: usize, what: &str) -> Result<Vec<Dof>, AsfError> {
     if tokens.len() > MAX_DOFS_PER_BONE {
-        return Err(asf_err(line, format!("{what} lists {} dofs, at most {MAX_DOFS_PER_BONE} are allowed", tokens.len())));
+        return Err(asf_err(
+            line,
+            format!("{what} lists {} dofs, at most {MAX_DOFS_PER_BONE} are allowed", tokens.len()),
+        ));
     }
     let mut dofs = Vec::with_capacity(tokens.len());
     for t in tokens {
@@ -298,8 +304,11 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
                         return Err(asf_err(line, "`begin` inside a bone block"));
                     }
                     // The root, every bone and a tip per leaf become joints: at most 2 × bones + 1.
-                    limits::check_joints(2 * (drafts.len() + 1) + 1)
-                        .map_err(|source| AsfError::OverBudget { file: "ASF", line, source })?;
+                    limits::check_joints(2 * (drafts.len() + 1) + 1).map_err(|source| AsfError::OverBudget {
+                        file: "ASF",
+                        line,
+                        source,
+                    })?;
                     current = Some(BoneDraft { line, ..Default::default() });
                 }
                 "end" => {
@@ -362,7 +371,8 @@ pub fn parse_asf(text: &str) -> Result<AsfSkeleton, AsfError> {
         if name == "root" || by_name.contains_key(&name) {
             return Err(asf_err(d.line, format!("duplicate bone {}", quoted(&name))));
         }
-        let direction = d.direction.ok_or_else(|| asf_err(d.line, format!("bone {} has no direction", quoted(&name))))?;
+        let direction =
+            d.direction.ok_or_else(|| asf_err(d.line, format!("bone {} has no direction", quoted(&name))))?;
         let length = d.length.ok_or_else(|| asf_err(d.line, format!("bone {} has no length", quoted(&name))))?;
         bone_lines.push(d.line);
         let (angles, order) = d.axis.unwrap_or((Vec3::ZERO, [0, 1, 2]));
@@ -507,10 +517,9 @@ pub fn parse_amc(skeleton: &AsfSkeleton, text: &str, fps: f32) -> Result<Motion,
         match (root_missing, bone_missing) {
             (false, None) => Ok(()),
             (true, _) => Err(amc_err(frame_line, "frame lacks the root's values (truncated?)")),
-            (false, Some(b)) => Err(amc_err(
-                frame_line,
-                format!("frame lacks bone {} (truncated?)", quoted(&skeleton.bones[b].name)),
-            )),
+            (false, Some(b)) => {
+                Err(amc_err(frame_line, format!("frame lacks bone {} (truncated?)", quoted(&skeleton.bones[b].name))))
+            }
         }
     };
     for (i, raw) in text.lines().enumerate() {
@@ -564,7 +573,11 @@ pub fn parse_amc(skeleton: &AsfSkeleton, text: &str, fps: f32) -> Result<Motion,
             let Some(v) = bounded(token) else {
                 return Err(amc_err(
                     line,
-                    format!("expected a number of magnitude at most {}, found {}", limits::MAX_ABS_VALUE, quoted(token)),
+                    format!(
+                        "expected a number of magnitude at most {}, found {}",
+                        limits::MAX_ABS_VALUE,
+                        quoted(token)
+                    ),
                 ));
             };
             values[base + n] = v;
@@ -628,8 +641,16 @@ fn dof_motion(dofs: &[Dof], values: &[f32], order: [usize; 3], degrees: bool) ->
 
 /// Imports an ASF/AMC pair (bytes as read from disk) into a Z-up, metre [`Motion`] at `fps`.
 pub fn import(asf_bytes: &[u8], amc_bytes: &[u8], fps: f32) -> Result<Motion, AsfError> {
-    limits::check_file_bytes(asf_bytes.len()).map_err(|source| AsfError::OverBudget { file: "ASF", line: 1, source })?;
-    limits::check_file_bytes(amc_bytes.len()).map_err(|source| AsfError::OverBudget { file: "AMC", line: 1, source })?;
+    limits::check_file_bytes(asf_bytes.len()).map_err(|source| AsfError::OverBudget {
+        file: "ASF",
+        line: 1,
+        source,
+    })?;
+    limits::check_file_bytes(amc_bytes.len()).map_err(|source| AsfError::OverBudget {
+        file: "AMC",
+        line: 1,
+        source,
+    })?;
     let skeleton = parse_asf(&String::from_utf8_lossy(asf_bytes))?;
     parse_amc(&skeleton, &String::from_utf8_lossy(amc_bytes), fps)
 }

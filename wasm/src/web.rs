@@ -163,7 +163,9 @@ fn seed_from_js(seed: &JsValue, what: &str) -> Result<u64, JsError> {
             return Ok(number as u64);
         }
     }
-    Err(JsError::new(&format!("{what}: the seed must be an integer in 0..2^64 (a BigInt or a safe integer), got {seed:?}")))
+    Err(JsError::new(&format!(
+        "{what}: the seed must be an integer in 0..2^64 (a BigInt or a safe integer), got {seed:?}"
+    )))
 }
 
 /// A keyframe (265 pose floats, root [x, y, yaw]) checked value by value; `what` names the call in messages.
@@ -320,7 +322,9 @@ impl Studio {
         let target = state_from_arrays(pose, root, "setInbetween")?;
         let max = crate::limits::MAX_STEP_FRAMES * 10;
         if frames > max {
-            return Err(JsError::new(&format!("setInbetween: frames = {frames} is more than {max} (a negative number?)")));
+            return Err(JsError::new(&format!(
+                "setInbetween: frames = {frames} is more than {max} (a negative number?)"
+            )));
         }
         let frame = self.engine.frame() + frames.max(1) as u64;
         self.engine.set_inbetween(crate::intention::InbetweenTarget { pose: target, frame });
@@ -557,7 +561,9 @@ impl Studio {
     pub fn step(&mut self, frames: u32) -> Result<f64, JsError> {
         let max = crate::limits::MAX_STEP_FRAMES;
         if frames > max {
-            return Err(JsError::new(&format!("step: frames = {frames} is more than {max} per call (a negative number?)")));
+            return Err(JsError::new(&format!(
+                "step: frames = {frames} is more than {max} per call (a negative number?)"
+            )));
         }
         let start = performance_now();
         let frames = frames.max(1);

@@ -3,7 +3,7 @@
 //! Every input is small, so each case's work is bounded by the input budget (`comet::limits`), not by the file.
 
 use comet::asf::{self, AsfError};
-use comet::bvh::{self, BvhError, Confidence, ImportOptions, UpAxis, Units};
+use comet::bvh::{self, BvhError, Confidence, ImportOptions, Units, UpAxis};
 use comet::import;
 use comet::limits::{self, BudgetError};
 
@@ -43,7 +43,10 @@ impl Humanoid<'_> {
         };
         let rot = "CHANNELS 3 Zrotation Xrotation Yrotation";
         let mut s = String::from("HIERARCHY\nROOT Hips\n{\n");
-        s += &format!("OFFSET {}\nCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n", v(0.0, 0.0, 0.0));
+        s += &format!(
+            "OFFSET {}\nCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n",
+            v(0.0, 0.0, 0.0)
+        );
         let mut joints = 1usize;
         for (side, x) in [("Left", 1.0f32), ("Right", -1.0)] {
             s += &format!("JOINT {side}UpLeg\n{{\nOFFSET {}\n{rot}\n", v(0.09 * x, -0.05, 0.0));
@@ -129,10 +132,14 @@ fn huge_offsets_end_in_a_result_or_an_error_not_a_panic() {
     let standing = |text: &str| {
         let (head, frames) = text.split_once("Frame Time: 0.0333333\n").unwrap();
         let first = frames.lines().next().unwrap();
-        let still: String = frames.lines().enumerate().map(|(f, _)| {
-            let dip = format!(" {} ", 93.0 - 2.0 * (f as f32 * 0.3).sin());
-            format!("{}\n", first.replacen(" 93 ", &dip, 1))
-        }).collect();
+        let still: String = frames
+            .lines()
+            .enumerate()
+            .map(|(f, _)| {
+                let dip = format!(" {} ", 93.0 - 2.0 * (f as f32 * 0.3).sin());
+                format!("{}\n", first.replacen(" 93 ", &dip, 1))
+            })
+            .collect();
         format!("{head}Frame Time: 0.0333333\n{still}")
     };
     cases.push(standing(&zero_shin));
@@ -149,7 +156,6 @@ fn huge_offsets_end_in_a_result_or_an_error_not_a_panic() {
         }
     }
 }
-
 
 fn budget_error(text: &str) -> BudgetError {
     match bvh::parse(text.as_bytes(), &ImportOptions::default()) {
@@ -225,7 +231,11 @@ fn asf_and_amc_amplification_is_refused() {
 
     // A million dofs on one bone, and a thousand bones: refused while the ASF is read.
     let many_dofs = asf_text(1, &vec!["rx"; 1_000_000].join(" "));
-    assert!(matches!(asf::parse_asf(&many_dofs), Err(AsfError::Asf { line: 16, .. })), "{:?}", asf::parse_asf(&many_dofs));
+    assert!(
+        matches!(asf::parse_asf(&many_dofs), Err(AsfError::Asf { line: 16, .. })),
+        "{:?}",
+        asf::parse_asf(&many_dofs)
+    );
     let repeated = asf_text(1, "rx rx");
     assert!(asf::parse_asf(&repeated).unwrap_err().to_string().contains("listed twice"));
     match asf::parse_asf(&asf_text(1000, "rx")) {
@@ -237,12 +247,14 @@ fn asf_and_amc_amplification_is_refused() {
     let bare: String = (1..=2_000_000).map(|f| format!("{f}\n")).collect();
     let message = asf::parse_amc(&skeleton, &bare, 120.0).unwrap_err().to_string();
     assert_eq!(message, "AMC line 1: frame lacks the root's values (truncated?)");
-    let truncated = good.replace("4\nroot 0 20 0 0 0 0\nbone0 10 0 0\nbone1 10 0 0\n", "4\nroot 0 20 0 0 0 0\nbone0 10 0 0\n");
+    let truncated =
+        good.replace("4\nroot 0 20 0 0 0 0\nbone0 10 0 0\nbone1 10 0 0\n", "4\nroot 0 20 0 0 0 0\nbone0 10 0 0\n");
     let message = asf::parse_amc(&skeleton, &truncated, 120.0).unwrap_err().to_string();
     assert!(message.contains("frame lacks bone \"bone1\""), "{message}");
-    let message = asf::parse_amc(&skeleton, &good.replace("bone2 10 0 0\n2\n", "bone2 10 0 0\nbone2 1 0 0\n2\n"), 120.0)
-        .unwrap_err()
-        .to_string();
+    let message =
+        asf::parse_amc(&skeleton, &good.replace("bone2 10 0 0\n2\n", "bone2 10 0 0\nbone2 1 0 0\n2\n"), 120.0)
+            .unwrap_err()
+            .to_string();
     assert!(message.contains("given twice"), "{message}");
     // Frames past the budget are refused as they are counted, before their rows are stored.
     let long: String = (1..=limits::MAX_FRAMES + 1).map(|f| amc_frame(f, 3, "0 20 0 0 0 0")).collect();
@@ -329,7 +341,8 @@ fn props_on_end_sites_do_not_flip_the_axis_or_the_units() {
     assert_eq!((small.units, small.units_confidence), (Units::Centimetres, Confidence::Low));
     assert!(small.body_height_m < 0.8, "{}", small.body_height_m);
     // A prop joint beside the body (not a body part by name) does not count either.
-    let prop = "JOINT Sword\n{\nOFFSET 0 400 0\nCHANNELS 3 Zrotation Xrotation Yrotation\nEnd Site\n{\nOFFSET 0 100 0\n}\n}\n";
+    let prop =
+        "JOINT Sword\n{\nOFFSET 0 400 0\nCHANNELS 3 Zrotation Xrotation Yrotation\nEnd Site\n{\nOFFSET 0 100 0\n}\n}\n";
     let i = info(&Humanoid { extra: prop, ..Default::default() }.text());
     assert_eq!((i.up, i.units), (UpAxis::Y, Units::Centimetres));
     // `bvh-info` prints the confidences.
@@ -351,7 +364,8 @@ fn control_bytes_from_files_are_escaped_in_messages() {
     let message = read(&text).unwrap_err().to_string();
     assert!(!message.chars().any(|c| c.is_control()), "{message:?}");
     assert!(message.contains("\\u{1b}[2J"), "{message}");
-    let text = Humanoid::default().text().replacen("JOINT Spine\n", "JOINT Sp\u{7}ine\u{1b}]0;owned\u{7}\nJOINT x\n", 1);
+    let text =
+        Humanoid::default().text().replacen("JOINT Spine\n", "JOINT Sp\u{7}ine\u{1b}]0;owned\u{7}\nJOINT x\n", 1);
     let message = read(&text).unwrap_err().to_string();
     assert!(!message.chars().any(|c| c.is_control()), "{message:?}");
     let skeleton = asf::parse_asf(&asf_text(1, "rx")).unwrap();
@@ -382,7 +396,10 @@ fn write_corpus_when_asked() {
     let good: String = (1..=4).map(|f| amc_frame(f, 3, "0 20 0 0 0 0")).collect();
     let amcs = [
         ("bare-frames", (1..=2000).map(|f| format!("{f}\n")).collect::<String>()),
-        ("truncated-frame", good.replace("4\nroot 0 20 0 0 0 0\nbone0 10 0 0\nbone1 10 0 0\n", "4\nroot 0 20 0 0 0 0\n")),
+        (
+            "truncated-frame",
+            good.replace("4\nroot 0 20 0 0 0 0\nbone0 10 0 0\nbone1 10 0 0\n", "4\nroot 0 20 0 0 0 0\n"),
+        ),
         ("root-3e38", good.replacen("root 0 20 0", "root 3e38 20 0", 1)),
     ];
     for (name, amc) in amcs {

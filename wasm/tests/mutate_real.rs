@@ -34,8 +34,28 @@ impl XorShift {
 
 /// Tokens that reach the edge cases: budget limits, extremes, structure.
 const TOKENS: [&str; 22] = [
-    "{", "}", "JOINT x", "End Site", "OFFSET", "CHANNELS 6", "Frames: 4000000", "Frame Time: 1e-30", "Frame Time: 1e5",
-    "9e8", "-9e8", "1e-30", "0", "nan", "inf", "3e38", "\n", "\r\n", "\u{1b}[31m", "begin", "end", "root",
+    "{",
+    "}",
+    "JOINT x",
+    "End Site",
+    "OFFSET",
+    "CHANNELS 6",
+    "Frames: 4000000",
+    "Frame Time: 1e-30",
+    "Frame Time: 1e5",
+    "9e8",
+    "-9e8",
+    "1e-30",
+    "0",
+    "nan",
+    "inf",
+    "3e38",
+    "\n",
+    "\r\n",
+    "\u{1b}[31m",
+    "begin",
+    "end",
+    "root",
 ];
 
 /// One to four mutations: byte flips, cuts, duplicated spans (amplification), inserted tokens, digit swaps.

@@ -309,7 +309,11 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
     let fps = model.meta.fps;
     let frames = (a.duration * fps).round().max(1.0);
     if !(frames <= comet::limits::MAX_FRAMES as f32) {
-        return Err(format!("--duration: {} s at the model's {fps} fps is more than {} frames", a.duration, comet::limits::MAX_FRAMES));
+        return Err(format!(
+            "--duration: {} s at the model's {fps} fps is more than {} frames",
+            a.duration,
+            comet::limits::MAX_FRAMES
+        ));
     }
     let frames = frames as usize;
     let reference = if a.no_rgf {
