@@ -9,6 +9,7 @@ pub mod engine;
 pub mod eval;
 pub mod features;
 pub mod feedback;
+pub mod finishing;
 pub mod generate;
 pub mod gltf_motion;
 pub mod gmm;

@@ -4,12 +4,13 @@
 
 use std::path::{Path, PathBuf};
 
+use comet::bvh::ImportOptions;
 use comet::engine::{Engine, EngineConfig};
 use comet::eval::naturalness::{self, DataClips, Labels, Samples, Settings, Start};
 use comet::eval::report::{ModelInfo, RgfInfo};
 use comet::feedback::{FeedbackConfig, Reference};
+use comet::finishing::FinishingConfig;
 use comet::gmm::Gmm;
-use comet::bvh::ImportOptions;
 use comet::import;
 use comet::model::Model;
 use comet::skeleton::JOINT_COUNT;
@@ -20,7 +21,14 @@ fn models_dir() -> PathBuf {
 }
 
 fn small() -> Settings {
-    Settings { trials: 2, walk_secs: 8.0, idle_secs: 3.0, arrival_hold_secs: 1.0, reach_secs: 2.0, ..Settings::standard() }
+    Settings {
+        trials: 2,
+        walk_secs: 8.0,
+        idle_secs: 3.0,
+        arrival_hold_secs: 1.0,
+        reach_secs: 2.0,
+        ..Settings::standard()
+    }
 }
 
 fn start() -> Start {
@@ -47,7 +55,12 @@ fn engine(start: &Start) -> Option<Engine> {
 fn labels() -> Labels {
     Labels {
         warning: None,
-        model: ModelInfo { untrained: false, path: Some("models/comet.onnx".into()), sha256: None, metadata_sha256: None },
+        model: ModelInfo {
+            untrained: false,
+            path: Some("models/comet.onnx".into()),
+            sha256: None,
+            metadata_sha256: None,
+        },
         rgf: RgfInfo { k: 50, source: "models/rgf-walk-gmm.json".into() },
         commit: "test".into(),
     }
@@ -85,10 +98,13 @@ fn every_scenario_runs_on_the_committed_model_and_summarises_to_finite_numbers()
     };
     assert_eq!(start.keyframes.len(), naturalness::ARM_KEYFRAMES.len(), "all arm keyframes are in keyframes.json");
     let settings = small();
-    let report = naturalness::evaluate(&mut engine, &start, None, &settings, labels());
+    let report =
+        naturalness::evaluate(&mut engine, &start, None, &settings, labels(), Some(FinishingConfig::default()));
     let g = &report.generated;
     assert!(g.frames > 100, "the walk is measured: {} frames", g.frames);
-    for v in [g.elbow_flexion_deg_mean, g.knee_flexion_deg_mean, g.planted_foot_height_cm_median, g.jerk_m_per_s3_median] {
+    for v in
+        [g.elbow_flexion_deg_mean, g.knee_flexion_deg_mean, g.planted_foot_height_cm_median, g.jerk_m_per_s3_median]
+    {
         assert!(v.is_finite(), "{g:?}");
     }
     assert!((0.0..=180.0).contains(&g.elbow_flexion_deg_mean));
@@ -102,11 +118,16 @@ fn every_scenario_runs_on_the_committed_model_and_summarises_to_finite_numbers()
     assert!(report.data.is_none() && report.distances.is_empty());
     assert!(report.targets.iter().any(|t| t.name.starts_with("foot skate")));
     let md = naturalness::markdown(&report);
-    assert!(md.contains("Reach envelope") && md.contains("| target (model alone)"));
+    assert!(md.contains("Reach envelope") && md.contains("| target | of |") && md.contains("with finishing"));
     // Same seed, same engine build: the same report numbers.
-    let again = naturalness::evaluate(&mut engine, &start, None, &settings, labels());
+    let again = naturalness::evaluate(&mut engine, &start, None, &settings, labels(), None);
     assert_eq!(again.generated, report.generated);
     assert_eq!(again.reach, report.reach);
+    assert!(again.finished.is_none());
+    // The finishing pass plants the feet and holds a character that has no goal.
+    let f = report.finished.as_ref().expect("finished side");
+    assert!(f.walk.walking_slide_cm_per_frame_median < g.walking_slide_cm_per_frame_median, "{f:?}");
+    assert!(f.idle.max_m < report.idle.max_m, "held: {:?} vs {:?}", f.idle, report.idle);
 }
 
 #[test]
@@ -124,7 +145,11 @@ fn real_walks_and_stands_measure_as_people_move() {
     let bin = &w.foot_skate_by_speed[2];
     assert!(bin.frames > 500, "walking frames at 0.9–1.4 m/s: {}", bin.frames);
     assert!(bin.foot_skate < 0.10, "real feet stay planted: FS {}", bin.foot_skate);
-    assert!(w.planted_foot_height_cm_median.abs() < 1.0, "planted toes on the floor: {}", w.planted_foot_height_cm_median);
+    assert!(
+        w.planted_foot_height_cm_median.abs() < 1.0,
+        "planted toes on the floor: {}",
+        w.planted_foot_height_cm_median
+    );
     assert!((20.0..65.0).contains(&w.elbow_flexion_deg_mean), "elbows while walking: {}", w.elbow_flexion_deg_mean);
     assert!((1.3..2.6).contains(&w.cadence_steps_per_s), "walking cadence: {}", w.cadence_steps_per_s);
     assert!(w.arm_swing_arm_lengths > 0.15, "arms swing: {}", w.arm_swing_arm_lengths);

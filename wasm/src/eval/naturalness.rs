@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::engine::Engine;
 use crate::features::PoseState;
+use crate::finishing::{self, Finisher, FinishingConfig};
 use crate::intention::{Goal, GoalSet, InbetweenTarget};
 use crate::rng::Rng;
 use crate::skeleton::{CanonicalJoint as J, FOOT_JOINTS, JOINT_COUNT};
@@ -445,6 +446,20 @@ pub struct NaturalnessReport {
     pub keyframes: Vec<KeyframeRow>,
     pub targets: Vec<Target>,
     pub recovered_steps: u64,
+    /// The same scenarios with the finishing pass (`finishing.rs`) after the model; None when not asked for.
+    pub finished: Option<Finished>,
+}
+
+/// The scenarios as shown with the finishing pass: the model's numbers stay in the report's main fields.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Finished {
+    pub config: FinishingConfig,
+    pub walk: Stats,
+    pub reach: Vec<ReachRow>,
+    pub idle: Drift,
+    pub arrival: Drift,
+    pub keyframes: Vec<KeyframeRow>,
+    pub targets: Vec<Target>,
 }
 
 /// The data side: held-out clips (world positions per frame) and which of them are standing clips.
@@ -470,8 +485,9 @@ impl Start {
         let bad = |m: String| super::protocol::EvalError::Settings(m);
         let mut states = Vec::new();
         for k in keyframes {
-            let pose = <[f32; POSE_DIM]>::try_from(k.pose.as_slice())
-                .map_err(|_| bad(format!("keyframe `{}` has {} pose channels, not {POSE_DIM}", k.name, k.pose.len())))?;
+            let pose = <[f32; POSE_DIM]>::try_from(k.pose.as_slice()).map_err(|_| {
+                bad(format!("keyframe `{}` has {} pose channels, not {POSE_DIM}", k.name, k.pose.len()))
+            })?;
             let root = Root { pelvis_xy_in_world: Vec2::new(k.root[0], k.root[1]), yaw: k.root[2] };
             states.push((k.name.clone(), super::dataset::at_origin(&PoseState::from_pose_and_root(&pose, root))));
         }
@@ -480,7 +496,10 @@ impl Start {
             .find(|(n, _)| n == "standing")
             .map(|(_, s)| s.clone())
             .ok_or_else(|| bad("no `standing` keyframe (the page's start)".into()))?;
-        Ok(Start { standing, keyframes: states.into_iter().filter(|(n, _)| ARM_KEYFRAMES.contains(&n.as_str())).collect() })
+        Ok(Start {
+            standing,
+            keyframes: states.into_iter().filter(|(n, _)| ARM_KEYFRAMES.contains(&n.as_str())).collect(),
+        })
     }
 }
 
@@ -519,11 +538,61 @@ pub struct Generated {
     pub recovered_steps: u64,
 }
 
+/// Drives the engine as a user of the page does, with the finishing pass or without: what is measured is what
+/// would be shown.
+struct Driver<'a> {
+    engine: &'a mut Engine,
+    finisher: Option<Finisher>,
+    goals: GoalSet,
+    dt_secs: f32,
+}
+
+impl Driver<'_> {
+    fn reset(&mut self, initial: &PoseState, seed: u64) {
+        self.engine.reset(initial.clone(), seed);
+        if let Some(f) = self.finisher.as_mut() {
+            f.reset(self.engine.pose());
+        }
+        self.goals = GoalSet::default();
+        self.engine.set_goals(GoalSet::default());
+    }
+
+    /// With finishing, "no goal" holds the character where it stands ([`finishing::hold_goals`]).
+    fn set_goals(&mut self, goals: GoalSet) {
+        let effective = match &self.finisher {
+            Some(_) if goals.is_empty() => finishing::hold_goals(self.engine.pose()),
+            _ => goals,
+        };
+        self.engine.set_goals(effective);
+        self.goals = effective;
+    }
+
+    fn set_inbetween(&mut self, target: InbetweenTarget) {
+        self.goals = target.goals();
+        self.engine.set_inbetween(target);
+    }
+
+    fn step(&mut self) -> [Vec3; JOINT_COUNT] {
+        let raw = self.engine.step();
+        match self.finisher.as_mut() {
+            Some(f) => f.finish(raw, &self.goals, self.dt_secs).positions_in_world,
+            None => raw.positions_in_world,
+        }
+    }
+}
+
 /// Runs every scenario on `engine` (its configuration is the one reported).
-pub fn generate(engine: &mut Engine, start: &Start, settings: &Settings) -> Generated {
+pub fn generate(
+    engine: &mut Engine,
+    start: &Start,
+    settings: &Settings,
+    finishing: Option<FinishingConfig>,
+) -> Generated {
     let fps = engine.model().meta.fps;
-    let frames_of = |secs: f32| (secs * fps).round().max(2.0) as usize;
     let recovered_before = engine.recovered_steps;
+    let finisher = finishing.map(|c| Finisher::new(c, engine.pose()));
+    let mut engine = Driver { engine, finisher, goals: GoalSet::default(), dt_secs: 1.0 / fps };
+    let frames_of = |secs: f32| (secs * fps).round().max(2.0) as usize;
     let mut frames: Vec<[Vec3; JOINT_COUNT]> = Vec::new();
     let seed_of = |scenario: u64, trial: usize| settings.seed.wrapping_mul(1_000_003) ^ (scenario << 32) ^ trial as u64;
 
@@ -532,7 +601,7 @@ pub fn generate(engine: &mut Engine, start: &Start, settings: &Settings) -> Gene
     for trial in 0..settings.trials {
         let seed = seed_of(1, trial);
         let mut rng = Rng::with_stream(seed, 7);
-        engine.reset(start.standing.clone(), seed);
+        engine.reset(&start.standing, seed);
         frames.clear();
         frames.push(start.standing.positions_in_world);
         let mut goal_xy = Vec2::ZERO;
@@ -546,7 +615,7 @@ pub fn generate(engine: &mut Engine, start: &Start, settings: &Settings) -> Gene
                 goal_age = 0;
             }
             goal_age += 1;
-            frames.push(engine.step().positions_in_world);
+            frames.push(engine.step());
         }
         walk.add(&frames, fps);
     }
@@ -554,11 +623,11 @@ pub fn generate(engine: &mut Engine, start: &Start, settings: &Settings) -> Gene
     // No goal at all, right after load: people stand.
     let mut idle = Vec::new();
     for trial in 0..settings.trials {
-        engine.reset(start.standing.clone(), seed_of(2, trial));
+        engine.reset(&start.standing, seed_of(2, trial));
         engine.set_goals(GoalSet::default());
         frames.clear();
         for _ in 1..frames_of(settings.idle_secs) {
-            frames.push(engine.step().positions_in_world);
+            frames.push(engine.step());
         }
         idle.push(max_distance_from(&frames, pelvis_xy(&start.standing.positions_in_world)));
     }
@@ -566,12 +635,12 @@ pub fn generate(engine: &mut Engine, start: &Start, settings: &Settings) -> Gene
     // A pelvis goal ahead; once within 0.3 m, how far the pelvis strays while the goal stays.
     let mut arrival = Vec::new();
     for trial in 0..settings.trials {
-        engine.reset(start.standing.clone(), seed_of(3, trial));
+        engine.reset(&start.standing, seed_of(3, trial));
         let target = pelvis_xy(&start.standing.positions_in_world) + Vec2::new(settings.arrival_distance_m, 0.0);
         engine.set_goals(goal(J::Pelvis, target.extend(0.0)));
         let mut arrived = false;
         for _ in 0..frames_of(10.0) {
-            if pelvis_xy(&engine.step().positions_in_world).distance(target) < ARRIVED_M {
+            if pelvis_xy(&engine.step()).distance(target) < ARRIVED_M {
                 arrived = true;
                 break;
             }
@@ -579,7 +648,7 @@ pub fn generate(engine: &mut Engine, start: &Start, settings: &Settings) -> Gene
         frames.clear();
         if arrived {
             for _ in 0..frames_of(settings.arrival_hold_secs) {
-                frames.push(engine.step().positions_in_world);
+                frames.push(engine.step());
             }
         }
         // Never arriving counts as straying by the whole distance.
@@ -591,14 +660,14 @@ pub fn generate(engine: &mut Engine, start: &Start, settings: &Settings) -> Gene
     for (h, &height_m) in REACH_HEIGHTS_M.iter().enumerate() {
         let (mut reached, mut closest, mut hi, mut lo) = (0, Vec::new(), f32::NEG_INFINITY, f32::INFINITY);
         for trial in 0..settings.trials {
-            engine.reset(start.standing.clone(), seed_of(4 + h as u64, trial));
+            engine.reset(&start.standing, seed_of(4 + h as u64, trial));
             let pelvis = start.standing.pelvis_in_world();
             let forward = forward_of(&start.standing.positions_in_world);
             let target = Vec3::new(pelvis.x, pelvis.y, height_m) + forward * REACH_FORWARD_M;
             engine.set_goals(goal(J::RightWrist, target));
             let mut best = f32::INFINITY;
             for _ in 0..frames_of(settings.reach_secs) {
-                let wrist = engine.step().positions_in_world[J::RightWrist.index()];
+                let wrist = engine.step()[J::RightWrist.index()];
                 if wrist.is_finite() {
                     best = best.min(wrist.distance(target));
                     hi = hi.max(wrist.z);
@@ -623,11 +692,11 @@ pub fn generate(engine: &mut Engine, start: &Start, settings: &Settings) -> Gene
     for (k, (name, pose)) in start.keyframes.iter().enumerate() {
         let mut errors = Vec::new();
         for trial in 0..settings.trials {
-            engine.reset(start.standing.clone(), seed_of(20 + k as u64, trial));
+            engine.reset(&start.standing, seed_of(20 + k as u64, trial));
             engine.set_inbetween(InbetweenTarget { pose: pose.clone(), frame: settings.keyframe_frames as u64 });
             let mut last = start.standing.positions_in_world;
             for _ in 0..settings.keyframe_frames {
-                last = engine.step().positions_in_world;
+                last = engine.step();
             }
             let e = [J::LeftWrist, J::RightWrist]
                 .iter()
@@ -653,7 +722,7 @@ pub fn generate(engine: &mut Engine, start: &Start, settings: &Settings) -> Gene
         idle: drift(&idle, IDLE_BOUND_M),
         arrival: drift(&arrival, IDLE_BOUND_M),
         keyframes,
-        recovered_steps: engine.recovered_steps - recovered_before,
+        recovered_steps: engine.engine.recovered_steps - recovered_before,
     }
 }
 
@@ -716,6 +785,31 @@ pub fn targets(generated: &Generated, walk: &Stats, data: Option<&Stats>) -> Vec
     out
 }
 
+/// Issue targets for the motion with the finishing pass.
+pub fn finishing_targets(g: &Generated, walk: &Stats) -> Vec<Target> {
+    let mut out = Vec::new();
+    let mut push = |name: &str, value: f64, target: &str, met: bool| {
+        out.push(Target { name: name.to_string(), value, target: target.to_string(), met: value.is_finite() && met })
+    };
+    let fs = walk.walking_foot_skate();
+    push("foot skate at 0.9–1.4 m/s", fs, "≤ 0.05", fs <= 0.05);
+    let slide = walk.walking_slide_cm_per_frame_median;
+    push("lowest-foot slide while walking, median (cm/frame)", slide, "< 0.1", slide < 0.1);
+    let h = walk.planted_foot_height_cm_median;
+    push("planted-foot height, median (cm)", h, "≤ 1", h.abs() <= 1.0);
+    push("idle drift in 10 s, max (m)", g.idle.max_m, "< 0.05", g.idle.max_m < 0.05);
+    push("drift after arriving, max (m)", g.arrival.max_m, "< 0.10", g.arrival.max_m < 0.10);
+    for r in g.reach.iter().filter(|r| (0.9..=1.6).contains(&r.height_m)) {
+        push(
+            &format!("right wrist 0.5 m ahead at {} m: reached", r.height_m),
+            r.reached_fraction,
+            "≥ 0.95",
+            r.reached_fraction >= 0.95,
+        );
+    }
+    out
+}
+
 /// Everything but the motions: how the run is labelled in the report.
 pub struct Labels {
     pub warning: Option<String>,
@@ -731,9 +825,23 @@ pub fn evaluate(
     data: Option<&DataClips>,
     settings: &Settings,
     labels: Labels,
+    finishing: Option<FinishingConfig>,
 ) -> NaturalnessReport {
     let started = std::time::Instant::now();
-    let generated = generate(engine, start, settings);
+    let generated = generate(engine, start, settings, None);
+    let finished = finishing.map(|config| {
+        let g = generate(engine, start, settings, Some(config));
+        let walk = g.walk.summary();
+        Finished {
+            config,
+            targets: finishing_targets(&g, &walk),
+            walk,
+            reach: g.reach,
+            idle: g.idle,
+            arrival: g.arrival,
+            keyframes: g.keyframes,
+        }
+    });
     let (data_samples, data_idle) = match data {
         Some(d) => {
             let (s, idle) = data_side(d);
@@ -767,6 +875,7 @@ pub fn evaluate(
         arrival: generated.arrival,
         keyframes: generated.keyframes,
         recovered_steps: generated.recovered_steps,
+        finished,
     }
 }
 
@@ -808,7 +917,14 @@ pub fn markdown(r: &NaturalnessReport) -> String {
     let g = &r.generated;
     let d = r.data.as_ref();
     let dv = |f: fn(&Stats) -> f64, digits: usize| d.map_or("–".into(), |d| cell(f(d), digits));
-    s.push_str("| statistic (goal-driven walk; angles on frames at 0.9–1.4 m/s) | generated | data |\n|---|---|---|\n");
+    let fin = r.finished.as_ref();
+    // The finishing column, when the report has one: "" otherwise, so the table keeps three columns.
+    let fv = |f: &dyn Fn(&Stats) -> String| fin.map_or(String::new(), |x| format!(" {} |", f(&x.walk)));
+    s.push_str(&format!(
+        "| statistic (goal-driven walk; angles on frames at 0.9–1.4 m/s) | model |{} data |\n|---|---|{}---|\n",
+        if fin.is_some() { " with finishing |" } else { "" },
+        if fin.is_some() { "---|" } else { "" }
+    ));
     for (i, b) in g.foot_skate_by_speed.iter().enumerate() {
         let range = match b.to_m_per_s {
             Some(hi) => format!("{}–{} m/s", b.from_m_per_s, hi),
@@ -817,8 +933,13 @@ pub fn markdown(r: &NaturalnessReport) -> String {
         let data_cell = d
             .and_then(|d| d.foot_skate_by_speed.get(i))
             .map_or("–".into(), |b| format!("{} ({} frames)", cell(b.foot_skate * 100.0, 1), b.frames));
+        let fin_cell = fv(&|w: &Stats| {
+            w.foot_skate_by_speed
+                .get(i)
+                .map_or("–".into(), |b| format!("{} ({} frames)", cell(b.foot_skate * 100.0, 1), b.frames))
+        });
         s.push_str(&format!(
-            "| foot skate (%), pelvis {range} | {} ({} frames) | {data_cell} |\n",
+            "| foot skate (%), pelvis {range} | {} ({} frames) |{fin_cell} {data_cell} |\n",
             cell(b.foot_skate * 100.0, 1),
             b.frames
         ));
@@ -840,7 +961,12 @@ pub fn markdown(r: &NaturalnessReport) -> String {
         ("lowest wrist (m)", |s| s.wrist_height_m_min, 2),
     ];
     for (name, f, digits) in rows {
-        s.push_str(&format!("| {name} | {} | {} |\n", cell(f(g), digits), dv(f, digits)));
+        s.push_str(&format!(
+            "| {name} | {} |{} {} |\n",
+            cell(f(g), digits),
+            fv(&|w: &Stats| cell(f(w), digits)),
+            dv(f, digits)
+        ));
     }
     if !r.distances.is_empty() {
         s.push_str("\n| walking-frame distribution | Wasserstein-1 to the data |\n|---|---|\n");
@@ -850,14 +976,19 @@ pub fn markdown(r: &NaturalnessReport) -> String {
     }
     s.push_str(&format!(
         "\n**Reach envelope** (right wrist, goal {REACH_FORWARD_M} m in front of the standing pelvis, {} s per trial; the data's \
-         wrists span {}–{} m):\n\n| goal height (m) | reached (%) | closest, median (cm) | wrist height reached (m) |\n|---|---|---|---|\n",
+         wrists span {}–{} m):\n\n| goal height (m) | reached (%) | closest, median (cm) | wrist height reached (m) |{}\n|---|---|---|---|{}\n",
         r.settings.reach_secs,
         d.map_or("–".into(), |d| cell(d.wrist_height_m_min, 2)),
         d.map_or("–".into(), |d| cell(d.wrist_height_m_max, 2)),
+        if fin.is_some() { " with finishing: reached (%), closest (cm) |" } else { "" },
+        if fin.is_some() { "---|" } else { "" },
     ));
-    for row in &r.reach {
+    for (i, row) in r.reach.iter().enumerate() {
+        let fin_cell = fin.and_then(|x| x.reach.get(i)).map_or(String::new(), |f| {
+            format!(" {}, {} |", cell(f.reached_fraction * 100.0, 0), cell(f.closest_cm_median, 1))
+        });
         s.push_str(&format!(
-            "| {} | {} | {} | {}–{} |\n",
+            "| {} | {} | {} | {}–{} |{fin_cell}\n",
             row.height_m,
             cell(row.reached_fraction * 100.0, 0),
             cell(row.closest_cm_median, 1),
@@ -889,10 +1020,25 @@ pub fn markdown(r: &NaturalnessReport) -> String {
             r.keyframes.iter().map(|k| format!("\"{}\" {} cm", k.name, cell(k.wrist_error_cm_mean, 1))).collect::<Vec<_>>().join(", ")
         ));
     }
-    s.push_str("\n| target (model alone) | value | target | met |\n|---|---|---|---|\n");
-    for t in &r.targets {
+    if let Some(f) = fin {
         s.push_str(&format!(
-            "| {} | {} | {} | {} |\n",
+            "\n**With finishing** (foot locking and reach, `finishing.rs`; no goal holds the character where it stands): \
+             idle drift median {} m, max {} m; after arriving median {} m, max {} m; in-betweening wrist error {}.\n",
+            cell(f.idle.median_m, 3),
+            cell(f.idle.max_m, 3),
+            cell(f.arrival.median_m, 3),
+            cell(f.arrival.max_m, 3),
+            f.keyframes.iter().map(|k| format!("\"{}\" {} cm", k.name, cell(k.wrist_error_cm_mean, 1))).collect::<Vec<_>>().join(", ")
+        ));
+    }
+    let mut all: Vec<(&str, &Target)> = r.targets.iter().map(|t| ("model", t)).collect();
+    if let Some(f) = fin {
+        all.extend(f.targets.iter().map(|t| ("with finishing", t)));
+    }
+    s.push_str("\n| target | of | value | target | met |\n|---|---|---|---|---|\n");
+    for (of, t) in all {
+        s.push_str(&format!(
+            "| {} | {of} | {} | {} | {} |\n",
             t.name,
             cell(t.value, 3),
             t.target,

@@ -115,6 +115,9 @@ pub struct EvalArgs {
     /// EM iteration cap of the GMM fit.
     #[arg(long, default_value_t = reference::DEFAULT_FIT_ITERATIONS)]
     gmm_iter: usize,
+    /// Naturalness: measure the model alone, without the finishing pass beside it.
+    #[arg(long)]
+    no_finish: bool,
     /// Merge shard reports of one run into one report (-o) instead of running.
     #[arg(long, num_args = 1..)]
     merge: Vec<PathBuf>,
@@ -384,9 +387,13 @@ fn run_naturalness(args: &EvalArgs) -> Result<(), String> {
         .map_err(|e| format!("{}: {e}", keyframes_path.display()))?;
     let engine_config =
         EngineConfig { seed: args.seed, feedback, latent_scale: args.latent_scale, guidance: args.guidance.weights() };
-    let mut engine =
-        comet::engine::Engine::new(model.build().map_err(|e| e.to_string())?, start.standing.clone(), engine_config, reference)
-            .map_err(|e| e.to_string())?;
+    let mut engine = comet::engine::Engine::new(
+        model.build().map_err(|e| e.to_string())?,
+        start.standing.clone(),
+        engine_config,
+        reference,
+    )
+    .map_err(|e| e.to_string())?;
     let data_clips = match data.as_mut() {
         Some(d) => Some(data_clips(d)?),
         None => None,
@@ -404,7 +411,14 @@ fn run_naturalness(args: &EvalArgs) -> Result<(), String> {
         rgf,
         commit: commit_hash(),
     };
-    let report = naturalness::evaluate(&mut engine, &start, data_clips.as_ref(), &settings, labels);
+    let report = naturalness::evaluate(
+        &mut engine,
+        &start,
+        data_clips.as_ref(),
+        &settings,
+        labels,
+        (!args.no_finish).then(comet::finishing::FinishingConfig::default),
+    );
     let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
     match &args.output {
         Some(o) => write(o, &json)?,

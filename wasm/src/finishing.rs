@@ -1,0 +1,439 @@
+//! The finishing pass, after the model and RGF and before the `Pose` is shown: foot locking (a planted foot
+//! stays where it landed, on the floor, through a two-bone leg solve; the pelvis drops when a leg cannot
+//! reach) and reach (a wrist or ankle goal within the limb's reach is met exactly by the limb's two-bone solve),
+//! each blended in and out over frames so that nothing pops — the kinematic pass games run on a motion model's
+//! output (Holden's Motion-Matching foot locking, Unreal's foot placement). It never changes bone lengths and
+//! never feeds back into the model: the next step starts from the model's own state (ARCHITECTURE.md).
+
+use glam::{Vec2, Vec3};
+
+use crate::contact::{self, ContactDetector, ContactThresholds};
+use crate::engine::Pose;
+use crate::ik;
+use crate::intention::GoalSet;
+use crate::skeleton::{CanonicalJoint as J, JOINT_COUNT};
+
+/// Settings of the pass; [`FinishingConfig::default`] is what the page and the CLI run.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FinishingConfig {
+    pub enabled: bool,
+    pub foot_locking: bool,
+    pub reach: bool,
+    /// A locked foot lets go once the model's foot has moved this far from the lock (horizontally).
+    pub unlock_radius_m: f32,
+    /// Frames over which a lock, a release or a reach blends in or out.
+    pub blend_frames: f32,
+    /// A goal further than the limb's length plus this from the limb's root gets no reach at all…
+    pub reach_start_m: f32,
+    /// …and one within the limb's length plus this gets the full reach.
+    pub reach_full_m: f32,
+}
+
+impl Default for FinishingConfig {
+    fn default() -> Self {
+        FinishingConfig {
+            enabled: true,
+            foot_locking: true,
+            reach: true,
+            unlock_radius_m: 0.25,
+            blend_frames: 5.0,
+            reach_start_m: 0.35,
+            reach_full_m: 0.05,
+        }
+    }
+}
+
+/// What the pass did this frame, for the teaching overlay and the tests.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FinishingReport {
+    /// Contact of each foot (left, right) as detected on the model's output.
+    pub planted: [bool; 2],
+    /// How much of each foot's lock is applied (0–1).
+    pub lock_weight: [f32; 2],
+    /// Reach blend per controllable joint, indexed like [`crate::skeleton::CONTROLLABLE_JOINTS`] (0 where there is none).
+    pub reach_weight: [f32; 6],
+    /// How far the pelvis was lowered so that locked legs reach, metres.
+    pub pelvis_drop_m: f32,
+}
+
+/// Contacts on the model's output: its planted feet slide at up to about 0.5 m/s (the data's at under 0.1), so
+/// the pass accepts a faster planted foot than the data's labels do; a swinging foot moves at 2–4 m/s.
+pub const MODEL_FOOT_THRESHOLDS: ContactThresholds =
+    ContactThresholds { enter_height_m: 0.05, exit_height_m: 0.08, enter_speed_m_per_s: 0.7, exit_speed_m_per_s: 1.2 };
+
+/// The chains the pass solves: (root, middle, end) joints.
+const LEGS: [[J; 3]; 2] = [[J::LeftHip, J::LeftKnee, J::LeftAnkle], [J::RightHip, J::RightKnee, J::RightAnkle]];
+const TOES: [J; 2] = [J::LeftFoot, J::RightFoot];
+const ARMS: [[J; 3]; 2] =
+    [[J::LeftShoulder, J::LeftElbow, J::LeftWrist], [J::RightShoulder, J::RightElbow, J::RightWrist]];
+/// Straight limbs keep this much bend, metres short of the full stretch (a locked knee reads as stiff).
+const SLACK_M: f32 = 0.005;
+
+#[derive(Clone, Copy, Debug, Default)]
+struct FootLock {
+    locked: bool,
+    /// Where the ankle is held while locked (world).
+    ankle_in_world: Vec3,
+    /// Correction applied to the model's ankle; it follows the lock while locked and decays after.
+    offset: Vec3,
+    weight: f32,
+}
+
+/// The finishing state of one character: locks, blends and the finished pose (no allocation per frame).
+#[derive(Clone, Debug)]
+pub struct Finisher {
+    pub config: FinishingConfig,
+    detector: ContactDetector,
+    feet: [FootLock; 2],
+    reach_weight: [f32; 6],
+    pelvis_drop_m: f32,
+    report: FinishingReport,
+    pose: Pose,
+}
+
+fn rate(blend_frames: f32) -> f32 {
+    if blend_frames.is_finite() && blend_frames > 1.0 {
+        1.0 / blend_frames
+    } else {
+        1.0
+    }
+}
+
+/// Smooth 0 → 1 as `x` goes from `edge0` to `edge1`.
+fn smoothstep(edge0: f32, edge1: f32, x: f32) -> f32 {
+    let t = ((x - edge0) / (edge1 - edge0)).max(0.0).min(1.0);
+    if t.is_finite() {
+        t * t * (3.0 - 2.0 * t)
+    } else {
+        0.0
+    }
+}
+
+impl Finisher {
+    pub fn new(config: FinishingConfig, initial: &Pose) -> Finisher {
+        Finisher::with_thresholds(config, MODEL_FOOT_THRESHOLDS, initial)
+    }
+
+    pub fn with_thresholds(config: FinishingConfig, thresholds: ContactThresholds, initial: &Pose) -> Finisher {
+        Finisher {
+            config,
+            detector: ContactDetector::new(thresholds),
+            feet: [FootLock::default(); 2],
+            reach_weight: [0.0; 6],
+            pelvis_drop_m: 0.0,
+            report: FinishingReport::default(),
+            pose: initial.clone(),
+        }
+    }
+
+    /// Forgets every lock and blend (a restart, a new clip): the next frame starts from the model's pose.
+    pub fn reset(&mut self, initial: &Pose) {
+        self.detector.reset();
+        self.feet = [FootLock::default(); 2];
+        self.reach_weight = [0.0; 6];
+        self.pelvis_drop_m = 0.0;
+        self.report = FinishingReport::default();
+        self.pose.clone_from(initial);
+    }
+
+    pub fn report(&self) -> &FinishingReport {
+        &self.report
+    }
+
+    pub fn pose(&self) -> &Pose {
+        &self.pose
+    }
+
+    /// Finishes the model's pose `raw` of frame `raw.frame` under `goals`, `dt_secs` after the previous one.
+    /// With the pass disabled, or on a non-finite pose, the model's pose is passed through unchanged.
+    pub fn finish(&mut self, raw: &Pose, goals: &GoalSet, dt_secs: f32) -> &Pose {
+        self.pose.clone_from(raw);
+        let contacts = self.detector.update(&raw.positions_in_world, dt_secs);
+        self.report = FinishingReport { planted: contacts, ..FinishingReport::default() };
+        let finite = raw.positions_in_world.iter().all(|p| p.is_finite());
+        if !self.config.enabled || !finite {
+            self.feet = [FootLock::default(); 2];
+            self.reach_weight = [0.0; 6];
+            self.pelvis_drop_m = 0.0;
+            return &self.pose;
+        }
+        let step = rate(self.config.blend_frames);
+        let frame = raw.frame;
+
+        // Reach targets first: a limb that reaches for a goal is not locked to the floor.
+        let mut reach_target: [Option<Vec3>; 6] = [None; 6];
+        for (token, goal) in goals.active(frame) {
+            if self.config.reach && goal.position_in_world.is_finite() {
+                reach_target[token] = Some(goal.position_in_world);
+            }
+        }
+        let ankle_token = |foot: usize| if foot == 0 { 1 } else { 2 };
+
+        // Foot locks, on the model's feet.
+        let raw_p = &raw.positions_in_world;
+        for foot in 0..2 {
+            let lock = &mut self.feet[foot];
+            let [_, _, ankle] = LEGS[foot].map(J::index);
+            let lockable = self.config.foot_locking && reach_target[ankle_token(foot)].is_none();
+            let raw_ankle = raw_p[ankle];
+            if lockable && contacts[foot] && !lock.locked {
+                // Lock where the foot landed, its lowest joint put on the floor.
+                let lowest_z = contact::lowest_joint_of_foot(raw_p, foot).1.z;
+                lock.locked = true;
+                lock.ankle_in_world = raw_ankle - Vec3::Z * lowest_z;
+            }
+            let strayed =
+                (raw_ankle.truncate() - lock.ankle_in_world.truncate()).length() > self.config.unlock_radius_m;
+            if lock.locked && (!lockable || !contacts[foot] || strayed) {
+                lock.locked = false;
+            }
+            let desired = if lock.locked { lock.ankle_in_world - raw_ankle } else { Vec3::ZERO };
+            lock.weight += ((if lock.locked { 1.0 } else { 0.0 }) - lock.weight) * step;
+            // While locked the offset follows the lock at once (the foot must not slide); released, it decays.
+            lock.offset = if lock.locked { desired } else { lock.offset * (1.0 - step) };
+            self.report.lock_weight[foot] = lock.weight;
+        }
+
+        // The pelvis drops when a locked leg cannot reach its ankle target.
+        let mut drop_m: f32 = 0.0;
+        for foot in 0..2 {
+            let [hip, knee, ankle] = LEGS[foot].map(J::index);
+            let offset = self.feet[foot].offset;
+            if offset.length_squared() < 1e-10 {
+                continue;
+            }
+            let leg_m = (raw_p[knee] - raw_p[hip]).length() + (raw_p[ankle] - raw_p[knee]).length() - SLACK_M;
+            let target = raw_p[ankle] + offset;
+            let d = target - raw_p[hip];
+            // The drop h that brings the hip within leg length: |(d.xy, d.z + h)| = leg.
+            let horizontal = d.truncate().length();
+            if horizontal < leg_m && d.length() > leg_m {
+                let reach_z = (leg_m * leg_m - horizontal * horizontal).sqrt();
+                drop_m = drop_m.max((-d.z - reach_z).max(0.0));
+            }
+        }
+        self.pelvis_drop_m += (drop_m.min(0.25) - self.pelvis_drop_m) * step;
+        let drop = self.pelvis_drop_m;
+        if drop > 1e-5 {
+            for p in self.pose.positions_in_world.iter_mut() {
+                p.z -= drop;
+            }
+        }
+        self.report.pelvis_drop_m = drop;
+
+        // Legs: locks (or an ankle goal's reach).
+        for foot in 0..2 {
+            let token = ankle_token(foot);
+            let offset = self.feet[foot].offset;
+            let p = self.pose.positions_in_world;
+            let [hip, knee, ankle] = LEGS[foot].map(J::index);
+            let limb_m = (p[knee] - p[hip]).length() + (p[ankle] - p[knee]).length();
+            let goal_target = reach_target[token].map(|g| (g, self.reach_blend(token, p[hip], g, limb_m, step)));
+            // The lock's target is absolute: the drop moved the ankle, the lock did not move.
+            let lock_target = (offset.length_squared() > 1e-10).then(|| raw_p[ankle] + offset);
+            let target = match (goal_target, lock_target) {
+                (Some((g, w)), _) if w > 0.0 => Some(p[ankle].lerp(g, w)),
+                (_, Some(t)) => Some(t),
+                _ => None,
+            };
+            if goal_target.is_none() {
+                self.reach_weight[token] = 0.0;
+            }
+            self.report.reach_weight[token] = self.reach_weight[token];
+            if let Some(t) = target {
+                self.solve(LEGS[foot], Some(TOES[foot]), t);
+            }
+        }
+
+        // No foot under the floor: a leg whose lowest joint went below it is lifted by the depth.
+        for foot in 0..2 {
+            let (_, lowest) = contact::lowest_joint_of_foot(&self.pose.positions_in_world, foot);
+            if lowest.z < 0.0 {
+                let ankle = LEGS[foot][2].index();
+                let target = self.pose.positions_in_world[ankle] - Vec3::Z * lowest.z;
+                self.solve(LEGS[foot], Some(TOES[foot]), target);
+            }
+        }
+
+        // Arms: a wrist goal within reach.
+        for (arm, chain) in ARMS.iter().enumerate() {
+            let token = 4 + arm;
+            let Some(goal) = reach_target[token] else {
+                self.reach_weight[token] = 0.0;
+                continue;
+            };
+            let p = self.pose.positions_in_world;
+            let [shoulder, elbow, wrist] = chain.map(J::index);
+            let limb_m = (p[elbow] - p[shoulder]).length() + (p[wrist] - p[elbow]).length();
+            let w = self.reach_blend(token, p[shoulder], goal, limb_m, step);
+            self.report.reach_weight[token] = w;
+            if w > 0.0 {
+                let target = p[wrist].lerp(goal, w);
+                self.solve(*chain, None, target);
+            }
+        }
+        // Tokens without a limb solve here (pelvis, head) report no reach.
+        for token in [0, 3] {
+            self.reach_weight[token] = 0.0;
+        }
+        &self.pose
+    }
+
+    /// Moves token `token`'s reach weight toward what the distance from the limb's root to `goal` allows, and
+    /// returns it.
+    fn reach_blend(&mut self, token: usize, root: Vec3, goal: Vec3, limb_m: f32, step: f32) -> f32 {
+        let d = root.distance(goal);
+        let wanted = smoothstep(limb_m + self.config.reach_start_m, limb_m + self.config.reach_full_m, d);
+        let w = &mut self.reach_weight[token];
+        *w += (wanted - *w) * step;
+        if !w.is_finite() {
+            *w = 0.0;
+        }
+        *w
+    }
+
+    /// Solves `chain` (root, middle, end) onto `target` in the finished pose; `child` hangs rigidly from the end.
+    fn solve(&mut self, chain: [J; 3], child: Option<J>, target: Vec3) {
+        let [a, b, c] = chain.map(J::index);
+        let p = &mut self.pose.positions_in_world;
+        let r = &mut self.pose.rotations_in_world;
+        let Some(s) = ik::two_bone(p[a], p[b], p[c], r[a], r[b], target, SLACK_M) else {
+            return;
+        };
+        let moved = s.end_position - p[c];
+        r[a] = s.root_rotation;
+        r[b] = s.mid_rotation;
+        p[b] = s.mid_position;
+        p[c] = s.end_position;
+        if let Some(child) = child {
+            p[child.index()] += moved;
+        }
+    }
+}
+
+/// The goal that keeps a character where it is when the user has set none: a pelvis goal at its pelvis.
+/// Without it the model walks off (it was trained on windows that walk on), with it the character stays
+/// within a few decimetres, stepping in place.
+pub fn hold_goals(pose: &Pose) -> GoalSet {
+    let pelvis: Vec2 = pose.positions_in_world[J::Pelvis.index()].truncate();
+    GoalSet::default()
+        .with_goal(J::Pelvis, crate::intention::Goal { position_in_world: pelvis.extend(0.0), deadline_frame: None })
+}
+
+/// Bone lengths of a pose's 21 bones, metres (tests: the pass keeps them).
+pub fn bone_lengths_m(positions: &[Vec3; JOINT_COUNT]) -> [f32; JOINT_COUNT] {
+    let mut out = [0.0; JOINT_COUNT];
+    for (j, parent) in crate::skeleton::PARENTS.iter().enumerate() {
+        if let Some(p) = parent {
+            out[j] = positions[j].distance(positions[*p]);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::features::PoseState;
+    use crate::intention::Goal;
+    use glam::Quat;
+
+    fn standing() -> Pose {
+        let s = PoseState::from_local(&[Quat::IDENTITY; JOINT_COUNT], Vec3::ZERO, None, 30.0);
+        let lowest = s.positions_in_world.iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
+        let mut pose =
+            Pose { frame: 0, positions_in_world: s.positions_in_world, rotations_in_world: s.rotations_in_world };
+        for p in pose.positions_in_world.iter_mut() {
+            p.z -= lowest;
+        }
+        pose
+    }
+
+    /// The standing pose glided along +X by `dx`, its feet sliding with it.
+    fn glided(base: &Pose, dx: f32, frame: u64) -> Pose {
+        let mut p = base.clone();
+        p.frame = frame;
+        for x in p.positions_in_world.iter_mut() {
+            x.x += dx;
+        }
+        p
+    }
+
+    #[test]
+    fn a_sliding_planted_foot_is_held_where_it_landed_with_the_bones_kept() {
+        let base = standing();
+        let lengths = bone_lengths_m(&base.positions_in_world);
+        let mut f = Finisher::new(FinishingConfig::default(), &base);
+        let goals = GoalSet::default();
+        let mut first_toe = None;
+        for t in 0..20u64 {
+            let raw = glided(&base, t as f32 * 0.004, t); // 12 cm/s: slow enough to count as planted
+            let out = f.finish(&raw, &goals, 1.0 / 30.0).clone();
+            let toe = out.positions_in_world[J::LeftFoot.index()];
+            let lengths_now = bone_lengths_m(&out.positions_in_world);
+            for (a, b) in lengths.iter().zip(&lengths_now) {
+                assert!((a - b).abs() < 1e-3, "bone lengths kept: {a} vs {b}");
+            }
+            if t >= 2 {
+                let first = *first_toe.get_or_insert(toe);
+                assert!((toe - first).truncate().length() < 1e-3, "the toe stays put at frame {t}: {toe} vs {first}");
+                assert!(toe.z.abs() < 0.01, "on the floor");
+            }
+        }
+        assert!(f.report().planted[0] && f.report().lock_weight[0] > 0.9);
+    }
+
+    #[test]
+    fn a_wrist_goal_within_reach_is_met_and_held() {
+        let base = standing();
+        let mut f = Finisher::new(FinishingConfig::default(), &base);
+        let shoulder = base.positions_in_world[J::RightShoulder.index()];
+        let goal = shoulder + Vec3::new(0.35, -0.1, 0.2);
+        let goals = GoalSet::default().with_goal(J::RightWrist, Goal { position_in_world: goal, deadline_frame: None });
+        let mut last = f32::INFINITY;
+        for t in 0..60u64 {
+            let mut raw = base.clone();
+            raw.frame = t;
+            let out = f.finish(&raw, &goals, 1.0 / 30.0);
+            last = out.positions_in_world[J::RightWrist.index()].distance(goal);
+        }
+        assert!(last < 0.01, "wrist on the goal: {last} m");
+        assert!((f.report().reach_weight[5] - 1.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn a_goal_far_away_is_left_to_the_model_and_disabled_passes_through() {
+        let base = standing();
+        let mut f = Finisher::new(FinishingConfig::default(), &base);
+        let goals = GoalSet::default()
+            .with_goal(J::RightWrist, Goal { position_in_world: Vec3::new(5.0, 0.0, 1.0), deadline_frame: None });
+        let out = f.finish(&base, &goals, 1.0 / 30.0).clone();
+        assert_eq!(f.report().reach_weight[5], 0.0);
+        assert!(
+            out.positions_in_world[J::RightWrist.index()].distance(base.positions_in_world[J::RightWrist.index()])
+                < 1e-5
+        );
+        let mut off = Finisher::new(FinishingConfig { enabled: false, ..FinishingConfig::default() }, &base);
+        assert_eq!(off.finish(&glided(&base, 0.3, 1), &goals, 1.0 / 30.0), &glided(&base, 0.3, 1));
+    }
+
+    #[test]
+    fn non_finite_poses_pass_through_without_a_panic() {
+        let base = standing();
+        let mut f = Finisher::new(FinishingConfig::default(), &base);
+        let mut bad = base.clone();
+        bad.positions_in_world[3] = Vec3::splat(f32::NAN);
+        let out = f.finish(&bad, &GoalSet::default(), 1.0 / 30.0);
+        assert!(out.positions_in_world[3].is_nan());
+        assert!(f.finish(&base, &GoalSet::default(), f32::NAN).positions_in_world.iter().all(|p| p.is_finite()));
+    }
+
+    #[test]
+    fn hold_goals_put_the_pelvis_goal_under_the_pelvis() {
+        let base = glided(&standing(), 2.0, 0);
+        let goals = hold_goals(&base);
+        let (token, goal) = goals.active(0).next().expect("one goal");
+        assert_eq!(token, 0);
+        assert!((goal.position_in_world.truncate() - Vec2::new(2.0, 0.0)).length() < 1e-5);
+    }
+}
