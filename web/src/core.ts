@@ -9,8 +9,7 @@ export type { MotionClip, Studio };
 export const CONTROLLABLE = ['pelvis', 'left_ankle', 'right_ankle', 'head', 'left_wrist', 'right_wrist'] as const;
 export type Controllable = (typeof CONTROLLABLE)[number];
 
-/** Offsets into `Studio.diagnostics()` (see `DIAGNOSTICS_LEN` in wasm/src/web.rs). */
-export const DIAG = { intention: 0, mask: 21, feedbackActive: 28, component: 29, mahalanobis: 30, goalDistances: 31, waypoint: 37, recovered: 38 } as const;
+export { DIAG, DIAGNOSTICS_LEN, GOAL_SLOTS, INTENTION_TOKENS, TOKEN_DIMS } from './diagnostics-layout.js';
 
 export interface Keyframe { name: string; pose: number[]; root: number[] }
 

@@ -1,7 +1,40 @@
 // The 2D-canvas fallback view: a stick figure of canonical joint positions (Z-up metres) under an orbit camera
 // that follows the pelvis, with goal markers, a pelvis trail and the intention arrows.
+/** Index of the head joint in the canonical order. */
+const HEAD = 15;
 const PARENTS = [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19];
+/** Pelvis positions the trail keeps (8 s at 30 fps). */
 const TRAIL = 240;
+const XY = 2;
+const XYZ = 3;
+/** The camera: its start, its orbit speed per pixel of drag, its limits, metres and radians. */
+const START_YAW_RAD = -2.2;
+const START_PITCH_RAD = 0.42;
+const START_DISTANCE_M = 6;
+const START_TARGET_HEIGHT_M = 0.9;
+const YAW_RAD_PER_PX = 0.008;
+const PITCH_RAD_PER_PX = 0.006;
+const MIN_PITCH_RAD = 0.08;
+const MAX_PITCH_RAD = 1.4;
+const MIN_DISTANCE_M = 2;
+const MAX_DISTANCE_M = 30;
+/** Share of the way to the pelvis the camera target moves each frame when following (1 when snapping). */
+const FOLLOW_RATE = 0.08;
+/** Half the vertical field of view, radians. */
+const HALF_FOV_RAD = 0.45;
+/** Points nearer the camera plane than this are not drawn, metres. */
+const NEAR_M = 0.1;
+/** The floor grid: lines every metre, this many each side of the camera target. */
+const GRID_HALF_LINES = 8;
+/** The head's dot sits this far above the head joint, metres. */
+const HEAD_DOT_LIFT_M = 0.08;
+/** Arrow drawing, shared with the GPU view's overlay: line width, head length and half-angle. */
+export const ARROW_LINE_PX = 3;
+export const ARROW_HEAD_PX = 10;
+export const ARROW_HEAD_HALF_ANGLE_RAD = 0.4;
+/** Floats per goal marker (`slot, x, y, z, active`) and per arrow (`token, from xyz, to xyz`). */
+const MARKER_FLOATS = 5;
+const ARROW_FLOATS = 7;
 
 /** Colours of the six goal slots and the orientation token, shared with the legend. */
 export const SLOT_COLOURS = ['#7c3aed', '#2563eb', '#dc2626', '#059669', '#0891b2', '#ea580c', '#111827'];
@@ -20,11 +53,11 @@ export class SkeletonView {
   readonly backend = '2D canvas';
   private ctx: CanvasRenderingContext2D;
   private joints: string[] = [];
-  private target: V3 = [0, 0, 0.9];
-  private yaw = -2.2;
-  private pitch = 0.42;
-  private distance = 6;
-  private trail = new Float32Array(TRAIL * 2);
+  private target: V3 = [0, 0, START_TARGET_HEIGHT_M];
+  private yaw = START_YAW_RAD;
+  private pitch = START_PITCH_RAD;
+  private distance = START_DISTANCE_M;
+  private trail = new Float32Array(TRAIL * XY);
   private trailLen = 0;
   private trailHead = 0;
 
@@ -39,21 +72,21 @@ export class SkeletonView {
   }
 
   orbit(dxPx: number, dyPx: number, zoom: number) {
-    this.yaw -= dxPx * 0.008;
-    this.pitch = Math.min(1.4, Math.max(0.08, this.pitch + dyPx * 0.006));
-    this.distance = Math.min(30, Math.max(2, this.distance * zoom));
+    this.yaw -= dxPx * YAW_RAD_PER_PX;
+    this.pitch = Math.min(MAX_PITCH_RAD, Math.max(MIN_PITCH_RAD, this.pitch + dyPx * PITCH_RAD_PER_PX));
+    this.distance = Math.min(MAX_DISTANCE_M, Math.max(MIN_DISTANCE_M, this.distance * zoom));
   }
 
   /** Keeps the pelvis in view; `snap` jumps there (a new clip or restart). */
   follow(pose: Float32Array, snap = false) {
-    const k = snap ? 1 : 0.08;
+    const k = snap ? 1 : FOLLOW_RATE;
     this.target[0] += (pose[0] - this.target[0]) * k;
     this.target[1] += (pose[1] - this.target[1]) * k;
   }
 
   pushTrail(pose: Float32Array) {
-    this.trail[this.trailHead * 2] = pose[0];
-    this.trail[this.trailHead * 2 + 1] = pose[1];
+    this.trail[this.trailHead * XY] = pose[0];
+    this.trail[this.trailHead * XY + 1] = pose[1];
     this.trailHead = (this.trailHead + 1) % TRAIL;
     this.trailLen = Math.min(TRAIL, this.trailLen + 1);
   }
@@ -78,14 +111,14 @@ export class SkeletonView {
     const f = norm([this.target[0] - eye[0], this.target[1] - eye[1], this.target[2] - eye[2]]);
     const r = norm([f[1], -f[0], 0]);
     const u: V3 = [r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2], r[0] * f[1] - r[1] * f[0]];
-    const focal = this.canvas.height / (2 * Math.tan(0.45));
+    const focal = this.canvas.height / (2 * Math.tan(HALF_FOV_RAD));
     return { eye, f, r, u, focal };
   }
 
   private project(p: V3, b = this.basis()): [number, number] | null {
     const v: V3 = [p[0] - b.eye[0], p[1] - b.eye[1], p[2] - b.eye[2]];
     const z = dot(v, b.f);
-    if (z < 0.1) return null;
+    if (z < NEAR_M) return null;
     return [this.canvas.width / 2 + (b.focal * dot(v, b.r)) / z, this.canvas.height / 2 - (b.focal * dot(v, b.u)) / z];
   }
 
@@ -114,9 +147,10 @@ export class SkeletonView {
     ctx.strokeStyle = '#dfe3e8';
     ctx.lineWidth = 1;
     const cx = Math.round(this.target[0]), cy = Math.round(this.target[1]);
-    for (let i = -8; i <= 8; i++) {
-      this.line([cx + i, cy - 8, 0], [cx + i, cy + 8, 0], b);
-      this.line([cx - 8, cy + i, 0], [cx + 8, cy + i, 0], b);
+    const g = GRID_HALF_LINES;
+    for (let i = -g; i <= g; i++) {
+      this.line([cx + i, cy - g, 0], [cx + i, cy + g, 0], b);
+      this.line([cx - g, cy + i, 0], [cx + g, cy + i, 0], b);
     }
     // Pelvis trail on the floor.
     ctx.strokeStyle = 'rgba(124, 58, 237, 0.45)';
@@ -124,7 +158,7 @@ export class SkeletonView {
     ctx.beginPath();
     for (let i = 0; i < this.trailLen; i++) {
       const k = (this.trailHead - this.trailLen + i + TRAIL) % TRAIL;
-      const p = this.project([this.trail[k * 2], this.trail[k * 2 + 1], 0], b);
+      const p = this.project([this.trail[k * XY], this.trail[k * XY + 1], 0], b);
       if (!p) continue;
       if (i === 0) ctx.moveTo(p[0], p[1]); else ctx.lineTo(p[0], p[1]);
     }
@@ -141,9 +175,10 @@ export class SkeletonView {
     for (let j = 1; j < PARENTS.length; j++) {
       const p = PARENTS[j];
       ctx.strokeStyle = this.joints[j]?.startsWith('left') ? '#2563eb' : this.joints[j]?.startsWith('right') ? '#dc2626' : '#1d232b';
-      this.line([pose[p * 3], pose[p * 3 + 1], pose[p * 3 + 2]], [pose[j * 3], pose[j * 3 + 1], pose[j * 3 + 2]], b);
+      this.line([pose[p * XYZ], pose[p * XYZ + 1], pose[p * XYZ + 2]], [pose[j * XYZ], pose[j * XYZ + 1], pose[j * XYZ + 2]], b);
     }
-    const head = this.project([pose[45], pose[46], pose[47] + 0.08], b);
+    const h = HEAD * XYZ;
+    const head = this.project([pose[h], pose[h + 1], pose[h + 2] + HEAD_DOT_LIFT_M], b);
     if (head) { ctx.fillStyle = '#1d232b'; ctx.beginPath(); ctx.arc(head[0], head[1], 7, 0, Math.PI * 2); ctx.fill(); }
     if (overlay?.showIntention) this.drawArrows(overlay.arrows, b);
     ctx.lineWidth = 1;
@@ -151,7 +186,7 @@ export class SkeletonView {
 
   private drawGoals(goals: Float32Array, b: ReturnType<SkeletonView['basis']>) {
     const { ctx } = this;
-    for (let i = 0; i + 4 < goals.length; i += 5) {
+    for (let i = 0; i + MARKER_FLOATS - 1 < goals.length; i += MARKER_FLOATS) {
       const slot = goals[i], x = goals[i + 1], y = goals[i + 2], z = goals[i + 3], active = goals[i + 4] > 0;
       ctx.globalAlpha = active ? 1 : 0.4;
       ctx.strokeStyle = ctx.fillStyle = SLOT_COLOURS[slot] ?? '#000';
@@ -166,8 +201,8 @@ export class SkeletonView {
 
   private drawArrows(arrows: Float32Array, b: ReturnType<SkeletonView['basis']>) {
     const { ctx } = this;
-    ctx.lineWidth = 3;
-    for (let i = 0; i + 6 < arrows.length; i += 7) {
+    ctx.lineWidth = ARROW_LINE_PX;
+    for (let i = 0; i + ARROW_FLOATS - 1 < arrows.length; i += ARROW_FLOATS) {
       const t = arrows[i];
       const from = this.project([arrows[i + 1], arrows[i + 2], arrows[i + 3]], b);
       const to = this.project([arrows[i + 4], arrows[i + 5], arrows[i + 6]], b);
@@ -177,8 +212,8 @@ export class SkeletonView {
       const a = Math.atan2(to[1] - from[1], to[0] - from[0]);
       ctx.beginPath();
       ctx.moveTo(to[0], to[1]);
-      ctx.lineTo(to[0] - 10 * Math.cos(a - 0.4), to[1] - 10 * Math.sin(a - 0.4));
-      ctx.lineTo(to[0] - 10 * Math.cos(a + 0.4), to[1] - 10 * Math.sin(a + 0.4));
+      ctx.lineTo(to[0] - ARROW_HEAD_PX * Math.cos(a - ARROW_HEAD_HALF_ANGLE_RAD), to[1] - ARROW_HEAD_PX * Math.sin(a - ARROW_HEAD_HALF_ANGLE_RAD));
+      ctx.lineTo(to[0] - ARROW_HEAD_PX * Math.cos(a + ARROW_HEAD_HALF_ANGLE_RAD), to[1] - ARROW_HEAD_PX * Math.sin(a + ARROW_HEAD_HALF_ANGLE_RAD));
       ctx.fill();
     }
   }

@@ -1,0 +1,78 @@
+// The settings panel: the feedback (RGF) sliders, intention guidance, latent scale, seed, the style fit's K,
+// the click mode and in-betweening toward a keyframe. Each slider shows its value beside it.
+import { framesToSecs } from '../app/clock';
+import type { Session } from '../app/session';
+import { byId, errorMessage, inputNumber, setStatus } from './dom';
+
+/** In-betweening places the keyframe this far in front of the character, metres. */
+const INBETWEEN_AHEAD_M = 1.0;
+
+/** Shows the slider's value (to `digits` decimals) beside it and calls `apply` on each change. */
+function bindSlider(id: string, digits: number, apply: () => void) {
+  const input = byId<HTMLInputElement>(id), out = byId(`${id}-v`);
+  input.addEventListener('input', () => { out.textContent = Number(input.value).toFixed(digits); apply(); });
+}
+
+function setSlider(id: string, value: number, digits: number) {
+  byId<HTMLInputElement>(id).value = String(value);
+  byId(`${id}-v`).textContent = value.toFixed(digits);
+}
+
+export class Controls {
+  constructor(private readonly session: Session) {
+    const { studio } = session;
+    bindSlider('alpha', 3, () => this.applyFeedback());
+    bindSlider('dgoal', 1, () => this.applyFeedback());
+    bindSlider('k', 0, () => {});
+    bindSlider('zscale', 2, () => studio.setLatentScale(inputNumber('zscale')));
+    const applyGuidance = () => studio.setGuidance(inputNumber('guide-path'), inputNumber('guide-pose'));
+    // The guidance sliders start at the engine's defaults.
+    const [pathWeight, poseWeight] = Array.from(studio.guidance());
+    setSlider('guide-path', pathWeight, 1);
+    setSlider('guide-pose', poseWeight, 2);
+    bindSlider('guide-path', 1, applyGuidance);
+    bindSlider('guide-pose', 2, applyGuidance);
+    bindSlider('seed', 0, () => {});
+    bindSlider('ib-frames', 0, () => {});
+    byId('fb-on').addEventListener('change', () => this.applyFeedback());
+    // The page starts at its own α (0.1, index.html), not the engine's paper default (0.01): with 0.01 the
+    // shipped decoder walks stooped a little, its head 11 cm lower (models/README.md).
+    this.applyFeedback();
+
+    const select = byId<HTMLSelectElement>('keyframe');
+    for (const k of session.model.keyframes) select.append(new Option(k.name, k.name));
+    byId('ib-go').addEventListener('click', () => this.inbetween());
+    byId('mode').addEventListener('change', () => this.showMode());
+    this.showMode();
+  }
+
+  /** The seed of the latent samples (restarts and style fits). */
+  seed(): bigint {
+    return BigInt(inputNumber('seed'));
+  }
+
+  /** Mixture components a style fit asks for. */
+  styleComponents(): number {
+    return inputNumber('k');
+  }
+
+  private applyFeedback() {
+    this.session.studio.setFeedback(byId<HTMLInputElement>('fb-on').checked, inputNumber('alpha'), inputNumber('dgoal'));
+  }
+
+  private showMode() {
+    byId('inbetween').hidden = byId<HTMLSelectElement>('mode').value !== 'inbetween';
+  }
+
+  private inbetween() {
+    const k = this.session.model.keyframes.find((f) => f.name === byId<HTMLSelectElement>('keyframe').value);
+    if (!k) return;
+    const frames = inputNumber('ib-frames');
+    try {
+      this.session.studio.setInbetweenAhead(new Float32Array(k.pose), INBETWEEN_AHEAD_M, frames);
+      setStatus(`In-betweening to "${k.name}" in ${frames} frames (${framesToSecs(frames).toFixed(1)} s).`);
+    } catch (e) {
+      setStatus(errorMessage(e), true);
+    }
+  }
+}

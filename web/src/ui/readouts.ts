@@ -1,0 +1,73 @@
+// The readouts: frame times, the intention tokens with their masks and goal distances, the feedback's state,
+// and the two live plots (Mahalanobis distance, distance to each goal). The numbers are the core's; this
+// only formats them.
+import { CONTROLLABLE, DIAG, GOAL_SLOTS, INTENTION_TOKENS, TOKEN_DIMS, coreBuild } from '../core';
+import type { Session } from '../app/session';
+import { byId } from './dom';
+import { LivePlot } from './plots';
+import { SLOT_COLOURS } from './skeleton-view';
+
+/** Simulation steps the plots span. */
+const PLOT_STEPS = 300;
+/** Repetitions of the RGF search the readout's cost averages over. */
+const RGF_COST_REPS = 5;
+/** The text readouts refresh this often, ms (a few times a second is readable; every frame is not). */
+export const READOUT_INTERVAL_MS = 300;
+const MAHALANOBIS_COLOUR = '#7c3aed';
+const TOKEN_NAMES = [...CONTROLLABLE, 'facing'];
+const NAME_WIDTH = 12;
+const TOKEN_WIDTH = 7;
+
+export class Readouts {
+  private readonly mahalanobisPlot = new LivePlot(byId('plot-maha'), [MAHALANOBIS_COLOUR], PLOT_STEPS, 'Mahalanobis distance to μ_k*');
+  private readonly goalPlot = new LivePlot(byId('plot-goal'), SLOT_COLOURS.slice(0, GOAL_SLOTS), PLOT_STEPS, 'distance to goals (m)');
+
+  /** `backend`: the view's drawing API; `renderEmaMs`: its smoothed frame time. */
+  constructor(private readonly session: Session, private readonly backend: string, private readonly renderEmaMs: () => number) {
+    session.onStep(() => this.pushStep());
+    session.onRestart(() => { this.mahalanobisPlot.clear(); this.goalPlot.clear(); });
+  }
+
+  private pushStep() {
+    const d = this.session.studio.diagnostics();
+    this.mahalanobisPlot.push([d[DIAG.mahalanobis]]);
+    this.goalPlot.push(d.subarray(DIAG.goalDistances, DIAG.goalDistances + GOAL_SLOTS));
+  }
+
+  /** Every frame. */
+  drawPlots() {
+    this.mahalanobisPlot.draw();
+    this.goalPlot.draw();
+  }
+
+  /** Every READOUT_INTERVAL_MS. */
+  update() {
+    const { session } = this;
+    const { studio } = session;
+    const rgfMs = studio.rgfCostMs(RGF_COST_REPS);
+    const stepMs = session.medianStepMs();
+    byId('readout').textContent =
+      `view: ${this.backend}   core: ${coreBuild}   sim step (model + RGF), median: ${stepMs.toFixed(3)} ms   RGF search: ${rgfMs.toFixed(3)} ms   ` +
+      `model ≈ ${Math.max(0, stepMs - rgfMs).toFixed(3)} ms   render: ${this.renderEmaMs().toFixed(2)} ms`;
+    const d = studio.diagnostics();
+    const lines = ['intention token (heading frame)   mask   dist m'];
+    for (let t = 0; t < INTENTION_TOKENS; t++) {
+      const v = d.subarray(DIAG.intention + t * TOKEN_DIMS, DIAG.intention + (t + 1) * TOKEN_DIMS);
+      const dist = t < GOAL_SLOTS ? d[DIAG.goalDistances + t] : NaN;
+      lines.push(`${TOKEN_NAMES[t].padEnd(NAME_WIDTH)} ${[...v].map((x) => x.toFixed(3).padStart(TOKEN_WIDTH)).join('')}   ${d[DIAG.mask + t]}   ${Number.isFinite(dist) ? dist.toFixed(2) : '–'}`);
+    }
+    byId('intention').textContent = lines.join('\n');
+    const ref = session.referenceState === 'loading' && !session.activeStyle ? 'loading reference…'
+      : session.activeStyle ? `style "${session.activeStyle}" (K = ${studio.referenceComponents})`
+      : session.referenceState === 'missing' ? 'no default reference (rgf-walk-gmm.json missing)'
+      : `default walk (K = ${studio.referenceComponents})`;
+    const comp = d[DIAG.component];
+    byId('feedback-state').textContent = [
+      `reference: ${ref}`,
+      `feedback: ${d[DIAG.feedbackActive] ? 'ON' : 'off'}`,
+      `chosen component k*: ${comp >= 0 ? comp : '–'}`,
+      `Mahalanobis: ${Number.isFinite(d[DIAG.mahalanobis]) ? d[DIAG.mahalanobis].toFixed(2) : '–'}`,
+      `waypoint: ${d[DIAG.waypoint]}   recovered steps: ${d[DIAG.recovered]}`,
+    ].join('\n');
+  }
+}
