@@ -123,9 +123,11 @@ test('on the build, each diagnostics field holds what its name says', (t) => {
   const arrowTokens = Array.from({ length: arrows.length / ARROW_FLOATS }, (_, i) => arrows[i * ARROW_FLOATS]);
   assert.deepEqual(arrowTokens, mask.flatMap((m, token) => (m ? [token] : [])));
 
-  // The intention tokens: each active token's length is its arrow's (the arrow is the token in the world).
+  // The intention tokens: each active joint token's length is its arrow's (the arrow is the token in the
+  // world); the facing arrow is drawn unit length.
   const tokens = field(d, 'intention');
   arrowTokens.forEach((token, i) => {
+    if (token >= GOAL_SLOTS) return;
     const v = tokens.slice(token * TOKEN_DIMS, (token + 1) * TOKEN_DIMS);
     const a = arrows.subarray(i * ARROW_FLOATS + 1, (i + 1) * ARROW_FLOATS);
     const arrowLength = Math.hypot(a[3] - a[0], a[4] - a[1], a[5] - a[2]);
