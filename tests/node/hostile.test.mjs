@@ -35,7 +35,7 @@ test('the crash corpus imports or fails with a clean message, never a trap', () 
       assert.ok(!/[\u0000-\u001f\u007f]/.test(e.message), `${name}: control characters in ${JSON.stringify(e.message)}`);
     }
   }
-  assert.throws(() => core.MotionClip.fromBvh(readFileSync(join(corpus, 'frame-time-1e5.bvh'))), /frame time .* input budget/);
+  assert.throws(() => core.MotionClip.fromBvh(readFileSync(join(corpus, 'frame-time-1e5.bvh'))), /frame time .*input budget/);
   assert.throws(() => core.MotionClip.fromBvh(readFileSync(join(corpus, 'frames-claimed-4e6.bvh'))), /input budget/);
 });
 

@@ -105,8 +105,12 @@ pub struct Studio {
     /// True while a style (not the default walking reference) drives the feedback.
     style_active: bool,
     rgf_scratch: crate::gmm::GmmScratch,
-    /// Milliseconds of the last `step` call per frame (model + intention + RGF + kinematics).
+    /// Milliseconds of the last `step` call per frame (model + intention + RGF + kinematics + finishing).
     last_step_ms: f64,
+    /// The finishing pass (foot locking, reach) between the model and what the page shows.
+    finisher: crate::finishing::Finisher,
+    /// The goals the finishing pass reaches for (the user's, or an in-betweening keyframe's).
+    finish_goals: crate::intention::GoalSet,
 }
 
 #[wasm_bindgen]
@@ -216,6 +220,7 @@ impl Studio {
         let initial = state_from_arrays(pose, root, "new Studio")?;
         let config = EngineConfig { seed, ..EngineConfig::default() };
         let engine = Engine::new(model, initial, config, reference).map_err(js)?;
+        let initial_pose = engine.pose().clone();
         let active_mixture = default_reference.clone();
         let rgf_scratch = active_mixture.as_ref().map(|g| g.scratch()).unwrap_or_default();
         let mut studio = Studio {
@@ -231,7 +236,10 @@ impl Studio {
             active_mixture,
             style_active: false,
             last_step_ms: 0.0,
+            finisher: crate::finishing::Finisher::new(crate::finishing::FinishingConfig::default(), &initial_pose),
+            finish_goals: crate::intention::GoalSet::default(),
         };
+        studio.apply_goals();
         studio.history.push(studio.engine.state());
         studio.publish();
         Ok(studio)
@@ -242,9 +250,7 @@ impl Studio {
         let seed = seed_from_js(&seed, "restart")?;
         let initial = state_from_arrays(pose, root, "restart")?;
         self.engine.reset(initial, seed);
-        self.history.clear();
-        self.history.push(self.engine.state());
-        self.publish();
+        self.after_reset();
         Ok(())
     }
 
@@ -259,9 +265,7 @@ impl Studio {
             return Err(JsError::new("restartFromClip: the clip needs at least two frames"));
         };
         self.engine.reset(state.clone(), seed);
-        self.history.clear();
-        self.history.push(self.engine.state());
-        self.publish();
+        self.after_reset();
         Ok(())
     }
 
@@ -275,14 +279,14 @@ impl Studio {
         self.goals.goals[slot] =
             Some(crate::intention::Goal { position_in_world: finite_point(x, y, z)?, deadline_frame });
         self.waypoints.clear();
-        self.engine.set_goals(self.goals);
+        self.apply_goals();
         Ok(())
     }
 
     #[wasm_bindgen(js_name = clearGoal)]
     pub fn clear_goal(&mut self, joint: usize) -> Result<(), JsError> {
         self.goals.goals[joint_slot(joint)?] = None;
-        self.engine.set_goals(self.goals);
+        self.apply_goals();
         Ok(())
     }
 
@@ -290,7 +294,7 @@ impl Studio {
     pub fn clear_goals(&mut self) {
         self.goals = crate::intention::GoalSet::default();
         self.waypoints.clear();
-        self.engine.set_goals(self.goals);
+        self.apply_goals();
     }
 
     /// Keyboard steering: a desired heading in the world XY plane (need not be normalised); (0, 0) clears it.
@@ -298,7 +302,7 @@ impl Studio {
     pub fn set_heading(&mut self, x: f32, y: f32) {
         let d = glam::Vec2::new(x, y);
         self.goals.desired_heading_in_world = d.try_normalize();
-        self.engine.set_goals(self.goals);
+        self.apply_goals();
     }
 
     /// Appends a waypoint for the pelvis (shift-click); the character walks the queue in order.
@@ -327,7 +331,9 @@ impl Studio {
             )));
         }
         let frame = self.engine.frame() + frames.max(1) as u64;
-        self.engine.set_inbetween(crate::intention::InbetweenTarget { pose: target, frame });
+        let target = crate::intention::InbetweenTarget { pose: target, frame };
+        self.finish_goals = target.goals();
+        self.engine.set_inbetween(target);
         Ok(())
     }
 
@@ -442,7 +448,7 @@ impl Studio {
         }
         self.goals = goals;
         self.waypoints.clear();
-        self.engine.set_goals(self.goals);
+        self.apply_goals();
         Ok(())
     }
 
@@ -462,7 +468,7 @@ impl Studio {
         });
         self.goals = goals;
         self.waypoints.clear();
-        self.engine.set_goals(self.goals);
+        self.apply_goals();
     }
 
     /// In-betweening toward a keyframe's pose placed `ahead_m` in front of the character, facing its way,
@@ -512,6 +518,8 @@ impl Studio {
         let state = self.engine.state();
         let world_from_heading = glam::Quat::from_rotation_z(state.root.yaw);
         let intention = &self.engine.diagnostics().intention;
+        // Arrows start at the joints as shown (after finishing); their vectors are the model's input.
+        let shown = &self.finisher.pose().positions_in_world;
         let mut out = Vec::with_capacity(TOKEN_COUNT * 7);
         for t in 0..TOKEN_COUNT {
             if intention.mask[t] == 0.0 {
@@ -520,9 +528,9 @@ impl Studio {
             let feature = glam::Vec3::from_array(intention.tokens[t]);
             let (from, v) = if t == ORIENTATION_TOKEN {
                 // The token is (u.x − 1, u.y, 0) for the unit facing u.
-                (state.pelvis_in_world(), feature + glam::Vec3::X)
+                (shown[crate::skeleton::CanonicalJoint::Pelvis.index()], feature + glam::Vec3::X)
             } else {
-                (state.positions_in_world[crate::skeleton::CONTROLLABLE_JOINTS[t].index()], feature)
+                (shown[crate::skeleton::CONTROLLABLE_JOINTS[t].index()], feature)
             };
             let to = from + world_from_heading * v;
             out.push(t as f32);
@@ -567,13 +575,44 @@ impl Studio {
         }
         let start = performance_now();
         let frames = frames.max(1);
+        let dt_secs = 1.0 / self.engine.model().meta.fps;
         for _ in 0..frames {
-            self.engine.step();
+            let raw = self.engine.step();
+            self.finisher.finish(raw, &self.finish_goals, dt_secs);
             self.history.push(self.engine.state());
         }
         self.last_step_ms = (performance_now() - start) / frames as f64;
         self.publish();
         Ok(self.engine.frame() as f64)
+    }
+
+    /// Turns the finishing pass (foot locking, reach, holding still without a goal) on or off; off shows the
+    /// model's own motion.
+    #[wasm_bindgen(js_name = setFinishing)]
+    pub fn set_finishing(&mut self, on: bool) {
+        self.finisher.config.enabled = on;
+        self.finisher.reset(self.engine.pose());
+        self.apply_goals();
+        self.publish();
+    }
+
+    #[wasm_bindgen(getter)]
+    pub fn finishing(&self) -> bool {
+        self.finisher.config.enabled
+    }
+
+    /// What the finishing pass did in the last frame: [left planted, right planted (0/1), left lock weight, right
+    /// lock weight, reach weight × 6 (pelvis, left ankle, right ankle, head, left wrist, right wrist), pelvis
+    /// drop in metres].
+    #[wasm_bindgen(js_name = finishingReport)]
+    pub fn finishing_report(&self) -> Vec<f32> {
+        let r = self.finisher.report();
+        let mut out = Vec::with_capacity(11);
+        out.extend(r.planted.iter().map(|&p| if p { 1.0 } else { 0.0 }));
+        out.extend_from_slice(&r.lock_weight);
+        out.extend_from_slice(&r.reach_weight);
+        out.push(r.pelvis_drop_m);
+        out
     }
 
     #[wasm_bindgen(getter)]
@@ -624,8 +663,25 @@ impl Studio {
         Ok(MotionClip { motion, report_json })
     }
 
+    /// Sends the user's goals to the engine. With finishing on and no goal at all, the engine gets a pelvis goal
+    /// where the character stands (`finishing::hold_goals`): the model alone walks off.
+    fn apply_goals(&mut self) {
+        let hold = self.finisher.config.enabled && self.goals.is_empty() && self.waypoints.is_empty();
+        let goals = if hold { crate::finishing::hold_goals(self.finisher.pose()) } else { self.goals };
+        self.engine.set_goals(goals);
+        self.finish_goals = self.goals;
+    }
+
+    fn after_reset(&mut self) {
+        self.finisher.reset(self.engine.pose());
+        self.apply_goals();
+        self.history.clear();
+        self.history.push(self.engine.state());
+        self.publish();
+    }
+
     fn publish(&mut self) {
-        let pose = self.engine.pose();
+        let pose = self.finisher.pose();
         for (j, (p, q)) in pose.positions_in_world.iter().zip(&pose.rotations_in_world).enumerate() {
             self.positions[j * 3..j * 3 + 3].copy_from_slice(&p.to_array());
             self.rotations[j * 4..j * 4 + 4].copy_from_slice(&q.to_array());
@@ -828,7 +884,7 @@ impl View {
     /// Draws the studio's live pose, its goal markers and the pelvis trail.
     #[wasm_bindgen(js_name = drawStudio)]
     pub fn draw_studio(&mut self, studio: &Studio, show_skeleton: bool) -> Result<(), JsError> {
-        let pose = studio.engine.pose();
+        let pose = studio.finisher.pose();
         self.scene.pose.clone_from(pose);
         self.scene.show_character = self.has_character;
         self.scene.show_skeleton = show_skeleton || !self.has_character;

@@ -7,6 +7,10 @@ import { byId } from './dom';
 import { LivePlot } from './plots';
 import { SLOT_COLOURS } from './skeleton-view';
 
+/** Offsets into `Studio.finishingReport()` (wasm/src/web.rs): reach weights per goal slot, then the pelvis drop. */
+const FINISH_REACH = 4;
+const FINISH_DROP = 10;
+
 /** Simulation steps the plots span. */
 const PLOT_STEPS = 300;
 /** Repetitions of the RGF search the readout's cost averages over. */
@@ -68,6 +72,17 @@ export class Readouts {
       `chosen component k*: ${comp >= 0 ? comp : '–'}`,
       `Mahalanobis: ${Number.isFinite(d[DIAG.mahalanobis]) ? d[DIAG.mahalanobis].toFixed(2) : '–'}`,
       `waypoint: ${d[DIAG.waypoint]}   recovered steps: ${d[DIAG.recovered]}`,
+    ].join('\n');
+    // Layout of Studio.finishingReport(): planted L/R, lock weight L/R, reach weight per goal slot, pelvis drop.
+    const f = studio.finishingReport();
+    const reach = TOKEN_NAMES.slice(0, GOAL_SLOTS)
+      .map((name, slot) => [name, f[FINISH_REACH + slot]] as const)
+      .filter(([, w]) => w > 0)
+      .map(([name, w]) => `${name} ${w.toFixed(2)}`);
+    byId('finish-v').textContent = !studio.finishing ? 'off: the model\'s own motion' : [
+      `planted: left ${f[0] ? 'yes' : 'no'} (lock ${f[2].toFixed(2)}), right ${f[1] ? 'yes' : 'no'} (lock ${f[3].toFixed(2)})`,
+      `reach IK: ${reach.length ? reach.join(', ') : '–'}`,
+      `pelvis lowered: ${(f[FINISH_DROP] * 100).toFixed(1)} cm`,
     ].join('\n');
   }
 }
