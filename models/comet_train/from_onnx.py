@@ -21,6 +21,7 @@ import onnx
 import torch
 from onnx import numpy_helper
 
+from . import encoder_file
 from .model import DEFAULT_CONFIG, Comet
 
 
@@ -62,11 +63,14 @@ def decoder_weights(onnx_path: Path, model: Comet) -> dict[str, torch.Tensor]:
     return weights
 
 
-def checkpoint(onnx_path: Path, meta: dict, seed: int = 0) -> dict:
-    """A `last.pt` dictionary: the file's decoder, a fresh encoder (seeded), Adam's empty state."""
+def checkpoint(onnx_path: Path, meta: dict, seed: int = 0, encoder: Path | None = None) -> dict:
+    """A `last.pt` dictionary: the file's decoder, the encoder of `encoder` (an `encoder_file`) or a fresh one
+    (seeded), Adam's empty state."""
     torch.manual_seed(seed)
     model = Comet(model_config(meta))
     model.decoder.load_state_dict(decoder_weights(onnx_path, model))
+    if encoder is not None:
+        encoder_file.load(encoder, model.encoder, model.cfg)
     opt = torch.optim.Adam(model.parameters())  # train sets the learning rate every iteration
     training = meta.get("training") or {}
     state = {
@@ -85,18 +89,20 @@ def main(argv=None):
     p.add_argument("--meta", type=Path, help="its metadata; default: comet.json beside the ONNX file")
     p.add_argument("--out", required=True, type=Path, help="the run folder to write last.pt into")
     p.add_argument("--seed", type=int, default=0, help="seeds the fresh encoder")
+    p.add_argument("--encoder", type=Path, help="the encoder trained with this decoder (python -m comet_train.encoder_file); no warm-up needed")
     a = p.parse_args(argv)
     meta_path = a.meta or a.onnx.parent / "comet.json"
     if (a.out / "last.pt").exists():
         raise SystemExit(f"{a.out / 'last.pt'} exists; refusing to overwrite a run")
     try:
         meta = json.loads(meta_path.read_text())
-        ck = checkpoint(a.onnx, meta, a.seed)
-    except (OSError, json.JSONDecodeError, ModelFileError) as e:
+        ck = checkpoint(a.onnx, meta, a.seed, a.encoder)
+    except (OSError, json.JSONDecodeError, ModelFileError, ValueError) as e:
         raise SystemExit(f"cannot rebuild a checkpoint: {e}") from e
     a.out.mkdir(parents=True, exist_ok=True)
     torch.save(ck, a.out / "last.pt")
-    print(f"wrote {a.out / 'last.pt'}: the decoder of {a.onnx}, a fresh encoder, at {ck['state']['seconds'] / 60:.1f} training minutes")
+    which = f"the encoder of {a.encoder}" if a.encoder else "a fresh encoder"
+    print(f"wrote {a.out / 'last.pt'}: the decoder of {a.onnx}, {which}, at {ck['state']['seconds'] / 60:.1f} training minutes")
 
 
 if __name__ == "__main__":

@@ -640,3 +640,26 @@ def test_a_checkpoint_rebuilt_from_the_model_file_resumes_with_the_shipped_decod
     (broken.parent / "comet.json").write_text(dumps_f32(meta))
     with pytest.raises(SystemExit, match="cannot rebuild"):
         from_onnx.main(["--onnx", str(broken), "--out", str(tmp_path / "other")])
+
+
+def test_the_encoder_file_carries_the_trained_encoder_into_a_rebuilt_checkpoint(trained, tmp_path):
+    from comet_train import encoder_file, from_onnx
+
+    data, out, _ = trained
+    model, ck = export.load_model(out / "last.pt")
+    onnx_path = tmp_path / "model" / "comet.onnx"
+    onnx_path.parent.mkdir()
+    export.export_onnx(model.decoder, onnx_path)
+    meta = export.metadata(model, json.loads((data / "stats.json").read_text()), export.training_summary(ck, data))
+    (onnx_path.parent / "comet.json").write_text(dumps_f32(meta))
+    enc = tmp_path / "encoder.pt"
+    encoder_file.main(["--checkpoint", str(out / "last.pt"), "--out", str(enc)])
+    run = tmp_path / "run"
+    from_onnx.main(["--onnx", str(onnx_path), "--encoder", str(enc), "--out", str(run)])
+    rebuilt = torch.load(run / "last.pt", weights_only=False)["model"]
+    for k, v in model.encoder.state_dict().items():
+        # float16 storage: within half-precision rounding of the trained weights.
+        assert torch.allclose(rebuilt[f"encoder.{k}"], v, rtol=1e-3, atol=1e-4), k
+    # A file of another kind is refused with a message, not a traceback.
+    with pytest.raises(SystemExit, match="cannot rebuild"):
+        from_onnx.main(["--onnx", str(onnx_path), "--encoder", str(onnx_path), "--out", str(tmp_path / "other")])
