@@ -4,7 +4,7 @@
 
 use glam::Vec3;
 
-use crate::skeleton::{CanonicalJoint, JOINT_COUNT};
+use crate::skeleton::{CanonicalJoint, FOOT_JOINTS, JOINT_COUNT};
 
 /// The two joints of each foot (ankle, toes), left then right.
 pub const FEET: [[CanonicalJoint; 2]; 2] =
@@ -26,6 +26,32 @@ pub struct ContactThresholds {
 pub const DEFAULT_THRESHOLDS: ContactThresholds =
     ContactThresholds { enter_height_m: 0.04, exit_height_m: 0.07, enter_speed_m_per_s: 0.3, exit_speed_m_per_s: 0.6 };
 
+/// The importer's set, for finding the floor and planting feet on it ([`crate::ground`]): one band without
+/// hysteresis, under 5 cm and slower than 0.2 m/s. It runs on retargeted data whose floor is not yet known, and
+/// the median of its contact heights sets that floor, so a contact counts only while the foot is low and nearly
+/// still, with no hysteresis to carry it up a rising foot; the real-data retarget test measures planting with it.
+pub const PLANTING_THRESHOLDS: ContactThresholds =
+    ContactThresholds { enter_height_m: 0.05, exit_height_m: 0.05, enter_speed_m_per_s: 0.2, exit_speed_m_per_s: 0.2 };
+
+/// A source rig's ankle standing flat, for the shape of a synthesised toe: within 3 cm of its low height and
+/// slower than 0.2 m/s (heights here are above the ankle's own low, not the floor).
+pub const FLAT_FOOT_THRESHOLDS: ContactThresholds =
+    ContactThresholds { enter_height_m: 0.03, exit_height_m: 0.03, enter_speed_m_per_s: 0.2, exit_speed_m_per_s: 0.2 };
+
+/// The contact rule itself: whether a foot point at `height_m` above the floor, moving horizontally at
+/// `speed_m_per_s`, is in contact, given whether it was in contact the frame before. Non-finite input is never a
+/// contact.
+pub fn is_contact(was_in_contact: bool, height_m: f32, speed_m_per_s: f32, thresholds: ContactThresholds) -> bool {
+    let t = thresholds;
+    if !height_m.is_finite() || !speed_m_per_s.is_finite() {
+        false
+    } else if was_in_contact {
+        height_m <= t.exit_height_m && speed_m_per_s <= t.exit_speed_m_per_s
+    } else {
+        height_m < t.enter_height_m && speed_m_per_s < t.enter_speed_m_per_s
+    }
+}
+
 /// The lowest joint of foot `foot` (0 left, 1 right) in `frame`: its index and position.
 pub fn lowest_joint_of_foot(frame: &[Vec3; JOINT_COUNT], foot: usize) -> (usize, Vec3) {
     let [a, b] = FEET[foot.min(1)];
@@ -35,6 +61,23 @@ pub fn lowest_joint_of_foot(frame: &[Vec3; JOINT_COUNT], foot: usize) -> (usize,
     } else {
         (b.index(), pb)
     }
+}
+
+/// The lowest of the four foot joints in `frame` (the first in [`FOOT_JOINTS`] order on a tie): its
+/// index and position; "the lowest point of the body" of the foot-skate metrics.
+pub fn lowest_foot_joint(frame: &[Vec3; JOINT_COUNT]) -> (usize, Vec3) {
+    let mut best = FOOT_JOINTS[0].index();
+    for j in FOOT_JOINTS {
+        if frame[j.index()].z < frame[best].z {
+            best = j.index();
+        }
+    }
+    (best, frame[best])
+}
+
+/// Height of the lowest foot joint in `frame`; non-finite joints are skipped (infinity when none is finite).
+pub fn lowest_foot_height_m(frame: &[Vec3; JOINT_COUNT]) -> f32 {
+    FOOT_JOINTS.iter().map(|j| frame[j.index()].z).fold(f32::INFINITY, f32::min)
 }
 
 /// Streaming contact detection for both feet, one frame at a time (no allocation).
@@ -62,22 +105,19 @@ impl ContactDetector {
     /// Feeds the next frame (world positions, Z-up, `dt_secs` after the previous one) and returns the contact
     /// state of both feet. The first frame has no speed yet and decides by height alone.
     pub fn update(&mut self, frame: &[Vec3; JOINT_COUNT], dt_secs: f32) -> [bool; 2] {
-        let t = self.thresholds;
+        self.update_above_floor(frame, dt_secs, 0.0)
+    }
+
+    /// [`ContactDetector::update`] on a floor at `floor_z` instead of z = 0.
+    pub fn update_above_floor(&mut self, frame: &[Vec3; JOINT_COUNT], dt_secs: f32, floor_z: f32) -> [bool; 2] {
         let lowest = [lowest_joint_of_foot(frame, 0).1, lowest_joint_of_foot(frame, 1).1];
         for foot in 0..2 {
-            let height_m = lowest[foot].z;
+            let height_m = lowest[foot].z - floor_z;
             let speed_m_per_s = match self.previous {
                 Some(prev) if dt_secs > 0.0 => (lowest[foot] - prev[foot]).truncate().length() / dt_secs,
                 _ => 0.0,
             };
-            let contact = &mut self.in_contact[foot];
-            *contact = if !height_m.is_finite() || !speed_m_per_s.is_finite() {
-                false
-            } else if *contact {
-                height_m <= t.exit_height_m && speed_m_per_s <= t.exit_speed_m_per_s
-            } else {
-                height_m < t.enter_height_m && speed_m_per_s < t.enter_speed_m_per_s
-            };
+            self.in_contact[foot] = is_contact(self.in_contact[foot], height_m, speed_m_per_s, self.thresholds);
         }
         self.previous = Some(lowest);
         self.in_contact
@@ -89,6 +129,24 @@ pub fn label(frames: &[[Vec3; JOINT_COUNT]], fps: f32, thresholds: ContactThresh
     let mut detector = ContactDetector::new(thresholds);
     let dt_secs = 1.0 / fps.max(1e-6);
     frames.iter().map(|f| detector.update(f, dt_secs)).collect()
+}
+
+/// Contact labels of both feet of canonical-topology positions stored frame-major (`frames × JOINT_COUNT`),
+/// `dt_secs` apart, on a floor at `floor_z`: written to `out` (cleared first), one entry per frame.
+pub fn label_above_floor(
+    positions: &[Vec3],
+    dt_secs: f32,
+    floor_z: f32,
+    thresholds: ContactThresholds,
+    out: &mut Vec<[bool; 2]>,
+) {
+    out.clear();
+    let mut detector = ContactDetector::new(thresholds);
+    for chunk in positions.chunks_exact(JOINT_COUNT) {
+        if let Ok(frame) = <&[Vec3; JOINT_COUNT]>::try_from(chunk) {
+            out.push(detector.update_above_floor(frame, dt_secs, floor_z));
+        }
+    }
 }
 
 #[cfg(test)]

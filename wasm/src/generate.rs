@@ -6,11 +6,12 @@
 use glam::{Vec2, Vec3};
 use serde::Serialize;
 
+use crate::contact;
 use crate::engine::{Engine, History};
 use crate::intention::{Goal, GoalSequence, GoalSet, Waypoint};
 use crate::motion::Motion;
 use crate::rng::Rng;
-use crate::skeleton::{CanonicalJoint, CONTROLLABLE_JOINTS, FOOT_JOINTS};
+use crate::skeleton::{CanonicalJoint, CONTROLLABLE_JOINTS};
 
 /// What drives the character.
 #[derive(Clone, Debug)]
@@ -114,7 +115,7 @@ pub fn run(engine: &mut Engine, plan: &Plan, frames: usize) -> (Motion, Summary)
         summary.pelvis_height_min_m = summary.pelvis_height_min_m.min(pelvis.z);
         summary.pelvis_height_max_m = summary.pelvis_height_max_m.max(pelvis.z);
         height_sum += pelvis.z as f64;
-        let foot = FOOT_JOINTS.iter().map(|j| p[j.index()].z).fold(f32::INFINITY, f32::min);
+        let foot = contact::lowest_foot_height_m(&p);
         summary.lowest_foot_m = summary.lowest_foot_m.min(foot);
         under += usize::from(foot < -0.02);
         floating += usize::from(foot > 0.15);

@@ -132,4 +132,16 @@ mod tests {
         assert!(((half * Vec3::X).angle_between(Vec3::X) - std::f32::consts::FRAC_PI_4).abs() < 1e-4);
         assert_eq!(look_at(Quat::IDENTITY, Vec3::ZERO, Vec3::Y, 1.0), Quat::IDENTITY);
     }
+
+    #[test]
+    fn degenerate_two_bone_chains_keep_the_pole() {
+        let (start, end, pole) = (Vec3::ZERO, Vec3::new(0.0, 0.0, -0.5), Vec3::new(0.1, 0.0, -0.4));
+        // A zero-length, huge or non-finite bone leaves no reach range to clamp to (a panic natively, a trap in WASM).
+        for (l1, l2) in [(0.45, 0.0), (0.0, 0.45), (1e-7, 0.0), (f32::NAN, 0.4), (f32::INFINITY, 0.4), (9e30, 9e30)] {
+            assert_eq!(middle_joint(start, end, pole, l1, l2, 0.0), pole, "{l1} {l2}");
+        }
+        assert_eq!(middle_joint(Vec3::NAN, end, pole, 0.4, 0.4, 0.0), pole);
+        let knee = middle_joint(start, end, pole, 0.4, 0.4, 0.0);
+        assert!((knee.length() - 0.4).abs() < 1e-4 && (knee - end).length() > 0.39, "{knee}");
+    }
 }

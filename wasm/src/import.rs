@@ -12,8 +12,10 @@ use serde::Serialize;
 use crate::asf;
 use crate::bvh::{self, BvhInfo, ImportOptions};
 use crate::motion::Motion;
+use crate::ground::{self, Floor};
 use crate::retarget::{self, RigMapping};
-use crate::skeleton::{FOOT_JOINTS, JOINT_COUNT};
+
+pub use crate::ground::lowest_foot_heights;
 
 /// Largest motion file we read from disk (the input budget's; the parsers check their text too).
 pub const MAX_FILE_BYTES: u64 = crate::limits::MAX_FILE_BYTES as u64;
@@ -183,27 +185,11 @@ pub fn drop_calibration_frame(motion: Motion) -> (Motion, bool) {
     }
 }
 
-/// Shifts a canonical motion vertically so its lowest joint over the whole clip touches z = 0 (A.3).
+/// Shifts a motion vertically so its lowest joint over the whole clip touches z = 0 (A.3):
+/// [`ground::reground`] on [`Floor::LowestJoint`], by value.
 pub fn reground(mut motion: Motion) -> Motion {
-    let positions = motion.world_positions();
-    let lowest = positions.iter().map(|p| p.z).filter(|z| z.is_finite()).fold(f32::INFINITY, f32::min);
-    if lowest.is_finite() {
-        let n = motion.joint_count();
-        for frame in 0..motion.frame_count {
-            motion.local_translations[frame * n].z -= lowest;
-        }
-    }
+    ground::reground(&mut motion, Floor::LowestJoint);
     motion
-}
-
-/// The lowest foot joint's height, per frame, of a canonical motion.
-pub fn lowest_foot_heights(motion: &Motion) -> Vec<f32> {
-    debug_assert_eq!(motion.joint_count(), JOINT_COUNT);
-    let positions = motion.world_positions();
-    positions
-        .chunks_exact(JOINT_COUNT)
-        .map(|frame| FOOT_JOINTS.iter().map(|j| frame[j.index()].z).fold(f32::INFINITY, f32::min))
-        .collect()
 }
 
 /// The report of `comet bvh-info`.

@@ -12,6 +12,7 @@ pub mod feedback;
 pub mod generate;
 pub mod gltf_motion;
 pub mod gmm;
+pub mod ground;
 pub mod ik;
 pub mod import;
 pub mod intention;

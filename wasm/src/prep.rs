@@ -10,10 +10,11 @@ use std::sync::Mutex;
 
 use serde::Serialize;
 
+use crate::contact;
 use crate::features::{self, Standardisation, DELTA_DIM, POSE_DIM};
 use crate::import;
 use crate::npy;
-use crate::skeleton::{CanonicalJoint, FOOT_JOINTS, JOINT_COUNT};
+use crate::skeleton::{CanonicalJoint, JOINT_COUNT};
 
 pub const FPS: f32 = 30.0;
 /// Window length: the 8-s receptive field of the paper's Transformer (A.3).
@@ -150,9 +151,7 @@ fn prepare_clip(path: &Path) -> ClipOutcome {
     let states = features::states_from_motion(&motion);
     let lifted = states
         .iter()
-        .filter(|s| {
-            FOOT_JOINTS.iter().map(|j| s.positions_in_world[j.index()].z).fold(f32::INFINITY, f32::min) > LIFT_HEIGHT_M
-        })
+        .filter(|s| contact::lowest_foot_height_m(&s.positions_in_world) > LIFT_HEIGHT_M)
         .count();
     let lift_fraction = lifted as f32 / states.len() as f32;
     if lift_fraction > MAX_LIFT_FRACTION {

@@ -10,6 +10,7 @@
 
 use glam::{Quat, Vec3};
 
+use crate::contact;
 use crate::skeleton::{CanonicalJoint, FOOT_JOINTS, JOINT_COUNT};
 
 pub const SUCCESS_RADIUS_M: f32 = 0.10;
@@ -44,16 +45,6 @@ pub fn reach(frames: &[[Vec3; JOINT_COUNT]], joint: CanonicalJoint, goal: Vec3) 
     Reach { success: first_success_frame.is_some(), min_distance_m, first_success_frame }
 }
 
-fn lowest_foot(frame: &[Vec3; JOINT_COUNT]) -> usize {
-    let mut best = FOOT_JOINTS[0].index();
-    for j in FOOT_JOINTS {
-        if frame[j.index()].z < frame[best].z {
-            best = j.index();
-        }
-    }
-    best
-}
-
 /// FS: the fraction of frame transitions in which the lowest foot joint (chosen at the later frame) moves more
 /// than 0.667 cm horizontally, the threshold scaled from 30 fps to `fps`.
 pub fn foot_skate(frames: &[[Vec3; JOINT_COUNT]], fps: f32) -> f32 {
@@ -64,7 +55,7 @@ pub fn foot_skate(frames: &[[Vec3; JOINT_COUNT]], fps: f32) -> f32 {
     let sliding = frames
         .windows(2)
         .filter(|w| {
-            let j = lowest_foot(&w[1]);
+            let j = contact::lowest_foot_joint(&w[1]).0;
             (w[1][j] - w[0][j]).truncate().length() > threshold
         })
         .count();
