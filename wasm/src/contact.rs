@@ -75,7 +75,7 @@ pub fn lowest_foot_joint(frame: &[Vec3; JOINT_COUNT]) -> (usize, Vec3) {
     (best, frame[best])
 }
 
-/// Height of the lowest foot joint in `frame`; non-finite joints are skipped (infinity when none is finite).
+/// Height of the lowest foot joint in `frame`; NaN joints are skipped (infinity when all are NaN).
 pub fn lowest_foot_height_m(frame: &[Vec3; JOINT_COUNT]) -> f32 {
     FOOT_JOINTS.iter().map(|j| frame[j.index()].z).fold(f32::INFINITY, f32::min)
 }

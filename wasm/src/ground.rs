@@ -63,11 +63,9 @@ fn for_each_contact(
     contact::label_above_floor(positions, frame_time_secs.max(1e-6), floor_z, PLANTING_THRESHOLDS, &mut labels);
     for (f, (chunk, planted)) in positions.chunks_exact(JOINT_COUNT).zip(&labels).enumerate().skip(1) {
         let Ok(frame) = <&[Vec3; JOINT_COUNT]>::try_from(chunk) else { continue };
-        for foot in 0..2 {
-            if planted[foot] {
-                let (joint, position) = lowest_joint_of_foot(frame, foot);
-                visit(f, foot, joint, position);
-            }
+        for (foot, _) in planted.iter().enumerate().filter(|(_, &planted)| planted) {
+            let (joint, position) = lowest_joint_of_foot(frame, foot);
+            visit(f, foot, joint, position);
         }
     }
 }

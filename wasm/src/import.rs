@@ -11,8 +11,8 @@ use serde::Serialize;
 
 use crate::asf;
 use crate::bvh::{self, BvhInfo, ImportOptions};
-use crate::motion::Motion;
 use crate::ground::{self, Floor};
+use crate::motion::Motion;
 use crate::retarget::{self, RigMapping};
 
 pub use crate::ground::lowest_foot_heights;

@@ -149,10 +149,7 @@ fn prepare_clip(path: &Path) -> ClipOutcome {
         };
     }
     let states = features::states_from_motion(&motion);
-    let lifted = states
-        .iter()
-        .filter(|s| contact::lowest_foot_height_m(&s.positions_in_world) > LIFT_HEIGHT_M)
-        .count();
+    let lifted = states.iter().filter(|s| contact::lowest_foot_height_m(&s.positions_in_world) > LIFT_HEIGHT_M).count();
     let lift_fraction = lifted as f32 / states.len() as f32;
     if lift_fraction > MAX_LIFT_FRACTION {
         return ClipOutcome::Dropped {
