@@ -13,6 +13,7 @@ pub mod finishing;
 pub mod generate;
 pub mod gltf_motion;
 pub mod gmm;
+pub mod ground;
 pub mod ik;
 pub mod import;
 pub mod intention;
