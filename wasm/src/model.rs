@@ -4,19 +4,18 @@
 //! Exact shortcuts (no approximation): inactive intention tokens are never keys, so their rows are never
 //! computed; the last layer computes only the z row that the head reads.
 
-use std::collections::HashMap;
-
 use serde::{Deserialize, Serialize};
 
 use crate::features::{DELTA_DIM, POSE_DIM};
 use crate::intention::{Intention, TOKEN_COUNT, TOKEN_DIM};
-use crate::nn::{self, Dense, LayerNorm};
-use crate::onnx::{self, OnnxError, Tensor};
+use crate::nn::{
+    self, AttentionScratch, Dense, LayerNorm, SeededWeights, SelfAttention, WeightError, WeightSource, Weights,
+};
+use crate::onnx::{OnnxError, OnnxWeights};
 
 pub const LATENT_DIM: usize = 64;
 /// Token slots: z, pose, 6 joints, orientation.
 pub const SLOTS: usize = 2 + TOKEN_COUNT;
-const LAYER_NORM_EPS: f32 = 1e-5;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
@@ -24,10 +23,8 @@ pub enum ModelError {
     Onnx(#[from] OnnxError),
     #[error("comet.json: {0}")]
     Metadata(String),
-    #[error("the model file lacks the weight `{0}`")]
-    MissingWeight(String),
-    #[error("weight `{name}` has shape {got:?}, expected {expected:?}")]
-    WeightShape { name: String, expected: Vec<usize>, got: Vec<usize> },
+    #[error("{0}")]
+    Weight(#[from] WeightError),
     #[error("unsupported architecture: {0}")]
     Architecture(String),
 }
@@ -80,21 +77,43 @@ pub struct Metadata {
     pub stats: Stats,
 }
 
+/// One residual pair of the pose MLP: `x += fc2(gelu(fc1(norm(x))))`.
 struct Block {
     norm: LayerNorm,
     fc1: Dense,
     fc2: Dense,
 }
 
+impl Block {
+    fn load(mut weights: Weights<'_>, width: usize) -> Result<Block, WeightError> {
+        Ok(Block {
+            norm: LayerNorm::load(weights.pp("norm"), width)?,
+            fc1: Dense::load(weights.pp("fc1"), width, width)?,
+            fc2: Dense::load(weights.pp("fc2"), width, width)?,
+        })
+    }
+}
+
+/// One pre-norm Transformer layer: `x += attn(norm1(x))`, then `x += ffn2(gelu(ffn1(norm2(x))))`.
 struct Layer {
     norm1: LayerNorm,
-    q: Dense,
-    k: Dense,
-    v: Dense,
-    out: Dense,
+    attention: SelfAttention,
     norm2: LayerNorm,
     ffn1: Dense,
     ffn2: Dense,
+}
+
+impl Layer {
+    fn load(mut weights: Weights<'_>, a: &Architecture) -> Result<Layer, WeightError> {
+        let d = a.d_model;
+        Ok(Layer {
+            norm1: LayerNorm::load(weights.pp("norm1"), d)?,
+            attention: SelfAttention::load(weights.pp("attn"), d, a.heads)?,
+            norm2: LayerNorm::load(weights.pp("norm2"), d)?,
+            ffn1: Dense::load(weights.pp("ffn1"), d, a.ffn)?,
+            ffn2: Dense::load(weights.pp("ffn2"), a.ffn, d)?,
+        })
+    }
 }
 
 /// Preallocated activations: one decoder step touches only these.
@@ -104,11 +123,7 @@ struct Scratch {
     mlp_g: Vec<f32>,
     x: Vec<f32>,
     n: Vec<f32>,
-    q: Vec<f32>,
-    k: Vec<f32>,
-    v: Vec<f32>,
-    attended: Vec<f32>,
-    scores: Vec<f32>,
+    attention: AttentionScratch,
     ffn: Vec<f32>,
     row: Vec<f32>,
     active_slots: [usize; SLOTS],
@@ -129,38 +144,13 @@ pub struct Decoder {
     scratch: Scratch,
 }
 
-struct Weights(HashMap<String, Tensor>);
-
-impl Weights {
-    fn take(&mut self, name: &str, expected: &[usize]) -> Result<Vec<f32>, ModelError> {
-        let t = self.0.remove(name).ok_or_else(|| ModelError::MissingWeight(name.to_string()))?;
-        if t.dims != expected {
-            return Err(ModelError::WeightShape { name: name.into(), expected: expected.to_vec(), got: t.dims });
-        }
-        Ok(t.data)
-    }
-
-    fn dense(&mut self, prefix: &str, inputs: usize, outputs: usize) -> Result<Dense, ModelError> {
-        let weight = self.take(&format!("{prefix}.weight"), &[outputs, inputs])?;
-        let bias = self.take(&format!("{prefix}.bias"), &[outputs])?;
-        Ok(Dense::new(inputs, outputs, &weight, &bias))
-    }
-
-    fn norm(&mut self, prefix: &str, width: usize) -> Result<LayerNorm, ModelError> {
-        Ok(LayerNorm {
-            gamma: self.take(&format!("{prefix}.weight"), &[width])?,
-            beta: self.take(&format!("{prefix}.bias"), &[width])?,
-            eps: LAYER_NORM_EPS,
-        })
-    }
-}
-
 impl Decoder {
     pub fn from_onnx(onnx_bytes: &[u8], meta: &Metadata) -> Result<Decoder, ModelError> {
-        Decoder::from_initializers(onnx::initializers(onnx_bytes)?, meta)
+        Decoder::load(&mut OnnxWeights::read(onnx_bytes)?, meta)
     }
 
-    pub fn from_initializers(initializers: HashMap<String, Tensor>, meta: &Metadata) -> Result<Decoder, ModelError> {
+    /// The decoder of `meta`'s architecture with its weights from `source` (the names of `models/FORMAT.md`).
+    pub fn load(source: &mut dyn WeightSource, meta: &Metadata) -> Result<Decoder, ModelError> {
         let a = meta.architecture.clone();
         if a.pose_dim != POSE_DIM || a.delta_dim != DELTA_DIM || a.latent_dim != LATENT_DIM {
             return Err(ModelError::Architecture(format!(
@@ -175,38 +165,22 @@ impl Decoder {
             )));
         }
         let (d, w) = (a.d_model, a.mlp_width);
-        let mut weights = Weights(initializers);
-        let z_embed = weights.dense("z_embed", a.latent_dim, d)?;
-        let mlp_input = weights.dense("pose_mlp.input", a.pose_dim, w)?;
+        let mut weights = Weights::new(source);
+        let z_embed = Dense::load(weights.pp("z_embed"), a.latent_dim, d)?;
+        let mut pose_mlp = weights.pp("pose_mlp");
+        let mlp_input = Dense::load(pose_mlp.pp("input"), a.pose_dim, w)?;
         let blocks = (0..(a.mlp_layers - 2) / 2)
-            .map(|i| {
-                Ok(Block {
-                    norm: weights.norm(&format!("pose_mlp.blocks.{i}.norm"), w)?,
-                    fc1: weights.dense(&format!("pose_mlp.blocks.{i}.fc1"), w, w)?,
-                    fc2: weights.dense(&format!("pose_mlp.blocks.{i}.fc2"), w, w)?,
-                })
-            })
-            .collect::<Result<Vec<_>, ModelError>>()?;
-        let mlp_norm = weights.norm("pose_mlp.norm", w)?;
-        let mlp_output = weights.dense("pose_mlp.output", w, d)?;
-        let intention = weights.dense("transformer.intention", TOKEN_DIM, d)?;
+            .map(|i| Block::load(pose_mlp.pp("blocks").pp(i), w))
+            .collect::<Result<Vec<_>, WeightError>>()?;
+        let mlp_norm = LayerNorm::load(pose_mlp.pp("norm"), w)?;
+        let mlp_output = Dense::load(pose_mlp.pp("output"), w, d)?;
+        let mut transformer = weights.pp("transformer");
+        let intention = Dense::load(transformer.pp("intention"), TOKEN_DIM, d)?;
         let layers = (0..a.transformer_layers)
-            .map(|l| {
-                let p = format!("transformer.layers.{l}");
-                Ok(Layer {
-                    norm1: weights.norm(&format!("{p}.norm1"), d)?,
-                    q: weights.dense(&format!("{p}.attn.q"), d, d)?,
-                    k: weights.dense(&format!("{p}.attn.k"), d, d)?,
-                    v: weights.dense(&format!("{p}.attn.v"), d, d)?,
-                    out: weights.dense(&format!("{p}.attn.out"), d, d)?,
-                    norm2: weights.norm(&format!("{p}.norm2"), d)?,
-                    ffn1: weights.dense(&format!("{p}.ffn1"), d, a.ffn)?,
-                    ffn2: weights.dense(&format!("{p}.ffn2"), a.ffn, d)?,
-                })
-            })
-            .collect::<Result<Vec<_>, ModelError>>()?;
-        let final_norm = weights.norm("transformer.norm", d)?;
-        let head = weights.dense("head", d, a.delta_dim)?;
+            .map(|l| Layer::load(transformer.pp("layers").pp(l), &a))
+            .collect::<Result<Vec<_>, WeightError>>()?;
+        let final_norm = LayerNorm::load(transformer.pp("norm"), d)?;
+        let head = Dense::load(weights.pp("head"), d, a.delta_dim)?;
         if meta.slot_encoding.len() != SLOTS || meta.slot_encoding.iter().any(|r| r.len() != d) {
             return Err(ModelError::Metadata(format!("slot_encoding must be {SLOTS} × {d}")));
         }
@@ -217,11 +191,7 @@ impl Decoder {
             mlp_g: vec![0.0; w],
             x: vec![0.0; SLOTS * d],
             n: vec![0.0; SLOTS * d],
-            q: vec![0.0; SLOTS * d],
-            k: vec![0.0; SLOTS * d],
-            v: vec![0.0; SLOTS * d],
-            attended: vec![0.0; SLOTS * d],
-            scores: vec![0.0; SLOTS],
+            attention: AttentionScratch::new(d, SLOTS),
             ffn: vec![0.0; a.ffn],
             row: vec![0.0; d],
             active_slots: [0; SLOTS],
@@ -298,40 +268,16 @@ impl Decoder {
             }
         }
 
-        let heads = self.arch.heads;
-        let head_dim = d / heads;
-        let scale = 1.0 / (head_dim as f32).sqrt();
         let last = self.layers.len().saturating_sub(1);
         for (l, layer) in self.layers.iter().enumerate() {
             let query_rows = if l == last { 1 } else { active };
             for r in 0..active {
                 layer.norm1.forward(&mut s.n[r * d..(r + 1) * d], &s.x[r * d..(r + 1) * d]);
-                let n = &s.n[r * d..(r + 1) * d];
-                layer.k.forward(&mut s.k[r * d..(r + 1) * d], n);
-                layer.v.forward(&mut s.v[r * d..(r + 1) * d], n);
-                if r < query_rows {
-                    layer.q.forward(&mut s.q[r * d..(r + 1) * d], n);
-                }
             }
+            layer.attention.project(&mut s.attention, &s.n[..active * d], active, query_rows);
             for r in 0..query_rows {
-                for h in 0..heads {
-                    let c0 = h * head_dim;
-                    let q = &s.q[r * d + c0..r * d + c0 + head_dim];
-                    for c in 0..active {
-                        s.scores[c] = nn::scalar::dot(q, &s.k[c * d + c0..c * d + c0 + head_dim]) * scale;
-                    }
-                    nn::softmax_in_place(&mut s.scores[..active]);
-                    let out = &mut s.attended[r * d + c0..r * d + c0 + head_dim];
-                    out.fill(0.0);
-                    for c in 0..active {
-                        let a = s.scores[c];
-                        for (o, v) in out.iter_mut().zip(&s.v[c * d + c0..c * d + c0 + head_dim]) {
-                            *o += a * v;
-                        }
-                    }
-                }
                 let x = &mut s.x[r * d..(r + 1) * d];
-                layer.out.forward_add(x, &s.attended[r * d..(r + 1) * d]);
+                layer.attention.forward_add(x, &mut s.attention, r, active);
                 layer.norm2.forward(&mut s.row, x);
                 layer.ffn1.forward(&mut s.ffn, &s.row);
                 nn::gelu_in_place(&mut s.ffn);
@@ -386,7 +332,7 @@ pub struct Model {
 impl Model {
     pub fn load(onnx_bytes: &[u8], metadata_json: &str) -> Result<Model, ModelError> {
         let meta: Metadata = serde_json::from_str(metadata_json).map_err(|e| ModelError::Metadata(e.to_string()))?;
-        Model::from_parts(onnx::initializers(onnx_bytes)?, meta)
+        Model::from_parts(&mut OnnxWeights::read(onnx_bytes)?, meta)
     }
 
     /// An untrained model with Table 1's architecture and seeded random weights (small, so rollouts stay
@@ -403,46 +349,7 @@ impl Model {
             mlp_layers: 16,
             mlp_width: 256,
         };
-        let mut rng = crate::rng::Rng::new(seed);
-        let mut weights = HashMap::new();
-        let mut add = |name: String, dims: Vec<usize>, scale: f32, offset: f32| {
-            let n: usize = dims.iter().product();
-            let mut data = vec![0.0; n];
-            rng.fill_normal(&mut data);
-            data.iter_mut().for_each(|v| *v = *v * scale + offset);
-            weights.insert(name, Tensor { dims, data });
-        };
-        let dense = |add: &mut dyn FnMut(String, Vec<usize>, f32, f32), p: &str, i: usize, o: usize| {
-            add(format!("{p}.weight"), vec![o, i], 0.5 / (i as f32).sqrt(), 0.0);
-            add(format!("{p}.bias"), vec![o], 0.01, 0.0);
-        };
-        let norm = |add: &mut dyn FnMut(String, Vec<usize>, f32, f32), p: &str, w: usize| {
-            add(format!("{p}.weight"), vec![w], 0.05, 1.0);
-            add(format!("{p}.bias"), vec![w], 0.01, 0.0);
-        };
-        let (d, w) = (arch.d_model, arch.mlp_width);
-        dense(&mut add, "z_embed", LATENT_DIM, d);
-        dense(&mut add, "pose_mlp.input", POSE_DIM, w);
-        for i in 0..(arch.mlp_layers - 2) / 2 {
-            norm(&mut add, &format!("pose_mlp.blocks.{i}.norm"), w);
-            dense(&mut add, &format!("pose_mlp.blocks.{i}.fc1"), w, w);
-            dense(&mut add, &format!("pose_mlp.blocks.{i}.fc2"), w, w);
-        }
-        norm(&mut add, "pose_mlp.norm", w);
-        dense(&mut add, "pose_mlp.output", w, d);
-        dense(&mut add, "transformer.intention", TOKEN_DIM, d);
-        for l in 0..arch.transformer_layers {
-            let p = format!("transformer.layers.{l}");
-            norm(&mut add, &format!("{p}.norm1"), d);
-            for m in ["q", "k", "v", "out"] {
-                dense(&mut add, &format!("{p}.attn.{m}"), d, d);
-            }
-            norm(&mut add, &format!("{p}.norm2"), d);
-            dense(&mut add, &format!("{p}.ffn1"), d, arch.ffn);
-            dense(&mut add, &format!("{p}.ffn2"), arch.ffn, d);
-        }
-        norm(&mut add, "transformer.norm", d);
-        dense(&mut add, "head", d, DELTA_DIM);
+        let d = arch.d_model;
         let slot_encoding = (0..SLOTS)
             .map(|s| {
                 (0..d)
@@ -463,13 +370,13 @@ impl Model {
             delta_constant: Some(Vec::new()),
         };
         let meta = Metadata { feature_layout_version: 1, fps: 30.0, architecture: arch, slot_encoding, stats };
-        match Model::from_parts(weights, meta) {
+        match Model::from_parts(&mut SeededWeights::new(seed), meta) {
             Ok(m) => m,
             Err(e) => unreachable!("the untrained model is built to match its own architecture: {e}"),
         }
     }
 
-    fn from_parts(initializers: HashMap<String, Tensor>, meta: Metadata) -> Result<Model, ModelError> {
+    fn from_parts(source: &mut dyn WeightSource, meta: Metadata) -> Result<Model, ModelError> {
         let st = &meta.stats;
         if st.pose_mean.len() != POSE_DIM
             || st.pose_std.len() != POSE_DIM
@@ -485,7 +392,7 @@ impl Model {
         if let Some(&bad) = delta_constant.iter().find(|&&i| i >= DELTA_DIM) {
             return Err(ModelError::Metadata(format!("constant δ channel {bad} is out of range")));
         }
-        let decoder = Decoder::from_initializers(initializers, &meta)?;
+        let decoder = Decoder::load(source, &meta)?;
         Ok(Model {
             decoder,
             meta,

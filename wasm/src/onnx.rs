@@ -1,7 +1,10 @@
 //! ONNX file reading: just enough protobuf to take the named float initializers (the weights) out of the
-//! exported decoder (`models/FORMAT.md`, "Model file"), so the runtime loads the same file onnxruntime runs.
+//! exported decoder (`models/FORMAT.md`, "Model file"), so the runtime loads the same file onnxruntime runs;
+//! [`OnnxWeights`] hands them to the decoder's blocks as a weight source.
 
 use std::collections::HashMap;
+
+use crate::nn::{Init, WeightError, WeightSource};
 
 /// Largest model file accepted (ours is a few MB).
 pub const MAX_MODEL_BYTES: usize = 256 * 1024 * 1024;
@@ -154,6 +157,33 @@ pub fn initializers(bytes: &[u8]) -> Result<HashMap<String, Tensor>, OnnxError> 
     Ok(out)
 }
 
+/// The float initializers of an ONNX file as a [`WeightSource`]: each tensor is handed out once, checked against
+/// the shape the asking block expects.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct OnnxWeights(HashMap<String, Tensor>);
+
+impl OnnxWeights {
+    pub fn read(bytes: &[u8]) -> Result<OnnxWeights, OnnxError> {
+        Ok(OnnxWeights(initializers(bytes)?))
+    }
+}
+
+impl From<HashMap<String, Tensor>> for OnnxWeights {
+    fn from(initializers: HashMap<String, Tensor>) -> OnnxWeights {
+        OnnxWeights(initializers)
+    }
+}
+
+impl WeightSource for OnnxWeights {
+    fn tensor(&mut self, name: &str, dims: &[usize], _init: Init) -> Result<Vec<f32>, WeightError> {
+        let t = self.0.remove(name).ok_or_else(|| WeightError::Missing(name.to_string()))?;
+        if t.dims != dims {
+            return Err(WeightError::Shape { name: name.into(), expected: dims.to_vec(), got: t.dims });
+        }
+        Ok(t.data)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -197,6 +227,19 @@ mod tests {
         let inits = initializers(&model).unwrap();
         assert_eq!(inits["w"].dims, vec![2, 3]);
         assert_eq!(inits["w"].data, vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.0]);
+    }
+
+    #[test]
+    fn the_weight_source_checks_names_and_shapes_and_hands_each_tensor_out_once() {
+        let tensor = Tensor { dims: vec![2, 3], data: (0..6).map(|i| i as f32).collect() };
+        let mut source = OnnxWeights::from(HashMap::from([("w".to_string(), tensor.clone()), ("v".into(), tensor)]));
+        assert_eq!(source.tensor("b", &[2], Init::SHIFT), Err(WeightError::Missing("b".into())));
+        assert_eq!(source.tensor("w", &[2, 3], Init::SHIFT).unwrap()[5], 5.0);
+        assert_eq!(source.tensor("w", &[2, 3], Init::SHIFT), Err(WeightError::Missing("w".into())));
+        assert_eq!(
+            source.tensor("v", &[3, 2], Init::SHIFT),
+            Err(WeightError::Shape { name: "v".into(), expected: vec![3, 2], got: vec![2, 3] })
+        );
     }
 
     #[test]

@@ -1,14 +1,33 @@
-//! Neural-network kernels for the decoder step (supplementary B.1): dense layers, LayerNorm, exact GELU and
-//! softmax on single rows. A scalar reference (`scalar`), a wasm `simd128` path (`simd128`) and an x86_64 path
-//! (`x86`: SSE, or AVX2 + FMA when the CPU has them), each for `f32` and bfloat16 weights; the model wiring
-//! lives in `model.rs`. Every kernel writes
-//! into caller-owned buffers: nothing allocates.
+//! Neural-network kernels and blocks for the decoder step (supplementary B.1, Table 1): dense layers, LayerNorm,
+//! exact GELU, softmax and multi-head self-attention ([`attention`]) on single rows, each block loaded by name
+//! from a weight source ([`weights`]). A scalar reference (`scalar`), a wasm `simd128` path (`simd128`) and an
+//! x86_64 path (`x86`: SSE, or AVX2 + FMA when the CPU has them); [`cpu`] is the one this build runs. The model
+//! wiring lives in `model.rs`. Every kernel writes into caller-owned buffers: nothing allocates.
 
+pub mod attention;
 pub mod scalar;
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
 pub mod simd128;
+pub mod weights;
 #[cfg(target_arch = "x86_64")]
 pub mod x86;
+
+pub use attention::{AttentionScratch, SelfAttention};
+pub use weights::{Init, SeededWeights, WeightError, WeightSource, Weights};
+
+#[cfg(not(any(all(target_arch = "wasm32", target_feature = "simd128"), target_arch = "x86_64")))]
+pub use scalar as cpu;
+/// The kernels this build runs, chosen here once (candle's `CurrentCpu`): wasm `simd128` where the module is
+/// built with it, SSE or AVX2 + FMA on x86_64, the scalar reference elsewhere. Every backend offers the same
+/// functions (`dense_packed`, `dense_packed_bf16`, `dot`, `add_scaled`, `layer_norm`, `softmax_in_place`,
+/// `gelu_in_place`), re-exporting the scalar ones it has no faster version of.
+#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+pub use simd128 as cpu;
+#[cfg(target_arch = "x86_64")]
+pub use x86 as cpu;
+
+/// PyTorch's `LayerNorm` default.
+pub const LAYER_NORM_EPS: f32 = 1e-5;
 
 /// Output rows per weight panel of the packed layout.
 pub const PANEL_ROWS: usize = 8;
@@ -57,6 +76,13 @@ pub fn is_bf16(w: f32) -> bool {
 }
 
 impl Dense {
+    /// `prefix.weight` (`[outputs][inputs]`) and `prefix.bias` (`[outputs]`) from `weights`.
+    pub fn load(mut weights: Weights<'_>, inputs: usize, outputs: usize) -> Result<Dense, WeightError> {
+        let weight = weights.get("weight", &[outputs, inputs], Init::dense_weight(inputs))?;
+        let bias = weights.get("bias", &[outputs], Init::SHIFT)?;
+        Ok(Dense::new(inputs, outputs, &weight, &bias))
+    }
+
     /// Packs `weight` (`[outputs][inputs]`, row-major) and `bias` (`[outputs]`); missing entries read as zero.
     pub fn new(inputs: usize, outputs: usize, weight: &[f32], bias: &[f32]) -> Dense {
         let chunks = inputs.div_ceil(CHUNK);
@@ -134,22 +160,8 @@ impl Dense {
         let out = &mut out[..self.outputs];
         let x = &x[..self.inputs];
         match &self.packed {
-            Packed::F32(w) => {
-                #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
-                simd128::dense_packed(out, w, &self.bias, x, add);
-                #[cfg(target_arch = "x86_64")]
-                x86::dense_packed(out, w, &self.bias, x, add);
-                #[cfg(not(any(all(target_arch = "wasm32", target_feature = "simd128"), target_arch = "x86_64")))]
-                scalar::dense_packed(out, w, &self.bias, x, add);
-            }
-            Packed::Bf16(w) => {
-                #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
-                simd128::dense_packed_bf16(out, w, &self.bias, x, add);
-                #[cfg(target_arch = "x86_64")]
-                x86::dense_packed_bf16(out, w, &self.bias, x, add);
-                #[cfg(not(any(all(target_arch = "wasm32", target_feature = "simd128"), target_arch = "x86_64")))]
-                scalar::dense_packed_bf16(out, w, &self.bias, x, add);
-            }
+            Packed::F32(w) => cpu::dense_packed(out, w, &self.bias, x, add),
+            Packed::Bf16(w) => cpu::dense_packed_bf16(out, w, &self.bias, x, add),
         }
     }
 
@@ -173,7 +185,7 @@ impl Dense {
     }
 }
 
-/// LayerNorm parameters (PyTorch `LayerNorm`, eps 1e-5).
+/// LayerNorm parameters (PyTorch `LayerNorm`, eps [`LAYER_NORM_EPS`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct LayerNorm {
     pub gamma: Vec<f32>,
@@ -182,22 +194,21 @@ pub struct LayerNorm {
 }
 
 impl LayerNorm {
+    /// `prefix.weight` (the gain γ) and `prefix.bias` (the shift β), both `[width]`, from `weights`.
+    pub fn load(mut weights: Weights<'_>, width: usize) -> Result<LayerNorm, WeightError> {
+        let gamma = weights.get("weight", &[width], Init::GAIN)?;
+        let beta = weights.get("bias", &[width], Init::SHIFT)?;
+        Ok(LayerNorm { gamma, beta, eps: LAYER_NORM_EPS })
+    }
+
     #[inline]
     pub fn forward(&self, out: &mut [f32], x: &[f32]) {
-        scalar::layer_norm(out, x, &self.gamma, &self.beta, self.eps);
+        cpu::layer_norm(out, x, &self.gamma, &self.beta, self.eps);
     }
 }
 
-pub use scalar::softmax_in_place;
-
 /// Exact GELU in place ([`scalar::gelu_in_place`]; four lanes at a time in wasm `simd128`, bit-identical).
-#[inline]
-pub fn gelu_in_place(x: &mut [f32]) {
-    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
-    simd128::gelu_in_place(x);
-    #[cfg(not(all(target_arch = "wasm32", target_feature = "simd128")))]
-    scalar::gelu_in_place(x);
-}
+pub use cpu::gelu_in_place;
 
 #[cfg(test)]
 mod tests {

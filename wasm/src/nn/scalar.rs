@@ -17,6 +17,8 @@ pub fn dense_add(out: &mut [f32], weight: &[f32], bias: &[f32], x: &[f32]) {
     }
 }
 
+/// `Σ a[i] b[i]` with eight independent partial sums; the vector paths keep this order of operations, so they
+/// give the same bits.
 #[inline]
 pub fn dot(a: &[f32], b: &[f32]) -> f32 {
     let mut acc = [0.0f32; 8];
@@ -33,6 +35,14 @@ pub fn dot(a: &[f32], b: &[f32]) -> f32 {
         sum += x * y;
     }
     sum
+}
+
+/// `out[i] += a · x[i]`.
+#[inline]
+pub fn add_scaled(out: &mut [f32], a: f32, x: &[f32]) {
+    for (o, &v) in out.iter_mut().zip(x) {
+        *o += a * v;
+    }
 }
 
 /// `out[o] (+)= b[o] + Σ_i W[o][i] x[i]` on the packed layout of [`super::Dense`]: the portable fallback.

@@ -1,10 +1,57 @@
-//! wasm `simd128` dense kernels on the packed layout of [`super::Dense`]: eight output rows per panel, eight
-//! independent accumulators (enough to hide the add latency without FMA), contiguous weight loads; `f32` or
-//! bfloat16 weights; a fused multiply-add where the build has relaxed SIMD.
+//! wasm `simd128` kernels (supplementary B.1's decoder step). Dense layers on the packed layout of
+//! [`super::Dense`]: eight output rows per panel, eight independent accumulators (enough to hide the add latency
+//! without FMA), contiguous weight loads; `f32` or bfloat16 weights; a fused multiply-add where the build has
+//! relaxed SIMD. Attention's dot product and scaled add, and exact GELU, four lanes at a time.
 
 use core::arch::wasm32::*;
 
 use super::{CHUNK, PANEL_ROWS};
+
+pub use super::scalar::{layer_norm, softmax_in_place};
+
+/// [`super::scalar::dot`] four lanes at a time: two vectors hold the scalar version's eight partial sums, summed
+/// in its order. A multiply and an add, never fused, so every build gives the scalar bits.
+#[inline]
+pub fn dot(a: &[f32], b: &[f32]) -> f32 {
+    debug_assert_eq!(a.len(), b.len());
+    let n = a.len().min(b.len());
+    let full = n - n % 8;
+    let (mut lo, mut hi) = (f32x4_splat(0.0), f32x4_splat(0.0));
+    for i in (0..full).step_by(8) {
+        // SAFETY: `i + 8 ≤ full ≤ n`, inside both slices.
+        unsafe {
+            let (pa, pb) = (a.as_ptr().add(i), b.as_ptr().add(i));
+            lo = f32x4_add(lo, f32x4_mul(v128_load(pa as *const v128), v128_load(pb as *const v128)));
+            hi = f32x4_add(hi, f32x4_mul(v128_load(pa.add(4) as *const v128), v128_load(pb.add(4) as *const v128)));
+        }
+    }
+    let s = f32x4_add(lo, hi);
+    let mut sum = (f32x4_extract_lane::<0>(s) + f32x4_extract_lane::<1>(s))
+        + (f32x4_extract_lane::<2>(s) + f32x4_extract_lane::<3>(s));
+    for (x, y) in a[full..n].iter().zip(&b[full..n]) {
+        sum += x * y;
+    }
+    sum
+}
+
+/// [`super::scalar::add_scaled`] four lanes at a time (a multiply and an add: the scalar bits).
+#[inline]
+pub fn add_scaled(out: &mut [f32], a: f32, x: &[f32]) {
+    debug_assert_eq!(out.len(), x.len());
+    let n = out.len().min(x.len());
+    let full = n - n % 4;
+    let av = f32x4_splat(a);
+    for i in (0..full).step_by(4) {
+        // SAFETY: `i + 4 ≤ full ≤ n`, inside both slices.
+        unsafe {
+            let o = out.as_mut_ptr().add(i) as *mut v128;
+            v128_store(o, f32x4_add(v128_load(o), f32x4_mul(av, v128_load(x.as_ptr().add(i) as *const v128))));
+        }
+    }
+    for (o, &v) in out[full..n].iter_mut().zip(&x[full..n]) {
+        *o += a * v;
+    }
+}
 
 /// `a·b + c`. The relaxed-SIMD build (`scripts/build-wasm.sh`: the module loaded where the engine validates
 /// it) makes it one fused multiply-add, about a tenth off the step; whether it rounds once or twice is the

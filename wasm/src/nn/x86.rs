@@ -1,10 +1,57 @@
-//! x86_64 dense kernels on the packed layout of [`super::Dense`]: SSE (always present on x86_64) and AVX2 + FMA,
-//! picked once per process by CPU detection and cached.
+//! x86_64 kernels (supplementary B.1's decoder step). Dense layers on the packed layout of [`super::Dense`]: SSE
+//! (always present on x86_64) and AVX2 + FMA, picked once per process by CPU detection and cached. Attention's
+//! dot product and scaled add in SSE.
 
 use core::arch::x86_64::*;
 use std::sync::atomic::{AtomicU8, Ordering};
 
 use super::{CHUNK, PANEL_ROWS};
+
+pub use super::scalar::{gelu_in_place, layer_norm, softmax_in_place};
+
+/// [`super::scalar::dot`] in SSE: two vectors hold the scalar version's eight partial sums, summed in its order.
+/// A multiply and an add, never fused, so the result is the scalar bits on every CPU.
+#[inline]
+pub fn dot(a: &[f32], b: &[f32]) -> f32 {
+    debug_assert_eq!(a.len(), b.len());
+    let n = a.len().min(b.len());
+    let full = n - n % 8;
+    // SAFETY: SSE is part of x86_64; loads at `i..i + 8` with `i + 8 ≤ full ≤ n` stay inside both slices.
+    let mut sum = unsafe {
+        let (mut lo, mut hi) = (_mm_setzero_ps(), _mm_setzero_ps());
+        for i in (0..full).step_by(8) {
+            let (pa, pb) = (a.as_ptr().add(i), b.as_ptr().add(i));
+            lo = _mm_add_ps(lo, _mm_mul_ps(_mm_loadu_ps(pa), _mm_loadu_ps(pb)));
+            hi = _mm_add_ps(hi, _mm_mul_ps(_mm_loadu_ps(pa.add(4)), _mm_loadu_ps(pb.add(4))));
+        }
+        let mut s = [0.0f32; 4];
+        _mm_storeu_ps(s.as_mut_ptr(), _mm_add_ps(lo, hi));
+        (s[0] + s[1]) + (s[2] + s[3])
+    };
+    for (x, y) in a[full..n].iter().zip(&b[full..n]) {
+        sum += x * y;
+    }
+    sum
+}
+
+/// [`super::scalar::add_scaled`] in SSE (a multiply and an add: the scalar bits).
+#[inline]
+pub fn add_scaled(out: &mut [f32], a: f32, x: &[f32]) {
+    debug_assert_eq!(out.len(), x.len());
+    let n = out.len().min(x.len());
+    let full = n - n % 4;
+    // SAFETY: SSE is part of x86_64; accesses at `i..i + 4` with `i + 4 ≤ full ≤ n` stay inside both slices.
+    unsafe {
+        let av = _mm_set1_ps(a);
+        for i in (0..full).step_by(4) {
+            let o = out.as_mut_ptr().add(i);
+            _mm_storeu_ps(o, _mm_add_ps(_mm_loadu_ps(o), _mm_mul_ps(av, _mm_loadu_ps(x.as_ptr().add(i)))));
+        }
+    }
+    for (o, &v) in out[full..n].iter_mut().zip(&x[full..n]) {
+        *o += a * v;
+    }
+}
 
 const UNKNOWN: u8 = 0;
 const SSE: u8 = 1;
