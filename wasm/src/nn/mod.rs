@@ -15,12 +15,12 @@ pub mod x86;
 pub use attention::{AttentionScratch, SelfAttention};
 pub use weights::{Init, SeededWeights, WeightError, WeightSource, Weights};
 
+// `cpu`: the kernels this build runs, chosen here once (candle's `CurrentCpu`): wasm `simd128` where the module
+// is built with it, SSE or AVX2 + FMA on x86_64, the scalar reference elsewhere. Every backend offers the same
+// functions (`dense_packed`, `dense_packed_bf16`, `dot`, `add_scaled`, `layer_norm`, `softmax_in_place`,
+// `gelu_in_place`), re-exporting the scalar ones it has no faster version of.
 #[cfg(not(any(all(target_arch = "wasm32", target_feature = "simd128"), target_arch = "x86_64")))]
 pub use scalar as cpu;
-/// The kernels this build runs, chosen here once (candle's `CurrentCpu`): wasm `simd128` where the module is
-/// built with it, SSE or AVX2 + FMA on x86_64, the scalar reference elsewhere. Every backend offers the same
-/// functions (`dense_packed`, `dense_packed_bf16`, `dot`, `add_scaled`, `layer_norm`, `softmax_in_place`,
-/// `gelu_in_place`), re-exporting the scalar ones it has no faster version of.
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
 pub use simd128 as cpu;
 #[cfg(target_arch = "x86_64")]
