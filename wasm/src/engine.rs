@@ -305,6 +305,22 @@ impl History {
         self.len = (self.len + 1).min(self.capacity);
     }
 
+    /// Appends a shown pose (world rotations and positions, e.g. after the finishing pass), dropping the oldest
+    /// when full: local rotations from the world ones, parent by parent. Allocates nothing.
+    pub fn push_pose(&mut self, pose: &Pose) {
+        let world = &pose.rotations_in_world;
+        for (j, parent) in crate::skeleton::PARENTS.iter().enumerate() {
+            self.scratch[j] = match parent {
+                Some(p) => (world[*p].conjugate() * world[j]).normalize(),
+                None => world[j],
+            };
+        }
+        self.local_rotations[self.next] = self.scratch;
+        self.pelvis_in_world[self.next] = pose.positions_in_world[0];
+        self.next = (self.next + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+    }
+
     /// Index into the ring of the frame `back` frames before the newest (0 = newest).
     fn slot(&self, back: usize) -> Option<usize> {
         (back < self.len).then(|| (self.next + self.capacity - 1 - back) % self.capacity)

@@ -49,10 +49,20 @@ pub struct Summary {
 }
 
 /// Runs the plan for `frames` frames. Returns the motion (canonical rig) and its summary.
-pub fn run(engine: &mut Engine, plan: &Plan, frames: usize) -> (Motion, Summary) {
+/// With `finishing`, each frame passes the finishing pass ([`crate::finishing`]) and the motion and summary are
+/// of the finished poses; a plan without goals then holds the character where it stands.
+pub fn run(
+    engine: &mut Engine,
+    plan: &Plan,
+    frames: usize,
+    finishing: Option<crate::finishing::FinishingConfig>,
+) -> (Motion, Summary) {
     let fps = engine.model().meta.fps;
     let mut history = History::new(frames + 1);
     history.push(engine.state());
+    let mut finisher = finishing.map(|c| crate::finishing::Finisher::new(c, engine.pose()));
+    // The goals the finishing pass reaches for: the plan's (waypoints only move the pelvis).
+    let mut finish_goals = GoalSet::default();
     let mut summary = Summary {
         finite: true,
         pelvis_height_min_m: f32::INFINITY,
@@ -67,7 +77,11 @@ pub fn run(engine: &mut Engine, plan: &Plan, frames: usize) -> (Motion, Summary)
     let mut reached_current = false;
     match plan {
         Plan::Goals(goals) => {
-            engine.set_goals(*goals);
+            finish_goals = *goals;
+            match &finisher {
+                Some(_) if goals.is_empty() => engine.set_goals(crate::finishing::hold_goals(engine.pose())),
+                _ => engine.set_goals(*goals),
+            }
             summary.goals_set = goals.goals.iter().flatten().count();
         }
         Plan::Waypoints(points) => {
@@ -97,16 +111,19 @@ pub fn run(engine: &mut Engine, plan: &Plan, frames: usize) -> (Motion, Summary)
                 let angle = rng.uniform_f32() * std::f32::consts::TAU;
                 let distance = min_m + (max_m - min_m) * rng.uniform_f32();
                 let goal = Vec3::new(pelvis.x + distance * angle.cos(), pelvis.y + distance * angle.sin(), pelvis.z);
-                engine.set_goals(
-                    GoalSet::default()
-                        .with_goal(CanonicalJoint::Pelvis, Goal { position_in_world: goal, deadline_frame: None }),
-                );
+                finish_goals = GoalSet::default()
+                    .with_goal(CanonicalJoint::Pelvis, Goal { position_in_world: goal, deadline_frame: None });
+                engine.set_goals(finish_goals);
                 current_goal = Some(goal);
                 reached_current = false;
                 summary.goals_set += 1;
             }
         }
-        let pose = engine.step();
+        let raw = engine.step();
+        let pose = match finisher.as_mut() {
+            Some(f) => f.finish(raw, &finish_goals, 1.0 / fps),
+            None => raw,
+        };
         let p = pose.positions_in_world;
         if !p.iter().all(|v| v.is_finite()) {
             summary.finite = false;
@@ -128,7 +145,10 @@ pub fn run(engine: &mut Engine, plan: &Plan, frames: usize) -> (Motion, Summary)
             }
         }
         feedback_on += usize::from(engine.diagnostics().feedback.active);
-        history.push(engine.state());
+        match &finisher {
+            Some(f) => history.push_pose(f.pose()),
+            None => history.push(engine.state()),
+        }
     }
     if let Plan::Waypoints(_) = plan {
         summary.goals_reached = engine.diagnostics().waypoint;
@@ -166,7 +186,7 @@ mod tests {
         let start = PoseState::from_local(&[Quat::IDENTITY; JOINT_COUNT], Vec3::new(0.0, 0.0, 0.93), None, 30.0);
         let mut engine = Engine::new(Model::untrained(3), start, EngineConfig::default(), None).unwrap();
         let plan = Plan::RandomPelvisGoals { every_secs: 1.0, min_m: 1.0, max_m: 3.0, seed: 9 };
-        let (motion, summary) = run(&mut engine, &plan, 90);
+        let (motion, summary) = run(&mut engine, &plan, 90, None);
         assert_eq!(motion.frame_count, 91);
         assert_eq!(summary.frames, 90);
         assert_eq!(summary.goals_set, 3);

@@ -578,8 +578,7 @@ impl Studio {
         let dt_secs = 1.0 / self.engine.model().meta.fps;
         for _ in 0..frames {
             let raw = self.engine.step();
-            self.finisher.finish(raw, &self.finish_goals, dt_secs);
-            self.history.push(self.engine.state());
+            self.history.push_pose(self.finisher.finish(raw, &self.finish_goals, dt_secs));
         }
         self.last_step_ms = (performance_now() - start) / frames as f64;
         self.publish();

@@ -43,7 +43,7 @@ fn engine(seed: u64) -> Engine {
 fn generate_bytes(seed: u64) -> (String, Vec<u32>) {
     let mut engine = engine(seed);
     let plan = Plan::RandomPelvisGoals { every_secs: 1.5, min_m: 1.0, max_m: 3.0, seed };
-    let (motion, _) = generate::run(&mut engine, &plan, 150);
+    let (motion, _) = generate::run(&mut engine, &plan, 150, None);
     let bits = motion
         .local_rotations
         .iter()

@@ -11,6 +11,7 @@ use std::path::PathBuf;
 use comet::engine::{Engine, EngineConfig, DEFAULT_GUIDANCE};
 use comet::features::{PoseState, RGF_DIM};
 use comet::feedback::{FeedbackConfig, Reference};
+use comet::finishing::{Finisher, FinishingConfig};
 use comet::gmm::{Gmm, GmmParams};
 use comet::intention::{Goal, GoalSequence, GoalSet, InbetweenTarget, Waypoint};
 use comet::model::Model;
@@ -119,17 +120,20 @@ fn assert_steps_allocate_nothing(what: &str, model: Model, initial: PoseState, r
     let mut engine = Engine::new(model, initial, config, Some(Reference::Mixture(reference))).expect("engine");
     assert!(!engine.config().guidance.is_off());
     engine.set_goals(goals());
+    // The finishing pass runs after every step, as on the page.
+    let mut finisher = Finisher::new(FinishingConfig::default(), engine.pose());
+    let (goal_set, dt_secs) = (goals(), 1.0 / 30.0);
     for _ in 0..WARM_UP_STEPS {
-        engine.step();
+        finisher.finish(engine.step(), &goal_set, dt_secs);
     }
     let mut active_frames = 0;
     let counted = allocations_in(|| {
         for _ in 0..COUNTED_STEPS {
-            engine.step();
+            finisher.finish(engine.step(), &goal_set, dt_secs);
             active_frames += usize::from(engine.diagnostics().feedback.active);
         }
     });
-    assert_eq!(counted, 0, "{what}: {counted} allocations in {COUNTED_STEPS} steps toward a goal set");
+    assert_eq!(counted, 0, "{what}: {counted} allocations in {COUNTED_STEPS} steps (and finishing) toward a goal set");
     assert!(active_frames > 0, "{what}: the feedback never ran");
 
     let far = |x: f32| Goal { position_in_world: Vec3::new(x, 0.0, 0.9), deadline_frame: None };

@@ -195,6 +195,9 @@ struct GenerateArgs {
     /// Components of the style GMM.
     #[arg(long, default_value_t = 50)]
     k: usize,
+    /// The model's own motion, without the finishing pass (foot locking, reach, standing still without a goal).
+    #[arg(long)]
+    no_finish: bool,
     /// Output BVH (canonical rig).
     #[arg(short, long)]
     output: Option<PathBuf>,
@@ -367,7 +370,8 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
         }
         Plan::Goals(goals)
     };
-    Ok(comet::generate::run(&mut engine, &plan, frames))
+    let finishing = (!a.no_finish).then(comet::finishing::FinishingConfig::default);
+    Ok(comet::generate::run(&mut engine, &plan, frames, finishing))
 }
 
 /// Prints a result to stdout; a closed pipe (`comet … | head`) is not an error worth a panic.
