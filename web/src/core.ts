@@ -1,6 +1,7 @@
 // The one module that imports the WASM core; everything else talks to it through these types.
 import init, * as wasm from '../pkg/comet.js';
 import { MotionClip, Studio, jointNames } from '../pkg/comet.js';
+import { guarded } from './freed-handle.js';
 import { hasRelaxedSimd } from './relaxed-simd.js';
 
 export type { MotionClip, Studio };
@@ -32,11 +33,11 @@ export function canonicalJointNames(): string[] {
 }
 
 export function clipFromBvh(bytes: Uint8Array): MotionClip {
-  return MotionClip.fromBvh(bytes);
+  return guarded(MotionClip.fromBvh(bytes), 'MotionClip');
 }
 
 export function createStudio(model: ModelFiles, start: Keyframe, seed: bigint): Studio {
-  return new Studio(model.onnx, model.metadata, undefined, new Float32Array(start.pose), new Float32Array(start.root), seed);
+  return guarded(new Studio(model.onnx, model.metadata, undefined, new Float32Array(start.pose), new Float32Array(start.root), seed), 'Studio');
 }
 
 /** Whether this build of the core contains the wgpu renderer. */
