@@ -113,7 +113,7 @@ for (let round = -1; round < rounds; round++) {
   }
 }
 studio.setGuidance(defaultGuidance[0], defaultGuidance[1]);
-const diag = studio.diagnostics();
+const diag = studio.diagnostics().slice();
 
 // --- native engine (the CLI) ---
 let nativeMs = null, nativeGuidedMs = null;

@@ -108,12 +108,12 @@ const ARROW_FLOATS = 7;
 test('on the build, each diagnostics field holds what its name says', (t) => {
   if (!haveModel) return t.skip(SKIP);
   const s = studio();
-  assert.equal(s.diagnostics().length, DIAGNOSTICS_LEN);
-  const p = s.positions();
+  assert.equal(s.diagnostics().slice().length, DIAGNOSTICS_LEN);
+  const p = s.positions().slice();
   const ticked = [1, 0, 0, 0, 1, 1];
   s.setClickGoals(p[0] + 4, p[1] + 1, new Uint8Array(ticked), new Float32Array([p[2], 0, 0, 0, 1.1, 1.3]));
   s.step(1);
-  const d = s.diagnostics();
+  const d = s.diagnostics().slice();
   assert.equal(d.length, DIAGNOSTICS_LEN);
 
   // The mask: the ticked joints, and the tokens the core draws arrows for.
@@ -151,11 +151,11 @@ test('on the build, the feedback fields follow the default reference', (t) => {
   if (!haveModel || !existsSync(referencePath)) return t.skip('no model or no rgf-walk-gmm.json in models/');
   const s = studio();
   s.setDefaultReference(readFileSync(referencePath, 'utf8'));
-  const p = s.positions();
+  const p = s.positions().slice();
   // A goal well beyond d_goal keeps the feedback on.
   s.setClickGoals(p[0] + 6, p[1], new Uint8Array([1, 0, 0, 0, 0, 0]), new Float32Array([p[2], 0, 0, 0, 0, 0]));
   s.step(2);
-  const d = s.diagnostics();
+  const d = s.diagnostics().slice();
   assert.equal(d[DIAG.feedbackActive], 1);
   const k = d[DIAG.component];
   assert.ok(Number.isInteger(k) && k >= 0 && k < s.referenceComponents, `component ${k} of ${s.referenceComponents}`);

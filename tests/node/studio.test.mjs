@@ -27,7 +27,7 @@ const markers = (m) => Array.from({ length: m.length / 5 }, (_, i) => Array.from
 test('a floor click sets goals for the ticked joints, each at its height and on its side', (t) => {
   if (!haveModel) return t.skip(SKIP);
   const { s } = studio();
-  const p = s.positions();
+  const p = s.positions().slice();
   const goal = [p[0] + 3, p[1]];
   s.setClickGoals(goal[0], goal[1], new Uint8Array([1, 0, 0, 0, 1, 1]), new Float32Array([0.9, 0, 0, 0, 1.1, 1.3]));
   const m = markers(s.goalMarkers());
@@ -44,13 +44,13 @@ test('a floor click sets goals for the ticked joints, each at its height and on 
 test('intention arrows start at the controlled joint and stay shorter than a metre', (t) => {
   if (!haveModel) return t.skip(SKIP);
   const { s } = studio();
-  const p = s.positions();
+  const p = s.positions().slice();
   s.setClickGoals(p[0] + 4, p[1] + 1, new Uint8Array([1, 0, 0, 0, 0, 0]), new Float32Array([p[2], 0, 0, 0, 0, 0]));
   s.step(1);
   const a = s.intentionArrows();
   assert.equal(a.length, 14, 'the pelvis token and the orientation token');
   assert.deepEqual([a[0], a[7]], [0, 6]);
-  const q = s.positions();
+  const q = s.positions().slice();
   for (let k = 0; k < 3; k++) assert.ok(Math.abs(a[1 + k] - q[k]) < 1e-4);
   const len = Math.hypot(a[4] - a[1], a[5] - a[2], a[6] - a[3]);
   assert.ok(len > 0.5 && len < 1, `pelvis arrow ${len} m (1 − e^−d for d ≈ 4 m)`);
@@ -61,7 +61,7 @@ test('intention arrows start at the controlled joint and stay shorter than a met
 test('steering puts a pelvis goal ahead; waypoints mark the current one active', (t) => {
   if (!haveModel) return t.skip(SKIP);
   const { s } = studio();
-  const p = s.positions();
+  const p = s.positions().slice();
   s.steer(0, 2, 1.5);
   let m = markers(s.goalMarkers());
   assert.equal(m.length, 1);

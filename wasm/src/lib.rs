@@ -28,6 +28,7 @@ pub mod render;
 pub mod retarget;
 pub mod rng;
 pub mod skeleton;
+pub mod steering;
 pub mod style;
 #[cfg(target_arch = "wasm32")]
 pub mod web;

@@ -129,10 +129,6 @@ pub fn install_panic_hook() {
     std::panic::set_hook(Box::new(|info| console_error(&format!("comet core panic: {info}"))));
 }
 
-/// Lateral offset (metres, to the character's left) of each controllable joint's goal when a floor click sets
-/// several at once: feet and wrists keep their side of the body instead of converging on one point.
-const CLICK_LATERAL_OFFSET_M: [f32; crate::intention::JOINT_TOKENS] = [0.0, 0.12, -0.12, 0.0, 0.25, -0.25];
-
 fn js<E: std::fmt::Display>(e: E) -> JsError {
     JsError::new(&e.to_string())
 }
@@ -425,28 +421,19 @@ impl Studio {
     /// XY (x, y), each at its own height `heights_m[slot]`; wrists and feet keep their side of the body.
     #[wasm_bindgen(js_name = setClickGoals)]
     pub fn set_click_goals(&mut self, x: f32, y: f32, joints: &[u8], heights_m: &[f32]) -> Result<(), JsError> {
-        use crate::intention::{Goal, GoalSet, JOINT_TOKENS};
-        if joints.len() != JOINT_TOKENS || heights_m.len() != JOINT_TOKENS {
+        use crate::intention::JOINT_TOKENS;
+        let (Ok(joints), Ok(heights)) =
+            (<&[u8; JOINT_TOKENS]>::try_from(joints), <&[f32; JOINT_TOKENS]>::try_from(heights_m))
+        else {
             return Err(JsError::new("joints and heights need one entry per controllable joint (6)"));
+        };
+        let target = finite_point(x, y, 0.0)?.truncate();
+        for &z in heights {
+            finite_point(x, y, z)?;
         }
-        let target = finite_point(x, y, 0.0)?;
-        let pelvis = self.engine.state().pelvis_in_world();
-        // Left of the walking direction toward the target (or of the current heading when standing on it).
-        let forward = (target - pelvis).truncate().try_normalize().unwrap_or_else(|| {
-            let yaw = self.engine.state().root.yaw;
-            glam::Vec2::new(yaw.cos(), yaw.sin())
-        });
-        let left = glam::Vec2::new(-forward.y, forward.x);
-        let mut goals = GoalSet::default();
-        for slot in 0..JOINT_TOKENS {
-            if joints[slot] == 0 {
-                continue;
-            }
-            let xy = target.truncate() + left * CLICK_LATERAL_OFFSET_M[slot];
-            let z = heights_m[slot];
-            goals.goals[slot] = Some(Goal { position_in_world: finite_point(xy.x, xy.y, z)?, deadline_frame: None });
-        }
-        self.goals = goals;
+        let state = self.engine.state();
+        let (target, _) = crate::steering::clamped_click(state, target);
+        self.goals = crate::steering::click_goals(state, target, &joints.map(|j| j != 0), heights).map_err(js)?;
         self.waypoints.clear();
         self.apply_goals();
         Ok(())
@@ -455,17 +442,10 @@ impl Studio {
     /// Keyboard steering: walk toward world direction (x, y) with a pelvis goal `lead_m` ahead, renewed on
     /// every call; (0, 0) stops steering and clears the goals.
     pub fn steer(&mut self, x: f32, y: f32, lead_m: f32) {
-        let Some(d) = glam::Vec2::new(x, y).try_normalize() else {
+        let Some(goals) = crate::steering::steer_goals(self.engine.state(), glam::Vec2::new(x, y), lead_m) else {
             self.clear_goals();
             return;
         };
-        let pelvis = self.engine.state().pelvis_in_world();
-        let ahead = pelvis.truncate() + d * if lead_m.is_finite() { lead_m.clamp(0.2, 5.0) } else { 1.5 };
-        let mut goals = crate::intention::GoalSet { desired_heading_in_world: Some(d), ..Default::default() };
-        goals.goals[0] = Some(crate::intention::Goal {
-            position_in_world: glam::Vec3::new(ahead.x, ahead.y, pelvis.z),
-            deadline_frame: None,
-        });
         self.goals = goals;
         self.waypoints.clear();
         self.apply_goals();
@@ -475,12 +455,8 @@ impl Studio {
     /// reached in `frames` frames.
     #[wasm_bindgen(js_name = setInbetweenAhead)]
     pub fn set_inbetween_ahead(&mut self, pose: &[f32], ahead_m: f32, frames: u32) -> Result<(), JsError> {
-        let state = self.engine.state();
-        let yaw = state.root.yaw;
-        let pelvis = state.root.pelvis_xy_in_world;
-        let ahead = if ahead_m.is_finite() { ahead_m.clamp(0.0, 10.0) } else { 0.0 };
-        let xy = pelvis + glam::Vec2::new(yaw.cos(), yaw.sin()) * ahead;
-        self.set_inbetween(pose, &[xy.x, xy.y, yaw], frames)
+        let root = crate::steering::root_ahead(self.engine.state(), ahead_m);
+        self.set_inbetween(pose, &root, frames)
     }
 
     /// Goal markers to draw: `[slot, x, y, z, active]` per marker (active = 1 for goals pursued now, 0 for
@@ -619,19 +595,26 @@ impl Studio {
         self.engine.frame() as f64
     }
 
-    /// World joint positions, 22 × xyz, metres, Z-up.
-    pub fn positions(&self) -> Vec<f32> {
-        self.positions.clone()
+    /// World joint positions of the shown pose, 22 × xyz, metres, Z-up: a view into the core's memory, no copy.
+    /// It is valid until the next call into the core (a call may grow, and so move, that memory): read it at
+    /// once, or `slice()` it to keep it.
+    pub fn positions(&self) -> js_sys::Float32Array {
+        // SAFETY: the view aliases `self.positions`, which lives as long as the Studio and is only written by
+        // `publish`; the contract above (read before the next call) keeps the view from outliving a move.
+        unsafe { js_sys::Float32Array::view(&self.positions) }
     }
 
-    /// World joint rotations, 22 × quaternion (x, y, z, w).
-    pub fn rotations(&self) -> Vec<f32> {
-        self.rotations.clone()
+    /// World joint rotations of the shown pose, 22 × quaternion (x, y, z, w): a view, valid like `positions`'.
+    pub fn rotations(&self) -> js_sys::Float32Array {
+        // SAFETY: as in `positions`.
+        unsafe { js_sys::Float32Array::view(&self.rotations) }
     }
 
-    /// The teaching diagnostics of the last step; layout in `DIAGNOSTICS_LEN`'s doc.
-    pub fn diagnostics(&self) -> Vec<f32> {
-        self.diagnostics.clone()
+    /// The teaching diagnostics of the last step (layout in `DIAGNOSTICS_LEN`'s doc): a view, valid like
+    /// `positions`'.
+    pub fn diagnostics(&self) -> js_sys::Float32Array {
+        // SAFETY: as in `positions`.
+        unsafe { js_sys::Float32Array::view(&self.diagnostics) }
     }
 
     /// Positions of the frame `back` frames before the newest (scrubbing), or an empty array past the history.

@@ -81,7 +81,7 @@ async function main() {
     if (session.scrubBackFrames > 0) {
       // A frame the history no longer holds shows the live pose, still without the live overlays.
       const positions = studio.historyPositions(session.scrubBackFrames);
-      return { kind: 'history', positions: positions.length ? positions : studio.positions() };
+      return { kind: 'history', positions: positions.length ? positions : studio.positions().slice() };
     }
     return { kind: 'live' };
   };

@@ -11,7 +11,7 @@ use crate::features::PoseState;
 use crate::finishing::{self, Finisher, FinishingConfig};
 use crate::intention::{Goal, GoalSet, InbetweenTarget};
 use crate::rng::Rng;
-use crate::skeleton::{CanonicalJoint as J, FOOT_JOINTS, JOINT_COUNT};
+use crate::skeleton::{CanonicalJoint as J, JOINT_COUNT};
 
 use super::metrics::{FOOT_SKATE_M_PER_FRAME_AT_30FPS, SUCCESS_RADIUS_M};
 use super::report::{Machine, ModelInfo, RgfInfo};
@@ -107,13 +107,6 @@ fn forward_of(f: &[Vec3; JOINT_COUNT]) -> Vec3 {
     across.cross(Vec3::Z).truncate().normalize_or_zero().extend(0.0)
 }
 
-fn lowest_foot(f: &[Vec3; JOINT_COUNT]) -> usize {
-    FOOT_JOINTS
-        .iter()
-        .map(|j| j.index())
-        .fold(FOOT_JOINTS[0].index(), |best, j| if f[j].z < f[best].z { j } else { best })
-}
-
 fn bin_of(speed_m_per_s: f32) -> Option<usize> {
     SPEED_BINS_M_PER_S.iter().position(|&(lo, hi)| speed_m_per_s >= lo && speed_m_per_s < hi)
 }
@@ -139,7 +132,7 @@ impl Samples {
             let Some(bin) = bin_of(speed) else { continue };
             self.frames += 1;
             self.frames_by_bin[bin] += 1;
-            let j = lowest_foot(f);
+            let j = crate::contact::lowest_foot_joint(f).0;
             let slide_m = (f[j] - prev[j]).truncate().length();
             if slide_m > skate_threshold_m {
                 self.skating_by_bin[bin] += 1;
@@ -1051,7 +1044,7 @@ pub fn markdown(r: &NaturalnessReport) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::skeleton;
+    use crate::skeleton::{self, FOOT_JOINTS};
 
     /// A rest-pose body walking along +X at `speed_m_per_s`, its toes either planted per step or sliding.
     fn walker(frames: usize, speed_m_per_s: f32, sliding: bool) -> Vec<[Vec3; JOINT_COUNT]> {

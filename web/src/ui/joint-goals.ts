@@ -24,7 +24,7 @@ export class JointGoals {
 
   /** One row per controllable joint (tick, colour, height slider); only the pelvis starts ticked. */
   constructor(private readonly session: Session) {
-    const pose = session.studio.positions();
+    const pose = session.studio.positions().slice(); // kept across the next call into the core
     const headZ = pose[canonicalJointNames().indexOf('head') * XYZ + 2];
     const pelvisZ = pose[2];
     const defaultsM = [pelvisZ, ANKLE_GOAL_HEIGHT_M, ANKLE_GOAL_HEIGHT_M, headZ, WRIST_GOAL_HEIGHT_M, WRIST_GOAL_HEIGHT_M];

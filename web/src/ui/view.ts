@@ -87,9 +87,11 @@ export class CharacterView {
       }
       drawOverlay(byId('view-overlay'), { arrows: live && showIntention ? studio.intentionArrows() : null }, (p) => gpu.project(p));
     } else {
+      const overlay = live ? { goals: studio.goalMarkers(), arrows: studio.intentionArrows(), showIntention } : null;
+      // A view into the core's memory, taken after the calls above (which may move it) and read at once.
       const positions = shown.kind === 'live' ? studio.positions() : shown.positions;
       this.view2d.follow(positions);
-      this.view2d.draw(positions, live ? { goals: studio.goalMarkers(), arrows: studio.intentionArrows(), showIntention } : null);
+      this.view2d.draw(positions, overlay);
     }
     this.renderEmaMs = smoothMs(this.renderEmaMs, performance.now() - startMs);
   }
