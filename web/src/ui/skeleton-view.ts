@@ -37,6 +37,24 @@ const MARKER_FLOATS = 5;
 const ARROW_FLOATS = 7;
 
 /** Colours of the six goal slots and the orientation token, shared with the legend. */
+/** Drawing sizes (CSS pixels) and colours of the 2D view. */
+const GRID_LINE_PX = 1;
+const TRAIL_LINE_PX = 2;
+const BONE_LINE_PX = 4;
+const SHADOW_RADII_PX: [number, number] = [28, 10];
+const HEAD_DOT_RADIUS_PX = 7;
+const MARKER_LINE_PX = 2;
+const MARKER_FLOOR_RADII_PX: [number, number] = [14, 5];
+const MARKER_DOT_RADIUS_PX = 6;
+/** Opacity of a queued (not yet pursued) waypoint marker. */
+const QUEUED_MARKER_ALPHA = 0.4;
+const BACKGROUND = '#f7f8fa';
+const GRID_COLOUR = '#dfe3e8';
+const TRAIL_COLOUR = 'rgba(124, 58, 237, 0.45)';
+const SHADOW_COLOUR = 'rgba(0,0,0,0.08)';
+const LEFT_COLOUR = '#2563eb';
+const RIGHT_COLOUR = '#dc2626';
+const BODY_COLOUR = '#1d232b';
 export const SLOT_COLOURS = ['#7c3aed', '#2563eb', '#dc2626', '#059669', '#0891b2', '#ea580c', '#111827'];
 
 type V3 = [number, number, number];
@@ -141,11 +159,11 @@ export class SkeletonView {
   draw(pose: Float32Array, overlay: Overlay | null) {
     const { ctx, canvas } = this;
     const b = this.basis();
-    ctx.fillStyle = '#f7f8fa';
+    ctx.fillStyle = BACKGROUND;
     ctx.fillRect(0, 0, canvas.width, canvas.height);
     // Floor grid, 1 m, around the camera target.
-    ctx.strokeStyle = '#dfe3e8';
-    ctx.lineWidth = 1;
+    ctx.strokeStyle = GRID_COLOUR;
+    ctx.lineWidth = GRID_LINE_PX;
     const cx = Math.round(this.target[0]), cy = Math.round(this.target[1]);
     const g = GRID_HALF_LINES;
     for (let i = -g; i <= g; i++) {
@@ -153,8 +171,8 @@ export class SkeletonView {
       this.line([cx - g, cy + i, 0], [cx + g, cy + i, 0], b);
     }
     // Pelvis trail on the floor.
-    ctx.strokeStyle = 'rgba(124, 58, 237, 0.45)';
-    ctx.lineWidth = 2;
+    ctx.strokeStyle = TRAIL_COLOUR;
+    ctx.lineWidth = TRAIL_LINE_PX;
     ctx.beginPath();
     for (let i = 0; i < this.trailLen; i++) {
       const k = (this.trailHead - this.trailLen + i + TRAIL) % TRAIL;
@@ -167,34 +185,34 @@ export class SkeletonView {
     // Shadow, then bones.
     const pelvisFloor = this.project([pose[0], pose[1], 0], b);
     if (pelvisFloor) {
-      ctx.fillStyle = 'rgba(0,0,0,0.08)';
-      ctx.beginPath(); ctx.ellipse(pelvisFloor[0], pelvisFloor[1], 28, 10, 0, 0, Math.PI * 2); ctx.fill();
+      ctx.fillStyle = SHADOW_COLOUR;
+      ctx.beginPath(); ctx.ellipse(pelvisFloor[0], pelvisFloor[1], ...SHADOW_RADII_PX, 0, 0, Math.PI * 2); ctx.fill();
     }
-    ctx.lineWidth = 4;
+    ctx.lineWidth = BONE_LINE_PX;
     ctx.lineCap = 'round';
     for (let j = 1; j < PARENTS.length; j++) {
       const p = PARENTS[j];
-      ctx.strokeStyle = this.joints[j]?.startsWith('left') ? '#2563eb' : this.joints[j]?.startsWith('right') ? '#dc2626' : '#1d232b';
+      ctx.strokeStyle = this.joints[j]?.startsWith('left') ? LEFT_COLOUR : this.joints[j]?.startsWith('right') ? RIGHT_COLOUR : BODY_COLOUR;
       this.line([pose[p * XYZ], pose[p * XYZ + 1], pose[p * XYZ + 2]], [pose[j * XYZ], pose[j * XYZ + 1], pose[j * XYZ + 2]], b);
     }
     const h = HEAD * XYZ;
     const head = this.project([pose[h], pose[h + 1], pose[h + 2] + HEAD_DOT_LIFT_M], b);
-    if (head) { ctx.fillStyle = '#1d232b'; ctx.beginPath(); ctx.arc(head[0], head[1], 7, 0, Math.PI * 2); ctx.fill(); }
+    if (head) { ctx.fillStyle = BODY_COLOUR; ctx.beginPath(); ctx.arc(head[0], head[1], HEAD_DOT_RADIUS_PX, 0, Math.PI * 2); ctx.fill(); }
     if (overlay?.showIntention) this.drawArrows(overlay.arrows, b);
-    ctx.lineWidth = 1;
+    ctx.lineWidth = GRID_LINE_PX;
   }
 
   private drawGoals(goals: Float32Array, b: ReturnType<SkeletonView['basis']>) {
     const { ctx } = this;
     for (let i = 0; i + MARKER_FLOATS - 1 < goals.length; i += MARKER_FLOATS) {
       const slot = goals[i], x = goals[i + 1], y = goals[i + 2], z = goals[i + 3], active = goals[i + 4] > 0;
-      ctx.globalAlpha = active ? 1 : 0.4;
+      ctx.globalAlpha = active ? 1 : QUEUED_MARKER_ALPHA;
       ctx.strokeStyle = ctx.fillStyle = SLOT_COLOURS[slot] ?? '#000';
-      ctx.lineWidth = 2;
+      ctx.lineWidth = MARKER_LINE_PX;
       const floor = this.project([x, y, 0], b), top = this.project([x, y, z], b);
-      if (floor) { ctx.beginPath(); ctx.ellipse(floor[0], floor[1], 14, 5, 0, 0, Math.PI * 2); ctx.stroke(); }
+      if (floor) { ctx.beginPath(); ctx.ellipse(floor[0], floor[1], ...MARKER_FLOOR_RADII_PX, 0, 0, Math.PI * 2); ctx.stroke(); }
       this.line([x, y, 0], [x, y, z], b);
-      if (top) { ctx.beginPath(); ctx.arc(top[0], top[1], 6, 0, Math.PI * 2); ctx.fill(); }
+      if (top) { ctx.beginPath(); ctx.arc(top[0], top[1], MARKER_DOT_RADIUS_PX, 0, Math.PI * 2); ctx.fill(); }
     }
     ctx.globalAlpha = 1;
   }
