@@ -54,6 +54,8 @@ pub struct FinishingReport {
     pub reach_weight: [f32; 6],
     /// How far the pelvis was lowered so that locked legs reach, metres.
     pub pelvis_drop_m: f32,
+    /// How far the body is shifted (horizontally) to stand where it arrived, metres.
+    pub pelvis_shift_m: f32,
 }
 
 /// Contacts on the model's output: its planted feet slide at up to about 0.5 m/s (the data's at under 0.1), so
@@ -72,8 +74,9 @@ const SLACK_M: f32 = 0.005;
 #[derive(Clone, Copy, Debug, Default)]
 struct FootLock {
     locked: bool,
-    /// Where the ankle is held while locked (world).
+    /// Where the ankle and the toes are held while locked (world).
     ankle_in_world: Vec3,
+    toe_in_world: Vec3,
     /// Correction applied to the model's ankle; it follows the lock while locked and decays after.
     offset: Vec3,
     weight: f32,
@@ -87,9 +90,16 @@ pub struct Finisher {
     feet: [FootLock; 2],
     reach_weight: [f32; 6],
     pelvis_drop_m: f32,
+    /// Where the body is pinned while it stands at an arrived pelvis goal: (the goal, the pinned pelvis XY).
+    hold: Option<(Vec2, Vec2)>,
+    /// Horizontal shift of the whole body toward the pinned point, blended in and out.
+    root_shift: Vec2,
     report: FinishingReport,
     pose: Pose,
 }
+
+/// A pelvis goal counts as arrived at within this distance; from then on the body stands where it is.
+pub const ARRIVED_M: f32 = 0.3;
 
 fn rate(blend_frames: f32) -> f32 {
     if blend_frames.is_finite() && blend_frames > 1.0 {
@@ -121,6 +131,8 @@ impl Finisher {
             feet: [FootLock::default(); 2],
             reach_weight: [0.0; 6],
             pelvis_drop_m: 0.0,
+            hold: None,
+            root_shift: Vec2::ZERO,
             report: FinishingReport::default(),
             pose: initial.clone(),
         }
@@ -132,6 +144,8 @@ impl Finisher {
         self.feet = [FootLock::default(); 2];
         self.reach_weight = [0.0; 6];
         self.pelvis_drop_m = 0.0;
+        self.hold = None;
+        self.root_shift = Vec2::ZERO;
         self.report = FinishingReport::default();
         self.pose.clone_from(initial);
     }
@@ -155,6 +169,8 @@ impl Finisher {
             self.feet = [FootLock::default(); 2];
             self.reach_weight = [0.0; 6];
             self.pelvis_drop_m = 0.0;
+            self.hold = None;
+            self.root_shift = Vec2::ZERO;
             return &self.pose;
         }
         let step = rate(self.config.blend_frames);
@@ -169,8 +185,36 @@ impl Finisher {
         }
         let ankle_token = |foot: usize| if foot == 0 { 1 } else { 2 };
 
-        // Foot locks, on the model's feet.
-        let raw_p = &raw.positions_in_world;
+        // Arrival: with a pelvis goal alone, once the model's pelvis is within reach of it, the body stays where
+        // it arrived (the model keeps stepping on the spot; the feet lock).
+        let raw_pelvis = raw.positions_in_world[J::Pelvis.index()].truncate();
+        let mut active = goals.active(frame);
+        let only_pelvis = match (active.next(), active.next()) {
+            (Some((0, g)), None) => Some(g.position_in_world.truncate()),
+            _ => None,
+        };
+        self.hold = match (only_pelvis, self.hold) {
+            (Some(goal), Some((held, at))) if goal.distance(held) < 0.01 => Some((held, at)),
+            (Some(goal), _) if raw_pelvis.distance(goal) < ARRIVED_M => Some((goal, raw_pelvis + self.root_shift)),
+            _ => None,
+        };
+        // Held, the shift follows at once (it starts at zero when the hold latches); released, it decays.
+        self.root_shift = match self.hold {
+            Some((_, at)) => at - raw_pelvis,
+            None => self.root_shift * (1.0 - step),
+        };
+        if !self.root_shift.is_finite() {
+            self.root_shift = Vec2::ZERO;
+        }
+        let shift = self.root_shift.extend(0.0);
+        for p in self.pose.positions_in_world.iter_mut() {
+            *p += shift;
+        }
+        self.report.pelvis_shift_m = self.root_shift.length();
+
+        // Foot locks, on the model's feet (as shifted).
+        let base = self.pose.positions_in_world;
+        let raw_p = &base;
         for foot in 0..2 {
             let lock = &mut self.feet[foot];
             let [_, _, ankle] = LEGS[foot].map(J::index);
@@ -181,6 +225,7 @@ impl Finisher {
                 let lowest_z = contact::lowest_joint_of_foot(raw_p, foot).1.z;
                 lock.locked = true;
                 lock.ankle_in_world = raw_ankle - Vec3::Z * lowest_z;
+                lock.toe_in_world = raw_p[TOES[foot].index()] - Vec3::Z * lowest_z;
             }
             let strayed =
                 (raw_ankle.truncate() - lock.ankle_in_world.truncate()).length() > self.config.unlock_radius_m;
@@ -242,6 +287,20 @@ impl Finisher {
             self.report.reach_weight[token] = self.reach_weight[token];
             if let Some(t) = target {
                 self.solve(LEGS[foot], Some(TOES[foot]), t);
+            }
+            // A locked foot keeps its toes where they landed too: the ankle turns the toe bone onto them.
+            let lock = self.feet[foot];
+            if lock.locked && goal_target.is_none() {
+                let (a, t) = (LEGS[foot][2].index(), TOES[foot].index());
+                let p = &mut self.pose.positions_in_world;
+                let bone = p[t] - p[a];
+                let toward = lock.toe_in_world - p[a];
+                let r = &mut self.pose.rotations_in_world;
+                r[a] = ik::look_at(r[a], bone, toward, lock.weight);
+                if let Some(dir) = (ik::look_at(glam::Quat::IDENTITY, bone, toward, lock.weight) * bone).try_normalize()
+                {
+                    p[t] = p[a] + dir * bone.length();
+                }
             }
         }
 
@@ -426,6 +485,28 @@ mod tests {
         let out = f.finish(&bad, &GoalSet::default(), 1.0 / 30.0);
         assert!(out.positions_in_world[3].is_nan());
         assert!(f.finish(&base, &GoalSet::default(), f32::NAN).positions_in_world.iter().all(|p| p.is_finite()));
+    }
+
+    #[test]
+    fn at_an_arrived_pelvis_goal_the_body_stays_where_it_arrived() {
+        let base = standing();
+        let mut f = Finisher::new(FinishingConfig::default(), &base);
+        let goals = hold_goals(&base);
+        let start = base.positions_in_world[J::Pelvis.index()].truncate();
+        for t in 0..60u64 {
+            // The model wanders 0.2 m away and back, stepping on the spot.
+            let dx = 0.2 * (t as f32 * 0.1).sin();
+            let out = f.finish(&glided(&base, dx, t), &goals, 1.0 / 30.0);
+            let pelvis = out.positions_in_world[J::Pelvis.index()].truncate();
+            assert!(pelvis.distance(start) < 0.02, "frame {t}: {} m from where it stood", pelvis.distance(start));
+        }
+        // A new goal elsewhere releases the hold.
+        let away = GoalSet::default()
+            .with_goal(J::Pelvis, Goal { position_in_world: Vec3::new(4.0, 0.0, 0.0), deadline_frame: None });
+        for t in 60..80u64 {
+            f.finish(&glided(&base, 0.2, t), &away, 1.0 / 30.0);
+        }
+        assert!(f.report().pelvis_shift_m < 0.01, "released: {}", f.report().pelvis_shift_m);
     }
 
     #[test]

@@ -42,7 +42,8 @@ pub struct Settings {
     pub walk_goal_distance_m: f32,
     /// Goal-free run from the standing start, seconds.
     pub idle_secs: f32,
-    /// Arrival: a pelvis goal this far ahead, then this long held after arriving (within 0.3 m).
+    /// Arrival: a pelvis goal this far ahead, then this long held after arriving (within 0.3 m), measured from
+    /// where the pelvis arrived.
     pub arrival_distance_m: f32,
     pub arrival_hold_secs: f32,
     /// Budget of one reach trial, seconds.
@@ -434,7 +435,8 @@ pub struct NaturalnessReport {
     pub idle: Drift,
     /// The data's standing clips (reaching, gestures): pelvis drift over their first 10 s.
     pub data_idle: Option<Drift>,
-    /// After arriving at a pelvis goal, the largest distance from it while the goal stays.
+    /// After arriving at a pelvis goal (within 0.3 m), the largest distance from where it arrived while the goal
+    /// stays.
     pub arrival: Drift,
     pub keyframes: Vec<KeyframeRow>,
     pub targets: Vec<Target>,
@@ -631,21 +633,22 @@ pub fn generate(
         engine.reset(&start.standing, seed_of(3, trial));
         let target = pelvis_xy(&start.standing.positions_in_world) + Vec2::new(settings.arrival_distance_m, 0.0);
         engine.set_goals(goal(J::Pelvis, target.extend(0.0)));
-        let mut arrived = false;
+        let mut arrived_at = None;
         for _ in 0..frames_of(10.0) {
-            if pelvis_xy(&engine.step()).distance(target) < ARRIVED_M {
-                arrived = true;
+            let pelvis = pelvis_xy(&engine.step());
+            if pelvis.distance(target) < ARRIVED_M {
+                arrived_at = Some(pelvis);
                 break;
             }
         }
         frames.clear();
-        if arrived {
+        if arrived_at.is_some() {
             for _ in 0..frames_of(settings.arrival_hold_secs) {
                 frames.push(engine.step());
             }
         }
-        // Never arriving counts as straying by the whole distance.
-        arrival.push(if arrived { max_distance_from(&frames, target) } else { settings.arrival_distance_m });
+        // How far the pelvis strays from where it arrived; never arriving counts as straying by the distance.
+        arrival.push(arrived_at.map_or(settings.arrival_distance_m, |at| max_distance_from(&frames, at)));
     }
 
     // The reach envelope: a right-wrist goal 0.5 m in front of the pelvis at each height.
@@ -992,7 +995,7 @@ pub fn markdown(r: &NaturalnessReport) -> String {
     s.push_str(&format!(
         "\n**Idle.** No goal, {} s from the standing start: pelvis drift median {} m, max {} m ({} of {} trials under {} m). \
          Data, standing clips over their first 10 s: median {} m, max {} m. After arriving at a pelvis goal {} m ahead \
-         (within {ARRIVED_M} m), over {} s: median {} m, max {} m from the goal.\n",
+         (within {ARRIVED_M} m), over {} s: median {} m, max {} m from where it arrived.\n",
         r.settings.idle_secs,
         cell(r.idle.median_m, 2),
         cell(r.idle.max_m, 2),
@@ -1015,8 +1018,8 @@ pub fn markdown(r: &NaturalnessReport) -> String {
     }
     if let Some(f) = fin {
         s.push_str(&format!(
-            "\n**With finishing** (foot locking and reach, `finishing.rs`; no goal holds the character where it stands): \
-             idle drift median {} m, max {} m; after arriving median {} m, max {} m; in-betweening wrist error {}.\n",
+            "\n**With finishing** (foot locking with the toes held, reach IK, and a body that stands where it arrived or, without a goal, where it is; `finishing.rs`): \
+             idle drift median {} m, max {} m; after arriving median {} m, max {} m from where it arrived; in-betweening wrist error {}.\n",
             cell(f.idle.median_m, 3),
             cell(f.idle.max_m, 3),
             cell(f.arrival.median_m, 3),
