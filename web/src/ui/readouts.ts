@@ -7,9 +7,10 @@ import { byId } from './dom';
 import { LivePlot } from './plots';
 import { SLOT_COLOURS } from './skeleton-view';
 
-/** Offsets into `Studio.finishingReport()` (wasm/src/web.rs): reach weights per goal slot, then the pelvis drop. */
+/** Offsets into `Studio.finishingReport()` (wasm/src/web.rs): reach weights per goal slot, the pelvis drop, the hold's shift. */
 const FINISH_REACH = 4;
 const FINISH_DROP = 10;
+const FINISH_SHIFT = 11;
 
 /** Simulation steps the plots span. */
 const PLOT_STEPS = 300;
@@ -82,7 +83,7 @@ export class Readouts {
     byId('finish-v').textContent = !studio.finishing ? 'off: the model\'s own motion' : [
       `planted: left ${f[0] ? 'yes' : 'no'} (lock ${f[2].toFixed(2)}), right ${f[1] ? 'yes' : 'no'} (lock ${f[3].toFixed(2)})`,
       `reach IK: ${reach.length ? reach.join(', ') : '–'}`,
-      `pelvis lowered: ${(f[FINISH_DROP] * 100).toFixed(1)} cm`,
+      `pelvis lowered: ${(f[FINISH_DROP] * 100).toFixed(1)} cm; standing hold: ${(f[FINISH_SHIFT] * 100).toFixed(1)} cm`,
     ].join('\n');
   }
 }
