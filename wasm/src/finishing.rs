@@ -98,8 +98,10 @@ pub struct Finisher {
     pose: Pose,
 }
 
-/// A pelvis goal counts as arrived at within this distance; from then on the body stands where it is.
+/// A pelvis goal counts as arrived at within this distance; from then on the body stands, settling onto the
+/// goal at [`SETTLE_M_PER_S`].
 pub const ARRIVED_M: f32 = 0.3;
+pub const SETTLE_M_PER_S: f32 = 0.3;
 
 fn rate(blend_frames: f32) -> f32 {
     if blend_frames.is_finite() && blend_frames > 1.0 {
@@ -185,8 +187,8 @@ impl Finisher {
         }
         let ankle_token = |foot: usize| if foot == 0 { 1 } else { 2 };
 
-        // Arrival: with a pelvis goal alone, once the model's pelvis is within reach of it, the body stays where
-        // it arrived (the model keeps stepping on the spot; the feet lock).
+        // Arrival: with a pelvis goal alone, once the model's pelvis is within reach of it, the body is pinned
+        // and settles onto the goal (the model keeps stepping on the spot; the feet lock).
         let raw_pelvis = raw.positions_in_world[J::Pelvis.index()].truncate();
         let mut active = goals.active(frame);
         let only_pelvis = match (active.next(), active.next()) {
@@ -194,7 +196,12 @@ impl Finisher {
             _ => None,
         };
         self.hold = match (only_pelvis, self.hold) {
-            (Some(goal), Some((held, at))) if goal.distance(held) < 0.01 => Some((held, at)),
+            // Held: the pinned point settles onto the goal at walking-in-place pace, so the character ends where
+            // it was sent.
+            (Some(goal), Some((held, at))) if goal.distance(held) < 0.01 => {
+                let settle_m = SETTLE_M_PER_S * if dt_secs.is_finite() { dt_secs.max(0.0) } else { 0.0 };
+                Some((held, at + (goal - at).clamp_length_max(settle_m)))
+            }
             (Some(goal), _) if raw_pelvis.distance(goal) < ARRIVED_M => Some((goal, raw_pelvis + self.root_shift)),
             _ => None,
         };
@@ -507,6 +514,22 @@ mod tests {
             f.finish(&glided(&base, 0.2, t), &away, 1.0 / 30.0);
         }
         assert!(f.report().pelvis_shift_m < 0.01, "released: {}", f.report().pelvis_shift_m);
+    }
+
+    #[test]
+    fn an_arrived_body_settles_onto_its_goal() {
+        let base = standing();
+        let mut f = Finisher::new(FinishingConfig::default(), &base);
+        let start = base.positions_in_world[J::Pelvis.index()];
+        let goal = start + Vec3::new(0.25, 0.0, 0.0);
+        let goals = GoalSet::default().with_goal(J::Pelvis, Goal { position_in_world: goal, deadline_frame: None });
+        let mut pelvis = start;
+        for t in 0..45u64 {
+            let mut raw = base.clone();
+            raw.frame = t;
+            pelvis = f.finish(&raw, &goals, 1.0 / 30.0).positions_in_world[J::Pelvis.index()];
+        }
+        assert!((pelvis - goal).truncate().length() < 0.01, "settled {} m from the goal", (pelvis - goal).length());
     }
 
     #[test]

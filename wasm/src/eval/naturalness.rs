@@ -42,8 +42,8 @@ pub struct Settings {
     pub walk_goal_distance_m: f32,
     /// Goal-free run from the standing start, seconds.
     pub idle_secs: f32,
-    /// Arrival: a pelvis goal this far ahead, then this long held after arriving (within 0.3 m), measured from
-    /// where the pelvis arrived.
+    /// Arrival: a pelvis goal this far ahead, then this long held after arriving (within 0.3 m); the drift from
+    /// the goal is measured after its first second.
     pub arrival_distance_m: f32,
     pub arrival_hold_secs: f32,
     /// Budget of one reach trial, seconds.
@@ -435,8 +435,8 @@ pub struct NaturalnessReport {
     pub idle: Drift,
     /// The data's standing clips (reaching, gestures): pelvis drift over their first 10 s.
     pub data_idle: Option<Drift>,
-    /// After arriving at a pelvis goal (within 0.3 m), the largest distance from where it arrived while the goal
-    /// stays.
+    /// After arriving at a pelvis goal (within 0.3 m) and a second to settle, the largest distance from the goal
+    /// while it stays.
     pub arrival: Drift,
     pub keyframes: Vec<KeyframeRow>,
     pub targets: Vec<Target>,
@@ -500,6 +500,8 @@ impl Start {
 
 const IDLE_BOUND_M: f32 = 0.3;
 const ARRIVED_M: f32 = 0.3;
+/// After arriving, the first second is the settling; the drift is measured over the rest of the hold.
+const ARRIVAL_SETTLE_SECS: f32 = 1.0;
 
 fn pelvis_xy(f: &[Vec3; JOINT_COUNT]) -> Vec2 {
     f[J::Pelvis.index()].truncate()
@@ -633,22 +635,22 @@ pub fn generate(
         engine.reset(&start.standing, seed_of(3, trial));
         let target = pelvis_xy(&start.standing.positions_in_world) + Vec2::new(settings.arrival_distance_m, 0.0);
         engine.set_goals(goal(J::Pelvis, target.extend(0.0)));
-        let mut arrived_at = None;
+        let mut arrived = false;
         for _ in 0..frames_of(10.0) {
-            let pelvis = pelvis_xy(&engine.step());
-            if pelvis.distance(target) < ARRIVED_M {
-                arrived_at = Some(pelvis);
+            if pelvis_xy(&engine.step()).distance(target) < ARRIVED_M {
+                arrived = true;
                 break;
             }
         }
         frames.clear();
-        if arrived_at.is_some() {
+        if arrived {
             for _ in 0..frames_of(settings.arrival_hold_secs) {
                 frames.push(engine.step());
             }
         }
-        // How far the pelvis strays from where it arrived; never arriving counts as straying by the distance.
-        arrival.push(arrived_at.map_or(settings.arrival_distance_m, |at| max_distance_from(&frames, at)));
+        // How far from the goal the pelvis is after a second to settle; never arriving counts as the distance.
+        let settled = frames.get(frames_of(ARRIVAL_SETTLE_SECS).min(frames.len())..).unwrap_or(&[]);
+        arrival.push(if arrived { max_distance_from(settled, target) } else { settings.arrival_distance_m });
     }
 
     // The reach envelope: a right-wrist goal 0.5 m in front of the pelvis at each height.
@@ -995,7 +997,7 @@ pub fn markdown(r: &NaturalnessReport) -> String {
     s.push_str(&format!(
         "\n**Idle.** No goal, {} s from the standing start: pelvis drift median {} m, max {} m ({} of {} trials under {} m). \
          Data, standing clips over their first 10 s: median {} m, max {} m. After arriving at a pelvis goal {} m ahead \
-         (within {ARRIVED_M} m), over {} s: median {} m, max {} m from where it arrived.\n",
+         (within {ARRIVED_M} m), over {} s after a second to settle: median {} m, max {} m from the goal.\n",
         r.settings.idle_secs,
         cell(r.idle.median_m, 2),
         cell(r.idle.max_m, 2),
@@ -1018,8 +1020,8 @@ pub fn markdown(r: &NaturalnessReport) -> String {
     }
     if let Some(f) = fin {
         s.push_str(&format!(
-            "\n**With finishing** (foot locking with the toes held, reach IK, and a body that stands where it arrived or, without a goal, where it is; `finishing.rs`): \
-             idle drift median {} m, max {} m; after arriving median {} m, max {} m from where it arrived; in-betweening wrist error {}.\n",
+            "\n**With finishing** (foot locking with the toes held, reach IK, and a body that stands at an arrived goal or, without a goal, where it is; `finishing.rs`): \
+             idle drift median {} m, max {} m; after arriving (and a second to settle) median {} m, max {} m from the goal; in-betweening wrist error {}.\n",
             cell(f.idle.median_m, 3),
             cell(f.idle.max_m, 3),
             cell(f.arrival.median_m, 3),
