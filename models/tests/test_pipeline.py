@@ -663,3 +663,55 @@ def test_the_encoder_file_carries_the_trained_encoder_into_a_rebuilt_checkpoint(
     # A file of another kind is refused with a message, not a traceback.
     with pytest.raises(SystemExit, match="cannot rebuild"):
         from_onnx.main(["--onnx", str(onnx_path), "--encoder", str(onnx_path), "--out", str(tmp_path / "other")])
+
+
+def test_contact_labels_hold_through_a_small_rise_and_release_above_the_exit_height():
+    from comet_train.data import contact_labels
+
+    heights = [0.01, 0.01, 0.05, 0.06, 0.05, 0.09, 0.05]
+    pos = np.zeros((len(heights), 22, 3), dtype=np.float32)
+    pos[:, 10, 2] = heights  # left toes; the left ankle 6 cm above them
+    pos[:, 7, 2] = np.array(heights) + 0.06
+    pos[:, [8, 11], 2] = 0.3  # the right foot in the air
+    labels = contact_labels(pos, [(0, len(heights))])
+    # The same sequence as contact.rs's hysteresis test.
+    assert labels[:, 0].tolist() == [True, True, True, True, True, False, False]
+    assert not labels[:, 1].any()
+
+
+def test_the_naturalness_flags_train_and_log_the_contact_loss(tmp_path):
+    data = synthetic.write_dataset(tmp_path / "data", clips=6, frames=60)
+    out = tmp_path / "ckpt"
+    args = train.parse_args([
+        "--data", str(data), "--out", str(out), "--epochs", "50", "--max-iters", "2", *SMALL,
+        "--w-contact", "1000", "--extreme-goal-frac", "0.5", "--stand-when-free", "--still-frac", "0.5",
+    ])  # fmt: skip
+    train.train(args)
+    ck = torch.load(out / "last.pt", weights_only=False)
+    assert ck["state"]["iter"] == 2
+    assert all(torch.isfinite(v).all() for v in ck["model"].values())
+
+
+def test_wrist_goals_at_the_window_extremes_and_no_goal_only_when_standing(tmp_path):
+    from comet_train.data import Dataset, sample_goals
+
+    data = synthetic.write_dataset(tmp_path / "data", clips=6, frames=60)
+    ds = Dataset(data)
+    starts, ends = ds.starts("train", 4)
+    rng = np.random.default_rng(3)
+    idx = rng.integers(0, len(starts), size=64)
+    goals, mask = sample_goals(ds, starts[idx], ends[idx], 4, rng, {"extreme_frac": 1.0, "no_goal_p": 0.0})
+    # Every sample aims a wrist, at the highest or lowest wrist height of its window.
+    assert (mask[:, 4:].sum(1) > 0).all()
+    for i in range(len(idx)):
+        lo, hi = starts[idx[i]] + 4, ends[idx[i]]
+        z = ds.positions[lo:hi, 20:22, 2]
+        for w in (0, 1):
+            if mask[i, 4 + w] > 0 and goals[i, 4 + w, 2] in (z[:, w].max(), z[:, w].min()):
+                break
+        else:
+            raise AssertionError(f"sample {i}: no wrist goal at its window's extreme")
+    # With every sample left without goals, --stand-when-free gives the moving ones their pelvis goal back.
+    _, free = sample_goals(ds, starts[idx], ends[idx], 4, rng, {"no_goal_p": 1.0, "stand_when_free": True})
+    moving = [np.linalg.norm(ds.positions[starts[i] : ends[i], 0, :2].numpy() - ds.positions[starts[i], 0, :2].numpy(), axis=-1).max() > 0.25 for i in idx]
+    assert (free[:, 0].numpy() > 0).tolist() == moving
