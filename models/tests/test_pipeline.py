@@ -602,16 +602,22 @@ def _eval_model(ckpt):
     return model.eval()
 
 
-def test_a_checkpoint_rebuilt_from_the_model_file_resumes_with_the_shipped_decoder(trained, tmp_path):
-    from comet_train import from_onnx
-
-    data, out, _ = trained
+def _exported(data, out, tmp_path):
+    """The fixture's checkpoint exported as a model folder: (model, checkpoint, comet.onnx path, comet.json)."""
     model, ck = export.load_model(out / "last.pt")
     onnx_path = tmp_path / "model" / "comet.onnx"
     onnx_path.parent.mkdir()
     export.export_onnx(model.decoder, onnx_path)
     meta = export.metadata(model, json.loads((data / "stats.json").read_text()), export.training_summary(ck, data))
     (onnx_path.parent / "comet.json").write_text(dumps_f32(meta))
+    return model, ck, onnx_path, meta
+
+
+def test_a_checkpoint_rebuilt_from_the_model_file_resumes_with_the_shipped_decoder(trained, tmp_path):
+    from comet_train import from_onnx
+
+    data, out, _ = trained
+    model, ck, onnx_path, meta = _exported(data, out, tmp_path)
 
     run = tmp_path / "run"
     from_onnx.main(["--onnx", str(onnx_path), "--out", str(run)])
@@ -646,12 +652,7 @@ def test_the_encoder_file_carries_the_trained_encoder_into_a_rebuilt_checkpoint(
     from comet_train import encoder_file, from_onnx
 
     data, out, _ = trained
-    model, ck = export.load_model(out / "last.pt")
-    onnx_path = tmp_path / "model" / "comet.onnx"
-    onnx_path.parent.mkdir()
-    export.export_onnx(model.decoder, onnx_path)
-    meta = export.metadata(model, json.loads((data / "stats.json").read_text()), export.training_summary(ck, data))
-    (onnx_path.parent / "comet.json").write_text(dumps_f32(meta))
+    model, _, onnx_path, _ = _exported(data, out, tmp_path)
     enc = tmp_path / "encoder.pt"
     encoder_file.main(["--checkpoint", str(out / "last.pt"), "--out", str(enc)])
     run = tmp_path / "run"

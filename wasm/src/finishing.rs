@@ -11,7 +11,7 @@ use crate::contact::{self, ContactDetector, ContactThresholds};
 use crate::engine::Pose;
 use crate::ik;
 use crate::intention::GoalSet;
-use crate::skeleton::{CanonicalJoint as J, JOINT_COUNT};
+use crate::skeleton::CanonicalJoint as J;
 
 /// Settings of the pass; [`FinishingConfig::default`] is what the page and the CLI run.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -221,25 +221,24 @@ impl Finisher {
 
         // Foot locks, on the model's feet (as shifted).
         let base = self.pose.positions_in_world;
-        let raw_p = &base;
         for foot in 0..2 {
             let lock = &mut self.feet[foot];
             let [_, _, ankle] = LEGS[foot].map(J::index);
             let lockable = self.config.foot_locking && reach_target[ankle_token(foot)].is_none();
-            let raw_ankle = raw_p[ankle];
+            let ankle_now = base[ankle];
             if lockable && contacts[foot] && !lock.locked {
                 // Lock where the foot landed, its lowest joint put on the floor.
-                let lowest_z = contact::lowest_joint_of_foot(raw_p, foot).1.z;
+                let lowest_z = contact::lowest_joint_of_foot(&base, foot).1.z;
                 lock.locked = true;
-                lock.ankle_in_world = raw_ankle - Vec3::Z * lowest_z;
-                lock.toe_in_world = raw_p[TOES[foot].index()] - Vec3::Z * lowest_z;
+                lock.ankle_in_world = ankle_now - Vec3::Z * lowest_z;
+                lock.toe_in_world = base[TOES[foot].index()] - Vec3::Z * lowest_z;
             }
             let strayed =
-                (raw_ankle.truncate() - lock.ankle_in_world.truncate()).length() > self.config.unlock_radius_m;
+                (ankle_now.truncate() - lock.ankle_in_world.truncate()).length() > self.config.unlock_radius_m;
             if lock.locked && (!lockable || !contacts[foot] || strayed) {
                 lock.locked = false;
             }
-            let desired = if lock.locked { lock.ankle_in_world - raw_ankle } else { Vec3::ZERO };
+            let desired = if lock.locked { lock.ankle_in_world - ankle_now } else { Vec3::ZERO };
             lock.weight += ((if lock.locked { 1.0 } else { 0.0 }) - lock.weight) * step;
             // While locked the offset follows the lock at once (the foot must not slide); released, it decays.
             lock.offset = if lock.locked { desired } else { lock.offset * (1.0 - step) };
@@ -254,9 +253,9 @@ impl Finisher {
             if offset.length_squared() < 1e-10 {
                 continue;
             }
-            let leg_m = (raw_p[knee] - raw_p[hip]).length() + (raw_p[ankle] - raw_p[knee]).length() - SLACK_M;
-            let target = raw_p[ankle] + offset;
-            let d = target - raw_p[hip];
+            let leg_m = (base[knee] - base[hip]).length() + (base[ankle] - base[knee]).length() - SLACK_M;
+            let target = base[ankle] + offset;
+            let d = target - base[hip];
             // The drop h that brings the hip within leg length: |(d.xy, d.z + h)| = leg.
             let horizontal = d.truncate().length();
             if horizontal < leg_m && d.length() > leg_m {
@@ -282,7 +281,7 @@ impl Finisher {
             let limb_m = (p[knee] - p[hip]).length() + (p[ankle] - p[knee]).length();
             let goal_target = reach_target[token].map(|g| (g, self.reach_blend(token, p[hip], g, limb_m, step)));
             // The lock's target is absolute: the drop moved the ankle, the lock did not move.
-            let lock_target = (offset.length_squared() > 1e-10).then(|| raw_p[ankle] + offset);
+            let lock_target = (offset.length_squared() > 1e-10).then(|| base[ankle] + offset);
             let target = match (goal_target, lock_target) {
                 (Some((g, w)), _) if w > 0.0 => Some(p[ankle].lerp(g, w)),
                 (_, Some(t)) => Some(t),
@@ -302,12 +301,10 @@ impl Finisher {
                 let p = &mut self.pose.positions_in_world;
                 let bone = p[t] - p[a];
                 let toward = lock.toe_in_world - p[a];
+                let turn = ik::look_at(glam::Quat::IDENTITY, bone, toward, lock.weight);
                 let r = &mut self.pose.rotations_in_world;
-                r[a] = ik::look_at(r[a], bone, toward, lock.weight);
-                if let Some(dir) = (ik::look_at(glam::Quat::IDENTITY, bone, toward, lock.weight) * bone).try_normalize()
-                {
-                    p[t] = p[a] + dir * bone.length();
-                }
+                r[a] = (turn * r[a]).normalize();
+                p[t] = p[a] + (turn * bone).normalize_or_zero() * bone.length();
             }
         }
 
@@ -337,10 +334,6 @@ impl Finisher {
                 let target = p[wrist].lerp(goal, w);
                 self.solve(*chain, None, target);
             }
-        }
-        // Tokens without a limb solve here (pelvis, head) report no reach.
-        for token in [0, 3] {
-            self.reach_weight[token] = 0.0;
         }
         &self.pose
     }
@@ -386,23 +379,24 @@ pub fn hold_goals(pose: &Pose) -> GoalSet {
         .with_goal(J::Pelvis, crate::intention::Goal { position_in_world: pelvis.extend(0.0), deadline_frame: None })
 }
 
-/// Bone lengths of a pose's 21 bones, metres (tests: the pass keeps them).
-pub fn bone_lengths_m(positions: &[Vec3; JOINT_COUNT]) -> [f32; JOINT_COUNT] {
-    let mut out = [0.0; JOINT_COUNT];
-    for (j, parent) in crate::skeleton::PARENTS.iter().enumerate() {
-        if let Some(p) = parent {
-            out[j] = positions[j].distance(positions[*p]);
-        }
-    }
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::features::PoseState;
     use crate::intention::Goal;
+    use crate::skeleton::JOINT_COUNT;
     use glam::Quat;
+
+    /// Bone lengths of a pose's 21 bones, metres (the pass keeps them).
+    fn bone_lengths_m(positions: &[Vec3; JOINT_COUNT]) -> [f32; JOINT_COUNT] {
+        let mut out = [0.0; JOINT_COUNT];
+        for (j, parent) in crate::skeleton::PARENTS.iter().enumerate() {
+            if let Some(p) = parent {
+                out[j] = positions[j].distance(positions[*p]);
+            }
+        }
+        out
+    }
 
     fn standing() -> Pose {
         let s = PoseState::from_local(&[Quat::IDENTITY; JOINT_COUNT], Vec3::ZERO, None, 30.0);

@@ -510,6 +510,25 @@ pub struct Keyframe {
     pub root: [f32; 3],
 }
 
+impl Keyframe {
+    /// The engine state of the keyframe, where its root says; None when the pose has the wrong width.
+    pub fn state(&self) -> Option<features::PoseState> {
+        let pose = <[f32; POSE_DIM]>::try_from(self.pose.as_slice()).ok()?;
+        let root =
+            features::Root { pelvis_xy_in_world: glam::Vec2::new(self.root[0], self.root[1]), yaw: self.root[2] };
+        Some(features::PoseState::from_pose_and_root(&pose, root))
+    }
+}
+
+/// The keyframes of a `keyframes.json` file's text (`comet keyframes` writes it).
+pub fn keyframes_from_json(text: &str) -> Result<Vec<Keyframe>, serde_json::Error> {
+    #[derive(serde::Deserialize)]
+    struct File {
+        keyframes: Vec<Keyframe>,
+    }
+    Ok(serde_json::from_str::<File>(text)?.keyframes)
+}
+
 /// What to pick: a label, the category it comes from, and which frame of the clip.
 const KEYFRAME_PICKS: [(&str, &str, Pick); 10] = [
     ("standing", "locomotion:walk", Pick::First),

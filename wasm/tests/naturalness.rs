@@ -33,8 +33,7 @@ fn small() -> Settings {
 
 fn start() -> Start {
     let text = std::fs::read_to_string(models_dir().join("keyframes.json")).expect("keyframes.json");
-    let file: serde_json::Value = serde_json::from_str(&text).expect("json");
-    let keyframes: Vec<comet::prep::Keyframe> = serde_json::from_value(file["keyframes"].clone()).expect("keyframes");
+    let keyframes = comet::prep::keyframes_from_json(&text).expect("keyframes");
     Start::from_keyframes(&keyframes).expect("standing keyframe")
 }
 

@@ -266,22 +266,14 @@ fn parse_goal(text: &str, fps: f32) -> Result<(usize, comet::intention::Goal), S
 }
 
 fn initial_state(model_dir: &Path, init: &str) -> Result<comet::features::PoseState, String> {
-    use comet::features::{PoseState, Root, POSE_DIM};
     if let Some(name) = init.strip_prefix("keyframe:") {
         let text =
             std::fs::read_to_string(model_dir.join("keyframes.json")).map_err(|e| format!("keyframes.json: {e}"))?;
-        let file: serde_json::Value = serde_json::from_str(&text).map_err(|e| e.to_string())?;
-        let keyframes: Vec<prep::Keyframe> =
-            serde_json::from_value(file["keyframes"].clone()).map_err(|e| format!("keyframes.json: {e}"))?;
+        let keyframes = prep::keyframes_from_json(&text).map_err(|e| format!("keyframes.json: {e}"))?;
         let names: Vec<&str> = keyframes.iter().map(|k| k.name.as_str()).collect();
         let k =
             keyframes.iter().find(|k| k.name == name).ok_or_else(|| format!("no keyframe `{name}`; have {names:?}"))?;
-        let pose = <[f32; POSE_DIM]>::try_from(k.pose.as_slice())
-            .map_err(|_| "keyframe pose has the wrong width".to_string())?;
-        return Ok(PoseState::from_pose_and_root(
-            &pose,
-            Root { pelvis_xy_in_world: glam::Vec2::new(k.root[0], k.root[1]), yaw: k.root[2] },
-        ));
+        return k.state().ok_or_else(|| "keyframe pose has the wrong width".to_string());
     }
     let (path, frame) = match init.rsplit_once('@') {
         Some((p, f)) => (p, f.parse::<usize>().map_err(|_| format!("--init: bad frame `{f}`"))?),

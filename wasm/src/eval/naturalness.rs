@@ -476,15 +476,12 @@ impl Start {
     /// The page's start and the arm keyframes from `keyframes.json`'s records, each moved to the origin
     /// facing +X. Fails when there is no `standing` keyframe or a pose has the wrong width.
     pub fn from_keyframes(keyframes: &[crate::prep::Keyframe]) -> Result<Start, super::protocol::EvalError> {
-        use crate::features::{Root, POSE_DIM};
         let bad = |m: String| super::protocol::EvalError::Settings(m);
         let mut states = Vec::new();
         for k in keyframes {
-            let pose = <[f32; POSE_DIM]>::try_from(k.pose.as_slice()).map_err(|_| {
-                bad(format!("keyframe `{}` has {} pose channels, not {POSE_DIM}", k.name, k.pose.len()))
-            })?;
-            let root = Root { pelvis_xy_in_world: Vec2::new(k.root[0], k.root[1]), yaw: k.root[2] };
-            states.push((k.name.clone(), super::dataset::at_origin(&PoseState::from_pose_and_root(&pose, root))));
+            let state =
+                k.state().ok_or_else(|| bad(format!("keyframe `{}` has {} pose channels", k.name, k.pose.len())))?;
+            states.push((k.name.clone(), super::dataset::at_origin(&state)));
         }
         let standing = states
             .iter()

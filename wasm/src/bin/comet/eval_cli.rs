@@ -178,6 +178,38 @@ fn load_model(args: &EvalArgs) -> Result<(ModelSource, ModelInfo), String> {
     })
 }
 
+/// The walking reference `--rgf`, `--k` and the GMM flags ask for (None with RGF off), and how the report names it.
+fn walking_reference(
+    args: &EvalArgs,
+    data: Option<&mut Dataset>,
+) -> Result<(Option<comet::feedback::Reference>, report::RgfInfo), String> {
+    let choice = match (args.rgf, args.k) {
+        (OnOff::Off, _) => RgfChoice::Off,
+        (OnOff::On, Some(k)) => RgfChoice::Components(k),
+        (OnOff::On, None) => RgfChoice::Default,
+    };
+    let cache_dir = args.gmm_cache.clone().unwrap_or_else(|| std::env::temp_dir().join("comet-eval-gmm"));
+    let reference_options = ReferenceOptions {
+        choice,
+        default_gmm: &args.gmm,
+        cache_dir: Some(&cache_dir),
+        max_frames: args.gmm_frames,
+        max_iter: args.gmm_iter,
+    };
+    reference::build(&reference_options, data, &mut |m| eprintln!("{m}")).map_err(|e| e.to_string())
+}
+
+/// The feedback settings of the flags, with `default_alpha` where `--alpha` is not given. `--rgf off` disables
+/// the feedback altogether (the in-betweening keyframe pull too).
+fn feedback_config(args: &EvalArgs, default_alpha: f32) -> FeedbackConfig {
+    let mut feedback = FeedbackConfig { alpha: args.alpha.unwrap_or(default_alpha), ..FeedbackConfig::default() };
+    if let Some(d) = args.d_goal {
+        feedback.stop_distance_m = d;
+    }
+    feedback.enabled = args.rgf == OnOff::On;
+    feedback
+}
+
 pub fn run(args: EvalArgs) -> Result<(), String> {
     if !args.merge.is_empty() {
         let reports = args.merge.iter().map(|p| read_report(p)).collect::<Result<Vec<_>, _>>()?;
@@ -241,35 +273,14 @@ pub fn run(args: EvalArgs) -> Result<(), String> {
         return Err("the protocols need the held-out poses of the dataset: pass --data or set COMET_DATA_DIR".into());
     }
     let (model, model_info) = load_model(&args)?;
-    let choice = match (args.rgf, args.k) {
-        (OnOff::Off, _) => RgfChoice::Off,
-        (OnOff::On, Some(k)) => RgfChoice::Components(k),
-        (OnOff::On, None) => RgfChoice::Default,
-    };
-    let cache_dir = args.gmm_cache.clone().unwrap_or_else(|| std::env::temp_dir().join("comet-eval-gmm"));
-    let reference_options = ReferenceOptions {
-        choice,
-        default_gmm: &args.gmm,
-        cache_dir: Some(&cache_dir),
-        max_frames: args.gmm_frames,
-        max_iter: args.gmm_iter,
-    };
     // In-betweening pulls toward its target keyframe (C.2), never toward the walking GMM: none is built.
     let (reference, rgf) = if protocol == Protocol::Inbetween {
         let source = if args.rgf == OnOff::On { "keyframe reference (α = 0.05)" } else { "off" };
         (None, report::RgfInfo { k: 0, source: source.into() })
     } else {
-        reference::build(&reference_options, data.as_mut(), &mut |m| eprintln!("{m}")).map_err(|e| e.to_string())?
+        walking_reference(&args, data.as_mut())?
     };
-    let mut feedback = FeedbackConfig::default();
-    if let Some(a) = args.alpha {
-        feedback.alpha = a;
-    }
-    if let Some(d) = args.d_goal {
-        feedback.stop_distance_m = d;
-    }
-    // Off disables the feedback altogether (the in-betweening keyframe pull too).
-    feedback.enabled = args.rgf == OnOff::On;
+    let feedback = feedback_config(&args, FeedbackConfig::default().alpha);
     let setup = match data.as_mut() {
         Some(d) => Setup::from_dataset(d, &settings).map_err(|e| e.to_string())?,
         None => {
@@ -343,8 +354,7 @@ fn data_clips(data: &mut Dataset) -> Result<naturalness::DataClips, String> {
 /// The keyframes of `keyframes.json` beside the model.
 fn read_keyframes(path: &Path) -> Result<Vec<comet::prep::Keyframe>, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let file: serde_json::Value = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-    serde_json::from_value(file["keyframes"].clone()).map_err(|e| format!("{}: {e}", path.display()))
+    comet::prep::keyframes_from_json(&text).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 /// `comet eval --protocol naturalness`: the generated side at the page's settings (α defaults to the page's
@@ -359,29 +369,8 @@ fn run_naturalness(args: &EvalArgs) -> Result<(), String> {
             None
         }
     };
-    let choice = match (args.rgf, args.k) {
-        (OnOff::Off, _) => RgfChoice::Off,
-        (OnOff::On, Some(k)) => RgfChoice::Components(k),
-        (OnOff::On, None) => RgfChoice::Default,
-    };
-    let cache_dir = args.gmm_cache.clone().unwrap_or_else(|| std::env::temp_dir().join("comet-eval-gmm"));
-    let reference_options = ReferenceOptions {
-        choice,
-        default_gmm: &args.gmm,
-        cache_dir: Some(&cache_dir),
-        max_frames: args.gmm_frames,
-        max_iter: args.gmm_iter,
-    };
-    let (reference, rgf) =
-        reference::build(&reference_options, data.as_mut(), &mut |m| eprintln!("{m}")).map_err(|e| e.to_string())?;
-    let mut feedback = FeedbackConfig { alpha: naturalness::PAGE_ALPHA, ..FeedbackConfig::default() };
-    if let Some(a) = args.alpha {
-        feedback.alpha = a;
-    }
-    if let Some(d) = args.d_goal {
-        feedback.stop_distance_m = d;
-    }
-    feedback.enabled = args.rgf == OnOff::On;
+    let (reference, rgf) = walking_reference(args, data.as_mut())?;
+    let feedback = feedback_config(args, naturalness::PAGE_ALPHA);
     let keyframes_path = args.model.with_file_name("keyframes.json");
     let start = naturalness::Start::from_keyframes(&read_keyframes(&keyframes_path)?)
         .map_err(|e| format!("{}: {e}", keyframes_path.display()))?;
