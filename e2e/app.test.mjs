@@ -121,6 +121,63 @@ for (const backend of BACKENDS) {
       assert.ok(reachedAt > 0, `the pelvis came no closer than ${closest.toFixed(2)} m to a target ${away.toFixed(2)} m away in 300 frames`);
     });
 
+    // The finishing pass (on by default) walks the body up beside a wrist goal and puts the hand on it.
+    test('a click-to-touch right-wrist goal is reached and held within 5 cm for 3 simulated seconds', async () => {
+      const box = await page.locator('#stage canvas[aria-label]:not([hidden])').boundingBox();
+      await page.evaluate(() => window.__comet.reset());
+      const pelvis = await page.evaluate(() => window.__comet.pelvis());
+      // The standing start faces +X: a point half a metre ahead and 20 cm to the right of the pelvis.
+      const wanted = [pelvis[0] + 0.5, pelvis[1] - 0.2];
+      const slot = (i) => page.locator(`#joints input[type=checkbox][data-slot="${i}"]`);
+      for (let i = 0; i < 6; i++) await slot(i).uncheck();
+      // With no joint ticked a click places no goal and still reports the floor point it hit: find the pixel.
+      const hit = async (x, y) => {
+        await page.mouse.click(x, y);
+        const p = await page.evaluate(() => window.__comet.lastTarget());
+        return p ? Math.hypot(p[0] - wanted[0], p[1] - wanted[1]) : Infinity;
+      };
+      let best = { d: Infinity, x: 0, y: 0 };
+      for (let i = 0; i <= 12; i++) {
+        for (let j = 0; j <= 12; j++) {
+          const x = box.x + box.width * (0.2 + 0.6 * i / 12), y = box.y + box.height * (0.35 + 0.6 * j / 12);
+          const d = await hit(x, y);
+          if (d < best.d) best = { d, x, y };
+        }
+      }
+      const cell = { x: box.width * 0.05, y: box.height * 0.05 };
+      for (let i = -4; i <= 4; i++) {
+        for (let j = -4; j <= 4; j++) {
+          const x = best.x + cell.x * i / 4, y = best.y + cell.y * j / 4;
+          const d = await hit(x, y);
+          if (d < best.d) best = { d, x, y };
+        }
+      }
+      assert.ok(best.d < 0.1, `no pixel hits the floor within 10 cm of the wanted point (closest ${best.d.toFixed(2)} m)`);
+      await page.evaluate(() => window.__comet.reset());
+      await slot(5).check();
+      await page.locator('#joints input[type=range]').nth(5).evaluate((h) => { h.value = '1.2'; h.dispatchEvent(new Event('input')); });
+      await page.mouse.click(best.x, best.y);
+      const target = await page.evaluate(() => window.__comet.lastTarget());
+      const goal = [target[0], target[1], 1.2];
+      let reachedAt = -1, run = 0, longest = 0, closest = Infinity;
+      for (let frame = 1; frame <= 300; frame++) {
+        await page.evaluate(() => window.__comet.stepFrames(1));
+        const w = await page.evaluate(() => window.__comet.joint('right_wrist'));
+        const d = Math.hypot(w[0] - goal[0], w[1] - goal[1], w[2] - goal[2]);
+        closest = Math.min(closest, d);
+        if (d <= 0.1 && reachedAt < 0) reachedAt = frame;
+        run = d <= 0.05 ? run + 1 : 0;
+        longest = Math.max(longest, run);
+      }
+      t.touchReachedFrame = reachedAt;
+      t.touchHeldFrames = longest;
+      t.touchClosestM = Number(closest.toFixed(3));
+      await page.screenshot({ path: join(artifacts, `${backend.name}-touch.png`) });
+      for (let i = 0; i < 6; i++) await (i === 0 ? slot(i).check() : slot(i).uncheck());
+      assert.ok(reachedAt > 0, `the wrist came no closer than ${closest.toFixed(3)} m to its goal`);
+      assert.ok(longest >= 90, `the wrist stayed within 5 cm for ${longest} frames at most (90 = 3 s)`);
+    });
+
     test('a BVH upload creates a style that survives a reload', async () => {
       const name = `synthetic-${backend.name}`;
       await page.setInputFiles('#file', { name: `${name}.bvh`, mimeType: 'text/plain', buffer: Buffer.from(mixamoBvh(300)) });

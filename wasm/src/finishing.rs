@@ -10,8 +10,8 @@ use glam::{Vec2, Vec3};
 use crate::contact::{self, ContactDetector, ContactThresholds};
 use crate::engine::Pose;
 use crate::ik;
-use crate::intention::GoalSet;
-use crate::skeleton::CanonicalJoint as J;
+use crate::intention::{Goal, GoalSet};
+use crate::skeleton::{CanonicalJoint as J, CONTROLLABLE_JOINTS, JOINT_COUNT, PARENTS};
 
 /// Settings of the pass; [`FinishingConfig::default`] is what the page and the CLI run.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -56,12 +56,16 @@ pub struct FinishingReport {
     pub pelvis_drop_m: f32,
     /// How far the body is shifted (horizontally) to stand where it arrived, metres.
     pub pelvis_shift_m: f32,
+    /// How far the upper body bends at the waist toward a wrist or head goal, radians (forward positive).
+    pub lean_rad: f32,
 }
 
-/// Contacts on the model's output: its planted feet slide at up to about 0.5 m/s (the data's at under 0.1), so
-/// the pass accepts a faster planted foot than the data's labels do; a swinging foot moves at 2–4 m/s.
+/// Contacts on the model's output: its planted feet slide at up to about 1 m/s (the data's at under 0.1), and a
+/// swinging foot moves at 2–4 m/s, so the pass accepts a far faster planted foot than the data's labels do.
+/// Entering below 6 cm at up to 1.3 m/s took foot skate at walking speed from 11 % (0.7 m/s) to 3 % on the
+/// naturalness report, with the planted slide unchanged.
 pub const MODEL_FOOT_THRESHOLDS: ContactThresholds =
-    ContactThresholds { enter_height_m: 0.05, exit_height_m: 0.08, enter_speed_m_per_s: 0.7, exit_speed_m_per_s: 1.2 };
+    ContactThresholds { enter_height_m: 0.08, exit_height_m: 0.09, enter_speed_m_per_s: 1.6, exit_speed_m_per_s: 1.7 };
 
 /// The chains the pass solves: (root, middle, end) joints.
 const LEGS: [[J; 3]; 2] = [[J::LeftHip, J::LeftKnee, J::LeftAnkle], [J::RightHip, J::RightKnee, J::RightAnkle]];
@@ -70,6 +74,32 @@ const ARMS: [[J; 3]; 2] =
     [[J::LeftShoulder, J::LeftElbow, J::LeftWrist], [J::RightShoulder, J::RightElbow, J::RightWrist]];
 /// Straight limbs keep this much bend, metres short of the full stretch (a locked knee reads as stiff).
 const SLACK_M: f32 = 0.005;
+/// A body placement puts a wrist's target at this share of the arm's length from the shoulder, an ankle's at
+/// this share of the leg's from the hip: reached without stretching.
+const ARM_COMFORT: f32 = 0.8;
+const LEG_COMFORT: f32 = 0.75;
+/// A head goal is approached to within this lean (metres the head moves forward when the body bends).
+const HEAD_LEAN_M: f32 = 0.15;
+const HEAD_COMFORT: f32 = 1.0;
+/// The stand-off point is at least this far short of the goal (a goal straight above the root).
+const MIN_STAND_OFF_M: f32 = 0.1;
+/// The upper body bends at the waist toward a wrist or head goal by at most these angles (forward, back), and
+/// the body crouches (legs bending, feet planted) by at most this much for what the lean cannot reach.
+const MAX_LEAN_FORWARD_RAD: f32 = 1.05;
+const MAX_LEAN_BACK_RAD: f32 = 0.25;
+const LEAN_SAMPLES: usize = 27;
+const MAX_CROUCH_M: f32 = 0.45;
+/// A released foot catching up with the model's lifts by half its remaining way, at most this much.
+const MAX_CATCH_UP_LIFT_M: f32 = 0.06;
+/// The last planted foot lets go once the model's foot is this high, even if the other has not landed.
+const LAST_FOOT_LIFT_M: f32 = 0.15;
+/// Standing at an arrived goal, a planted foot stays planted while the hip is within the leg's length plus this
+/// of it (the pelvis drops for the rest).
+const STANDING_REACH_M: f32 = 0.1;
+/// A swinging foot's lowest joint stays this far above the floor while the other foot is planted.
+const SWING_CLEARANCE_M: f32 = 0.01;
+/// Where the upper body bends: the first spine joint, whose subtree (spine, neck, head, arms) turns rigidly.
+const WAIST: J = J::Spine1;
 
 #[derive(Clone, Copy, Debug, Default)]
 struct FootLock {
@@ -94,6 +124,13 @@ pub struct Finisher {
     hold: Option<(Vec2, Vec2)>,
     /// Horizontal shift of the whole body toward the pinned point, blended in and out.
     root_shift: Vec2,
+    /// Bend at the waist (radians, blended) and the horizontal axis it turns about.
+    lean_rad: f32,
+    lean_axis: Vec3,
+    /// How far the body crouches for a low wrist or head goal (metres, blended; part of the pelvis drop).
+    crouch_m: f32,
+    /// Joints that turn with the waist (its subtree).
+    upper_body: [bool; JOINT_COUNT],
     report: FinishingReport,
     pose: Pose,
 }
@@ -135,6 +172,10 @@ impl Finisher {
             pelvis_drop_m: 0.0,
             hold: None,
             root_shift: Vec2::ZERO,
+            lean_rad: 0.0,
+            lean_axis: Vec3::Y,
+            crouch_m: 0.0,
+            upper_body: subtree_of(WAIST),
             report: FinishingReport::default(),
             pose: initial.clone(),
         }
@@ -148,6 +189,8 @@ impl Finisher {
         self.pelvis_drop_m = 0.0;
         self.hold = None;
         self.root_shift = Vec2::ZERO;
+        self.lean_rad = 0.0;
+        self.crouch_m = 0.0;
         self.report = FinishingReport::default();
         self.pose.clone_from(initial);
     }
@@ -173,6 +216,8 @@ impl Finisher {
             self.pelvis_drop_m = 0.0;
             self.hold = None;
             self.root_shift = Vec2::ZERO;
+            self.lean_rad = 0.0;
+            self.crouch_m = 0.0;
             return &self.pose;
         }
         let step = rate(self.config.blend_frames);
@@ -187,15 +232,12 @@ impl Finisher {
         }
         let ankle_token = |foot: usize| if foot == 0 { 1 } else { 2 };
 
-        // Arrival: with a pelvis goal alone, once the model's pelvis is within reach of it, the body is pinned
-        // and settles onto the goal (the model keeps stepping on the spot; the feet lock).
+        // Arrival: once the model's pelvis is within reach of its pelvis goal (the user's, or the body placement
+        // of a wrist, head or ankle goal), the body is pinned and settles onto the goal (the model keeps stepping
+        // on the spot; the feet lock).
         let raw_pelvis = raw.positions_in_world[J::Pelvis.index()].truncate();
-        let mut active = goals.active(frame);
-        let only_pelvis = match (active.next(), active.next()) {
-            (Some((0, g)), None) => Some(g.position_in_world.truncate()),
-            _ => None,
-        };
-        self.hold = match (only_pelvis, self.hold) {
+        let pelvis_goal = goals.active(frame).find(|(t, _)| *t == 0).map(|(_, g)| g.position_in_world.truncate());
+        self.hold = match (pelvis_goal, self.hold) {
             // Held: the pinned point settles onto the goal at walking-in-place pace, so the character ends where
             // it was sent.
             (Some(goal), Some((held, at))) if goal.distance(held) < 0.01 => {
@@ -221,21 +263,37 @@ impl Finisher {
 
         // Foot locks, on the model's feet (as shifted).
         let base = self.pose.positions_in_world;
+        let holding = self.hold.is_some();
         for foot in 0..2 {
+            let other_planted = self.feet[1 - foot].locked;
             let lock = &mut self.feet[foot];
             let [_, _, ankle] = LEGS[foot].map(J::index);
             let lockable = self.config.foot_locking && reach_target[ankle_token(foot)].is_none();
             let ankle_now = base[ankle];
             if lockable && contacts[foot] && !lock.locked {
-                // Lock where the foot landed, its lowest joint put on the floor.
+                // Lock where the foot is shown (a foot that let go may still be catching up with the model's),
+                // its lowest joint put on the floor.
+                let shown = lock.offset.truncate().extend(0.0);
                 let lowest_z = contact::lowest_joint_of_foot(&base, foot).1.z;
                 lock.locked = true;
-                lock.ankle_in_world = ankle_now - Vec3::Z * lowest_z;
-                lock.toe_in_world = base[TOES[foot].index()] - Vec3::Z * lowest_z;
+                lock.ankle_in_world = ankle_now + shown - Vec3::Z * lowest_z;
+                lock.toe_in_world = base[TOES[foot].index()] + shown - Vec3::Z * lowest_z;
             }
             let strayed =
                 (ankle_now.truncate() - lock.ankle_in_world.truncate()).length() > self.config.unlock_radius_m;
-            if lock.locked && (!lockable || !contacts[foot] || strayed) {
+            // Standing at an arrived goal the body stands still: a planted foot stays planted while the leg
+            // reaches it, whatever the model's legs do (it keeps stepping on the spot).
+            let standing_reach = holding && {
+                let [hip, knee, _] = LEGS[foot].map(J::index);
+                let leg_m = base[knee].distance(base[hip]) + ankle_now.distance(base[knee]);
+                base[hip].distance(lock.ankle_in_world) < leg_m + STANDING_REACH_M
+            };
+            // Walking, the last planted foot stays down until the other one lands (or the model's foot is well
+            // up): the model's gait has frames with both feet in the air, people's does not.
+            let lifted = contact::lowest_joint_of_foot(&base, foot).1.z > LAST_FOOT_LIFT_M;
+            let lifted_off = !contacts[foot] && (other_planted || lifted);
+            let release = if standing_reach { !lockable } else { !lockable || lifted_off || strayed };
+            if lock.locked && release {
                 lock.locked = false;
             }
             let desired = if lock.locked { lock.ankle_in_world - ankle_now } else { Vec3::ZERO };
@@ -263,7 +321,7 @@ impl Finisher {
                 drop_m = drop_m.max((-d.z - reach_z).max(0.0));
             }
         }
-        self.pelvis_drop_m += (drop_m.min(0.25) - self.pelvis_drop_m) * step;
+        self.pelvis_drop_m += (drop_m.min(0.25).max(self.crouch_m) - self.pelvis_drop_m) * step;
         let drop = self.pelvis_drop_m;
         if drop > 1e-5 {
             for p in self.pose.positions_in_world.iter_mut() {
@@ -280,8 +338,10 @@ impl Finisher {
             let [hip, knee, ankle] = LEGS[foot].map(J::index);
             let limb_m = (p[knee] - p[hip]).length() + (p[ankle] - p[knee]).length();
             let goal_target = reach_target[token].map(|g| (g, self.reach_blend(token, p[hip], g, limb_m, step)));
-            // The lock's target is absolute: the drop moved the ankle, the lock did not move.
-            let lock_target = (offset.length_squared() > 1e-10).then(|| base[ankle] + offset);
+            // The lock's target is absolute: the drop moved the ankle, the lock did not move. A released foot
+            // catching up with the model's steps over the floor rather than sliding along it.
+            let lift_m = if self.feet[foot].locked { 0.0 } else { (0.5 * offset.truncate().length()).min(MAX_CATCH_UP_LIFT_M) };
+            let lock_target = (offset.length_squared() > 1e-10).then(|| base[ankle] + offset + Vec3::Z * lift_m);
             let target = match (goal_target, lock_target) {
                 (Some((g, w)), _) if w > 0.0 => Some(p[ankle].lerp(g, w)),
                 (_, Some(t)) => Some(t),
@@ -308,15 +368,23 @@ impl Finisher {
             }
         }
 
-        // No foot under the floor: a leg whose lowest joint went below it is lifted by the depth.
+        // No foot under the floor: a leg whose lowest joint went below it is lifted by the depth. A foot that
+        // swings while the other stands planted clears the floor by a centimetre: it lands when it locks, and
+        // does not scrape along the floor before.
         for foot in 0..2 {
             let (_, lowest) = contact::lowest_joint_of_foot(&self.pose.positions_in_world, foot);
-            if lowest.z < 0.0 {
+            let swinging = !self.feet[foot].locked && self.feet[1 - foot].locked && reach_target[ankle_token(foot)].is_none();
+            let floor_m = if swinging { SWING_CLEARANCE_M } else { 0.0 };
+            if lowest.z < floor_m {
                 let ankle = LEGS[foot][2].index();
-                let target = self.pose.positions_in_world[ankle] - Vec3::Z * lowest.z;
+                let target = self.pose.positions_in_world[ankle] + Vec3::Z * (floor_m - lowest.z);
                 self.solve(LEGS[foot], Some(TOES[foot]), target);
             }
         }
+
+        // The upper body bends toward wrist and head goals beside it, and the next frames crouch for what the
+        // bend cannot reach.
+        self.lean(&reach_target, step);
 
         // Arms: a wrist goal within reach.
         for (arm, chain) in ARMS.iter().enumerate() {
@@ -336,6 +404,98 @@ impl Finisher {
             }
         }
         &self.pose
+    }
+
+    /// Bends the upper body at the waist (and sets the crouch of the following frames) so that the shoulders of
+    /// wrist goals come within the arm's reach and the head onto a head goal; blended by how close the body
+    /// stands to the goals, so a goal across the room does not bend it.
+    fn lean(&mut self, reach_target: &[Option<Vec3>; 6], step: f32) {
+        let p = self.pose.positions_in_world;
+        let waist = p[WAIST.index()];
+        let pelvis = p[J::Pelvis.index()];
+        // (effector joint, goal, allowed distance): a shoulder within comfortable arm's reach of a wrist goal, the
+        // head on its goal.
+        let mut effectors: [Option<(usize, Vec3, f32)>; 3] = [None; 3];
+        let mut toward = Vec2::ZERO;
+        let mut near: f32 = 0.0;
+        for (slot, (token, joint)) in [(3, J::Head), (4, J::LeftWrist), (5, J::RightWrist)].into_iter().enumerate() {
+            let Some(goal) = reach_target[token] else { continue };
+            let (effector, allowed_m) = match joint {
+                J::Head => (J::Head.index(), 0.0),
+                _ => {
+                    let [s, e, w] = ARMS[usize::from(joint == J::RightWrist)].map(J::index);
+                    (s, (p[e].distance(p[s]) + p[w].distance(p[e])) * 0.95)
+                }
+            };
+            let horizontal_m = (goal - pelvis).truncate().length();
+            let gate = smoothstep(allowed_m + 0.9, allowed_m + 0.45, horizontal_m);
+            if gate <= 0.0 {
+                continue;
+            }
+            effectors[slot] = Some((effector, goal, allowed_m));
+            toward += (goal - waist).truncate() * gate;
+            near = near.max(gate);
+            if joint == J::Head {
+                self.report.reach_weight[token] = gate;
+            }
+        }
+        let forward = forward_of(&p);
+        let direction = toward.try_normalize().unwrap_or(forward);
+        let axis = Vec3::Z.cross(direction.extend(0.0)).normalize_or_zero();
+        let cost = |theta: f32| -> (f32, f32) {
+            let turn = glam::Quat::from_axis_angle(axis, theta);
+            let (mut c, mut need) = (0.02 * theta * theta, f32::NEG_INFINITY);
+            for (effector, goal, allowed_m) in effectors.iter().flatten() {
+                let at = waist + turn * (p[*effector] - waist);
+                let excess = at.distance(*goal) - allowed_m;
+                c += 100.0 * excess.max(0.0).powi(2);
+                // The crouch that would help: the vertical part of what is out of reach (negative: room to rise).
+                let below = at.z - goal.z;
+                need = need.max(if below > 0.0 { excess.min(below) } else { excess.min(0.0) });
+            }
+            (c, need)
+        };
+        let (mut best, mut best_cost, mut need) = (0.0, f32::INFINITY, 0.0);
+        if near > 0.0 && axis.length_squared() > 0.5 {
+            for i in 0..LEAN_SAMPLES {
+                let theta = -MAX_LEAN_BACK_RAD
+                    + (MAX_LEAN_FORWARD_RAD + MAX_LEAN_BACK_RAD) * i as f32 / (LEAN_SAMPLES - 1) as f32;
+                let (c, n) = cost(theta);
+                if c < best_cost {
+                    (best, best_cost, need) = (theta, c, n);
+                }
+            }
+            self.lean_axis = axis;
+        }
+        let wanted = best * near;
+        self.lean_rad += (wanted - self.lean_rad) * step;
+        let crouch = if near > 0.0 && need.is_finite() { self.crouch_m + need.clamp(-0.05, 0.1) * near } else { 0.0 };
+        self.crouch_m += (crouch.clamp(0.0, MAX_CROUCH_M) - self.crouch_m) * step;
+        if !self.lean_rad.is_finite() || !self.crouch_m.is_finite() {
+            (self.lean_rad, self.crouch_m) = (0.0, 0.0);
+        }
+        self.report.lean_rad = self.lean_rad;
+        if self.lean_rad.abs() < 1e-4 {
+            return;
+        }
+        let turn = glam::Quat::from_axis_angle(self.lean_axis, self.lean_rad);
+        let positions = &mut self.pose.positions_in_world;
+        let rotations = &mut self.pose.rotations_in_world;
+        for j in 0..JOINT_COUNT {
+            if self.upper_body[j] {
+                positions[j] = waist + turn * (positions[j] - waist);
+                rotations[j] = (turn * rotations[j]).normalize();
+            }
+        }
+        // The head's last few centimetres: the neck turns the head toward its goal.
+        if let Some((_, goal, _)) = effectors[0] {
+            let (neck, head) = (J::Neck.index(), J::Head.index());
+            let bone = positions[head] - positions[neck];
+            let turned = ik::look_at(glam::Quat::IDENTITY, bone, goal - positions[neck], near * 0.5);
+            rotations[neck] = (turned * rotations[neck]).normalize();
+            rotations[head] = (turned * rotations[head]).normalize();
+            positions[head] = positions[neck] + turned * bone;
+        }
     }
 
     /// Moves token `token`'s reach weight toward what the distance from the limb's root to `goal` allows, and
@@ -370,21 +530,94 @@ impl Finisher {
     }
 }
 
-/// The goal that keeps a character where it is when the user has set none: a pelvis goal at its pelvis.
-/// Without it the model walks off (it was trained on windows that walk on), with it the character stays
-/// within a few decimetres, stepping in place.
-pub fn hold_goals(pose: &Pose) -> GoalSet {
-    let pelvis: Vec2 = pose.positions_in_world[J::Pelvis.index()].truncate();
-    GoalSet::default()
-        .with_goal(J::Pelvis, crate::intention::Goal { position_in_world: pelvis.extend(0.0), deadline_frame: None })
+/// The goals the model and the pass are given for the user's `user` goals, from the pose `pose` at the moment
+/// they are set. With none, a pelvis goal where the character stands, so that it stays (the model alone walks
+/// off: it was trained on windows that walk on). A wrist, head or ankle goal without a pelvis goal gets a body
+/// placement: a pelvis goal at the stand-off point from which that joint reaches it ([`stand_off_in_world`]),
+/// so that the character walks up beside the target instead of under it.
+pub fn body_goals(user: &GoalSet, pose: &Pose) -> GoalSet {
+    let p = &pose.positions_in_world;
+    let pelvis = p[J::Pelvis.index()];
+    if user.is_empty() {
+        return GoalSet::default()
+            .with_goal(J::Pelvis, Goal { position_in_world: pelvis.truncate().extend(0.0), deadline_frame: None });
+    }
+    let mut goals = *user;
+    if goals.goals[0].is_some() {
+        return goals;
+    }
+    let mut sum = Vec2::ZERO;
+    let mut n = 0.0;
+    for (token, goal) in user.goals.iter().enumerate() {
+        let Some(goal) = goal else { continue };
+        if let Some(at) = stand_off_in_world(CONTROLLABLE_JOINTS[token], goal.position_in_world, p) {
+            sum += at;
+            n += 1.0;
+        }
+    }
+    if n > 0.0 {
+        let deadline_frame = user.goals.iter().flatten().filter_map(|g| g.deadline_frame).max();
+        goals.goals[0] = Some(Goal { position_in_world: (sum / n).extend(pelvis.z), deadline_frame });
+    }
+    goals
+}
+
+/// Where the pelvis stands (horizontally) so that `joint` reaches `goal_in_world` comfortably, approached
+/// from where the body is now (`positions_in_world`): short of the goal along the approach by the horizontal
+/// reach the limb has at the goal's height, and beside it by the limb root's sideways offset from the pelvis
+/// (a right wrist's target ends up to the right of the body). None for the pelvis, or a non-finite goal.
+pub fn stand_off_in_world(joint: J, goal_in_world: Vec3, positions_in_world: &[Vec3; JOINT_COUNT]) -> Option<Vec2> {
+    let p = positions_in_world;
+    let pelvis = p[J::Pelvis.index()];
+    if !goal_in_world.is_finite() || !pelvis.is_finite() {
+        return None;
+    }
+    // The limb that reaches and its root: (root, middle, end).
+    let (root, limb_m, fraction) = match joint {
+        J::LeftWrist | J::RightWrist => {
+            let [s, e, w] = ARMS[usize::from(joint == J::RightWrist)].map(J::index);
+            (p[s], p[e].distance(p[s]) + p[w].distance(p[e]), ARM_COMFORT)
+        }
+        J::LeftAnkle | J::RightAnkle => {
+            let [h, k, a] = LEGS[usize::from(joint == J::RightAnkle)].map(J::index);
+            (p[h], p[k].distance(p[h]) + p[a].distance(p[k]), LEG_COMFORT)
+        }
+        J::Head => (p[J::Head.index()], HEAD_LEAN_M / HEAD_COMFORT, HEAD_COMFORT),
+        _ => return None,
+    };
+    let away = goal_in_world.truncate() - pelvis.truncate();
+    let forward = forward_of(p);
+    let approach = away.try_normalize().unwrap_or(forward);
+    let left = Vec2::new(-approach.y, approach.x);
+    // The root's offset beside the pelvis, in the body's frame (kept when the body turns to the goal).
+    let body_left = Vec2::new(-forward.y, forward.x);
+    let side_m = (root.truncate() - pelvis.truncate()).dot(body_left);
+    let reach_m = limb_m * fraction;
+    let dz = goal_in_world.z - root.z;
+    let horizontal_m = (reach_m * reach_m - dz * dz).max(0.0).sqrt().max(MIN_STAND_OFF_M);
+    Some(goal_in_world.truncate() - approach * horizontal_m - left * side_m)
+}
+
+/// The joints of `root`'s subtree, `root` included.
+fn subtree_of(root: J) -> [bool; JOINT_COUNT] {
+    let mut inside = [false; JOINT_COUNT];
+    // Parents come before their children in the canonical order.
+    for j in 0..JOINT_COUNT {
+        inside[j] = j == root.index() || PARENTS[j].is_some_and(|p| inside[p]);
+    }
+    inside
+}
+
+/// The body's forward direction (horizontal): left hip minus right hip, crossed with up.
+fn forward_of(p: &[Vec3; JOINT_COUNT]) -> Vec2 {
+    let across = p[J::LeftHip.index()] - p[J::RightHip.index()];
+    across.cross(Vec3::Z).truncate().try_normalize().unwrap_or(Vec2::X)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::features::PoseState;
-    use crate::intention::Goal;
-    use crate::skeleton::JOINT_COUNT;
     use glam::Quat;
 
     /// Bone lengths of a pose's 21 bones, metres (the pass keeps them).
@@ -492,7 +725,7 @@ mod tests {
     fn at_an_arrived_pelvis_goal_the_body_stays_where_it_arrived() {
         let base = standing();
         let mut f = Finisher::new(FinishingConfig::default(), &base);
-        let goals = hold_goals(&base);
+        let goals = body_goals(&GoalSet::default(), &base);
         let start = base.positions_in_world[J::Pelvis.index()].truncate();
         for t in 0..60u64 {
             // The model wanders 0.2 m away and back, stepping on the spot.
@@ -527,9 +760,78 @@ mod tests {
     }
 
     #[test]
-    fn hold_goals_put_the_pelvis_goal_under_the_pelvis() {
+    fn a_wrist_goal_gets_a_place_to_stand_beside_it_and_a_pelvis_goal_is_kept() {
+        let base = standing();
+        let pelvis = base.positions_in_world[J::Pelvis.index()];
+        let forward = forward_of(&base.positions_in_world).extend(0.0);
+        let left = Vec3::Z.cross(forward);
+        let target = pelvis.truncate().extend(1.2) + forward * 2.0;
+        let user = GoalSet::default().with_goal(J::RightWrist, Goal { position_in_world: target, deadline_frame: None });
+        let goals = body_goals(&user, &base);
+        assert_eq!(goals.goals[5], user.goals[5], "the wrist goal stays");
+        let stand = goals.goals[0].expect("a pelvis goal").position_in_world;
+        let ahead = (stand - pelvis).dot(forward);
+        let beside = (stand - pelvis).dot(left);
+        // Short of the target by most of an arm's length, and to its left so that the right hand reaches it.
+        assert!((1.4..1.85).contains(&ahead), "{ahead} m ahead");
+        assert!(beside > 0.05 && beside < 0.3, "{beside} m to the left");
+        assert!((stand.z - pelvis.z).abs() < 1e-5);
+        let with_pelvis = user.with_goal(J::Pelvis, Goal { position_in_world: Vec3::new(9.0, 9.0, 0.9), deadline_frame: None });
+        assert_eq!(body_goals(&with_pelvis, &base), with_pelvis, "the user's pelvis goal is the placement");
+        let bad = GoalSet::default()
+            .with_goal(J::Head, Goal { position_in_world: Vec3::splat(f32::NAN), deadline_frame: None });
+        assert!(body_goals(&bad, &base).goals[0].is_none(), "no placement for a non-finite goal");
+    }
+
+    #[test]
+    fn a_low_wrist_goal_beside_the_body_is_reached_by_bending_and_crouching() {
+        let base = standing();
+        let lengths = bone_lengths_m(&base.positions_in_world);
+        let pelvis = base.positions_in_world[J::Pelvis.index()];
+        let forward = forward_of(&base.positions_in_world).extend(0.0);
+        let shoulder = base.positions_in_world[J::RightShoulder.index()];
+        // Half a metre in front of the right shoulder, 0.45 m above the floor: out of the arm's reach standing.
+        let goal = (shoulder + forward * 0.5).truncate().extend(0.45);
+        assert!(shoulder.distance(goal) > 0.8, "out of reach from the standing shoulder");
+        let goals = GoalSet::default().with_goal(J::RightWrist, Goal { position_in_world: goal, deadline_frame: None });
+        let mut f = Finisher::new(FinishingConfig::default(), &base);
+        let mut out = base.clone();
+        for t in 0..120u64 {
+            let mut raw = base.clone();
+            raw.frame = t;
+            out = f.finish(&raw, &goals, 1.0 / 30.0).clone();
+        }
+        let wrist = out.positions_in_world[J::RightWrist.index()];
+        assert!(wrist.distance(goal) < 0.02, "wrist {} m from the goal", wrist.distance(goal));
+        assert!(f.report().lean_rad > 0.1 && f.report().pelvis_drop_m > 0.0, "{:?}", f.report());
+        assert!(out.positions_in_world[J::Pelvis.index()].z < pelvis.z);
+        for (a, b) in lengths.iter().zip(&bone_lengths_m(&out.positions_in_world)) {
+            assert!((a - b).abs() < 1e-3, "bone lengths kept: {a} vs {b}");
+        }
+        // The goal gone, the body straightens up again.
+        for t in 120..240u64 {
+            let mut raw = base.clone();
+            raw.frame = t;
+            f.finish(&raw, &GoalSet::default(), 1.0 / 30.0);
+        }
+        assert!(f.report().lean_rad.abs() < 0.01 && f.report().pelvis_drop_m < 0.01, "{:?}", f.report());
+    }
+
+    #[test]
+    fn the_waist_subtree_is_the_upper_body() {
+        let upper = subtree_of(WAIST);
+        for j in [J::Spine1, J::Spine3, J::Neck, J::Head, J::LeftShoulder, J::RightWrist] {
+            assert!(upper[j.index()], "{j:?}");
+        }
+        for j in [J::Pelvis, J::LeftHip, J::RightKnee, J::LeftAnkle, J::RightFoot] {
+            assert!(!upper[j.index()], "{j:?}");
+        }
+    }
+
+    #[test]
+    fn without_a_goal_the_body_goal_is_under_the_pelvis() {
         let base = glided(&standing(), 2.0, 0);
-        let goals = hold_goals(&base);
+        let goals = body_goals(&GoalSet::default(), &base);
         let (token, goal) = goals.active(0).next().expect("one goal");
         assert_eq!(token, 0);
         assert!((goal.position_in_world.truncate() - Vec2::new(2.0, 0.0)).length() < 1e-5);

@@ -50,7 +50,8 @@ pub struct Summary {
 
 /// Runs the plan for `frames` frames. Returns the motion (canonical rig) and its summary.
 /// With `finishing`, each frame passes the finishing pass ([`crate::finishing`]) and the motion and summary are
-/// of the finished poses; a plan without goals then holds the character where it stands.
+/// of the finished poses, and the model gets the body's goals (`finishing::body_goals`): a plan without goals
+/// holds the character where it stands, a wrist, head or ankle goal gets a place to stand.
 pub fn run(
     engine: &mut Engine,
     plan: &Plan,
@@ -77,11 +78,11 @@ pub fn run(
     let mut reached_current = false;
     match plan {
         Plan::Goals(goals) => {
-            finish_goals = *goals;
-            match &finisher {
-                Some(_) if goals.is_empty() => engine.set_goals(crate::finishing::hold_goals(engine.pose())),
-                _ => engine.set_goals(*goals),
-            }
+            finish_goals = match &finisher {
+                Some(f) => crate::finishing::body_goals(goals, f.pose()),
+                None => *goals,
+            };
+            engine.set_goals(finish_goals);
             summary.goals_set = goals.goals.iter().flatten().count();
         }
         Plan::Waypoints(points) => {

@@ -646,13 +646,14 @@ impl Studio {
         Ok(MotionClip { motion, report_json })
     }
 
-    /// Sends the user's goals to the engine. With finishing on and no goal at all, the engine gets a pelvis goal
-    /// where the character stands (`finishing::hold_goals`): the model alone walks off.
+    /// Sends the user's goals to the engine. With finishing on, the engine and the pass get the body's goals
+    /// (`finishing::body_goals`): without a goal, a pelvis goal where the character stands (the model alone walks
+    /// off); with a wrist, head or ankle goal, a pelvis goal where the body can reach it from.
     fn apply_goals(&mut self) {
-        let hold = self.finisher.config.enabled && self.goals.is_empty() && self.waypoints.is_empty();
-        let goals = if hold { crate::finishing::hold_goals(self.finisher.pose()) } else { self.goals };
+        let body = self.finisher.config.enabled && self.waypoints.is_empty();
+        let goals = if body { crate::finishing::body_goals(&self.goals, self.finisher.pose()) } else { self.goals };
         self.engine.set_goals(goals);
-        self.finish_goals = self.goals;
+        self.finish_goals = goals;
     }
 
     fn after_reset(&mut self) {

@@ -38,6 +38,7 @@ fn request<'a>(settings: Settings, model: &'a ModelSource, shard: Shard, threads
         threads,
         shard,
         dump_dir: None,
+        finishing: None,
         commit: "test".into(),
     }
 }

@@ -1,6 +1,6 @@
 // The test hook `window.__comet`: what the browser tests read and drive (simulated time goes through here,
 // never the clock). Its shape is the tests' contract (e2e/app.test.mjs).
-import { clipFromBvh, coreBuild, hasGpuRenderer } from './core';
+import { canonicalJointNames, clipFromBvh, coreBuild, hasGpuRenderer } from './core';
 import type { Session } from './app/session';
 import type { CharacterView } from './ui/view';
 import { byId } from './ui/dom';
@@ -52,6 +52,12 @@ export function installTestHook(page: HookedPage, readyMs: number, startup: Reco
     reset: () => { page.setPaused(true); byId<HTMLInputElement>('seed').value = RESET_SEED; page.restart(); page.draw(); },
     stepFrames: (n: number) => { session.advance(n); page.draw(); return pelvis(); },
     pelvis,
+    /** World position (metres, Z-up) of a canonical joint as shown, e.g. `right_wrist`. */
+    joint: (name: string) => {
+      const j = canonicalJointNames().indexOf(name);
+      if (j < 0) throw new Error(`no joint ${name}`);
+      return Array.from(studio.positions().subarray(j * XYZ, j * XYZ + XYZ));
+    },
     frame: () => studio.frame,
     lastTarget: () => session.lastTarget,
     hasCharacter: () => view.gpu?.hasCharacter ?? null,

@@ -25,6 +25,8 @@ pub struct Request<'a> {
     pub threads: usize,
     pub shard: Shard,
     pub dump_dir: Option<std::path::PathBuf>,
+    /// The finishing pass after the model (`finishing.rs`), as the page runs it; None: the model alone.
+    pub finishing: Option<crate::finishing::FinishingConfig>,
     pub commit: String,
 }
 
@@ -37,6 +39,7 @@ pub fn evaluate(request: &Request, setup: &Setup, progress: &mut dyn FnMut(Progr
         shard: request.shard,
         engine: request.engine,
         dump_dir: request.dump_dir.clone(),
+        finishing: request.finishing,
     };
     let results =
         protocol::run(&request.settings, setup, &cases, request.model, request.reference, &options, progress)?;
@@ -52,6 +55,7 @@ pub fn evaluate(request: &Request, setup: &Setup, progress: &mut dyn FnMut(Progr
         feedback: request.engine.feedback,
         latent_scale: request.engine.latent_scale,
         guidance: request.engine.guidance,
+        finishing: request.finishing,
         settings: request.settings.clone(),
         commit: request.commit.clone(),
         machine: report::Machine::this(),

@@ -95,6 +95,10 @@ pub struct Samples {
     walking_steps: usize,
     jerk_m_per_s3: Vec<f32>,
     wrist_height_m: Vec<f32>,
+    /// Per frame, the fastest joint's speed (central difference), m/s.
+    joint_speed_m_per_s: Vec<f32>,
+    /// The largest change of a bone's length from the motion's first frame, metres.
+    bone_change_m: f32,
 }
 
 fn angle_deg(a: Vec3, b: Vec3) -> f32 {
@@ -121,6 +125,14 @@ impl Samples {
         }
         let finite = |f: &[Vec3; JOINT_COUNT]| f.iter().all(|p| p.is_finite());
         let skate_threshold_m = FOOT_SKATE_M_PER_FRAME_AT_30FPS * 30.0 / fps;
+        if let Some(first) = frames.iter().find(|f| finite(f)) {
+            let rest = bone_lengths_m(first);
+            for f in frames.iter().filter(|f| finite(f)) {
+                for (a, b) in bone_lengths_m(f).iter().zip(&rest) {
+                    self.bone_change_m = self.bone_change_m.max((a - b).abs());
+                }
+            }
+        }
         let mut swing = Vec::new();
         let mut swing_side: Option<bool> = None;
         for t in 1..n - 1 {
@@ -129,6 +141,8 @@ impl Samples {
                 continue;
             }
             let pelvis = J::Pelvis.index();
+            let fastest = (0..JOINT_COUNT).map(|k| (next[k] - prev[k]).length() * fps / 2.0).fold(0.0, f32::max);
+            self.joint_speed_m_per_s.push(fastest);
             let speed = (next[pelvis] - prev[pelvis]).truncate().length() * fps / 2.0;
             let Some(bin) = bin_of(speed) else { continue };
             self.frames += 1;
@@ -243,6 +257,9 @@ impl Samples {
             jerk_m_per_s3_median: quantile(&self.jerk_m_per_s3, 0.5),
             wrist_height_m_max: self.wrist_height_m.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64,
             wrist_height_m_min: self.wrist_height_m.iter().copied().fold(f32::INFINITY, f32::min) as f64,
+            joint_speed_m_per_s_p999: quantile(&self.joint_speed_m_per_s, 0.999),
+            joint_speed_m_per_s_max: quantile(&self.joint_speed_m_per_s, 1.0),
+            bone_length_change_mm_max: if self.frames > 0 { self.bone_change_m as f64 * 1000.0 } else { f64::NAN },
         }
     }
 
@@ -352,6 +369,29 @@ pub struct Stats {
     pub wrist_height_m_max: f64,
     #[serde(deserialize_with = "super::metrics::nan_from_null")]
     pub wrist_height_m_min: f64,
+    /// The fastest joint per frame: its 99.9th percentile and maximum over frames, m/s.
+    #[serde(default = "nan", deserialize_with = "super::metrics::nan_from_null")]
+    pub joint_speed_m_per_s_p999: f64,
+    #[serde(default = "nan", deserialize_with = "super::metrics::nan_from_null")]
+    pub joint_speed_m_per_s_max: f64,
+    /// The largest change of a bone's length within one motion, millimetres.
+    #[serde(default = "nan", deserialize_with = "super::metrics::nan_from_null")]
+    pub bone_length_change_mm_max: f64,
+}
+
+fn nan() -> f64 {
+    f64::NAN
+}
+
+/// Lengths of the skeleton's bones (child joint to parent), metres; 0 for the root.
+fn bone_lengths_m(f: &[Vec3; JOINT_COUNT]) -> [f32; JOINT_COUNT] {
+    let mut out = [0.0; JOINT_COUNT];
+    for (j, parent) in crate::skeleton::PARENTS.iter().enumerate() {
+        if let Some(p) = parent {
+            out[j] = f[j].distance(f[*p]);
+        }
+    }
+    out
 }
 
 impl Stats {
@@ -379,6 +419,37 @@ pub struct ReachRow {
     pub wrist_height_m_max: f64,
     pub wrist_height_m_min: f64,
 }
+
+/// Goals a standing person could touch: one joint's goal placed from the standing start, reached (within the
+/// success radius) and held (within [`HOLD_RADIUS_M`] for [`HOLD_SECS`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TouchRow {
+    pub joint: String,
+    /// In front of the joint's limb root (wrists: the pelvis; head: the head; ankles: the pelvis), metres.
+    pub forward_m: f32,
+    /// Height of the goal above the floor, metres (head goals: standing head height plus `offset_m`).
+    pub height_m: f32,
+    pub offset_m: f32,
+    pub trials: usize,
+    pub reached_fraction: f64,
+    pub held_fraction: f64,
+    pub closest_cm_median: f64,
+}
+
+/// A touch is held when the joint stays this close to its goal for this long.
+pub const HOLD_RADIUS_M: f32 = 0.05;
+pub const HOLD_SECS: f32 = 3.0;
+/// Budget of a touch trial: time to get there, then the hold.
+pub const TOUCH_SECS: f32 = 8.0;
+/// The touch grid: right-wrist goals in front of the standing pelvis at these distances and heights …
+pub const TOUCH_WRIST_FORWARD_M: [f32; 3] = [0.3, 0.5, 0.7];
+pub const TOUCH_WRIST_HEIGHTS_M: [f32; 4] = [0.9, 1.2, 1.4, 1.6];
+/// … head goals this far in front of the standing head, above (+) or below (−) its height …
+pub const TOUCH_HEAD_FORWARD_M: f32 = 0.2;
+pub const TOUCH_HEAD_OFFSETS_M: [f32; 4] = [0.15, 0.0, -0.2, -0.4];
+/// … and right-ankle goals in front of the pelvis at these heights.
+pub const TOUCH_ANKLE_FORWARD_M: f32 = 0.4;
+pub const TOUCH_ANKLE_HEIGHTS_M: [f32; 3] = [0.1, 0.3, 0.5];
 
 /// Drift of the pelvis (horizontal), metres, over trials.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -431,6 +502,8 @@ pub struct NaturalnessReport {
     pub data: Option<Stats>,
     pub distances: Vec<FeatureDistance>,
     pub reach: Vec<ReachRow>,
+    #[serde(default)]
+    pub touch: Vec<TouchRow>,
     /// Goal-free, from the standing start.
     pub idle: Drift,
     /// The data's standing clips (reaching, gestures): pelvis drift over their first 10 s.
@@ -451,6 +524,8 @@ pub struct Finished {
     pub config: FinishingConfig,
     pub walk: Stats,
     pub reach: Vec<ReachRow>,
+    #[serde(default)]
+    pub touch: Vec<TouchRow>,
     pub idle: Drift,
     pub arrival: Drift,
     pub keyframes: Vec<KeyframeRow>,
@@ -526,6 +601,7 @@ fn goal(joint: J, at: Vec3) -> GoalSet {
 pub struct Generated {
     pub walk: Samples,
     pub reach: Vec<ReachRow>,
+    pub touch: Vec<TouchRow>,
     pub idle: Drift,
     pub arrival: Drift,
     pub keyframes: Vec<KeyframeRow>,
@@ -551,11 +627,12 @@ impl Driver<'_> {
         self.engine.set_goals(GoalSet::default());
     }
 
-    /// With finishing, "no goal" holds the character where it stands ([`finishing::hold_goals`]).
+    /// With finishing, the engine and the pass get the body's goals ([`finishing::body_goals`]): "no goal" holds
+    /// the character where it stands, a wrist, head or ankle goal gets a place to stand.
     fn set_goals(&mut self, goals: GoalSet) {
         let effective = match &self.finisher {
-            Some(_) if goals.is_empty() => finishing::hold_goals(self.engine.pose()),
-            _ => goals,
+            Some(f) => finishing::body_goals(&goals, f.pose()),
+            None => goals,
         };
         self.engine.set_goals(effective);
         self.goals = effective;
@@ -682,6 +759,58 @@ pub fn generate(
         });
     }
 
+    // Touches: wrist, head and ankle goals a standing person could reach, each reached and then held.
+    let mut touch = Vec::new();
+    let standing = &start.standing.positions_in_world;
+    let forward = forward_of(standing);
+    let pelvis = start.standing.pelvis_in_world();
+    let head = standing[J::Head.index()];
+    let mut touches: Vec<(J, f32, f32, f32, Vec3)> = Vec::new();
+    for &f in &TOUCH_WRIST_FORWARD_M {
+        for &h in &TOUCH_WRIST_HEIGHTS_M {
+            touches.push((J::RightWrist, f, h, 0.0, Vec3::new(pelvis.x, pelvis.y, h) + forward * f));
+        }
+    }
+    for &o in &TOUCH_HEAD_OFFSETS_M {
+        let at = head + forward * TOUCH_HEAD_FORWARD_M + Vec3::Z * o;
+        touches.push((J::Head, TOUCH_HEAD_FORWARD_M, at.z, o, at));
+    }
+    for &h in &TOUCH_ANKLE_HEIGHTS_M {
+        let side = standing[J::RightAnkle.index()] - pelvis;
+        let at = Vec3::new(pelvis.x + side.x, pelvis.y + side.y, h) + forward * TOUCH_ANKLE_FORWARD_M;
+        touches.push((J::RightAnkle, TOUCH_ANKLE_FORWARD_M, h, 0.0, at));
+    }
+    let hold_frames = frames_of(HOLD_SECS);
+    for (i, &(joint, forward_m, height_m, offset_m, target)) in touches.iter().enumerate() {
+        let (mut reached, mut held, mut closest) = (0, 0, Vec::new());
+        for trial in 0..settings.trials {
+            engine.reset(&start.standing, seed_of(40 + i as u64, trial));
+            engine.set_goals(goal(joint, target));
+            let (mut best, mut run, mut longest) = (f32::INFINITY, 0usize, 0usize);
+            for _ in 0..frames_of(TOUCH_SECS) {
+                let d = engine.step()[joint.index()].distance(target);
+                if d.is_finite() {
+                    best = best.min(d);
+                }
+                run = if d <= HOLD_RADIUS_M { run + 1 } else { 0 };
+                longest = longest.max(run);
+            }
+            reached += usize::from(best <= SUCCESS_RADIUS_M);
+            held += usize::from(longest >= hold_frames);
+            closest.push(best * 100.0);
+        }
+        touch.push(TouchRow {
+            joint: joint.name().to_string(),
+            forward_m,
+            height_m,
+            offset_m,
+            trials: settings.trials,
+            reached_fraction: ratio(reached, settings.trials),
+            held_fraction: ratio(held, settings.trials),
+            closest_cm_median: quantile(&closest, 0.5),
+        });
+    }
+
     // In-betweening from the standing start to each arm keyframe.
     let mut keyframes = Vec::new();
     for (k, (name, pose)) in start.keyframes.iter().enumerate() {
@@ -714,6 +843,7 @@ pub fn generate(
     Generated {
         walk,
         reach,
+        touch,
         idle: drift(&idle, IDLE_BOUND_M),
         arrival: drift(&arrival, IDLE_BOUND_M),
         keyframes,
@@ -781,7 +911,7 @@ pub fn targets(generated: &Generated, walk: &Stats, data: Option<&Stats>) -> Vec
 }
 
 /// Issue targets for the motion with the finishing pass.
-pub fn finishing_targets(g: &Generated, walk: &Stats) -> Vec<Target> {
+pub fn finishing_targets(g: &Generated, walk: &Stats, data: Option<&Stats>) -> Vec<Target> {
     let mut out = Vec::new();
     let mut push = |name: &str, value: f64, target: &str, met: bool| {
         out.push(Target { name: name.to_string(), value, target: target.to_string(), met: value.is_finite() && met })
@@ -800,6 +930,32 @@ pub fn finishing_targets(g: &Generated, walk: &Stats) -> Vec<Target> {
             r.reached_fraction,
             "≥ 0.95",
             r.reached_fraction >= 0.95,
+        );
+    }
+    // The touch grid, pooled per joint: the share of all trials.
+    let pooled = |joint: J, f: fn(&TouchRow) -> f64| {
+        let rows: Vec<&TouchRow> = g.touch.iter().filter(|r| r.joint == joint.name()).collect();
+        let trials: usize = rows.iter().map(|r| r.trials).sum();
+        let hits: f64 = rows.iter().map(|r| f(r) * r.trials as f64).sum();
+        if trials == 0 { f64::NAN } else { hits / trials as f64 }
+    };
+    let reached = pooled(J::RightWrist, |r| r.reached_fraction);
+    push("right wrist 0.3–0.7 m ahead at 0.9–1.6 m: reached", reached, "≥ 0.95", reached >= 0.95);
+    let held = pooled(J::RightWrist, |r| r.held_fraction);
+    push("… and held within 5 cm for 3 s", held, "≥ 0.95", held >= 0.95);
+    let head = pooled(J::Head, |r| r.reached_fraction);
+    push("head +0.15 to −0.4 m: reached", head, "≥ 0.80", head >= 0.80);
+    let ankle = pooled(J::RightAnkle, |r| r.reached_fraction);
+    push("right ankle up to 0.5 m: reached", ankle, "≥ 0.80", ankle >= 0.80);
+    let bones = walk.bone_length_change_mm_max;
+    push("bone length change, max (mm)", bones, "≤ 1", bones <= 1.0);
+    if let Some(d) = data {
+        let (fastest, bound) = (walk.joint_speed_m_per_s_max, d.joint_speed_m_per_s_p999);
+        push(
+            "fastest joint, max over frames (m/s)",
+            fastest,
+            &format!("≤ {bound:.2} (the data's 99.9th percentile)"),
+            fastest <= bound,
         );
     }
     out
@@ -824,19 +980,6 @@ pub fn evaluate(
 ) -> NaturalnessReport {
     let started = std::time::Instant::now();
     let generated = generate(engine, start, settings, None);
-    let finished = finishing.map(|config| {
-        let g = generate(engine, start, settings, Some(config));
-        let walk = g.walk.summary();
-        Finished {
-            config,
-            targets: finishing_targets(&g, &walk),
-            walk,
-            reach: g.reach,
-            idle: g.idle,
-            arrival: g.arrival,
-            keyframes: g.keyframes,
-        }
-    });
     let (data_samples, data_idle) = match data {
         Some(d) => {
             let (s, idle) = data_side(d);
@@ -844,8 +987,22 @@ pub fn evaluate(
         }
         None => (None, None),
     };
-    let walk = generated.walk.summary();
     let data_stats = data_samples.as_ref().map(Samples::summary);
+    let finished = finishing.map(|config| {
+        let g = generate(engine, start, settings, Some(config));
+        let walk = g.walk.summary();
+        Finished {
+            config,
+            targets: finishing_targets(&g, &walk, data_stats.as_ref()),
+            walk,
+            reach: g.reach,
+            touch: g.touch,
+            idle: g.idle,
+            arrival: g.arrival,
+            keyframes: g.keyframes,
+        }
+    });
+    let walk = generated.walk.summary();
     let config = engine.config();
     NaturalnessReport {
         protocol: "naturalness".into(),
@@ -865,6 +1022,7 @@ pub fn evaluate(
         generated: walk,
         data: data_stats,
         reach: generated.reach,
+        touch: generated.touch,
         idle: generated.idle,
         data_idle,
         arrival: generated.arrival,
@@ -939,7 +1097,7 @@ pub fn markdown(r: &NaturalnessReport) -> String {
             b.frames
         ));
     }
-    let rows: [(&str, fn(&Stats) -> f64, usize); 14] = [
+    let rows: [(&str, fn(&Stats) -> f64, usize); 17] = [
         ("lowest-foot slide while walking, median (cm/frame)", |s| s.walking_slide_cm_per_frame_median, 3),
         ("planted lowest foot height, median (cm)", |s| s.planted_foot_height_cm_median, 2),
         ("frames with a foot > 1 cm under the floor (%)", |s| s.penetration_fraction * 100.0, 1),
@@ -954,6 +1112,9 @@ pub fn markdown(r: &NaturalnessReport) -> String {
         ("jerk, median over frames (m/s³)", |s| s.jerk_m_per_s3_median, 1),
         ("highest wrist (m)", |s| s.wrist_height_m_max, 2),
         ("lowest wrist (m)", |s| s.wrist_height_m_min, 2),
+        ("fastest joint per frame, 99.9th percentile (m/s)", |s| s.joint_speed_m_per_s_p999, 2),
+        ("fastest joint per frame, max (m/s)", |s| s.joint_speed_m_per_s_max, 2),
+        ("bone length change within a motion, max (mm)", |s| s.bone_length_change_mm_max, 2),
     ];
     for (name, f, digits) in rows {
         s.push_str(&format!(
@@ -990,6 +1151,38 @@ pub fn markdown(r: &NaturalnessReport) -> String {
             cell(row.wrist_height_m_min, 2),
             cell(row.wrist_height_m_max, 2)
         ));
+    }
+    if !r.touch.is_empty() {
+        s.push_str(&format!(
+            "\n**Touches** (a goal a standing person could reach, set at the standing start; reached: within \
+             {SUCCESS_RADIUS_M} m within {TOUCH_SECS} s; held: within {HOLD_RADIUS_M} m for {HOLD_SECS} s):\n\n\
+             | joint | in front (m) | height (m) | reached (%) | held (%) | closest, median (cm) |{}\n|---|---|---|---|---|---|{}\n",
+            if fin.is_some() { " with finishing: reached, held (%), closest (cm) |" } else { "" },
+            if fin.is_some() { "---|" } else { "" },
+        ));
+        for (i, row) in r.touch.iter().enumerate() {
+            let fin_cell = fin.and_then(|x| x.touch.get(i)).map_or(String::new(), |f| {
+                format!(
+                    " {}, {}, {} |",
+                    cell(f.reached_fraction * 100.0, 0),
+                    cell(f.held_fraction * 100.0, 0),
+                    cell(f.closest_cm_median, 1)
+                )
+            });
+            let height = if row.offset_m != 0.0 || row.joint == J::Head.name() {
+                format!("{:.2} (standing {:+.2})", row.height_m, row.offset_m)
+            } else {
+                format!("{:.2}", row.height_m)
+            };
+            s.push_str(&format!(
+                "| {} | {} | {height} | {} | {} | {} |{fin_cell}\n",
+                row.joint,
+                row.forward_m,
+                cell(row.reached_fraction * 100.0, 0),
+                cell(row.held_fraction * 100.0, 0),
+                cell(row.closest_cm_median, 1),
+            ));
+        }
     }
     s.push_str(&format!(
         "\n**Idle.** No goal, {} s from the standing start: pelvis drift median {} m, max {} m ({} of {} trials under {} m). \

@@ -9,7 +9,8 @@ use std::sync::Mutex;
 use glam::{Quat, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
-use crate::engine::{Engine, EngineConfig};
+use crate::engine::{Engine, EngineConfig, Pose};
+use crate::finishing::{self, Finisher, FinishingConfig};
 use crate::eval::dataset::{self, Dataset, DatasetError, PoseSource};
 use crate::eval::metrics::{self, nan_from_null, NpssTerms};
 use crate::features::PoseState;
@@ -536,6 +537,8 @@ pub struct RunOptions {
     pub engine: EngineConfig,
     /// Write one JSON per clip here.
     pub dump_dir: Option<PathBuf>,
+    /// The finishing pass after the model, as the page runs it (the motion measured is the finished one).
+    pub finishing: Option<FinishingConfig>,
 }
 
 /// Progress of a run, reported from the calling thread every two seconds and once at the end.
@@ -586,10 +589,12 @@ pub fn run(
             }
         };
         let mut scratch = Scratch::default();
+        let finisher = options.finishing.map(|c| Finisher::new(c, engine.pose()));
+        let mut player = Player { engine: &mut engine, finisher, goals: GoalSet::default() };
         loop {
             let i = next.fetch_add(1, Ordering::Relaxed);
             let Some(case) = selected.get(i) else { break };
-            let outcome = run_case(settings, setup, case, &mut engine, &mut scratch, options.dump_dir.as_ref());
+            let outcome = run_case(settings, setup, case, &mut player, &mut scratch, options.dump_dir.as_ref());
             if let Ok(mut r) = results.lock() {
                 if let Some(slot) = r.get_mut(i) {
                     *slot = Some(outcome);
@@ -635,6 +640,46 @@ struct Scratch {
     rotations: Vec<[Quat; JOINT_COUNT]>,
 }
 
+/// The engine as the protocols drive it: the model alone, or with the finishing pass after it, given the body's
+/// goals as the page gives them (`finishing::body_goals`).
+struct Player<'a> {
+    engine: &'a mut Engine,
+    finisher: Option<Finisher>,
+    goals: GoalSet,
+}
+
+impl Player<'_> {
+    fn reset(&mut self, initial: PoseState, seed: u64) {
+        self.engine.reset(initial, seed);
+        if let Some(f) = self.finisher.as_mut() {
+            f.reset(self.engine.pose());
+        }
+        self.goals = GoalSet::default();
+    }
+
+    fn set_goals(&mut self, goals: GoalSet) {
+        self.goals = match &self.finisher {
+            Some(f) => finishing::body_goals(&goals, f.pose()),
+            None => goals,
+        };
+        self.engine.set_goals(self.goals);
+    }
+
+    fn set_inbetween(&mut self, target: InbetweenTarget) {
+        self.goals = target.goals();
+        self.engine.set_inbetween(target);
+    }
+
+    fn step(&mut self) -> &Pose {
+        let dt_secs = 1.0 / self.engine.model().meta.fps;
+        let raw = self.engine.step();
+        match self.finisher.as_mut() {
+            Some(f) => f.finish(raw, &self.goals, dt_secs),
+            None => raw,
+        }
+    }
+}
+
 fn goal_set(goals: &[(CanonicalJoint, Vec3)]) -> GoalSet {
     goals
         .iter()
@@ -656,12 +701,12 @@ fn run_case(
     settings: &Settings,
     setup: &Setup,
     case: &Case,
-    engine: &mut Engine,
+    engine: &mut Player,
     scratch: &mut Scratch,
     dump_dir: Option<&PathBuf>,
 ) -> Result<CaseResult, EvalError> {
-    let fps = engine.model().meta.fps;
-    let recovered_before = engine.recovered_steps;
+    let fps = engine.engine.model().meta.fps;
+    let recovered_before = engine.engine.recovered_steps;
     let frames = &mut scratch.positions;
     frames.clear();
     scratch.rotations.clear();
@@ -739,7 +784,7 @@ fn run_case(
         foot_skate: metrics::foot_skate(frames, fps) as f64,
         skating_ratio: metrics::skating_ratio(frames, fps) as f64,
         inbetween,
-        recovered_steps: engine.recovered_steps - recovered_before,
+        recovered_steps: engine.engine.recovered_steps - recovered_before,
     };
     if let Some(dir) = dump_dir {
         write_dump(dir, settings.protocol, case, &result, frames, fps)?;

@@ -78,6 +78,9 @@ pub struct Report {
     /// Intention guidance; reports written before it existed ran without.
     #[serde(default)]
     pub guidance: crate::model::Guidance,
+    /// The finishing pass after the model; None (and in reports written before it existed): the model alone.
+    #[serde(default)]
+    pub finishing: Option<crate::finishing::FinishingConfig>,
     pub settings: Settings,
     pub commit: String,
     pub machine: Machine,
@@ -419,7 +422,7 @@ fn provenance(out: &mut String, r: &Report) {
     };
     let _ = writeln!(
         out,
-        "Model {model}; RGF K = {} ({}), α = {}, d_goal = {} m, latent scale {}, guidance w = {} (trajectory) / {} (pose); commit `{}`; {} cases of {} (shard {}); \
+        "Model {model}; RGF K = {} ({}), α = {}, d_goal = {} m, latent scale {}, guidance w = {} (trajectory) / {} (pose); {}; commit `{}`; {} cases of {} (shard {}); \
          seed {}; {} threads on {} cores ({} {}); wall time {:.1} s.{}\n",
         r.rgf.k,
         r.rgf.source,
@@ -428,6 +431,11 @@ fn provenance(out: &mut String, r: &Report) {
         r.latent_scale,
         r.guidance.trajectory,
         r.guidance.pose,
+        if r.finishing.is_some_and(|f| f.enabled) {
+            "**with the finishing pass** (foot locking, body placement and reach IK, standing at an arrived goal)"
+        } else {
+            "the model alone (no finishing pass)"
+        },
         r.commit,
         r.cases_run,
         r.cases_total,

@@ -118,6 +118,10 @@ pub struct EvalArgs {
     /// Naturalness: measure the model alone, without the finishing pass beside it.
     #[arg(long)]
     no_finish: bool,
+    /// Protocols of supplementary D: measure the motion as the page shows it, with the finishing pass after the
+    /// model (foot locking, body placement and reach IK), instead of the model alone.
+    #[arg(long)]
+    finish: bool,
     /// Merge shard reports of one run into one report (-o) instead of running.
     #[arg(long, num_args = 1..)]
     merge: Vec<PathBuf>,
@@ -304,6 +308,7 @@ pub fn run(args: EvalArgs) -> Result<(), String> {
         threads,
         shard,
         dump_dir: args.dump.clone(),
+        finishing: args.finish.then(comet::finishing::FinishingConfig::default),
         commit: commit_hash(),
     };
     eprintln!(
