@@ -62,10 +62,10 @@ pub struct FinishingReport {
 
 /// Contacts on the model's output: its planted feet slide at up to about 1 m/s (the data's at under 0.1), and a
 /// swinging foot moves at 2–4 m/s, so the pass accepts a far faster planted foot than the data's labels do.
-/// Entering below 6 cm at up to 1.3 m/s took foot skate at walking speed from 11 % (0.7 m/s) to 3 % on the
-/// naturalness report, with the planted slide unchanged.
+/// Entering below 6 cm at up to 1.3 m/s (with the swing clearance and the last planted foot kept down) took
+/// foot skate at walking speed on the naturalness report from 11 % (0.7 m/s) to under 5 %.
 pub const MODEL_FOOT_THRESHOLDS: ContactThresholds =
-    ContactThresholds { enter_height_m: 0.08, exit_height_m: 0.09, enter_speed_m_per_s: 1.6, exit_speed_m_per_s: 1.7 };
+    ContactThresholds { enter_height_m: 0.06, exit_height_m: 0.08, enter_speed_m_per_s: 1.3, exit_speed_m_per_s: 1.5 };
 
 /// The chains the pass solves: (root, middle, end) joints.
 const LEGS: [[J; 3]; 2] = [[J::LeftHip, J::LeftKnee, J::LeftAnkle], [J::RightHip, J::RightKnee, J::RightAnkle]];
@@ -89,6 +89,8 @@ const MAX_LEAN_FORWARD_RAD: f32 = 1.05;
 const MAX_LEAN_BACK_RAD: f32 = 0.25;
 const LEAN_SAMPLES: usize = 27;
 const MAX_CROUCH_M: f32 = 0.45;
+/// …and rises (on straight legs and tiptoe) by at most this much toward a head goal above the head.
+const MAX_RISE_M: f32 = 0.1;
 /// A released foot catching up with the model's lifts by half its remaining way, at most this much.
 const MAX_CATCH_UP_LIFT_M: f32 = 0.06;
 /// The last planted foot lets go once the model's foot is this high, even if the other has not landed.
@@ -321,9 +323,12 @@ impl Finisher {
                 drop_m = drop_m.max((-d.z - reach_z).max(0.0));
             }
         }
-        self.pelvis_drop_m += (drop_m.min(0.25).max(self.crouch_m) - self.pelvis_drop_m) * step;
+        // A crouch lowers the body; a rise (negative) lifts it, the planted legs straightening and the heels
+        // coming up with the toes kept on the floor.
+        let wanted_drop = if self.crouch_m < 0.0 { self.crouch_m } else { drop_m.min(0.25).max(self.crouch_m) };
+        self.pelvis_drop_m += (wanted_drop - self.pelvis_drop_m) * step;
         let drop = self.pelvis_drop_m;
-        if drop > 1e-5 {
+        if drop.abs() > 1e-5 {
             for p in self.pose.positions_in_world.iter_mut() {
                 p.z -= drop;
             }
@@ -449,9 +454,17 @@ impl Finisher {
                 let at = waist + turn * (p[*effector] - waist);
                 let excess = at.distance(*goal) - allowed_m;
                 c += 100.0 * excess.max(0.0).powi(2);
-                // The crouch that would help: the vertical part of what is out of reach (negative: room to rise).
+                // The crouch that would help: the vertical part of what is out of reach (negative: room to rise,
+                // or for the head a goal above it, which the body rises toward on straight legs and tiptoe).
                 let below = at.z - goal.z;
-                need = need.max(if below > 0.0 { excess.min(below) } else { excess.min(0.0) });
+                let wanted = if *allowed_m == 0.0 {
+                    below
+                } else if below > 0.0 {
+                    excess.min(below)
+                } else {
+                    excess.min(0.0)
+                };
+                need = need.max(wanted);
             }
             (c, need)
         };
@@ -470,7 +483,7 @@ impl Finisher {
         let wanted = best * near;
         self.lean_rad += (wanted - self.lean_rad) * step;
         let crouch = if near > 0.0 && need.is_finite() { self.crouch_m + need.clamp(-0.05, 0.1) * near } else { 0.0 };
-        self.crouch_m += (crouch.clamp(0.0, MAX_CROUCH_M) - self.crouch_m) * step;
+        self.crouch_m += (crouch.clamp(-MAX_RISE_M, MAX_CROUCH_M) - self.crouch_m) * step;
         if !self.lean_rad.is_finite() || !self.crouch_m.is_finite() {
             (self.lean_rad, self.crouch_m) = (0.0, 0.0);
         }

@@ -578,16 +578,17 @@ impl Studio {
 
     /// What the finishing pass did in the last frame: [left planted, right planted (0/1), left lock weight, right
     /// lock weight, reach weight × 6 (pelvis, left ankle, right ankle, head, left wrist, right wrist), pelvis
-    /// drop in metres, the body's shift toward where it stands in metres].
+    /// drop in metres, the body's shift toward where it stands in metres, the bend at the waist in radians].
     #[wasm_bindgen(js_name = finishingReport)]
     pub fn finishing_report(&self) -> Vec<f32> {
         let r = self.finisher.report();
-        let mut out = Vec::with_capacity(12);
+        let mut out = Vec::with_capacity(13);
         out.extend(r.planted.iter().map(|&p| if p { 1.0 } else { 0.0 }));
         out.extend_from_slice(&r.lock_weight);
         out.extend_from_slice(&r.reach_weight);
         out.push(r.pelvis_drop_m);
         out.push(r.pelvis_shift_m);
+        out.push(r.lean_rad);
         out
     }
 

@@ -7,10 +7,13 @@ import { byId } from './dom';
 import { LivePlot } from './plots';
 import { SLOT_COLOURS } from './skeleton-view';
 
-/** Offsets into `Studio.finishingReport()` (wasm/src/web.rs): reach weights per goal slot, the pelvis drop, the hold's shift. */
-const FINISH_REACH = 4;
+/** Offsets into `Studio.finishingReport()` (wasm/src/web.rs): reach weights per goal slot, the pelvis drop, the
+ * hold's shift, the bend at the waist. */
+export const FINISH_LOCK = 2;
+export const FINISH_REACH = 4;
 const FINISH_DROP = 10;
 const FINISH_SHIFT = 11;
+const FINISH_LEAN = 12;
 
 /** Simulation steps the plots span. */
 const PLOT_STEPS = 300;
@@ -84,6 +87,7 @@ export class Readouts {
       `planted: left ${f[0] ? 'yes' : 'no'} (lock ${f[2].toFixed(2)}), right ${f[1] ? 'yes' : 'no'} (lock ${f[3].toFixed(2)})`,
       `reach IK: ${reach.length ? reach.join(', ') : '–'}`,
       `pelvis lowered: ${(f[FINISH_DROP] * 100).toFixed(1)} cm; standing hold: ${(f[FINISH_SHIFT] * 100).toFixed(1)} cm`,
+      `bend at the waist: ${(f[FINISH_LEAN] * 180 / Math.PI).toFixed(0)}°`,
     ].join('\n');
   }
 }

@@ -85,7 +85,8 @@ export class CharacterView {
       } catch (e) {
         setStatus(`Rendering failed: ${errorMessage(e)}`, true);
       }
-      drawOverlay(byId('view-overlay'), { arrows: live && showIntention ? studio.intentionArrows() : null }, (p) => gpu.project(p));
+      const finishing = live && studio.finishing ? { report: studio.finishingReport(), positions: studio.positions().slice() } : null;
+      drawOverlay(byId('view-overlay'), { arrows: live && showIntention ? studio.intentionArrows() : null, finishing }, (p) => gpu.project(p));
     } else {
       const overlay = live ? { goals: studio.goalMarkers(), arrows: studio.intentionArrows(), showIntention } : null;
       // A view into the core's memory, taken after the calls above (which may move it) and read at once.
