@@ -332,8 +332,11 @@ fn push_capsule(mesh: &mut SkinnedMesh, part: &Part) {
         let w_parent = if part.parent_blend.is_some() { 0.5 * (1.0 - smoothstep(0.0, 0.3, t)) } else { 0.0 };
         let w_child = if part.child_blend.is_some() { 0.5 * smoothstep(0.7, 1.0, t) } else { 0.0 };
         let own = part.joint as u8;
-        let joints = [own, part.parent_blend.map_or(own, |j| j as u8), part.child_blend.map_or(own, |j| j as u8), own];
         let weights = [1.0 - w_parent - w_child, w_parent, w_child, 0.0];
+        let blended = [own, part.parent_blend.map_or(own, |j| j as u8), part.child_blend.map_or(own, |j| j as u8), own];
+        // An influence of zero weight names joint 0, as glTF asks of unused joint slots (validators warn of a
+        // joint listed with no effect).
+        let joints: [u8; INFLUENCES] = std::array::from_fn(|k| if weights[k] > 0.0 { blended[k] } else { 0 });
         for s in 0..=SEGMENTS {
             let theta = s as f32 / SEGMENTS as f32 * std::f32::consts::TAU;
             let (sin, cos) = theta.sin_cos();
@@ -403,6 +406,7 @@ mod tests {
         for (w, j) in mesh.weights.iter().zip(&mesh.joints) {
             assert!((w.iter().sum::<f32>() - 1.0).abs() < 1e-5);
             assert!(j.iter().all(|&j| usize::from(j) < JOINT_COUNT));
+            assert!(j.iter().zip(w).all(|(&j, &w)| w > 0.0 || j == 0), "a zero-weight influence names joint {j:?}");
         }
         let min_z = mesh.positions_in_bind.iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
         let max_z = mesh.positions_in_bind.iter().map(|p| p.z).fold(f32::NEG_INFINITY, f32::max);
