@@ -87,6 +87,7 @@ fn uniform_structs_match_the_uploaded_sizes() {
                 _ => {}
             }
         }
-        assert!(found_frame, "{name} declares the shared Frame uniform");
+        // The present pass reads the resolved frame and nothing else.
+        assert!(found_frame || name == "present.wgsl", "{name} declares the shared Frame uniform");
     }
 }

@@ -9,6 +9,7 @@
 pub mod camera;
 pub mod character;
 pub mod glb;
+pub mod present;
 pub mod scene;
 pub mod shapes;
 
@@ -149,6 +150,9 @@ pub struct Renderer {
     height_px: u32,
     depth_view: wgpu::TextureView,
     msaa_view: Option<wgpu::TextureView>,
+    /// Where the multisampled frame is resolved and presented from when the target's sRGB is a view
+    /// (`present.rs`); None when the frame resolves onto the target directly.
+    present: Option<present::Present>,
     pipelines: Pipelines,
     frame_buffer: wgpu::Buffer,
     frame_group: wgpu::BindGroup,
@@ -216,13 +220,15 @@ impl Renderer {
         let mut config =
             surface.get_default_config(&adapter, width_px, height_px).ok_or(RenderError::NoSurfaceFormat)?;
         config.format = format;
-        // WebGPU canvases are not sRGB, but accept an sRGB view, so shading stays in linear light.
+        // WebGPU canvases are not sRGB, but accept an sRGB view, so shading stays in linear light (drawn through
+        // the present pass: `present.rs`). WebGL2's sRGB surface is wgpu's own texture, encoded on present.
         let view_format = if format.is_srgb() || backend != RenderBackend::WebGpu {
             format
         } else {
             config.view_formats.push(format.add_srgb_suffix());
             format.add_srgb_suffix()
         };
+        let srgb_is_a_view = view_format != config.format;
         surface.configure(&device, &config);
         let sample_count = if adapter.get_texture_format_features(view_format).flags.sample_count_supported(4)
             && adapter.get_texture_format_features(DEPTH_FORMAT).flags.sample_count_supported(4)
@@ -238,13 +244,15 @@ impl Renderer {
             backend,
             view_format,
             sample_count,
+            srgb_is_a_view,
             width_px,
             height_px,
         ))
     }
 
     /// A renderer on wgpu's no-op backend drawing into an offscreen texture: every resource and pipeline is
-    /// created and validated (with WebGL2's limits), nothing is drawn. For tests.
+    /// created and validated (with WebGL2's limits), nothing is drawn. For tests; it resolves through the
+    /// present pass, as on a WebGPU canvas, so that pass is validated too.
     #[cfg(not(target_arch = "wasm32"))]
     pub fn new_headless(width_px: u32, height_px: u32) -> Self {
         let (device, queue) =
@@ -259,6 +267,7 @@ impl Renderer {
             backend,
             format,
             4,
+            true,
             width_px.max(1),
             height_px.max(1),
         )
@@ -272,6 +281,7 @@ impl Renderer {
         backend: RenderBackend,
         view_format: wgpu::TextureFormat,
         sample_count: u32,
+        srgb_is_a_view: bool,
         width_px: u32,
         height_px: u32,
     ) -> Self {
@@ -310,6 +320,8 @@ impl Renderer {
             mapped_at_creation: false,
         });
         let (depth_view, msaa_view) = attachments(&device, view_format, sample_count, width_px, height_px);
+        let present = (srgb_is_a_view && sample_count > 1)
+            .then(|| present::Present::new(&device, view_format, width_px, height_px));
         let mut renderer = Self {
             device,
             queue,
@@ -321,6 +333,7 @@ impl Renderer {
             height_px,
             depth_view,
             msaa_view,
+            present,
             pipelines,
             frame_buffer,
             frame_group,
@@ -390,6 +403,9 @@ impl Renderer {
             attachments(&self.device, self.view_format, self.sample_count, self.width_px, self.height_px);
         self.depth_view = depth;
         self.msaa_view = msaa;
+        if let Some(present) = &mut self.present {
+            present.resize(&self.device, self.width_px, self.height_px);
+        }
     }
 
     /// Replaces the character (a mesh already in canonical space).
@@ -516,9 +532,10 @@ impl Renderer {
 
         let mut encoder = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         {
-            let (colour_view, resolve) = match &self.msaa_view {
-                Some(msaa) => (msaa, Some(&view)),
-                None => (&view, None),
+            let (colour_view, resolve) = match (&self.msaa_view, &self.present) {
+                (Some(msaa), Some(present)) => (msaa, Some(present.resolve_target())),
+                (Some(msaa), None) => (msaa, Some(&view)),
+                (None, _) => (&view, None),
             };
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("scene"),
@@ -582,6 +599,9 @@ impl Renderer {
                 pass.set_vertex_buffer(0, self.trail_buffer.slice(..));
                 pass.draw(0..self.trail_vertices, 0..1);
             }
+        }
+        if let (Some(present), Some(_)) = (&self.present, &self.msaa_view) {
+            present.draw(&mut encoder, &view);
         }
         self.queue.submit(Some(encoder.finish()));
         if let Some(f) = frame {
