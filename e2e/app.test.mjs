@@ -1,55 +1,33 @@
 // End-to-end tests of the app in Debian's Chromium (playwright-core, headless), once with WebGPU and once with
-// WebGL2 only. Simulated time goes through the page's test hook (`window.__comet.stepFrames`), never the clock.
-// Needs web/dist (built here with Vite) with the model in web/public/models (scripts/build-wasm.sh web).
+// WebGL2 only, on the static build (web/dist) served under a deep subpath as a static host would serve it.
+// Simulated time goes through the page's test hook (`window.__comet.stepFrames`), never the clock.
+// Needs the WASM build in web/pkg with the model in web/public/models (scripts/build-wasm.sh web).
 import { test, describe, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import { existsSync, mkdirSync, readFileSync, writeFileSync } from 'node:fs';
 import { execFileSync } from 'node:child_process';
-import { join, dirname } from 'node:path';
-import { fileURLToPath } from 'node:url';
+import { join } from 'node:path';
 import { chromium } from 'playwright-core';
-import { build, preview } from 'vite';
 import { mixamoBvh } from './bvh-fixture.mjs';
+import { BACKENDS, artifacts, buildSite, chromiumPath, openApp as openAt, root } from './static-site.mjs';
 
-const root = join(dirname(fileURLToPath(import.meta.url)), '..');
-const artifacts = join(root, 'e2e', 'artifacts');
-const chromiumPath = process.env.CHROMIUM_PATH || '/usr/bin/chromium';
-const BASE_FLAGS = [
-  '--no-sandbox', '--no-first-run', '--disable-background-networking', '--disable-component-update',
-  '--disable-sync', '--disable-quic', '--enable-unsafe-swiftshader',
-];
-// A WebGPU adapter needs the unsafe flag; presenting to a WebGPU canvas on SwiftShader needs the Vulkan ones.
-const WEBGPU_FLAGS = ['--enable-unsafe-webgpu', '--enable-features=Vulkan', '--use-vulkan=swiftshader', '--use-angle=swiftshader'];
-const BACKENDS = [
-  { name: 'WebGPU', flags: [...BASE_FLAGS, ...WEBGPU_FLAGS] },
-  { name: 'WebGL2', flags: BASE_FLAGS },
-];
-
-let server;
+let site;
 let baseUrl;
 const timings = {};
 
 before(async () => {
   mkdirSync(artifacts, { recursive: true });
-  await build({ root: join(root, 'web'), logLevel: 'warn', build: { outDir: 'dist', emptyOutDir: true } });
-  server = await preview({ root: join(root, 'web'), logLevel: 'warn', preview: { host: '127.0.0.1', port: 0, strictPort: false } });
-  const address = server.httpServer.address();
-  baseUrl = `http://127.0.0.1:${address.port}/`;
+  site = await buildSite();
+  baseUrl = site.url;
 });
 
 after(async () => {
-  await server?.close();
+  await site?.close();
   writeFileSync(join(artifacts, 'timings.json'), JSON.stringify(timings, null, 2));
   console.log('[e2e] timings', JSON.stringify(timings));
 });
 
-async function openApp(page) {
-  await page.goto(baseUrl);
-  await page.waitForFunction(() => window.__comet && 'ready' in window.__comet, null, { timeout: 60_000, polling: 100 });
-  const ready = await page.evaluate(() => window.__comet.ready);
-  assert.equal(ready, true, `the app did not start: ${await page.textContent('#status')}`);
-  await page.evaluate(() => window.__comet.pause());
-}
+const openApp = (page) => openAt(page, baseUrl);
 
 for (const backend of BACKENDS) {
   describe(`app on ${backend.name}`, () => {

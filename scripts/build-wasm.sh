@@ -19,11 +19,14 @@ module="$root/wasm/target/wasm32-unknown-unknown/$dir/comet.wasm"
 relaxed="$root/wasm/target/relaxed/wasm32-unknown-unknown/$dir/comet.wasm"
 scratch=$(mktemp -d)
 trap 'rm -rf "$scratch"' EXIT
-# Binds `$2` into `$3` for wasm-bindgen target `$1`, then adds the relaxed build's module beside it as
-# comet_relaxed_bg.wasm. One glue serves both: the build refuses if the two modules' bindings differ.
+strip=()
+[ "$profile" = dev ] || strip=(--remove-name-section --remove-producers-section)
+# Binds `$2` into `$3` for wasm-bindgen target `$1` (more wasm-bindgen flags after), then adds the relaxed
+# build's module beside it as comet_relaxed_bg.wasm. One glue serves both: the build refuses if the two modules'
+# bindings differ.
 bind() {
-  wasm-bindgen --target "$1" --out-dir "$3" "$2"
-  wasm-bindgen --target "$1" --out-dir "$scratch/$1" "$relaxed"
+  wasm-bindgen --target "$1" --out-dir "$3" "${@:4}" "$2"
+  wasm-bindgen --target "$1" --out-dir "$scratch/$1" "${@:4}" "$relaxed"
   if ! cmp -s "$3/comet.js" "$scratch/$1/comet.js"; then
     echo "[wasm] the simd128 and relaxed-SIMD builds have different bindings ($1)" >&2
     exit 1
@@ -31,8 +34,10 @@ bind() {
   cp "$scratch/$1/comet_bg.wasm" "$3/comet_relaxed_bg.wasm"
 }
 if [ "$target" = web ] || [ "$target" = all ]; then
-  bind web "$module" "$root/web/pkg"
-  # The app fetches the model from /models/ (web/public/models, not committed). COMET_MODEL_DIR overrides the
+  # The page's modules leave out the function names (a fifth of the download; docs/benchmarks.md, "WASM size"):
+  # a panic's stack then shows function indices. `--debug` keeps them; the Node builds keep them for the tests.
+  bind web "$module" "$root/web/pkg" "${strip[@]}"
+  # The app fetches the model from models/ beside the page (web/public/models, not committed). COMET_MODEL_DIR overrides the
   # source folder (e.g. a training run's export); keyframes.json always exists in models/.
   models=${COMET_MODEL_DIR:-$root/models}
   mkdir -p "$root/web/public/models"
@@ -53,6 +58,10 @@ if [ "$target" = node ] || [ "$target" = all ]; then
   echo '{"type": "commonjs"}' > "$root/pkg/node/package.json"
   echo '{"type": "commonjs"}' > "$root/pkg/node-relaxed/package.json"
 fi
-size() { echo "[wasm] $1: $(du -h "$2" | cut -f1) raw, $(gzip -9c "$2" | wc -c | awk '{printf "%.0f KB", $1/1024}') gzipped"; }
-size simd128 "$module"
-size relaxed-SIMD "$relaxed"
+size() { echo "[wasm] $1: $(du -h "$2" | cut -f1) raw, $(gzip -9c "$2" | wc -c | awk '{printf "%.0f KiB", $1/1024}') gzipped"; }
+size "simd128 (as linked)" "$module"
+size "relaxed-SIMD (as linked)" "$relaxed"
+if [ "$target" = web ] || [ "$target" = all ]; then
+  size "simd128 (the page's)" "$root/web/pkg/comet_bg.wasm"
+  size "relaxed-SIMD (the page's)" "$root/web/pkg/comet_relaxed_bg.wasm"
+fi

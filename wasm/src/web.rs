@@ -78,6 +78,13 @@ impl MotionClip {
     }
 }
 
+/// How far from the pelvis a floor click or a waypoint may put a goal, metres; a point further away is brought in
+/// to this distance along the same direction (`steering::MAX_CLICK_DISTANCE_M`).
+#[wasm_bindgen(js_name = maxGoalDistanceM)]
+pub fn max_goal_distance_m() -> f32 {
+    crate::steering::MAX_CLICK_DISTANCE_M
+}
+
 /// Names of the canonical joints, in the order of every per-joint array.
 #[wasm_bindgen(js_name = jointNames)]
 pub fn joint_names() -> Vec<String> {
@@ -301,19 +308,22 @@ impl Studio {
         self.apply_goals();
     }
 
-    /// Appends a waypoint for the pelvis (shift-click); the character walks the queue in order.
+    /// Appends a waypoint for the pelvis (shift-click); the character walks the queue in order. Like a click, a
+    /// point further than [`maxGoalDistanceM`] from the pelvis is brought in to it; returns the world XY used.
     #[wasm_bindgen(js_name = queueWaypoint)]
-    pub fn queue_waypoint(&mut self, x: f32, y: f32, radius_m: f32) -> Result<(), JsError> {
+    pub fn queue_waypoint(&mut self, x: f32, y: f32, radius_m: f32) -> Result<Vec<f32>, JsError> {
         use crate::intention::{Goal, GoalSequence, GoalSet, Waypoint};
-        let height = self.engine.state().pelvis_in_world().z;
-        let goal = Goal { position_in_world: finite_point(x, y, height)?, deadline_frame: None };
+        let state = self.engine.state();
+        let height = state.pelvis_in_world().z;
+        let (target, _) = crate::steering::clamped_click(state, finite_point(x, y, height)?.truncate());
+        let goal = Goal { position_in_world: target.extend(height), deadline_frame: None };
         let mut goals = GoalSet::default();
         goals.goals[0] = Some(goal);
         self.waypoints
             .push(Waypoint { goals, radius_m: if radius_m.is_finite() && radius_m > 0.0 { radius_m } else { 0.2 } });
         self.goals = GoalSet::default();
         self.engine.set_sequence(GoalSequence::new(self.waypoints.clone()));
-        Ok(())
+        Ok(vec![target.x, target.y])
     }
 
     /// In-betweening: reach the keyframe (pose 265 floats, root [x, y, yaw]) in `frames` frames.
@@ -418,9 +428,10 @@ impl Studio {
     }
 
     /// A floor click: goals for the joint slots flagged in `joints` (6 bytes, non-zero = controlled) at world
-    /// XY (x, y), each at its own height `heights_m[slot]`; wrists and feet keep their side of the body.
+    /// XY (x, y), each at its own height `heights_m[slot]`; wrists and feet keep their side of the body. A point
+    /// further than [`maxGoalDistanceM`] from the pelvis is brought in to that distance; returns the world XY used.
     #[wasm_bindgen(js_name = setClickGoals)]
-    pub fn set_click_goals(&mut self, x: f32, y: f32, joints: &[u8], heights_m: &[f32]) -> Result<(), JsError> {
+    pub fn set_click_goals(&mut self, x: f32, y: f32, joints: &[u8], heights_m: &[f32]) -> Result<Vec<f32>, JsError> {
         use crate::intention::JOINT_TOKENS;
         let (Ok(joints), Ok(heights)) =
             (<&[u8; JOINT_TOKENS]>::try_from(joints), <&[f32; JOINT_TOKENS]>::try_from(heights_m))
@@ -436,7 +447,7 @@ impl Studio {
         self.goals = crate::steering::click_goals(state, target, &joints.map(|j| j != 0), heights).map_err(js)?;
         self.waypoints.clear();
         self.apply_goals();
-        Ok(())
+        Ok(vec![target.x, target.y])
     }
 
     /// Keyboard steering: walk toward world direction (x, y) with a pelvis goal `lead_m` ahead, renewed on

@@ -1,6 +1,6 @@
 // The one module that imports the WASM core; everything else talks to it through these types.
 import init, * as wasm from '../pkg/comet.js';
-import { MotionClip, Studio, jointNames } from '../pkg/comet.js';
+import { MotionClip, Studio, jointNames, maxGoalDistanceM as coreMaxGoalDistanceM } from '../pkg/comet.js';
 import { guarded } from './freed-handle.js';
 import { hasRelaxedSimd } from './relaxed-simd.js';
 
@@ -26,6 +26,11 @@ export function loadCore(): Promise<void> {
   const module_or_path = coreBuild === 'relaxed-simd' ? new URL('../pkg/comet_relaxed_bg.wasm', import.meta.url) : undefined;
   ready ??= init({ module_or_path }).then(() => wasm.installPanicHook());
   return ready;
+}
+
+/** How far from the character a click or waypoint may put a goal, metres (the core brings a farther point in). */
+export function maxGoalDistanceM(): number {
+  return coreMaxGoalDistanceM();
 }
 
 export function canonicalJointNames(): string[] {

@@ -9,7 +9,7 @@ import { installFailedHook, installTestHook } from './test-hook';
 import { ClipPreview } from './ui/clip-preview';
 import { bindCharacterPicker } from './ui/character';
 import { Controls } from './ui/controls';
-import { byId, errorMessage, setStatus } from './ui/dom';
+import { STATUS_HINT, byId, errorMessage, setStatus } from './ui/dom';
 import { Export } from './ui/export';
 import { JointGoals } from './ui/joint-goals';
 import { READOUT_INTERVAL_MS, Readouts } from './ui/readouts';
@@ -22,10 +22,13 @@ const START_SEED = 1n;
 const START_KEYFRAME = 'standing';
 /** The default reference (9 MB) loads this long after the first frame is on screen, ms. */
 const REFERENCE_DELAY_MS = 50;
+/** Below this window width the panels start closed (a phone: the view first, each panel a tap away). */
+const NARROW_QUERY = '(max-width: 760px)';
 /** Buttons that stay disabled until the page is wired. */
 const WIRED_BUTTONS = ['pause', 'step', 'restart', 'scrub', 'record', 'export-bvh', 'export-glb', 'screenshot', 'ib-go'];
 
 async function main() {
+  if (window.matchMedia(NARROW_QUERY).matches) for (const d of document.querySelectorAll('aside details')) (d as HTMLDetailsElement).open = false;
   const startup: Record<string, number> = { scriptMs: performance.now() };
   const mark = (stage: string) => { startup[stage] = performance.now(); };
   // The model downloads while the core compiles.
@@ -91,6 +94,10 @@ async function main() {
     transport.draw();
   };
   new Export(session, view, draw);
+  byId('trim-cancel').addEventListener('click', () => {
+    preview.close();
+    setStatus('Trim cancelled: the clip is closed and nothing changed.');
+  });
   bindCharacterPicker(view, draw);
 
   // Discrete intents act when they come (a click's goal is set before the next frame).
@@ -112,7 +119,7 @@ async function main() {
   draw();
   mark('firstFrameMs');
   const ttiMs = performance.now() - startup.scriptMs;
-  setStatus(`Ready (${view.backend}, interactive after ${ttiMs.toFixed(0)} ms). Click the floor.`);
+  setStatus(`Ready (${view.backend}, interactive after ${ttiMs.toFixed(0)} ms). ${STATUS_HINT}`);
   installTestHook({ session, view, setPaused: (p) => transport.setPaused(p), restart, draw }, performance.now(), startup);
 
   startFrameLoop({
@@ -120,12 +127,16 @@ async function main() {
     update: (dtSecs, clock, steering) => {
       if (preview.playing) {
         preview.advance(dtSecs);
+        session.speed.clear();
       } else if (!session.paused) {
         const steps = clock.takeSteps(dtSecs);
         if (steps > 0) {
           session.steer(steering);
           session.advance(steps);
         }
+        session.speed.record(clock.lastWallSecs, steps);
+      } else {
+        session.speed.clear();
       }
     },
     draw,

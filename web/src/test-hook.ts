@@ -16,6 +16,11 @@ const BENCHMARK_RGF_REPS = 50;
 const TIMINGS_RGF_REPS = 20;
 const P95 = 0.95;
 const XYZ = 3;
+/** The character's box in `capturePose` is the joints' projected box grown by this share of its size on each
+ * side, and at least this many pixels (the mesh reaches beyond the joints: the head, the hands, the feet). */
+const BOX_MARGIN_SHARE = 0.15;
+const BOX_MARGIN_PX = 12;
+const RGBA = 4;
 
 export interface HookedPage {
   session: Session;
@@ -52,6 +57,7 @@ export function installTestHook(page: HookedPage, readyMs: number, startup: Reco
     reset: () => { page.setPaused(true); byId<HTMLInputElement>('seed').value = RESET_SEED; page.restart(); page.draw(); },
     stepFrames: (n: number) => { session.advance(n); page.draw(); return pelvis(); },
     pelvis,
+    forwardOnFloor: () => view.forwardOnFloor(),
     frame: () => studio.frame,
     lastTarget: () => session.lastTarget,
     hasCharacter: () => view.gpu?.hasCharacter ?? null,
@@ -59,6 +65,41 @@ export function installTestHook(page: HookedPage, readyMs: number, startup: Reco
     styles: () => Array.from(document.querySelectorAll('#styles li')).map((li) => (li as HTMLElement).dataset.name),
     activeStyle: () => session.activeStyle,
     timings: () => ({ stepMs: session.stepEmaMs, rgfMs: studio.rgfCostMs(TIMINGS_RGF_REPS), renderMs: view.renderEmaMs }),
+    /** The live loop's speed: simulated frames per wall second and the real-time ratio (NaN while it measures). */
+    speed: () => ({ simFps: session.speed.simFps(), realTimeRatio: session.speed.realTimeRatio() }),
+    /** Plays (true) or pauses the live loop, which then runs on the page's own clock. */
+    setPlaying: (playing: boolean) => page.setPaused(!playing),
+    /** Draws the current pose with the camera snapped onto the character (no trail, so the image depends on the
+     * pose alone) and returns the pixels of the character's box on the GPU canvas, RGBA, base64. */
+    capturePose: () => {
+      const gpu = view.gpu;
+      if (!gpu) return null;
+      view.clearTrail();
+      page.draw();
+      const canvas = view.canvas;
+      const px = gpu.project(studio.positions());
+      let x0 = Infinity, y0 = Infinity, x1 = -Infinity, y1 = -Infinity;
+      for (let i = 0; i + 1 < px.length; i += 2) {
+        if (!Number.isFinite(px[i]) || !Number.isFinite(px[i + 1])) continue;
+        x0 = Math.min(x0, px[i]); x1 = Math.max(x1, px[i]); y0 = Math.min(y0, px[i + 1]); y1 = Math.max(y1, px[i + 1]);
+      }
+      const mx = Math.max(BOX_MARGIN_PX, (x1 - x0) * BOX_MARGIN_SHARE), my = Math.max(BOX_MARGIN_PX, (y1 - y0) * BOX_MARGIN_SHARE);
+      const box = {
+        x: Math.max(0, Math.floor(x0 - mx)), y: Math.max(0, Math.floor(y0 - my)),
+        right: Math.min(canvas.width, Math.ceil(x1 + mx)), bottom: Math.min(canvas.height, Math.ceil(y1 + my)),
+      };
+      const copy = document.createElement('canvas');
+      copy.width = canvas.width;
+      copy.height = canvas.height;
+      const ctx = copy.getContext('2d', { willReadFrequently: true })!;
+      // In the same task as the draw: a WebGPU or WebGL canvas keeps its pixels only until the frame is shown.
+      ctx.drawImage(canvas, 0, 0);
+      const w = box.right - box.x, h = box.bottom - box.y;
+      const data = ctx.getImageData(box.x, box.y, w, h).data;
+      let binary = '';
+      for (let i = 0; i < w * h * RGBA; i++) binary += String.fromCharCode(data[i]);
+      return { x: box.x, y: box.y, width: w, height: h, rgbaBase64: btoa(binary) };
+    },
     /** Re-imports a BVH through the core; returns its frame count (throws on a bad file). */
     bvhFrames: (text: string) => { const c = clipFromBvh(new TextEncoder().encode(text)); const n = c.frameCount; c.free(); return n; },
   };

@@ -1,13 +1,14 @@
 // What the page downloads: the model (decoder, metadata, keyframes), the optional character, and the default
-// walking reference, all from the page's own origin.
+// walking reference, from beside the page. Every URL is relative to the page, so the built folder works under
+// any path of any static host (a project page, a CDN folder).
 import type { Keyframe, ModelFiles, Studio } from '../core';
 import type { ReferenceState } from './session';
 
-const MODEL_URL = '/models/comet.onnx';
-const METADATA_URL = '/models/comet.json';
-const KEYFRAMES_URL = '/models/keyframes.json';
-const REFERENCE_URL = '/models/rgf-walk-gmm.json';
-const CHARACTER_URL = '/character.glb';
+const MODEL_URL = 'models/comet.onnx';
+const METADATA_URL = 'models/comet.json';
+const KEYFRAMES_URL = 'models/keyframes.json';
+const REFERENCE_URL = 'models/rgf-walk-gmm.json';
+const CHARACTER_URL = 'character.glb';
 
 export async function fetchBytes(url: string): Promise<Uint8Array> {
   const r = await fetch(url);

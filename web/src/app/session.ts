@@ -1,7 +1,7 @@
 // The one Studio handle: the live character in the core, the simulation steps it takes, and what the page keeps
 // about it (paused, how far back the view looks, the last floor target, the active style, the step times).
 import type { Keyframe, ModelFiles, Studio } from '../core';
-import { smoothMs } from './clock';
+import { SpeedMeter, smoothMs } from './clock';
 
 /** How far ahead of the pelvis its goal sits while WASD steers, metres (renewed every step). */
 export const STEER_LEAD_M = 1.5;
@@ -22,6 +22,8 @@ export class Session {
   referenceState: ReferenceState = 'loading';
   /** Smoothed core step time (model + RGF), ms. */
   stepEmaMs = 0;
+  /** Simulated frames per wall second of the live loop (the frame loop records it while the simulation plays). */
+  readonly speed = new SpeedMeter();
   private readonly recentStepMs = new Float64Array(STEP_TIME_WINDOW);
   private stepCount = 0;
   private steering = false;

@@ -1,6 +1,6 @@
 // The controlled joints: which of the six take a goal from a floor click, each goal's height, and the click
 // or alt-drag that places them (a shift-click queues a pelvis waypoint instead).
-import { CONTROLLABLE, canonicalJointNames } from '../core';
+import { CONTROLLABLE, canonicalJointNames, maxGoalDistanceM } from '../core';
 import type { Session } from '../app/session';
 import { byId, errorMessage, setStatus } from './dom';
 import { SLOT_COLOURS } from './skeleton-view';
@@ -16,6 +16,8 @@ const WRIST_GOAL_HEIGHT_M = 1.0;
 const GOAL_HEIGHT_M_PER_PX = 0.005;
 /** A queued waypoint counts as reached within this distance of the pelvis, metres. */
 const WAYPOINT_RADIUS_M = 0.25;
+/** A goal the core moved by more than this from the clicked point was brought within reach (not rounding). */
+const CLAMP_REPORT_M = 0.01;
 const XYZ = 3;
 
 export class JointGoals {
@@ -61,20 +63,28 @@ export class JointGoals {
     return new Float32Array(this.heights.map((h) => Number(h.value)));
   }
 
-  /** A click at floor point `p` (world xy): goals for the ticked joints there, or a queued pelvis waypoint. */
+  /** A click at floor point `p` (world xy): goals for the ticked joints there, or a queued pelvis waypoint. A
+   * point beyond maxGoalDistanceM() of the character is brought in by the core, and the status line says so. */
   click(p: [number, number], queue: boolean) {
     const { session } = this;
-    session.lastTarget = p;
     session.scrubBackFrames = 0;
     try {
+      let used: Float32Array;
       if (queue) {
-        session.studio.queueWaypoint(p[0], p[1], WAYPOINT_RADIUS_M);
+        used = session.studio.queueWaypoint(p[0], p[1], WAYPOINT_RADIUS_M);
       } else {
         const mask = this.mask();
         if (!mask.some((m) => m)) { setStatus('Pick at least one controlled joint.', true); return; }
-        session.studio.setClickGoals(p[0], p[1], mask, this.heightsM());
+        used = session.studio.setClickGoals(p[0], p[1], mask, this.heightsM());
       }
-      setStatus(`${queue ? 'Waypoint' : 'Goal'} at (${p[0].toFixed(2)}, ${p[1].toFixed(2)}) m.`);
+      const target: [number, number] = [used[0], used[1]];
+      session.lastTarget = target;
+      const what = queue ? 'Waypoint' : 'Goal';
+      const at = `(${target[0].toFixed(2)}, ${target[1].toFixed(2)}) m`;
+      const moved = Math.hypot(target[0] - p[0], target[1] - p[1]) > CLAMP_REPORT_M;
+      setStatus(moved
+        ? `That point is too far away: ${what.toLowerCase()}s stay within ${maxGoalDistanceM()} m of the character, so it is at ${at}, in the same direction.`
+        : `${what} at ${at}.`);
     } catch (e) {
       setStatus(errorMessage(e), true);
     }

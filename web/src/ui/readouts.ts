@@ -2,6 +2,7 @@
 // and the two live plots (Mahalanobis distance, distance to each goal). The numbers are the core's; this
 // only formats them.
 import { CONTROLLABLE, DIAG, GOAL_SLOTS, INTENTION_TOKENS, TOKEN_DIMS, coreBuild } from '../core';
+import { MAX_FRAME_DT_SECS, MAX_STEPS_PER_FRAME, SIM_FPS, framesToSecs } from '../app/clock';
 import type { Session } from '../app/session';
 import { byId } from './dom';
 import { LivePlot } from './plots';
@@ -22,6 +23,14 @@ const MAHALANOBIS_COLOUR = '#7c3aed';
 const TOKEN_NAMES = [...CONTROLLABLE, 'facing'];
 const NAME_WIDTH = 12;
 const TOKEN_WIDTH = 7;
+/** Below this real-time ratio the page says that the character moves in slow motion. */
+const SLOW_MOTION_RATIO = 0.9;
+
+/** A time in ms with three significant figures at most (0.042, 0.42, 4.2, 42). */
+export function formatMs(ms: number): string {
+  if (!Number.isFinite(ms)) return '–';
+  return ms >= 100 ? ms.toFixed(0) : ms >= 10 ? ms.toFixed(1) : ms >= 1 ? ms.toFixed(2) : ms.toFixed(3);
+}
 
 export class Readouts {
   private readonly mahalanobisPlot = new LivePlot(byId('plot-maha'), [MAHALANOBIS_COLOUR], PLOT_STEPS, 'Mahalanobis distance to μ_k*');
@@ -41,8 +50,9 @@ export class Readouts {
 
   /** Every frame. */
   drawPlots() {
-    this.mahalanobisPlot.draw();
-    this.goalPlot.draw();
+    const spanSecs = framesToSecs(PLOT_STEPS);
+    this.mahalanobisPlot.draw(spanSecs);
+    this.goalPlot.draw(spanSecs);
   }
 
   /** Every READOUT_INTERVAL_MS. */
@@ -51,9 +61,25 @@ export class Readouts {
     const { studio } = session;
     const rgfMs = studio.rgfCostMs(RGF_COST_REPS);
     const stepMs = session.medianStepMs();
-    byId('readout').textContent =
-      `view: ${this.backend}   core: ${coreBuild}   sim step (model + RGF), median: ${stepMs.toFixed(3)} ms   RGF search: ${rgfMs.toFixed(3)} ms   ` +
-      `model ≈ ${Math.max(0, stepMs - rgfMs).toFixed(3)} ms   render: ${this.renderEmaMs().toFixed(2)} ms`;
+    const simFps = session.speed.simFps();
+    const ratio = session.speed.realTimeRatio();
+    const running = !session.paused && Number.isFinite(ratio);
+    const speed = session.paused ? 'paused'
+      : running ? `${simFps.toFixed(1)} of ${SIM_FPS} frames per second, ${ratio.toFixed(2)}× real time`
+      : 'measuring…';
+    byId('readout').textContent = [
+      `view: ${this.backend} · core: ${coreBuild}`,
+      `simulation: ${speed}`,
+      `step (model + RGF), median: ${formatMs(stepMs)} ms · RGF search: ${formatMs(rgfMs)} ms · render: ${formatMs(this.renderEmaMs())} ms`,
+    ].join('\n');
+    byId('readout').dataset.realTimeRatio = running ? ratio.toFixed(3) : '';
+    const slow = byId('slow-motion');
+    slow.hidden = !(running && ratio < SLOW_MOTION_RATIO);
+    if (!slow.hidden) {
+      slow.textContent = `Slow motion: this machine simulates ${simFps.toFixed(1)} of the ${SIM_FPS} frames a second ` +
+        `(${ratio.toFixed(2)}× real time). Each display frame catches up at most ${MAX_STEPS_PER_FRAME} frames and ` +
+        `${MAX_FRAME_DT_SECS * 1000} ms; the rest of the time is skipped, so the character moves slower than it would.`;
+    }
     const d = studio.diagnostics();
     const lines = ['intention token (heading frame)   mask   dist m'];
     for (let t = 0; t < INTENTION_TOKENS; t++) {
