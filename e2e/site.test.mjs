@@ -5,11 +5,12 @@
 // Needs the WASM build in web/pkg and the model in web/public/models (scripts/build-wasm.sh web).
 import { test, describe, before, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { existsSync, mkdirSync, readFileSync, writeFileSync } from 'node:fs';
+import { existsSync, mkdirSync, readFileSync, readdirSync, writeFileSync } from 'node:fs';
 import { join } from 'node:path';
+import { gzipSync } from 'node:zlib';
 import { chromium } from 'playwright-core';
 import { mixamoBvh } from './bvh-fixture.mjs';
-import { BACKENDS, SITE_BASE, artifacts, buildSite, chromiumPath, openApp } from './static-site.mjs';
+import { BACKENDS, SITE_BASE, artifacts, buildSite, chromiumPath, openApp, root } from './static-site.mjs';
 
 /** Console lines that SwiftShader's adapter prints on its own on every load (the software GPU warns that it is
  * one, and WebGL on it reads the canvas back to composite it); anything else fails the test. */
@@ -27,6 +28,10 @@ const RUN_MS = 4000;
 const POSE_FRAMES = 45;
 /** The same pose on the two backends may differ by this mean absolute value (share of 255) in the character's box. */
 const MAX_MEAN_ABS_DIFF = 0.03;
+/** The most a WASM module of the site may weigh gzipped, bytes (the download before the page is interactive). */
+const MAX_WASM_GZIP_BYTES = 1_500_000;
+/** What the static folder must hold besides the scripts: the page, its icon, the character and the model. */
+const SITE_FILES = ['index.html', 'favicon.svg', 'character.glb', 'models/comet.onnx', 'models/comet.json', 'models/keyframes.json', 'models/rgf-walk-gmm.json'];
 
 let site;
 const timings = {};
@@ -46,6 +51,22 @@ after(async () => {
   all.site = timings;
   writeFileSync(path, JSON.stringify(all, null, 2));
   console.log('[e2e] site timings', JSON.stringify(timings));
+});
+
+test('the static folder holds the page, both WASM builds, the model and the character, each module at most 1.5 MB gzipped', () => {
+  const dist = join(root, 'web', 'dist');
+  for (const f of SITE_FILES) assert.ok(existsSync(join(dist, f)), `web/dist/${f}`);
+  const modules = readdirSync(join(dist, 'assets')).filter((f) => f.endsWith('.wasm'));
+  assert.equal(modules.length, 2, `the simd128 and relaxed-SIMD modules: ${modules.join(', ')}`);
+  timings.wasmGzipBytes = {};
+  for (const m of modules) {
+    const gz = gzipSync(readFileSync(join(dist, 'assets', m)), { level: 9 }).length;
+    timings.wasmGzipBytes[m] = gz;
+    assert.ok(gz <= MAX_WASM_GZIP_BYTES, `${m}: ${gz} bytes gzipped`);
+  }
+  // Nothing in the page asks for a path from the root of the host.
+  const html = readFileSync(join(dist, 'index.html'), 'utf8');
+  assert.deepEqual([...html.matchAll(/(?:src|href)="(\/[^"]*)"/g)].map((m) => m[1]), [], 'root-relative URLs in index.html');
 });
 
 for (const backend of BACKENDS) {
