@@ -1,5 +1,5 @@
 // The test hook `window.__comet`: what the browser tests read and drive (simulated time goes through here,
-// never the clock). Its shape is the tests' contract (e2e/app.test.mjs).
+// never the clock). Its shape is the tests' contract (e2e/app.test.mjs, e2e/site.test.mjs).
 import { clipFromBvh, coreBuild, hasGpuRenderer } from './core';
 import type { Session } from './app/session';
 import type { CharacterView } from './ui/view';
