@@ -26,8 +26,8 @@ const TOKEN_WIDTH = 7;
 /** Below this real-time ratio the page says that the character moves in slow motion. */
 const SLOW_MOTION_RATIO = 0.9;
 
-/** A time in ms with three significant figures at most (0.042, 0.42, 4.2, 42). */
-export function formatMs(ms: number): string {
+/** A time in ms to three decimals under 1 ms and three significant figures above (0.042, 4.20, 42.0, 420). */
+function formatMs(ms: number): string {
   if (!Number.isFinite(ms)) return '–';
   return ms >= 100 ? ms.toFixed(0) : ms >= 10 ? ms.toFixed(1) : ms >= 1 ? ms.toFixed(2) : ms.toFixed(3);
 }
