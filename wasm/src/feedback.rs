@@ -1,6 +1,8 @@
 //! Reference-Guided Feedback (supplementary C, Algorithm 1 lines 6–13): after each step, pull the RGF features
 //! toward the nearest GMM component mean, `f ← f + α(μ_k* − f)`, until the pelvis is within d_goal of the mean
 //! goal XY. A style GMM, or a fixed keyframe for in-betweening (α = 0.05, C.2), can be swapped in.
+//! [`FeedbackConfig::hold_near_goals`] keeps the pull on within d_goal and while standing, so a captured style
+//! holds everywhere; off (the default) is Algorithm 1 as the paper's protocols run it.
 
 use glam::Vec2;
 
@@ -18,11 +20,20 @@ pub struct FeedbackConfig {
     pub enabled: bool,
     pub alpha: f32,
     pub stop_distance_m: f32,
+    /// Keep pulling within `stop_distance_m` of the goal and while standing (style everywhere); off is
+    /// Algorithm 1's rule.
+    #[serde(default)]
+    pub hold_near_goals: bool,
 }
 
 impl Default for FeedbackConfig {
     fn default() -> Self {
-        FeedbackConfig { enabled: true, alpha: DEFAULT_ALPHA, stop_distance_m: DEFAULT_STOP_DISTANCE_M }
+        FeedbackConfig {
+            enabled: true,
+            alpha: DEFAULT_ALPHA,
+            stop_distance_m: DEFAULT_STOP_DISTANCE_M,
+            hold_near_goals: false,
+        }
     }
 }
 
@@ -138,7 +149,7 @@ impl Feedback {
         } else {
             self.rejected_frames += 1;
         }
-        if let Some(goal) = mean_goal_xy {
+        if let Some(goal) = mean_goal_xy.filter(|_| !self.config.hold_near_goals) {
             if state.root.pelvis_xy_in_world.distance(goal) < self.config.stop_distance_m {
                 self.active = false;
             }
@@ -197,6 +208,18 @@ mod tests {
         assert!(!fb.apply(&mut s, Some(Vec2::new(0.5, 0.0)), 30.0).active);
         fb.reset();
         assert!(fb.is_active());
+    }
+
+    #[test]
+    fn holding_near_goals_keeps_the_feedback_on_at_the_goal() {
+        let config = FeedbackConfig { hold_near_goals: true, ..FeedbackConfig::default() };
+        let mut fb = Feedback::new(config, Some(Reference::Mixture(one_component_prior(1.0)))).unwrap();
+        let mut s = state_at(0.0, 0.8);
+        for _ in 0..3 {
+            assert!(fb.apply(&mut s, Some(Vec2::new(0.1, 0.0)), 30.0).active);
+        }
+        assert!(fb.is_active());
+        assert!(s.pose[0] > 0.8, "the pull went on: {}", s.pose[0]);
     }
 
     #[test]

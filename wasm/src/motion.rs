@@ -140,6 +140,101 @@ impl Motion {
     }
 }
 
+const BYTES_MAGIC: &[u8; 4] = b"CMOT";
+
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+pub enum MotionBytesError {
+    #[error("not a motion binary: {0}")]
+    Invalid(&'static str),
+    #[error("{0}")]
+    Budget(#[from] limits::BudgetError),
+}
+
+impl Motion {
+    /// A compact binary of this motion, to hand a clip between threads without parsing it again
+    /// (little-endian): `b"CMOT"`, `u32` joints J, `u32` frames F, `f32` frame time, per joint its name length
+    /// (`u32`), UTF-8 name, parent + 1 (`u32`, 0 = root) and offset (`f32` × 3); then F × J rotations (`f32` × 4)
+    /// and F × J translations (`f32` × 3).
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let n = self.joint_count();
+        let mut out = Vec::with_capacity(16 + n * 32 + self.frame_count * n * 28);
+        out.extend_from_slice(BYTES_MAGIC);
+        out.extend_from_slice(&(n as u32).to_le_bytes());
+        out.extend_from_slice(&(self.frame_count as u32).to_le_bytes());
+        out.extend_from_slice(&self.frame_time_secs.to_le_bytes());
+        for j in &self.joints {
+            out.extend_from_slice(&(j.name.len() as u32).to_le_bytes());
+            out.extend_from_slice(j.name.as_bytes());
+            out.extend_from_slice(&j.parent.map_or(0u32, |p| p as u32 + 1).to_le_bytes());
+            for v in j.offset_in_parent_m.to_array() {
+                out.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        for q in &self.local_rotations {
+            for v in q.to_array() {
+                out.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        for t in &self.local_translations {
+            for v in t.to_array() {
+                out.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        out
+    }
+
+    /// Reads [`Motion::to_bytes`]; every count is checked against the input budget and the body's length.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Motion, MotionBytesError> {
+        let bad = MotionBytesError::Invalid;
+        let mut at = 0usize;
+        let mut take = |len: usize| -> Result<&[u8], MotionBytesError> {
+            let slice = bytes.get(at..at.checked_add(len).ok_or(bad("length overflow"))?).ok_or(bad("truncated"))?;
+            at += len;
+            Ok(slice)
+        };
+        if take(4)? != BYTES_MAGIC {
+            return Err(bad("bad magic (expected CMOT)"));
+        }
+        let word = |b: &[u8]| u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        let float = |b: &[u8]| f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        let n = word(take(4)?) as usize;
+        let frames = word(take(4)?) as usize;
+        let frame_time_secs = float(take(4)?);
+        limits::check_clip(frames, n, frame_time_secs)?;
+        let mut joints = Vec::with_capacity(n);
+        for j in 0..n {
+            let len = word(take(4)?) as usize;
+            let name = std::str::from_utf8(take(len)?).map_err(|_| bad("joint name is not UTF-8"))?.to_string();
+            let parent = match word(take(4)?) as usize {
+                0 => None,
+                p if p - 1 < j => Some(p - 1),
+                _ => return Err(bad("a parent comes after its child")),
+            };
+            let o = take(12)?;
+            let offset = Vec3::new(float(&o[0..4]), float(&o[4..8]), float(&o[8..12]));
+            joints.push(Joint { name, parent, offset_in_parent_m: offset });
+        }
+        let count = frames.checked_mul(n).ok_or(bad("sizes overflow"))?;
+        let rotations = take(count.checked_mul(16).ok_or(bad("sizes overflow"))?)?;
+        let local_rotations: Vec<Quat> = rotations
+            .chunks_exact(16)
+            .map(|c| Quat::from_xyzw(float(&c[0..4]), float(&c[4..8]), float(&c[8..12]), float(&c[12..16])))
+            .collect();
+        let translations = take(count.checked_mul(12).ok_or(bad("sizes overflow"))?)?;
+        let local_translations: Vec<Vec3> = translations
+            .chunks_exact(12)
+            .map(|c| Vec3::new(float(&c[0..4]), float(&c[4..8]), float(&c[8..12])))
+            .collect();
+        if at != bytes.len() {
+            return Err(bad("trailing bytes"));
+        }
+        if !local_rotations.iter().all(|q| q.is_finite()) || !local_translations.iter().all(|t| t.is_finite()) {
+            return Err(bad("non-finite transform"));
+        }
+        Ok(Motion { joints, frame_time_secs, frame_count: frames, local_rotations, local_translations })
+    }
+}
+
 /// Forward kinematics over a parents-first hierarchy. Outputs first; all slices have `joints.len()` entries.
 pub fn forward_kinematics(
     joints: &[Joint],

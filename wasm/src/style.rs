@@ -1,9 +1,19 @@
 //! Style capture (supplementary C, "fitted on a style clip, the same mixture restyles the motion"; D.5): a
 //! Gaussian mixture over the RGF features of a clip segment, to swap in as the feedback reference.
+//!
+//! The default ([`Method::Adapt`]) MAP-adapts the shipped walk mixture to the clip (`gmm/adapt.rs`, Reynolds et
+//! al. 2000), so a 10-s clip moves every walk component it visits and keeps the walk's covariances. A clip far
+//! from walking (its frames' median squared distance to the walk mixture above
+//! [`StyleOptions::max_distance_sq_per_dim`] per dimension) falls back to a mixture with diagonal covariances
+//! fitted from scratch ([`Method::Diagonal`]), which needs only a few frames per component. [`Method::ShortClip`]
+//! is the plain full-covariance EM with the short-clip rule of `gmm/fit.rs`, kept for comparison.
 
-use crate::features::{self, RGF_DIM};
-use crate::gmm::{FitConfig, FitReport, Gmm, GmmError};
+use serde::Serialize;
+
+use crate::features::{self, quat_from_rot6d_in_place, POSE_ROT6D, RGF_DIM, ROT6D};
+use crate::gmm::{AdaptConfig, AdaptReport, FitConfig, FitReport, Gmm, GmmError, GmmScratch, Shrinkage};
 use crate::motion::Motion;
+use crate::skeleton::{JOINT_COUNT, JOINT_NAMES};
 
 #[derive(Debug, thiserror::Error)]
 pub enum StyleError {
@@ -15,22 +25,289 @@ pub enum StyleError {
     Fit(#[from] GmmError),
 }
 
-/// Fits a style mixture (K requested; fewer on short clips, see the report) on frames `[start, end)` of a
-/// canonical-rig motion at 30 fps, on the canonical proportions, re-grounded, exactly as the dataset is.
-pub fn fit(motion: &Motion, start: usize, end: usize, k: usize, seed: u64) -> Result<(Gmm, FitReport), StyleError> {
-    if motion.joint_count() != crate::skeleton::JOINT_COUNT {
+/// How the style mixture is made.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// MAP adaptation of the walk mixture, with the diagonal fit as the fall-back for clips far from walking.
+    Adapt,
+    /// EM from scratch with diagonal covariances, K capped at one component per
+    /// [`StyleOptions::diagonal_frames_per_component`] frames.
+    Diagonal,
+    /// EM from scratch with full covariances and the short-clip rule (one component below ~270 frames each).
+    ShortClip,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Adapt => "adapt",
+            Method::Diagonal => "diagonal",
+            Method::ShortClip => "short-clip",
+        }
+    }
+}
+
+/// Frames per component of the diagonal fit: 133 variances and a mean need far fewer than full covariances.
+pub const DIAGONAL_FRAMES_PER_COMPONENT: usize = 10;
+/// Above this median squared Mahalanobis distance per dimension to the walk mixture, a clip is "far from
+/// walking" and the adaptation falls back to the diagonal fit. Real walking styles (Bandai-Namco dataset-1
+/// walks, 100STYLE walks) measure 1–8; running and crawling measure more (see `docs/results.md`).
+pub const DEFAULT_MAX_DISTANCE_SQ_PER_DIM: f64 = 20.0;
+/// The adaptation the page and the style benchmark use (measured in `docs/results.md`): `r` = 4 frames, three
+/// MAP-EM rounds, weights and means adapted, covariances kept, components the clip does not visit (under one
+/// frame) dropped, the E-step on at most 150 evenly strided frames.
+pub fn default_adapt_config() -> AdaptConfig {
+    AdaptConfig { relevance_factor: 4.0, min_frames_kept: 1.0, iterations: 3, max_rows: 150, ..AdaptConfig::default() }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct StyleOptions {
+    pub method: Method,
+    /// K of the fits from scratch (the adaptation keeps the prior's K, less the components the clip skips).
+    pub components: usize,
+    pub seed: u64,
+    pub adapt: AdaptConfig,
+    pub max_distance_sq_per_dim: f64,
+    pub diagonal_frames_per_component: usize,
+}
+
+impl Default for StyleOptions {
+    fn default() -> Self {
+        StyleOptions {
+            method: Method::Adapt,
+            components: 50,
+            seed: 0,
+            adapt: default_adapt_config(),
+            max_distance_sq_per_dim: DEFAULT_MAX_DISTANCE_SQ_PER_DIM,
+            diagonal_frames_per_component: DIAGONAL_FRAMES_PER_COMPONENT,
+        }
+    }
+}
+
+/// A joint whose pulled-toward rotation the fit changed most (the explainer line).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct JointChange {
+    pub joint: &'static str,
+    pub degrees: f64,
+}
+
+/// What a style fit did.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct StyleReport {
+    pub method_asked: Method,
+    pub method_used: Method,
+    /// Why the method used differs from the one asked (none when they agree).
+    pub fallback: Option<String>,
+    pub frames: usize,
+    /// Components of the style mixture.
+    pub components_kept: usize,
+    /// The perplexity of the clip's soft assignment to those components, `exp(−Σ p_k ln p_k)`.
+    pub effective_components: f64,
+    /// Mean per-frame log-likelihood of the clip under the style mixture.
+    pub log_likelihood: f64,
+    /// The same under the walk mixture (none without one).
+    pub prior_log_likelihood: Option<f64>,
+    /// Median squared Mahalanobis distance per dimension of the clip's frames to the walk mixture.
+    pub distance_sq_per_dim_to_walk: Option<f64>,
+    /// Mean change, over the clip's frames, of the pose the feedback pulls toward (the nearest component's
+    /// mean, style mixture against the walk mixture): pelvis height in cm, and the three joints that turn most.
+    pub pelvis_height_change_cm: Option<f64>,
+    pub largest_joint_changes: Vec<JointChange>,
+    pub adapt: Option<AdaptReport>,
+    pub em: Option<FitReport>,
+}
+
+impl StyleReport {
+    /// One line for the page: what the fit changed.
+    pub fn explainer(&self) -> String {
+        let mut line = match self.method_used {
+            Method::Adapt => {
+                let moved = self.adapt.as_ref().map_or(0.0, |a| a.mean_adaptation * 100.0);
+                format!(
+                    "Adapted the walk mixture: {} components kept ({:.1} effective), moved {moved:.0} % of the way to the clip",
+                    self.components_kept, self.effective_components
+                )
+            }
+            m => format!("Fitted {} components from scratch ({})", self.components_kept, m.name()),
+        };
+        if let Some(reason) = &self.fallback {
+            line.push_str(&format!(" because {reason}"));
+        }
+        if let Some(cm) = self.pelvis_height_change_cm {
+            line.push_str(&format!("; pelvis {cm:+.1} cm"));
+        }
+        if !self.largest_joint_changes.is_empty() {
+            let joints: Vec<String> =
+                self.largest_joint_changes.iter().map(|c| format!("{} {:.0}°", c.joint, c.degrees)).collect();
+            line.push_str(&format!("; most changed: {}", joints.join(", ")));
+        }
+        line.push('.');
+        line
+    }
+}
+
+/// The RGF features (row-major `[n, 133]`) of frames `[start, end)` of a canonical-rig motion at 30 fps, on the
+/// canonical proportions, re-grounded, exactly as the dataset is.
+pub fn clip_features(motion: &Motion, start: usize, end: usize) -> Result<Vec<f32>, StyleError> {
+    if motion.joint_count() != JOINT_COUNT {
         return Err(StyleError::NotCanonical);
     }
-    let motion = crate::import::reground(crate::retarget::with_canonical_proportions(motion));
     let end = end.min(motion.frame_count);
     if end <= start + 1 {
         return Err(StyleError::EmptySegment);
     }
-    let states = features::states_from_motion(&motion.slice(start, end));
+    let motion = crate::import::reground(crate::retarget::with_canonical_proportions(&motion.slice(start, end)));
+    let states = features::states_from_motion(&motion);
     let mut data = Vec::with_capacity(states.len() * RGF_DIM);
     for s in &states {
         data.extend_from_slice(&s.pose[..RGF_DIM]);
     }
-    let config = FitConfig { components: k.clamp(1, 100), seed, ..FitConfig::default() };
-    Ok(Gmm::fit(&data, RGF_DIM, &config)?)
+    Ok(data)
+}
+
+/// Fits a style mixture on frames `[start, end)` of a canonical-rig motion; `walk` is the shipped walk mixture
+/// (the prior of the adaptation; without it the adaptation falls back to the diagonal fit).
+pub fn fit(
+    motion: &Motion,
+    start: usize,
+    end: usize,
+    walk: Option<&Gmm>,
+    options: &StyleOptions,
+) -> Result<(Gmm, StyleReport), StyleError> {
+    let data = clip_features(motion, start, end)?;
+    fit_features(&data, walk, options)
+}
+
+/// [`fit`] on RGF features already extracted (row-major `[n, 133]`).
+pub fn fit_features(data: &[f32], walk: Option<&Gmm>, options: &StyleOptions) -> Result<(Gmm, StyleReport), StyleError> {
+    let walk = walk.filter(|g| g.dim() == RGF_DIM);
+    let frames = data.len() / RGF_DIM;
+    let mut fallback = None;
+    let mut adapted = None;
+    if options.method == Method::Adapt {
+        match walk {
+            Some(prior) => {
+                let (gmm, report) = prior.adapt(data, &options.adapt)?;
+                if report.median_distance_sq_per_dim > options.max_distance_sq_per_dim {
+                    fallback = Some(format!(
+                        "the clip is far from walking (median squared distance {:.1} per dimension > {:.0})",
+                        report.median_distance_sq_per_dim, options.max_distance_sq_per_dim
+                    ));
+                } else {
+                    adapted = Some((gmm, report));
+                }
+            }
+            None => fallback = Some("no walk mixture is loaded to adapt".to_string()),
+        }
+    }
+    let (gmm, method_used, adapt, em) = match adapted {
+        Some((gmm, report)) => (gmm, Method::Adapt, Some(report), None),
+        None => {
+            let method = if options.method == Method::ShortClip { Method::ShortClip } else { Method::Diagonal };
+            let config = match method {
+                Method::ShortClip => FitConfig { components: options.components.clamp(1, 100), seed: options.seed, ..FitConfig::default() },
+                _ => FitConfig {
+                    components: options.components.clamp(1, 100),
+                    seed: options.seed,
+                    min_frames_per_component: Some(options.diagonal_frames_per_component.max(1)),
+                    shrinkage: Shrinkage::Diagonal,
+                    // Diagonal variances of constant channels (a locked joint) need a floor well above 1e-6.
+                    reg_covar: 1e-4,
+                    ..FitConfig::default()
+                },
+            };
+            let (gmm, report) = Gmm::fit(data, RGF_DIM, &config)?;
+            (gmm, method, None, Some(report))
+        }
+    };
+    let (effective_components, log_likelihood) = match (&adapt, &em) {
+        (Some(a), _) => (a.effective_components, a.final_log_likelihood),
+        (None, Some(e)) => (assignment_perplexity(&gmm, data), e.final_log_likelihood),
+        (None, None) => (f64::NAN, f64::NAN),
+    };
+    let changes = walk.map(|w| pull_change(w, &gmm, data));
+    let report = StyleReport {
+        method_asked: options.method,
+        method_used,
+        fallback,
+        frames,
+        components_kept: gmm.components(),
+        effective_components,
+        log_likelihood,
+        prior_log_likelihood: adapt.as_ref().map(|a| a.prior_log_likelihood),
+        distance_sq_per_dim_to_walk: adapt.as_ref().map(|a| a.median_distance_sq_per_dim),
+        pelvis_height_change_cm: changes.as_ref().map(|c| c.0),
+        largest_joint_changes: changes.map(|c| c.1).unwrap_or_default(),
+        adapt,
+        em,
+    };
+    Ok((gmm, report))
+}
+
+/// `exp` of the entropy of the hard nearest-component assignment of `data` (the diagonal fit's effective K).
+fn assignment_perplexity(gmm: &Gmm, data: &[f32]) -> f64 {
+    let mut counts = vec![0usize; gmm.components()];
+    let mut scratch = gmm.scratch();
+    for row in data.chunks_exact(RGF_DIM) {
+        if let Ok((k, _)) = gmm.nearest(row, &mut scratch) {
+            counts[k] += 1;
+        }
+    }
+    let total: usize = counts.iter().sum();
+    let entropy: f64 = counts
+        .iter()
+        .filter(|&&c| c > 0)
+        .map(|&c| {
+            let p = c as f64 / total as f64;
+            -p * p.ln()
+        })
+        .sum();
+    entropy.exp()
+}
+
+/// How the feedback target changes over the clip's frames: the mean, over frames, of the nearest component's
+/// mean under `style` minus that under `walk`; pelvis height in cm and the three joints whose mean pulled
+/// rotation turns most, in degrees.
+fn pull_change(walk: &Gmm, style: &Gmm, data: &[f32]) -> (f64, Vec<JointChange>) {
+    let mut sums = [vec![0.0f64; RGF_DIM], vec![0.0f64; RGF_DIM]];
+    let mut scratches: [GmmScratch; 2] = [walk.scratch(), style.scratch()];
+    let mut frames = 0usize;
+    for row in data.chunks_exact(RGF_DIM) {
+        let (Ok((a, _)), Ok((b, _))) = (walk.nearest(row, &mut scratches[0]), style.nearest(row, &mut scratches[1]))
+        else {
+            continue;
+        };
+        let (Some(ma), Some(mb)) = (walk.mean(a), style.mean(b)) else { continue };
+        for (s, &m) in sums[0].iter_mut().zip(ma) {
+            *s += f64::from(m);
+        }
+        for (s, &m) in sums[1].iter_mut().zip(mb) {
+            *s += f64::from(m);
+        }
+        frames += 1;
+    }
+    if frames == 0 {
+        return (f64::NAN, Vec::new());
+    }
+    let scale = 1.0 / frames as f64;
+    let pelvis_cm = (sums[1][0] - sums[0][0]) * scale * 100.0;
+    let mut changes: Vec<JointChange> = (0..JOINT_COUNT)
+        .map(|j| {
+            let at = POSE_ROT6D + j * ROT6D;
+            let mut r6 = [[0.0f32; ROT6D]; 2];
+            for (side, out) in r6.iter_mut().enumerate() {
+                for (o, &s) in out.iter_mut().zip(&sums[side][at..at + ROT6D]) {
+                    *o = (s * scale) as f32;
+                }
+            }
+            let qa = quat_from_rot6d_in_place(&mut r6[0]);
+            let qb = quat_from_rot6d_in_place(&mut r6[1]);
+            JointChange { joint: JOINT_NAMES[j], degrees: f64::from(qa.angle_between(qb).to_degrees()) }
+        })
+        .filter(|c| c.degrees.is_finite())
+        .collect();
+    changes.sort_by(|a, b| b.degrees.total_cmp(&a.degrees));
+    changes.truncate(3);
+    (pelvis_cm, changes)
 }

@@ -68,6 +68,22 @@ impl MotionClip {
         crate::gltf_motion::write_glb(&self.motion, "motion")
     }
 
+    /// The clip as a compact binary (`Motion::to_bytes`), to hand it to or from the style-fitting worker.
+    #[wasm_bindgen(js_name = toBytes)]
+    pub fn to_bytes(&self) -> Vec<u8> {
+        self.motion.to_bytes()
+    }
+
+    /// Reads [`MotionClip::to_bytes`] (with its file report) without parsing or retargeting again.
+    #[wasm_bindgen(js_name = fromBytes)]
+    pub fn from_bytes(bytes: &[u8], info_json: String) -> Result<MotionClip, JsError> {
+        let motion = Motion::from_bytes(bytes).map_err(|e| JsError::new(&format!("fromBytes: {e}")))?;
+        if motion.joint_count() != JOINT_NAMES.len() {
+            return Err(JsError::new("fromBytes: the clip is not on the canonical rig"));
+        }
+        Ok(MotionClip { motion, report_json: info_json })
+    }
+
     /// Frames `[start, end)` as a new clip (trimming); the range is clamped to the clip.
     pub fn slice(&self, start: usize, end: usize) -> Result<MotionClip, JsError> {
         let end = end.min(self.motion.frame_count);
@@ -75,6 +91,51 @@ impl MotionClip {
             return Err(JsError::new("the segment is empty"));
         }
         Ok(MotionClip { motion: self.motion.slice(start, end), report_json: self.report_json.clone() })
+    }
+}
+
+/// The style report as JSON, with the explainer line (`explainer`) beside the numbers.
+fn style_report_json(report: &crate::style::StyleReport) -> Result<String, JsError> {
+    let mut value = serde_json::to_value(report).map_err(js)?;
+    if let Some(object) = value.as_object_mut() {
+        object.insert("explainer".into(), serde_json::Value::String(report.explainer()));
+    }
+    Ok(value.to_string())
+}
+
+/// Style fitting away from the live character (the page runs it in a Web Worker): the walk mixture to adapt,
+/// and a fit that returns the style mixture as its binary file (`Gmm::to_bytes`) for [`Studio::use_style_mixture`].
+#[wasm_bindgen]
+pub struct StyleFitter {
+    walk: Option<crate::gmm::Gmm>,
+    last_report: String,
+}
+
+#[wasm_bindgen]
+impl StyleFitter {
+    /// `walk_json`: the walking reference (`rgf-walk-gmm.json`); without it every fit is the diagonal one.
+    #[wasm_bindgen(constructor)]
+    pub fn new(walk_json: Option<String>) -> Result<StyleFitter, JsError> {
+        let walk = match walk_json {
+            Some(text) => Some(crate::gmm::Gmm::from_json(&text).map_err(js)?),
+            None => None,
+        };
+        Ok(StyleFitter { walk, last_report: String::new() })
+    }
+
+    /// Fits frames `[start, end)` of a clip (K for a fit from scratch); returns the mixture's binary file. The
+    /// report (JSON with its explainer line) is `lastReport` afterwards.
+    pub fn fit(&mut self, clip: &MotionClip, start: usize, end: usize, k: usize, seed: JsValue) -> Result<Vec<u8>, JsError> {
+        let seed = seed_from_js(&seed, "StyleFitter.fit")?;
+        let options = crate::style::StyleOptions { components: k, seed, ..Default::default() };
+        let (gmm, report) = crate::style::fit(&clip.motion, start, end, self.walk.as_ref(), &options).map_err(js)?;
+        self.last_report = style_report_json(&report)?;
+        Ok(gmm.to_bytes())
+    }
+
+    #[wasm_bindgen(getter, js_name = lastReport)]
+    pub fn last_report(&self) -> String {
+        self.last_report.clone()
     }
 }
 
@@ -104,6 +165,8 @@ pub struct Studio {
     active_mixture: Option<crate::gmm::Gmm>,
     /// True while a style (not the default walking reference) drives the feedback.
     style_active: bool,
+    /// Keep a style's feedback on near goals and while standing ([`Studio::set_style_everywhere`]).
+    style_everywhere: bool,
     rgf_scratch: crate::gmm::GmmScratch,
     /// Milliseconds of the last `step` call per frame (model + intention + RGF + kinematics + finishing).
     last_step_ms: f64,
@@ -231,6 +294,7 @@ impl Studio {
             rgf_scratch,
             active_mixture,
             style_active: false,
+            style_everywhere: true,
             last_step_ms: 0.0,
             finisher: crate::finishing::Finisher::new(crate::finishing::FinishingConfig::default(), &initial_pose),
             finish_goals: crate::intention::GoalSet::default(),
@@ -340,6 +404,7 @@ impl Studio {
             enabled,
             alpha: if alpha.is_finite() { alpha.clamp(0.0, 1.0) } else { crate::feedback::DEFAULT_ALPHA },
             stop_distance_m: if stop_distance_m.is_finite() { stop_distance_m.max(0.0) } else { 1.0 },
+            hold_near_goals: self.style_everywhere && self.style_active,
         };
         self.engine.set_feedback_config(config);
     }
@@ -373,14 +438,33 @@ impl Studio {
         seed: JsValue,
     ) -> Result<String, JsError> {
         let seed = seed_from_js(&seed, "fitStyle")?;
-        let gmm_and_report = crate::style::fit(&clip.motion, start, end, k, seed).map_err(js)?;
-        let report = serde_json::to_string(&gmm_and_report.1).map_err(js)?;
-        let gmm = gmm_and_report.0;
-        self.engine.set_reference(Some(crate::feedback::Reference::Mixture(gmm.clone()))).map_err(js)?;
-        self.rgf_scratch = gmm.scratch();
-        self.active_mixture = Some(gmm);
-        self.style_active = true;
+        let options = crate::style::StyleOptions { components: k, seed, ..Default::default() };
+        let (gmm, report) =
+            crate::style::fit(&clip.motion, start, end, self.default_reference.as_ref(), &options).map_err(js)?;
+        let report = style_report_json(&report)?;
+        self.install_style(gmm)?;
         Ok(report)
+    }
+
+    /// Installs a style mixture fitted elsewhere (the page's fitting worker: [`StyleFitter`]) from its binary
+    /// file (`Gmm::to_bytes`) as the feedback reference.
+    #[wasm_bindgen(js_name = useStyleMixture)]
+    pub fn use_style_mixture(&mut self, bytes: &[u8]) -> Result<(), JsError> {
+        let gmm = crate::gmm::Gmm::from_bytes(bytes).map_err(js)?;
+        self.install_style(gmm)
+    }
+
+    /// Style everywhere: while a style is the reference, keep its feedback on near goals and while standing
+    /// (off: Algorithm 1 stops it within d_goal, as with the walking reference).
+    #[wasm_bindgen(js_name = setStyleEverywhere)]
+    pub fn set_style_everywhere(&mut self, on: bool) {
+        self.style_everywhere = on;
+        self.apply_feedback_rule();
+    }
+
+    #[wasm_bindgen(getter, js_name = styleEverywhere)]
+    pub fn style_everywhere(&self) -> bool {
+        self.style_everywhere
     }
 
     /// Uses the default walking reference again (or none if the app loaded none).
@@ -391,6 +475,7 @@ impl Studio {
         self.active_mixture = self.default_reference.clone();
         self.rgf_scratch = self.active_mixture.as_ref().map(|g| g.scratch()).unwrap_or_default();
         self.style_active = false;
+        self.apply_feedback_rule();
         Ok(())
     }
 
@@ -648,6 +733,22 @@ impl Studio {
 
     /// Sends the user's goals to the engine. With finishing on and no goal at all, the engine gets a pelvis goal
     /// where the character stands (`finishing::hold_goals`): the model alone walks off.
+    fn install_style(&mut self, gmm: crate::gmm::Gmm) -> Result<(), JsError> {
+        self.engine.set_reference(Some(crate::feedback::Reference::Mixture(gmm.clone()))).map_err(js)?;
+        self.rgf_scratch = gmm.scratch();
+        self.active_mixture = Some(gmm);
+        self.style_active = true;
+        self.apply_feedback_rule();
+        Ok(())
+    }
+
+    /// The feedback's stop rule: held near goals only while a style is the reference and style everywhere is on.
+    fn apply_feedback_rule(&mut self) {
+        let mut config = self.engine.config().feedback;
+        config.hold_near_goals = self.style_everywhere && self.style_active;
+        self.engine.set_feedback_config(config);
+    }
+
     fn apply_goals(&mut self) {
         let hold = self.finisher.config.enabled && self.goals.is_empty() && self.waypoints.is_empty();
         let goals = if hold { crate::finishing::hold_goals(self.finisher.pose()) } else { self.goals };

@@ -36,6 +36,11 @@ export function clipFromBvh(bytes: Uint8Array): MotionClip {
   return guarded(MotionClip.fromBvh(bytes), 'MotionClip');
 }
 
+/** A canonical clip handed over by the style worker (`MotionClip.toBytes`), with its file report. */
+export function clipFromBytes(bytes: Uint8Array, info: string): MotionClip {
+  return guarded(MotionClip.fromBytes(bytes, info), 'MotionClip');
+}
+
 export function createStudio(model: ModelFiles, start: Keyframe, seed: bigint): Studio {
   return guarded(new Studio(model.onnx, model.metadata, undefined, new Float32Array(start.pose), new Float32Array(start.root), seed), 'Studio');
 }

@@ -192,9 +192,15 @@ struct GenerateArgs {
     /// A style clip (any supported rig): its GMM replaces the default reference.
     #[arg(long)]
     style: Option<PathBuf>,
-    /// Components of the style GMM.
+    /// Components of the style GMM when it is fitted from scratch (the adaptation keeps the walk mixture's).
     #[arg(long, default_value_t = 50)]
     k: usize,
+    /// How the style mixture is made: adapt (the walk mixture, MAP), diagonal or short-clip (EM from scratch).
+    #[arg(long, default_value = "adapt")]
+    style_fit: String,
+    /// Keep the style's feedback on near goals and while standing (Algorithm 1 stops it within d_goal).
+    #[arg(long)]
+    style_everywhere: bool,
     /// The model's own motion, without the finishing pass (foot locking, reach, standing still without a goal).
     #[arg(long)]
     no_finish: bool,
@@ -311,28 +317,41 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
         ));
     }
     let frames = frames as usize;
+    let walk = match std::fs::read_to_string(model_dir.join("rgf-walk-gmm.json")) {
+        Ok(text) => Some(comet::gmm::Gmm::from_json(&text).map_err(|e| e.to_string())?),
+        Err(_) => {
+            eprintln!("no rgf-walk-gmm.json beside the model");
+            None
+        }
+    };
     let reference = if a.no_rgf {
         None
     } else if let Some(style) = &a.style {
         let source = import::read_file(style, &ImportOptions::default()).map_err(|e| e.to_string())?;
         let canonical = import::to_canonical(source).map_err(|e| e.to_string())?;
         let motion = canonical.motion.resampled(prep::FPS);
-        let (gmm, report) =
-            comet::style::fit(&motion, 0, motion.frame_count, a.k, a.seed).map_err(|e| e.to_string())?;
-        eprintln!("style GMM: {} components on {} frames", report.components_used, report.rows_used);
+        let method = match a.style_fit.as_str() {
+            "adapt" => comet::style::Method::Adapt,
+            "diagonal" => comet::style::Method::Diagonal,
+            "short-clip" => comet::style::Method::ShortClip,
+            other => return Err(format!("--style-fit: `{other}` is not adapt, diagonal or short-clip")),
+        };
+        let options = comet::style::StyleOptions { method, components: a.k, seed: a.seed, ..Default::default() };
+        let (gmm, report) = comet::style::fit(&motion, 0, motion.frame_count, walk.as_ref(), &options)
+            .map_err(|e| e.to_string())?;
+        eprintln!("style GMM: {}", report.explainer());
         Some(Reference::Mixture(gmm))
     } else {
-        match std::fs::read_to_string(model_dir.join("rgf-walk-gmm.json")) {
-            Ok(text) => Some(Reference::Mixture(comet::gmm::Gmm::from_json(&text).map_err(|e| e.to_string())?)),
-            Err(_) => {
-                eprintln!("no rgf-walk-gmm.json beside the model: feedback off");
-                None
-            }
-        }
+        walk.map(Reference::Mixture)
     };
     let config = EngineConfig {
         seed: a.seed,
-        feedback: FeedbackConfig { enabled: !a.no_rgf, alpha: a.alpha, stop_distance_m: a.d_goal },
+        feedback: FeedbackConfig {
+            enabled: !a.no_rgf,
+            alpha: a.alpha,
+            stop_distance_m: a.d_goal,
+            hold_near_goals: a.style_everywhere,
+        },
         latent_scale: 1.0,
         guidance: a.guidance.weights(),
     };

@@ -8,6 +8,7 @@ pub mod protocol;
 pub mod reference;
 pub mod report;
 pub mod sha256;
+pub mod style;
 
 use crate::engine::EngineConfig;
 use protocol::{EvalError, ModelSource, Progress, RunOptions, Settings, Setup, Shard};

@@ -38,6 +38,8 @@ pub enum Shrinkage {
     /// Only when the short-clip cap is active (`n < K · min_frames_per_component`).
     Auto,
     Always,
+    /// Diagonal covariances: every off-diagonal term dropped (`λ_k = 1`), so a component needs only a few frames.
+    Diagonal,
     /// Plain EM, identical to scikit-learn.
     Never,
 }
@@ -110,10 +112,11 @@ impl Gmm {
         let components = (n / min_frames).clamp(1, config.components).min(n);
         let shrink = match config.shrinkage {
             Shrinkage::Auto => short_clip,
-            Shrinkage::Always => true,
+            Shrinkage::Always | Shrinkage::Diagonal => true,
             Shrinkage::Never => false,
         };
         let mut em = Em::new(&rows, dim, components, config.reg_covar, shrink);
+        em.diagonal = config.shrinkage == Shrinkage::Diagonal;
         em.initialise_kmeans(&mut Rng::new(config.seed));
         let report = FitReport {
             rows_used: n,
@@ -143,8 +146,9 @@ impl Gmm {
         let (rows, skipped) = finite_rows(data, dim)?;
         let n = rows.len() / dim;
         let components = init.components();
-        let shrink = config.shrinkage == Shrinkage::Always;
+        let shrink = matches!(config.shrinkage, Shrinkage::Always | Shrinkage::Diagonal);
         let mut em = Em::new(&rows, dim, components, config.reg_covar, shrink);
+        em.diagonal = config.shrinkage == Shrinkage::Diagonal;
         let weight_sum: f64 = init.weights.iter().sum();
         for (dst, &w) in em.weights.iter_mut().zip(&init.weights) {
             *dst = w / weight_sum;
@@ -217,6 +221,8 @@ struct Em<'a> {
     k: usize,
     reg_covar: f64,
     shrink: bool,
+    /// Off-diagonal covariance terms are dropped altogether ([`Shrinkage::Diagonal`]).
+    diagonal: bool,
     weights: Vec<f64>,
     means: Vec<f64>,
     covariances: Vec<f64>,
@@ -239,6 +245,7 @@ impl<'a> Em<'a> {
             k,
             reg_covar,
             shrink,
+            diagonal: false,
             weights: vec![1.0 / k as f64; k],
             means: vec![0.0; k * d],
             covariances: vec![0.0; k * d * d],
@@ -459,7 +466,13 @@ impl<'a> Em<'a> {
                     }
                 }
             }
-            let keep_off_diagonal = if self.shrink { 1.0 - d as f64 / (d as f64 + count) } else { 1.0 };
+            let keep_off_diagonal = if self.diagonal {
+                0.0
+            } else if self.shrink {
+                1.0 - d as f64 / (d as f64 + count)
+            } else {
+                1.0
+            };
             for a in 0..d {
                 for b in 0..a {
                     let value = covariance[a * d + b] / count * keep_off_diagonal;

@@ -4,9 +4,11 @@
 //! The mixture is stored in `f32` with each covariance's inverse Cholesky factor cached (lower triangle in 8-row
 //! panels), so [`Gmm::nearest`] costs at most about `K·d²/2` multiply-adds and allocates nothing; it is exact
 //! branch and bound, usually far cheaper (see there). One file per concept: the mixture and its parameters here,
-//! the per-frame queries in `search.rs`, the EM fit in `fit.rs`, the JSON and binary files in `format.rs`, the
+//! the per-frame queries in `search.rs`, the EM fit in `fit.rs`, the MAP adaptation to a
+//! style clip in `adapt.rs`, the JSON and binary files in `format.rs`, the
 //! `f64` factorisations in `linalg.rs`.
 
+mod adapt;
 mod fit;
 mod format;
 mod linalg;
@@ -14,6 +16,7 @@ mod search;
 #[cfg(test)]
 mod tests;
 
+pub use adapt::{AdaptConfig, AdaptReport, KeptComponent, DEFAULT_RELEVANCE_FACTOR};
 pub use fit::{FitConfig, FitReport, Shrinkage};
 pub use search::GmmScratch;
 

@@ -21,7 +21,7 @@ impl Gmm {
     }
 
     /// Checks `features` and returns them in the factors' order, with the buffer the distances centre into.
-    fn check_input<'s>(
+    pub(super) fn check_input<'s>(
         &self,
         features: &[f32],
         scratch: &'s mut GmmScratch,
@@ -40,7 +40,7 @@ impl Gmm {
     }
 
     /// Squared Mahalanobis distance to component `k`; inputs already checked.
-    fn mahalanobis_sq_unchecked(&self, k: usize, ordered: &[f32], centred: &mut [f32]) -> f32 {
+    pub(super) fn mahalanobis_sq_unchecked(&self, k: usize, ordered: &[f32], centred: &mut [f32]) -> f32 {
         self.mahalanobis_sq_bounded(k, ordered, centred, f32::INFINITY, false).unwrap_or(f32::INFINITY)
     }
 
@@ -48,7 +48,7 @@ impl Gmm {
     /// it, with `stop_at_bound`). The sum of squares only grows row by row (rounding is monotone too), so an
     /// abandoned component's full distance would have passed the bound as well: the cut is exact.
     /// `ordered` is the query in the factors' feature order ([`Self::check_input`]).
-    fn mahalanobis_sq_bounded(
+    pub(super) fn mahalanobis_sq_bounded(
         &self,
         k: usize,
         ordered: &[f32],

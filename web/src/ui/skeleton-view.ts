@@ -2,7 +2,8 @@
 // that follows the pelvis, with goal markers, a pelvis trail and the intention arrows.
 /** Index of the head joint in the canonical order. */
 const HEAD = 15;
-const PARENTS = [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19];
+/** Parent of each canonical joint (−1 for the pelvis). */
+export const PARENTS = [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19];
 /** Pelvis positions the trail keeps (8 s at 30 fps). */
 const TRAIL = 240;
 const XY = 2;

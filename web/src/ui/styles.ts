@@ -1,14 +1,20 @@
 // The style library: named motion segments (canonical-rig BVH text) kept in IndexedDB, exported and imported
-// as one JSON file. Nothing here leaves the browser.
+// as one JSON file; which style is active and the style-everywhere switch are kept in localStorage beside it.
+// Nothing here leaves the browser.
 export interface StyleRecord {
   id: string;
   name: string;
   /** The trimmed segment as canonical-rig BVH. */
   bvh: string;
   frames: number;
-  /** Mixture components requested when the style was fitted. */
+  /** Mixture components requested when the style was fitted (used by a fit from scratch). */
   k: number;
   createdMs: number;
+  /** What the last fit kept: components, mean log-likelihood per frame, the explainer line (absent in records
+   * saved before the fit reported them; filled in the next time the style is used). */
+  kept?: number;
+  logLikelihood?: number;
+  explainer?: string;
 }
 
 const DB = 'comet-studio';
@@ -47,6 +53,11 @@ export async function saveStyle(record: StyleRecord): Promise<void> {
   await run('readwrite', (s) => s.put(record));
 }
 
+/** Rewrites a record in place (same id): the fit's numbers after a refit. */
+export async function updateStyle(record: StyleRecord): Promise<void> {
+  await run('readwrite', (s) => s.put(record));
+}
+
 export async function deleteStyle(id: string): Promise<void> {
   await run('readwrite', (s) => s.delete(id));
 }
@@ -75,4 +86,42 @@ export function parseLibraryFile(text: string): StyleRecord[] {
     }
     return { id: newId(), name: s.name, bvh: s.bvh, frames: s.frames, k: s.k, createdMs: Date.now() + i };
   });
+}
+
+const ACTIVE_KEY = 'comet-studio.active-style';
+const EVERYWHERE_KEY = 'comet-studio.style-everywhere';
+
+/** The id of the style that was active, or null (also when storage is unavailable). */
+export function readActiveStyle(): string | null {
+  try {
+    return localStorage.getItem(ACTIVE_KEY);
+  } catch {
+    return null;
+  }
+}
+
+export function writeActiveStyle(id: string | null) {
+  try {
+    if (id) localStorage.setItem(ACTIVE_KEY, id);
+    else localStorage.removeItem(ACTIVE_KEY);
+  } catch {
+    // Private mode or storage off: the style is simply not restored.
+  }
+}
+
+/** Style everywhere (on unless turned off). */
+export function readStyleEverywhere(): boolean {
+  try {
+    return localStorage.getItem(EVERYWHERE_KEY) !== 'off';
+  } catch {
+    return true;
+  }
+}
+
+export function writeStyleEverywhere(on: boolean) {
+  try {
+    localStorage.setItem(EVERYWHERE_KEY, on ? 'on' : 'off');
+  } catch {
+    // As above: the setting lasts for this visit only.
+  }
 }

@@ -23,6 +23,9 @@ pub enum ProtocolArg {
     Inbetween,
     /// Generated motion beside the held-out data (foot contact, joint angles, reach, idle; page settings).
     Naturalness,
+    /// Style capture: every style clip's walk against every other clip (`--data`: the folder holding the
+    /// Bandai-Namco dataset-1 BVH files; page settings).
+    Style,
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq)]
@@ -115,9 +118,38 @@ pub struct EvalArgs {
     /// EM iteration cap of the GMM fit.
     #[arg(long, default_value_t = reference::DEFAULT_FIT_ITERATIONS)]
     gmm_iter: usize,
-    /// Naturalness: measure the model alone, without the finishing pass beside it.
+    /// Naturalness and style: measure the model alone, without the finishing pass beside it.
     #[arg(long)]
     no_finish: bool,
+    /// Style: how the style mixture is made (adapt = MAP adaptation of the walk mixture; diagonal, short-clip =
+    /// EM from scratch).
+    #[arg(long, default_value = "adapt")]
+    style_fit: String,
+    /// Style: the adaptation's relevance factor r, frames.
+    #[arg(long)]
+    relevance_factor: Option<f64>,
+    /// Style: keep the style's feedback on near goals (the page's default) or stop it within d_goal.
+    #[arg(long, value_enum, default_value = "on")]
+    style_everywhere: OnOff,
+    /// Style: the adaptation falls back to the diagonal fit above this median squared Mahalanobis distance per
+    /// dimension of the clip to the walk mixture.
+    #[arg(long)]
+    style_max_distance: Option<f64>,
+    /// Style: adapt the covariances too (MAP, eq. 13 of Reynolds et al.), not only weights and means.
+    #[arg(long)]
+    adapt_covariances: bool,
+    /// Style: MAP-EM rounds of the adaptation.
+    #[arg(long)]
+    adapt_iterations: Option<usize>,
+    /// Style: the adaptation's E-step reads at most about this many frames (evenly strided).
+    #[arg(long)]
+    adapt_max_rows: Option<usize>,
+    /// Style: temper the adaptation's E-step by the clip's distance to the walk mixture.
+    #[arg(long)]
+    temper: bool,
+    /// Style: the clips' file names, `{}` standing for the style.
+    #[arg(long, default_value = "dataset-1_walk_{}_001.bvh")]
+    style_clip: String,
     /// Merge shard reports of one run into one report (-o) instead of running.
     #[arg(long, num_args = 1..)]
     merge: Vec<PathBuf>,
@@ -242,6 +274,7 @@ pub fn run(args: EvalArgs) -> Result<(), String> {
         ProtocolArg::Sequential => Protocol::Sequential,
         ProtocolArg::Inbetween => Protocol::Inbetween,
         ProtocolArg::Naturalness => return run_naturalness(&args),
+        ProtocolArg::Style => return run_style(&args),
     };
     let shard =
         Shard::parse(&args.shard).ok_or_else(|| format!("--shard {}: expected i/n with 1 ≤ i ≤ n", args.shard))?;
@@ -422,5 +455,107 @@ fn run_naturalness(args: &EvalArgs) -> Result<(), String> {
         eprintln!("warning: {} non-finite steps were replaced by the previous pose", report.recovered_steps);
     }
     eprintln!("naturalness in {:.1} s", report.wall_secs);
+    Ok(())
+}
+
+/// The 15 styles of Bandai-Namco Research Motion dataset 1.
+const BANDAI_NAMCO_1_STYLES: [&str; 15] = [
+    "active", "angry", "childish", "chimpira", "feminine", "giant", "happy", "masculinity", "musical", "normal",
+    "not-confident", "old", "proud", "sad", "tired",
+];
+
+/// The first file named `name` under `dir` (depth-first, sorted).
+fn find_file(dir: &Path, name: &str) -> Option<PathBuf> {
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir).ok()?.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    entries.sort();
+    if let Some(hit) = entries.iter().find(|p| p.is_file() && p.file_name().is_some_and(|n| n == name)) {
+        return Some(hit.clone());
+    }
+    entries.iter().filter(|p| p.is_dir()).find_map(|p| find_file(p, name))
+}
+
+/// `comet eval --protocol style`: the style benchmark at the page's settings (`comet::eval::style`).
+fn run_style(args: &EvalArgs) -> Result<(), String> {
+    use comet::eval::style;
+    let data = args.data.clone().ok_or("--protocol style needs --data: the folder with the style clips (BVH)")?;
+    let mut clips = Vec::new();
+    for name in BANDAI_NAMCO_1_STYLES {
+        let file = args.style_clip.replace("{}", name);
+        let path = find_file(&data, &file).ok_or_else(|| format!("{}: no {file} under it", data.display()))?;
+        let canonical = comet::import::load_canonical_file(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        clips.push(style::StyleClip { name: name.to_string(), motion: canonical.motion.resampled(comet::prep::FPS) });
+    }
+    let (model, model_info) = load_model(args)?;
+    let walk_text = std::fs::read_to_string(&args.gmm).map_err(|e| format!("{}: {e}", args.gmm.display()))?;
+    let walk = comet::gmm::Gmm::from_json(&walk_text).map_err(|e| format!("{}: {e}", args.gmm.display()))?;
+    let keyframes_path = args.model.with_file_name("keyframes.json");
+    let start = naturalness::Start::from_keyframes(&read_keyframes(&keyframes_path)?)
+        .map_err(|e| format!("{}: {e}", keyframes_path.display()))?;
+    let mut settings = style::Settings::page();
+    settings.seeds = args.trials;
+    settings.seed = args.seed;
+    settings.fit.seed = args.seed;
+    settings.fit.method = match args.style_fit.as_str() {
+        "adapt" => comet::style::Method::Adapt,
+        "diagonal" => comet::style::Method::Diagonal,
+        "short-clip" => comet::style::Method::ShortClip,
+        other => return Err(format!("--style-fit: `{other}` is not adapt, diagonal or short-clip")),
+    };
+    if let Some(k) = args.k {
+        settings.fit.components = k;
+    }
+    if let Some(r) = args.relevance_factor {
+        settings.fit.adapt.relevance_factor = r;
+    }
+    settings.fit.adapt.adapt_covariances = args.adapt_covariances;
+    settings.fit.adapt.temper = args.temper;
+    if let Some(n) = args.adapt_max_rows {
+        settings.fit.adapt.max_rows = n;
+    }
+    if let Some(n) = args.adapt_iterations {
+        settings.fit.adapt.iterations = n;
+    }
+    if let Some(d) = args.style_max_distance {
+        settings.fit.max_distance_sq_per_dim = d;
+    }
+    if let Some(alpha) = args.alpha {
+        settings.style_feedback.alpha = alpha;
+        settings.walk_feedback.alpha = alpha;
+    }
+    if let Some(d) = args.d_goal {
+        settings.style_feedback.stop_distance_m = d;
+        settings.walk_feedback.stop_distance_m = d;
+    }
+    settings.style_feedback.hold_near_goals = args.style_everywhere == OnOff::On;
+    if args.no_finish {
+        settings.finishing = None;
+    }
+    let engine_config = EngineConfig {
+        seed: args.seed,
+        feedback: settings.walk_feedback,
+        latent_scale: args.latent_scale,
+        guidance: args.guidance.weights(),
+    };
+    let mut engine =
+        comet::engine::Engine::new(model.build().map_err(|e| e.to_string())?, start.standing.clone(), engine_config, None)
+            .map_err(|e| e.to_string())?;
+    let labels = style::Labels {
+        warning: model.is_untrained().then(|| report::UNTRAINED_WARNING.to_string()),
+        model: model_info,
+        commit: commit_hash(),
+    };
+    let report = style::evaluate(&mut engine, &walk, &start.standing, &clips, &settings, labels, &mut |m| eprintln!("  {m}"))
+        .map_err(|e| e.to_string())?;
+    let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
+    match &args.output {
+        Some(o) => write(o, &json)?,
+        None => println!("{json}"),
+    }
+    let md = style::markdown(&report);
+    match &args.markdown {
+        Some(p) => write(p, &md)?,
+        None => eprintln!("{md}"),
+    }
+    eprintln!("style benchmark in {:.1} s", report.wall_secs);
     Ok(())
 }
