@@ -125,7 +125,7 @@ if (existsSync(cli)) {
   nativeGuidedMs = native.engine_native_guided_ms ?? null;
 }
 
-// --- style GMM fit, K = 50, on a 10-s clip (a real one when the mocap is there, else the engine's own) ---
+// --- style fit (the walk mixture adapted; K = 50 for a fit from scratch) on a 10-s clip (a real one when the mocap is there, else the engine's own) ---
 let clip = null;
 let clipSource = 'generated';
 const mocap = process.env.COMET_MOCAP_DIR;
@@ -173,7 +173,10 @@ const result = {
     ort_node_guided: m.ort_node_guided_ms / m.engine_wasm_guided_ms,
   },
   gmm_fit_ms: median(fitTimes),
-  gmm_fit: { frames: fitFrames, clip: clipSource, components_used: fitReport.components_used, iterations: fitReport.iterations },
+  gmm_fit: {
+    frames: fitFrames, clip: clipSource, method: fitReport.method_used, components_kept: fitReport.components_kept,
+    effective_components: fitReport.effective_components, log_likelihood: fitReport.log_likelihood,
+  },
   rgf: Boolean(gmmJson),
   feedback_active_during_bench: diag[28] === 1,
   frames,
@@ -185,7 +188,7 @@ console.log(`onnxruntime-node ${result.ort_node_ms.toFixed(3)} ms; onnxruntime-w
 console.log(`with guidance ${defaultGuidance.join('/')}: engine (WASM) ${result.engine_wasm_guided_ms.toFixed(3)} ms; `
   + `onnxruntime-node, batch 2 ${result.ort_node_guided_ms.toFixed(3)} ms; onnxruntime-web, batch 2 ${result.ort_web_guided_ms.toFixed(3)} ms; `
   + `native ${nativeGuidedMs?.toFixed(3)} ms`);
-console.log(`style GMM fit (K = 50 requested, ${fitFrames} frames) ${result.gmm_fit_ms.toFixed(1)} ms`);
+console.log(`style fit (${fitReport.method_used}, ${fitFrames} frames: ${fitReport.components_kept} components kept, ${fitReport.effective_components.toFixed(1)} effective) ${result.gmm_fit_ms.toFixed(1)} ms`);
 const x = (v) => `${v.toFixed(2)}×`;
 console.log(`onnxruntime / engine (WASM): web ${x(result.speedup.ort_web)}, node ${x(result.speedup.ort_node)}; `
   + `guided: web ${x(result.speedup.ort_web_guided)}, node ${x(result.speedup.ort_node_guided)} (${rounds} interleaved rounds)`);

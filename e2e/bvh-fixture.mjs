@@ -1,5 +1,7 @@
 // A synthetic Mixamo-named BVH (Y-up, centimetres): a 10-s clip with every joint swinging, for style capture.
-export function mixamoBvh(frames = 300) {
+// `bias` adds a constant (degrees) to named rotation channels, e.g. `{ spineX: 25 }` bends the three spine joints
+// about X: two clips with different biases are two different postures.
+export function mixamoBvh(frames = 300, bias = {}) {
   const j = (name, off, body, ind) =>
     `${ind}JOINT mixamorig:${name}\n${ind}{\n${ind}  OFFSET ${off}\n${ind}  CHANNELS 3 Zrotation Xrotation Yrotation\n${body}${ind}}\n`;
   const end = (ind, off) => `${ind}End Site\n${ind}{\n${ind}  OFFSET ${off}\n${ind}}\n`;
@@ -21,6 +23,8 @@ export function mixamoBvh(frames = 300) {
   const rows = [];
   for (let f = 0; f < frames; f++) {
     const values = new Array(channels).fill(0).map((_, c) => (c < 6 ? 0 : 12 * Math.sin(f * 0.21 + c * 0.7)));
+    // Spine, Spine1, Spine2 follow the root: their Xrotation is their second channel (Z X Y order).
+    for (const c of [7, 10, 13]) values[c] += bias.spineX ?? 0;
     values[1] = 98 + 2 * Math.sin(f * 0.42);
     values[2] = f * 1.2; // walks forward (+Z in the file), 36 cm/s
     rows.push(values.map((v) => v.toFixed(3)).join(' '));

@@ -295,6 +295,23 @@ mod tests {
     }
 
     #[test]
+    fn the_binary_round_trips_and_rejects_truncation() {
+        let m = chain();
+        let bytes = m.to_bytes();
+        assert_eq!(Motion::from_bytes(&bytes).unwrap(), m);
+        assert!(Motion::from_bytes(&bytes[..bytes.len() - 1]).is_err());
+        assert!(Motion::from_bytes(&[bytes.clone(), vec![0]].concat()).is_err());
+        assert!(Motion::from_bytes(b"CMOT").is_err());
+        let mut bad = bytes.clone();
+        bad[0] = b'X';
+        assert!(Motion::from_bytes(&bad).is_err());
+        // A frame count beyond the input budget is refused before anything is allocated.
+        let mut huge = bytes;
+        huge[8..12].copy_from_slice(&u32::MAX.to_le_bytes());
+        assert!(matches!(Motion::from_bytes(&huge), Err(MotionBytesError::Budget(_))));
+    }
+
+    #[test]
     fn resampling_keeps_duration_and_endpoints() {
         let m = chain();
         let r = m.resampled(120.0);

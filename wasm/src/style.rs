@@ -51,9 +51,11 @@ impl Method {
 /// Frames per component of the diagonal fit: 133 variances and a mean need far fewer than full covariances.
 pub const DIAGONAL_FRAMES_PER_COMPONENT: usize = 10;
 /// Above this median squared Mahalanobis distance per dimension to the walk mixture, a clip is "far from
-/// walking" and the adaptation falls back to the diagonal fit. Real walking styles (Bandai-Namco dataset-1
-/// walks, 100STYLE walks) measure 1–8; running and crawling measure more (see `docs/results.md`).
-pub const DEFAULT_MAX_DISTANCE_SQ_PER_DIM: f64 = 20.0;
+/// walking" and the adaptation falls back to the diagonal fit. Measured (`comet generate --style`): the walk
+/// mixture is tight, so even walks of other captures lie far from it (Bandai-Namco dataset-1 walks 35–300,
+/// 100STYLE 80–150, CMU walks 28–52), and runs no farther (Bandai-Namco runs and dashes 108–250); clips far
+/// outside all of these (a CMU 13_10 clip: 1561) fall back.
+pub const DEFAULT_MAX_DISTANCE_SQ_PER_DIM: f64 = 500.0;
 /// The adaptation the page and the style benchmark use (measured in `docs/results.md`): `r` = 4 frames, three
 /// MAP-EM rounds, weights and means adapted, covariances kept, components the clip does not visit (under one
 /// frame) dropped, the E-step on at most 150 evenly strided frames.
@@ -310,4 +312,57 @@ fn pull_change(walk: &Gmm, style: &Gmm, data: &[f32]) -> (f64, Vec<JointChange>)
     changes.sort_by(|a, b| b.degrees.total_cmp(&a.degrees));
     changes.truncate(3);
     (pelvis_cm, changes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gmm::GmmParams;
+    use crate::rng::Rng;
+
+    /// One component at the origin with variance `variance` in every feature.
+    fn prior(variance: f64) -> Gmm {
+        let mut covariances = vec![0.0; RGF_DIM * RGF_DIM];
+        for i in 0..RGF_DIM {
+            covariances[i * RGF_DIM + i] = variance;
+        }
+        Gmm::from_params(&GmmParams { dim: RGF_DIM, weights: vec![1.0], means: vec![0.0; RGF_DIM], covariances })
+            .unwrap()
+    }
+
+    fn clip(centre: f32, frames: usize) -> Vec<f32> {
+        let mut rng = Rng::new(5);
+        let mut data = vec![0.0; frames * RGF_DIM];
+        rng.fill_normal(&mut data);
+        data.iter_mut().for_each(|x| *x = centre + 0.01 * *x);
+        data
+    }
+
+    #[test]
+    fn a_clip_near_the_walk_is_adapted_and_a_far_one_falls_back() {
+        let walk = prior(1e-2);
+        let (gmm, report) = fit_features(&clip(0.05, 60), Some(&walk), &StyleOptions::default()).unwrap();
+        assert_eq!(report.method_used, Method::Adapt);
+        assert!(report.fallback.is_none());
+        assert_eq!(gmm.components(), 1);
+        // 60 frames, r = 4: the mean moves 60/64 of the way to 0.05 after the first round, all but the rest after three.
+        assert!((gmm.mean(0).unwrap()[7] - 0.05).abs() < 0.01, "{}", gmm.mean(0).unwrap()[7]);
+        assert!(report.explainer().starts_with("Adapted the walk mixture: 1 components kept"), "{}", report.explainer());
+        let (_, far) = fit_features(&clip(3.0, 60), Some(&walk), &StyleOptions::default()).unwrap();
+        assert_eq!(far.method_used, Method::Diagonal);
+        assert!(far.explainer().contains("far from walking"), "{}", far.explainer());
+        let (_, none) = fit_features(&clip(0.05, 60), None, &StyleOptions::default()).unwrap();
+        assert_eq!(none.method_used, Method::Diagonal);
+        assert!(none.fallback.is_some_and(|f| f.contains("no walk mixture")));
+    }
+
+    #[test]
+    fn empty_and_foreign_clips_are_errors() {
+        let motion = crate::skeleton::empty_motion(30.0);
+        assert!(matches!(clip_features(&motion, 0, 10), Err(StyleError::EmptySegment)));
+        let mut foreign = motion.clone();
+        foreign.joints.truncate(3);
+        assert!(matches!(clip_features(&foreign, 0, 10), Err(StyleError::NotCanonical)));
+        assert!(fit_features(&[f32::NAN; RGF_DIM], Some(&prior(1.0)), &StyleOptions::default()).is_err());
+    }
 }

@@ -59,6 +59,10 @@ export function installTestHook(page: HookedPage, readyMs: number, startup: Reco
     styles: () => Array.from(document.querySelectorAll('#styles li')).map((li) => (li as HTMLElement).dataset.name),
     activeStyle: () => session.activeStyle,
     timings: () => ({ stepMs: session.stepEmaMs, rgfMs: studio.rgfCostMs(TIMINGS_RGF_REPS), renderMs: view.renderEmaMs }),
+    /** Joint positions of the shown pose (22 × xyz, metres, Z-up). */
+    positions: () => Array.from(studio.positions()),
+    /** A BVH's canonical joint positions, every frame (frames × 22 × xyz), through the core's importer. */
+    bvhPositions: (text: string) => { const c = clipFromBvh(new TextEncoder().encode(text)); const p = Array.from(c.positions()); c.free(); return p; },
     /** Re-imports a BVH through the core; returns its frame count (throws on a bad file). */
     bvhFrames: (text: string) => { const c = clipFromBvh(new TextEncoder().encode(text)); const n = c.frameCount; c.free(); return n; },
   };

@@ -237,7 +237,7 @@ pub struct StyleBenchReport {
     pub styled: PairShare,
     /// The same with the unstyled walk in place of every output.
     pub unstyled: PairShare,
-    /// Per feature, the mean over styles of `1 − |styled − clip| / |unstyled − clip|`: the share of the walk's
+    /// Per feature, the median over styles of `1 − |styled − clip| / |unstyled − clip|`: the share of the walk's
     /// gap to the clip that the style closes (1 = all of it, 0 = none, negative = moved away).
     pub gap_closed: Vec<(String, f64)>,
     pub unstyled_features: PoseFeatures,
@@ -406,8 +406,10 @@ pub fn evaluate(
                 })
                 .filter(|x| x.is_finite())
                 .collect();
-            let mean = if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
-            (name.to_string(), mean)
+            let mut v = v;
+            v.sort_by(f64::total_cmp);
+            // The median: a style whose clip the unstyled walk already matches makes the ratio explode.
+            (name.to_string(), v.get(v.len() / 2).copied().unwrap_or(f64::NAN))
         })
         .collect();
     let mut fit_ms: Vec<f64> = rows.iter().map(|r| r.fit_ms).collect();
@@ -479,7 +481,7 @@ pub fn markdown(r: &StyleBenchReport) -> String {
         ));
     }
     s.push_str(&format!(
-        "\nShares in %. Gap closed: mean over styles of 1 − |styled − clip| / |unstyled − clip|, %. Fit time \
+        "\nShares in %. Gap closed: median over styles of 1 − |styled − clip| / |unstyled − clip|, %. Fit time \
          (native, this machine): median {} ms, max {} ms.\n\n",
         cell(r.fit_ms_median, 1),
         cell(r.fit_ms_max, 1)

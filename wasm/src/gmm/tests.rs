@@ -254,3 +254,88 @@ fn invalid_parameters_are_errors() {
     let zero_config = FitConfig { components: 0, ..FitConfig::default() };
     assert_eq!(Gmm::fit(&[0.0; 4], 2, &zero_config).unwrap_err(), GmmError::NoComponents);
 }
+
+/// Two far-apart 2-D components with unit covariances, equal weights.
+fn two_far_components() -> Gmm {
+    Gmm::from_params(&GmmParams {
+        dim: 2,
+        weights: vec![0.5, 0.5],
+        means: vec![0.0, 0.0, 100.0, 0.0],
+        covariances: vec![1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0],
+    })
+    .unwrap()
+}
+
+#[test]
+fn adaptation_moves_a_visited_component_by_n_over_n_plus_r() {
+    let prior = two_far_components();
+    // 12 frames around (2, 1), all explained by component 0.
+    let data: Vec<f32> = (0..12).flat_map(|i| [2.0 + 0.1 * (i % 2) as f32 - 0.05, 1.0]).collect();
+    let config = AdaptConfig { relevance_factor: 4.0, iterations: 1, min_frames_kept: 0.0, ..AdaptConfig::default() };
+    let (adapted, report) = prior.adapt(&data, &config).unwrap();
+    let alpha = 12.0 / 16.0;
+    let mean = adapted.mean(0).unwrap();
+    assert!((f64::from(mean[0]) - alpha * 2.0).abs() < 1e-4, "{mean:?}");
+    assert!((f64::from(mean[1]) - alpha * 1.0).abs() < 1e-4, "{mean:?}");
+    // The unvisited component keeps its mean; its weight shrinks toward the clip's (none).
+    assert_eq!(adapted.mean(1).unwrap(), prior.mean(1).unwrap());
+    // ŵ ∝ α·n_k/n + (1 − α)·w: 0.875 against 0.5.
+    assert!((adapted.weights()[0] - 0.875 / 1.375).abs() < 1e-6, "{:?}", adapted.weights());
+    assert_eq!(report.components_kept, 2);
+    assert!((report.effective_components - 1.0).abs() < 1e-6);
+    assert!((report.mean_adaptation - alpha).abs() < 1e-9);
+    assert!(report.final_log_likelihood > report.prior_log_likelihood);
+    // Dropping components the clip does not visit keeps only component 0.
+    let dropping = AdaptConfig { min_frames_kept: 1.0, ..config };
+    let (kept, report) = prior.adapt(&data, &dropping).unwrap();
+    assert_eq!((kept.components(), report.kept[0].prior_index), (1, 0));
+}
+
+#[test]
+fn adaptation_splits_a_clip_over_the_components_it_visits() {
+    let prior = two_far_components();
+    // Pairs of frames alternate between the components: (0.5, 0) twice, then (99, 0.5) and (99, 0.7).
+    let data: Vec<f32> = (0..20)
+        .flat_map(|i| if (i / 2) % 2 == 0 { [0.5, 0.0] } else { [99.0, if i % 2 == 0 { 0.5 } else { 0.7 }] })
+        .collect();
+    let strided = AdaptConfig { relevance_factor: 0.0, iterations: 2, max_rows: 10, ..AdaptConfig::default() };
+    let (adapted, report) = prior.adapt(&data, &strided).unwrap();
+    assert!((report.effective_components - 2.0).abs() < 1e-6, "{}", report.effective_components);
+    assert_eq!(report.row_stride, 2);
+    // r = 0: each mean is the clip mean of the frames read (stride 2 reads (99, 0.5), never (99, 0.7)).
+    assert!((adapted.mean(1).unwrap()[1] - 0.5).abs() < 1e-5);
+    assert!((report.kept[0].frames - 10.0).abs() < 1e-6, "each read frame counts for two: {:?}", report.kept);
+    let every = AdaptConfig { relevance_factor: 0.0, iterations: 2, ..AdaptConfig::default() };
+    let (adapted, report) = prior.adapt(&data, &every).unwrap();
+    assert!((adapted.mean(1).unwrap()[1] - 0.6).abs() < 1e-5);
+    assert_eq!(report.row_stride, 1);
+}
+
+#[test]
+fn adaptation_covariances_follow_the_clip_spread_and_bad_input_is_an_error() {
+    let prior = two_far_components();
+    // Spread ±2 along x around the origin: the adapted variance grows from 1 toward 4.
+    let data: Vec<f32> = (0..40).flat_map(|i| [if i % 2 == 0 { 2.0 } else { -2.0 }, 0.0]).collect();
+    let config = AdaptConfig { adapt_covariances: true, relevance_factor: 4.0, ..AdaptConfig::default() };
+    let (adapted, _) = prior.adapt(&data, &config).unwrap();
+    let variance = adapted.covariance(0).unwrap()[0];
+    assert!(variance > 3.0 && variance < 4.0, "{variance}");
+    assert!(matches!(prior.adapt(&[1.0, 2.0, 3.0], &config), Err(GmmError::RaggedData { .. })));
+    assert!(matches!(prior.adapt(&[f32::NAN, 0.0], &config), Err(GmmError::NoFiniteRows { skipped: 1 })));
+    assert!(prior.adapt(&[], &config).is_err());
+    let (_, report) = prior.adapt(&[f32::NAN, 0.0, 0.0, 0.0], &config).unwrap();
+    assert_eq!((report.rows_used, report.rows_skipped), (1, 1));
+    let bad = AdaptConfig { relevance_factor: f64::NAN, ..AdaptConfig::default() };
+    assert!(matches!(prior.adapt(&data, &bad), Err(GmmError::InvalidConfig(_))));
+}
+
+#[test]
+fn a_diagonal_fit_has_no_off_diagonal_terms() {
+    let mut rng = Rng::new(3);
+    let data = sample(&mut rng, 200, &[1.0], &[0.0, 0.0], &[1.0, 0.0, 0.8, 0.6]);
+    let config = FitConfig { components: 1, shrinkage: Shrinkage::Diagonal, ..FitConfig::default() };
+    let (gmm, _) = Gmm::fit(&data, 2, &config).unwrap();
+    let c = gmm.covariance(0).unwrap();
+    assert_eq!((c[1], c[2]), (0.0, 0.0));
+    assert!(c[0] > 0.5 && c[3] > 0.5, "{c:?}");
+}

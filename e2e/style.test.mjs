@@ -1,0 +1,133 @@
+// Style capture in the browser (WebGL2 only: the style panel does not depend on the view): a 5-min upload and
+// fit run in the style worker while a long-task observer watches the main thread, and two different style clips
+// each move the walk's trunk lean toward their own clip.
+import { test, describe, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import { mkdirSync, writeFileSync } from 'node:fs';
+import { join, dirname } from 'node:path';
+import { fileURLToPath } from 'node:url';
+import { chromium } from 'playwright-core';
+import { build, preview } from 'vite';
+import { mixamoBvh } from './bvh-fixture.mjs';
+
+const root = join(dirname(fileURLToPath(import.meta.url)), '..');
+const artifacts = join(root, 'e2e', 'artifacts');
+const chromiumPath = process.env.CHROMIUM_PATH || '/usr/bin/chromium';
+const FLAGS = ['--no-sandbox', '--no-first-run', '--disable-background-networking', '--disable-component-update',
+  '--disable-sync', '--disable-quic', '--enable-unsafe-swiftshader'];
+/** 5 minutes at 30 fps. */
+const LONG_FRAMES = 9000;
+/** Frames walked in each style. */
+const WALK_FRAMES = 240;
+
+let server, baseUrl, browser, page;
+const timings = {};
+
+before(async () => {
+  mkdirSync(artifacts, { recursive: true });
+  await build({ root: join(root, 'web'), logLevel: 'warn', build: { outDir: 'dist', emptyOutDir: true } });
+  server = await preview({ root: join(root, 'web'), logLevel: 'warn', preview: { host: '127.0.0.1', port: 0, strictPort: false } });
+  baseUrl = `http://127.0.0.1:${server.httpServer.address().port}/`;
+  browser = await chromium.launch({ executablePath: chromiumPath, headless: true, args: FLAGS });
+  page = await (await browser.newContext({ viewport: { width: 1400, height: 1000 } })).newPage();
+  page.on('pageerror', (e) => console.log(`[style] page error: ${e.message}`));
+});
+
+after(async () => {
+  await browser?.close();
+  await server?.close();
+  writeFileSync(join(artifacts, 'style-timings.json'), JSON.stringify(timings, null, 2));
+  console.log('[e2e style] timings', JSON.stringify(timings));
+});
+
+async function openApp() {
+  await page.goto(baseUrl);
+  await page.waitForFunction(() => window.__comet && 'ready' in window.__comet, null, { timeout: 60_000, polling: 100 });
+  assert.equal(await page.evaluate(() => window.__comet.ready), true, await page.textContent('#status'));
+  await page.evaluate(() => window.__comet.pause());
+  await page.waitForFunction(() => window.__comet.referenceState !== 'loading', null, { timeout: 60_000, polling: 100 });
+}
+
+/** Uploads a BVH, fits it under `name` and waits until the library lists it as the active style. */
+async function fitStyle(name, text, timeoutMs) {
+  await page.setInputFiles('#file', { name: `${name}.bvh`, mimeType: 'text/plain', buffer: Buffer.from(text) });
+  await page.waitForFunction(() => !document.getElementById('trim').hidden, null, { timeout: timeoutMs, polling: 100 });
+  await page.fill('#style-name', name);
+  await page.click('#fit');
+  await page.waitForFunction((n) => window.__comet.activeStyle() === n && window.__comet.styles().includes(n), name, { timeout: timeoutMs, polling: 100 });
+}
+
+/** Mean trunk lean (degrees; neck over pelvis, forward from the hips) of frames × 22 × xyz positions. */
+function trunkLeanDeg(positions) {
+  const n = positions.length / 66;
+  let sum = 0;
+  for (let f = 0; f < n; f++) {
+    const p = (j, k) => positions[f * 66 + j * 3 + k];
+    // forward = (left hip − right hip) × up
+    const ax = p(1, 0) - p(2, 0), ay = p(1, 1) - p(2, 1);
+    const len = Math.hypot(ax, ay) || 1;
+    const fx = ay / len, fy = -ax / len;
+    const tx = p(12, 0) - p(0, 0), ty = p(12, 1) - p(0, 1), tz = p(12, 2) - p(0, 2);
+    sum += Math.atan2(tx * fx + ty * fy, tz) * 180 / Math.PI;
+  }
+  return sum / n;
+}
+
+/** Walks `WALK_FRAMES` from the start toward a floor click; returns every shown pose. */
+async function walk() {
+  const box = await page.locator('#stage canvas[aria-label]:not([hidden])').boundingBox();
+  await page.evaluate(() => window.__comet.reset());
+  await page.mouse.click(box.x + box.width * 0.68, box.y + box.height * 0.7);
+  return page.evaluate((frames) => {
+    const out = [];
+    for (let i = 0; i < frames; i++) { window.__comet.stepFrames(1); out.push(...window.__comet.positions()); }
+    return out;
+  }, WALK_FRAMES);
+}
+
+describe('style capture', () => {
+  test('a 5-min clip is opened and fitted off the main thread', async () => {
+    await openApp();
+    await page.evaluate(() => {
+      window.__longTasks = [];
+      new PerformanceObserver((list) => { for (const e of list.getEntries()) window.__longTasks.push(e.duration); })
+        .observe({ type: 'longtask' });
+    });
+    const started = Date.now();
+    await fitStyle('five-minutes', mixamoBvh(LONG_FRAMES), 240_000);
+    timings.longUploadAndFitWallMs = Date.now() - started;
+    const tasks = await page.evaluate(() => window.__longTasks);
+    timings.longTasksOver50Ms = tasks.length;
+    timings.longTaskMaxMs = tasks.length ? Math.round(Math.max(...tasks)) : 0;
+    timings.longFitExplainer = await page.textContent('#style-explainer');
+    const item = await page.textContent('#styles li[data-name="five-minutes"]');
+    assert.match(item, /K \d+ kept, log-lik/, item);
+    assert.ok(timings.longFitExplainer.length > 10, 'the explainer says what the fit changed');
+    assert.equal(await page.isHidden('#style-side'), false, 'the side-by-side preview shows');
+  });
+
+  test('two style clips each move the trunk lean toward their own clip', async () => {
+    await page.click('#default-style');
+    const unstyled = trunkLeanDeg(await walk());
+    const clips = { forward: mixamoBvh(300, { spineX: 30 }), back: mixamoBvh(300, { spineX: -30 }) };
+    const result = { unstyled };
+    for (const [name, text] of Object.entries(clips)) {
+      const clipLean = trunkLeanDeg(await page.evaluate((t) => window.__comet.bvhPositions(t), text));
+      await fitStyle(name, text, 60_000);
+      const styled = trunkLeanDeg(await walk());
+      result[name] = { clipLean, styled };
+      assert.ok(Math.abs(styled - clipLean) < Math.abs(unstyled - clipLean),
+        `style "${name}": trunk lean ${styled.toFixed(1)}° is no closer to the clip's ${clipLean.toFixed(1)}° than the unstyled ${unstyled.toFixed(1)}°`);
+    }
+    assert.ok(Math.abs(result.forward.clipLean - result.back.clipLean) > 10, `the two clips differ: ${JSON.stringify(result)}`);
+    timings.trunkLean = result;
+  });
+
+  test('the active style survives a reload', async () => {
+    await page.reload();
+    await openApp();
+    await page.waitForFunction(() => window.__comet.activeStyle() === 'back', null, { timeout: 60_000, polling: 100 });
+    const item = await page.textContent('#styles li.active');
+    assert.match(item, /^back /, item);
+  });
+});

@@ -1,0 +1,81 @@
+//! The style benchmark on the committed model, small: two clips the engine itself walks (with and without the
+//! walk mixture's feedback, so their poses differ), each adapted and walked in; the report covers both ordered
+//! pairs, its shares are fractions, and a clip's own walk features are finite.
+
+use std::path::PathBuf;
+
+use comet::engine::{Engine, EngineConfig, History};
+use comet::eval::naturalness::Start;
+use comet::eval::report::ModelInfo;
+use comet::eval::style::{self, Labels, Settings, StyleClip};
+use comet::feedback::{FeedbackConfig, Reference};
+use comet::gmm::Gmm;
+use comet::intention::{Goal, GoalSet};
+use comet::model::Model;
+use comet::skeleton::CanonicalJoint;
+
+fn models_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models")
+}
+
+/// A 6-s walk toward a pelvis goal 5 m ahead, as a canonical clip.
+fn walked_clip(engine: &mut Engine, start: &Start, seed: u64) -> comet::motion::Motion {
+    engine.reset(start.standing.clone(), seed);
+    let goal = Goal { position_in_world: glam::Vec3::new(5.0, 0.0, 0.0), deadline_frame: None };
+    engine.set_goals(GoalSet::default().with_goal(CanonicalJoint::Pelvis, goal));
+    let mut history = History::new(180);
+    for _ in 0..180 {
+        engine.step();
+        history.push(engine.state());
+    }
+    history.to_motion(180, 30.0)
+}
+
+#[test]
+fn the_style_benchmark_reports_every_ordered_pair() {
+    let dir = models_dir();
+    let (Ok(onnx), Ok(meta), Ok(gmm_text)) = (
+        std::fs::read(dir.join("comet.onnx")),
+        std::fs::read_to_string(dir.join("comet.json")),
+        std::fs::read_to_string(dir.join("rgf-walk-gmm.json")),
+    ) else {
+        eprintln!("skipped: no model files in models/");
+        return;
+    };
+    let walk = Gmm::from_json(&gmm_text).expect("walk mixture");
+    let keyframes = comet::prep::keyframes_from_json(&std::fs::read_to_string(dir.join("keyframes.json")).unwrap())
+        .expect("keyframes");
+    let start = Start::from_keyframes(&keyframes).expect("standing");
+    let model = Model::load(&onnx, &meta).expect("model");
+    let mut engine =
+        Engine::new(model, start.standing.clone(), EngineConfig::default(), Some(Reference::Mixture(walk.clone())))
+            .expect("engine");
+    let with_feedback = walked_clip(&mut engine, &start, 3);
+    engine.set_feedback_config(FeedbackConfig { enabled: false, ..FeedbackConfig::default() });
+    let without = walked_clip(&mut engine, &start, 4);
+    let clips = vec![
+        StyleClip { name: "with RGF".into(), motion: with_feedback },
+        StyleClip { name: "without RGF".into(), motion: without },
+    ];
+    let settings = Settings { walk_secs: 4.0, seeds: 1, ..Settings::page() };
+    let labels = Labels {
+        warning: None,
+        model: ModelInfo { untrained: false, path: None, sha256: None, metadata_sha256: None },
+        commit: String::new(),
+    };
+    let report = style::evaluate(&mut engine, &walk, &start.standing, &clips, &settings, labels, &mut |_| {})
+        .expect("benchmark");
+    assert_eq!(report.pairs, 2);
+    assert_eq!(report.styles.len(), 2);
+    for share in [report.styled.overall, report.unstyled.overall] {
+        assert!((0.0..=1.0).contains(&share), "{share}");
+    }
+    assert_eq!(report.styled.per_feature.len(), style::FEATURE_NAMES.len());
+    for row in &report.styles {
+        assert!(row.fit.components_kept >= 1);
+        assert!(row.clip.moving_frames > 30, "{}: {} walking frames", row.name, row.clip.moving_frames);
+        assert!(row.clip.values[0].is_finite() && row.clip.values[2].is_finite(), "{:?}", row.clip.values);
+    }
+    let md = style::markdown(&report);
+    assert!(md.contains("with RGF") && md.contains("all features"));
+}
