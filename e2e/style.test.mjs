@@ -30,6 +30,8 @@ before(async () => {
   baseUrl = `http://127.0.0.1:${server.httpServer.address().port}/`;
   browser = await chromium.launch({ executablePath: chromiumPath, headless: true, args: FLAGS });
   page = await (await browser.newContext({ viewport: { width: 1400, height: 1000 } })).newPage();
+  // A loaded 2-core machine with a software GPU: navigations may take longer than the default 30 s.
+  page.setDefaultNavigationTimeout(120_000);
   page.on('pageerror', (e) => console.log(`[style] page error: ${e.message}`));
 });
 
@@ -78,11 +80,7 @@ async function walk() {
   const box = await page.locator('#stage canvas[aria-label]:not([hidden])').boundingBox();
   await page.evaluate(() => window.__comet.reset());
   await page.mouse.click(box.x + box.width * 0.68, box.y + box.height * 0.7);
-  return page.evaluate((frames) => {
-    const out = [];
-    for (let i = 0; i < frames; i++) { window.__comet.stepFrames(1); out.push(...window.__comet.positions()); }
-    return out;
-  }, WALK_FRAMES);
+  return page.evaluate((frames) => window.__comet.walkFrames(frames), WALK_FRAMES);
 }
 
 describe('style capture', () => {
@@ -90,15 +88,22 @@ describe('style capture', () => {
     await openApp();
     await page.evaluate(() => {
       window.__longTasks = [];
-      new PerformanceObserver((list) => { for (const e of list.getEntries()) window.__longTasks.push(e.duration); })
-        .observe({ type: 'longtask' });
+      new PerformanceObserver((list) => {
+        for (const e of list.getEntries()) window.__longTasks.push([Math.round(e.startTime), Math.round(e.duration)]);
+      }).observe({ type: 'longtask' });
     });
+    // The idle page first (paused; it still draws): what the view alone costs the main thread here.
+    const idleFrom = await page.evaluate(() => performance.now());
+    await page.waitForTimeout(5000);
+    const uploadFrom = await page.evaluate(() => performance.now());
     const started = Date.now();
     await fitStyle('five-minutes', mixamoBvh(LONG_FRAMES), 240_000);
     timings.longUploadAndFitWallMs = Date.now() - started;
     const tasks = await page.evaluate(() => window.__longTasks);
-    timings.longTasksOver50Ms = tasks.length;
-    timings.longTaskMaxMs = tasks.length ? Math.round(Math.max(...tasks)) : 0;
+    const idle = tasks.filter(([t]) => t >= idleFrom && t < uploadFrom).map(([, d]) => d);
+    const during = tasks.filter(([t]) => t >= uploadFrom).map(([, d]) => d);
+    timings.idleLongTasks = { count: idle.length, maxMs: idle.length ? Math.max(...idle) : 0 };
+    timings.uploadAndFitLongTasks = { count: during.length, maxMs: during.length ? Math.max(...during) : 0, all: tasks };
     timings.longFitExplainer = await page.textContent('#style-explainer');
     const item = await page.textContent('#styles li[data-name="five-minutes"]');
     assert.match(item, /K \d+ kept, log-lik/, item);
@@ -124,7 +129,6 @@ describe('style capture', () => {
   });
 
   test('the active style survives a reload', async () => {
-    await page.reload();
     await openApp();
     await page.waitForFunction(() => window.__comet.activeStyle() === 'back', null, { timeout: 60_000, polling: 100 });
     const item = await page.textContent('#styles li.active');

@@ -59,6 +59,13 @@ export function installTestHook(page: HookedPage, readyMs: number, startup: Reco
     styles: () => Array.from(document.querySelectorAll('#styles li')).map((li) => (li as HTMLElement).dataset.name),
     activeStyle: () => session.activeStyle,
     timings: () => ({ stepMs: session.stepEmaMs, rgfMs: studio.rgfCostMs(TIMINGS_RGF_REPS), renderMs: view.renderEmaMs }),
+    /** Steps `n` frames without drawing each; returns every shown pose (n × 22 × xyz), then draws once. */
+    walkFrames: (n: number) => {
+      const out: number[] = [];
+      for (let i = 0; i < n; i++) { session.advance(1); out.push(...studio.positions()); }
+      page.draw();
+      return out;
+    },
     /** Joint positions of the shown pose (22 × xyz, metres, Z-up). */
     positions: () => Array.from(studio.positions()),
     /** A BVH's canonical joint positions, every frame (frames × 22 × xyz), through the core's importer. */
