@@ -426,8 +426,9 @@ impl Studio {
         vec![g.trajectory, g.pose]
     }
 
-    /// Fits a style GMM (K components requested; fewer on short clips, see the report) on frames
-    /// `[start, end)` of a clip and uses it as the feedback reference. Returns the fit report as JSON.
+    /// Fits a style on frames `[start, end)` of a clip on this thread (the walk mixture MAP-adapted; K is for a
+    /// fit from scratch, see `style.rs`) and uses it as the feedback reference. Returns the report as JSON with
+    /// its explainer line. The page fits in its worker instead ([`StyleFitter`], [`Studio::use_style_mixture`]).
     #[wasm_bindgen(js_name = fitStyle)]
     pub fn fit_style(
         &mut self,
