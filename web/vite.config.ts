@@ -9,4 +9,6 @@ export default defineConfig({
   preview: { host: '127.0.0.1', port: 4173, strictPort: true },
   // The WASM modules are assets fetched by URL (each build's glue asks for its own), never inlined as base64.
   build: { outDir: 'dist', target: 'es2022', assetsInlineLimit: 0, emptyOutDir: true },
+  // The style worker (src/style-worker.ts) imports the core as an ES module.
+  worker: { format: 'es' },
 });

@@ -106,6 +106,17 @@ export function installTestHook(page: HookedPage, readyMs: number, startup: Reco
       for (let i = 0; i < w * h * RGBA; i++) binary += String.fromCharCode(data[i]);
       return { x: box.x, y: box.y, width: w, height: h, rgbaBase64: btoa(binary) };
     },
+    /** Steps `n` frames without drawing each; returns every shown pose (n × 22 × xyz), then draws once. */
+    walkFrames: (n: number) => {
+      const out: number[] = [];
+      for (let i = 0; i < n; i++) { session.advance(1); out.push(...studio.positions()); }
+      page.draw();
+      return out;
+    },
+    /** Joint positions of the shown pose (22 × xyz, metres, Z-up). */
+    positions: () => Array.from(studio.positions()),
+    /** A BVH's canonical joint positions, every frame (frames × 22 × xyz), through the core's importer. */
+    bvhPositions: (text: string) => { const c = clipFromBvh(new TextEncoder().encode(text)); const p = Array.from(c.positions()); c.free(); return p; },
     /** Re-imports a BVH through the core; returns its frame count (throws on a bad file). */
     bvhFrames: (text: string) => { const c = clipFromBvh(new TextEncoder().encode(text)); const n = c.frameCount; c.free(); return n; },
   };
