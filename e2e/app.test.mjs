@@ -104,11 +104,17 @@ for (const backend of BACKENDS) {
       const box = await page.locator('#stage canvas[aria-label]:not([hidden])').boundingBox();
       await page.evaluate(() => window.__comet.reset());
       const pelvis = await page.evaluate(() => window.__comet.pelvis());
-      // The standing start faces +X: a point half a metre ahead and 20 cm to the right of the pelvis.
-      const wanted = [pelvis[0] + 0.5, pelvis[1] - 0.2];
+      // Half a metre ahead of the standing character and 20 cm to its right (forward: across the hips, crossed
+      // with up).
+      const [lh, rh] = await page.evaluate(() => [window.__comet.joint('left_hip'), window.__comet.joint('right_hip')]);
+      const across = [lh[0] - rh[0], lh[1] - rh[1]];
+      const norm = Math.hypot(...across);
+      const forward = [across[1] / norm, -across[0] / norm];
+      const wanted = [pelvis[0] + 0.5 * forward[0] + 0.2 * forward[1], pelvis[1] + 0.5 * forward[1] - 0.2 * forward[0]];
       const slot = (i) => page.locator(`#joints input[type=checkbox][data-slot="${i}"]`);
-      for (let i = 0; i < 6; i++) await slot(i).uncheck();
-      // With no joint ticked a click places no goal and still reports the floor point it hit: find the pixel.
+      for (let i = 1; i < 6; i++) await slot(i).uncheck();
+      // Paused, a click only sets a goal where it hits the floor (the pelvis's, cleared by the reset below): find
+      // the pixel over the wanted point.
       const hit = async (x, y) => {
         await page.mouse.click(x, y);
         const p = await page.evaluate(() => window.__comet.lastTarget());
@@ -132,6 +138,7 @@ for (const backend of BACKENDS) {
       }
       assert.ok(best.d < 0.1, `no pixel hits the floor within 10 cm of the wanted point (closest ${best.d.toFixed(2)} m)`);
       await page.evaluate(() => window.__comet.reset());
+      await slot(0).uncheck();
       await slot(5).check();
       await page.locator('#joints input[type=range]').nth(5).evaluate((h) => { h.value = '1.2'; h.dispatchEvent(new Event('input')); });
       await page.mouse.click(best.x, best.y);

@@ -123,6 +123,14 @@ impl Engine {
         self.publish();
     }
 
+    /// Replaces the current state (the next step starts from it; the frame, the seed's stream and the goals
+    /// go on), e.g. to feed a corrected pose back into the model.
+    pub fn replace_state(&mut self, state: PoseState) {
+        self.previous_state.clone_from(&self.state);
+        self.state = state;
+        self.publish();
+    }
+
     pub fn config(&self) -> &EngineConfig {
         &self.config
     }

@@ -483,7 +483,9 @@ impl Finisher {
         let wanted = best * near;
         self.lean_rad += (wanted - self.lean_rad) * step;
         let crouch = if near > 0.0 && need.is_finite() { self.crouch_m + need.clamp(-0.05, 0.1) * near } else { 0.0 };
-        self.crouch_m += (crouch.clamp(-MAX_RISE_M, MAX_CROUCH_M) - self.crouch_m) * step;
+        // Only a head goal lifts the body; a wrist goal that has room to spare just lets the crouch go.
+        let lowest = if effectors[0].is_some() { -MAX_RISE_M } else { 0.0 };
+        self.crouch_m += (crouch.clamp(lowest, MAX_CROUCH_M) - self.crouch_m) * step;
         if !self.lean_rad.is_finite() || !self.crouch_m.is_finite() {
             (self.lean_rad, self.crouch_m) = (0.0, 0.0);
         }

@@ -51,6 +51,9 @@ pub struct Settings {
     /// Frames of the in-betweening to each arm keyframe (2 s = 60).
     pub keyframe_frames: usize,
     pub seed: u64,
+    /// With finishing: the finished pose becomes the model's next input (instead of the model's own state).
+    #[serde(default)]
+    pub feed_finished_back: bool,
 }
 
 impl Settings {
@@ -65,6 +68,7 @@ impl Settings {
             reach_secs: 5.0,
             keyframe_frames: 60,
             seed: 1,
+            feed_finished_back: false,
         }
     }
 }
@@ -615,6 +619,7 @@ struct Driver<'a> {
     finisher: Option<Finisher>,
     goals: GoalSet,
     dt_secs: f32,
+    feed_back: bool,
 }
 
 impl Driver<'_> {
@@ -644,11 +649,26 @@ impl Driver<'_> {
     }
 
     fn step(&mut self) -> [Vec3; JOINT_COUNT] {
+        let previous = self.finisher.as_ref().map(|f| f.pose().positions_in_world);
         let raw = self.engine.step();
-        match self.finisher.as_mut() {
-            Some(f) => f.finish(raw, &self.goals, self.dt_secs).positions_in_world,
-            None => raw.positions_in_world,
+        let Some(f) = self.finisher.as_mut() else { return raw.positions_in_world };
+        let shown = f.finish(raw, &self.goals, self.dt_secs).clone();
+        if self.feed_back {
+            // The finished pose as the model's next input: local rotations from the world ones, velocities
+            // from the previous finished frame.
+            let mut local = shown.rotations_in_world;
+            for (j, parent) in crate::skeleton::PARENTS.iter().enumerate() {
+                if let Some(p) = parent {
+                    local[j] = (shown.rotations_in_world[*p].inverse() * shown.rotations_in_world[j]).normalize();
+                }
+            }
+            let fps = 1.0 / self.dt_secs;
+            let state = PoseState::from_local(&local, shown.positions_in_world[J::Pelvis.index()], previous.as_ref(), fps);
+            if state.pose.iter().all(|x| x.is_finite()) {
+                self.engine.replace_state(state);
+            }
         }
+        shown.positions_in_world
     }
 }
 
@@ -662,7 +682,8 @@ pub fn generate(
     let fps = engine.model().meta.fps;
     let recovered_before = engine.recovered_steps;
     let finisher = finishing.map(|c| Finisher::new(c, engine.pose()));
-    let mut engine = Driver { engine, finisher, goals: GoalSet::default(), dt_secs: 1.0 / fps };
+    let feed_back = settings.feed_finished_back && finisher.is_some();
+    let mut engine = Driver { engine, finisher, goals: GoalSet::default(), dt_secs: 1.0 / fps, feed_back };
     let frames_of = |secs: f32| (secs * fps).round().max(2.0) as usize;
     let mut frames: Vec<[Vec3; JOINT_COUNT]> = Vec::new();
     let seed_of = |scenario: u64, trial: usize| settings.seed.wrapping_mul(1_000_003) ^ (scenario << 32) ^ trial as u64;

@@ -121,6 +121,10 @@ pub struct EvalArgs {
     /// Naturalness and style: measure the model alone, without the finishing pass beside it.
     #[arg(long)]
     no_finish: bool,
+    /// Naturalness: the finished pose becomes the model's next input (the page shows it but feeds the model its
+    /// own state); measures that choice.
+    #[arg(long)]
+    feed_finished_back: bool,
     /// Protocols of supplementary D: measure the motion as the page shows it, with the finishing pass after the
     /// model (foot locking, body placement and reach IK), instead of the model alone.
     #[arg(long)]
@@ -428,6 +432,7 @@ fn run_naturalness(args: &EvalArgs) -> Result<(), String> {
     let mut settings = naturalness::Settings::standard();
     settings.trials = args.trials;
     settings.seed = args.seed;
+    settings.feed_finished_back = args.feed_finished_back;
     eprintln!(
         "naturalness: {} trials per scenario, RGF K = {} ({}), α = {}",
         settings.trials, rgf.k, rgf.source, feedback.alpha
