@@ -104,13 +104,13 @@ for (const backend of BACKENDS) {
       const box = await page.locator('#stage canvas[aria-label]:not([hidden])').boundingBox();
       await page.evaluate(() => window.__comet.reset());
       const pelvis = await page.evaluate(() => window.__comet.pelvis());
-      // Half a metre ahead of the standing character and 20 cm to its right (forward: across the hips, crossed
-      // with up).
+      // A floor point half a metre ahead of the standing character (forward: across the hips, crossed with up);
+      // the click puts the right wrist's goal a little to the right of it.
       const [lh, rh] = await page.evaluate(() => [window.__comet.joint('left_hip'), window.__comet.joint('right_hip')]);
       const across = [lh[0] - rh[0], lh[1] - rh[1]];
       const norm = Math.hypot(...across);
       const forward = [across[1] / norm, -across[0] / norm];
-      const wanted = [pelvis[0] + 0.5 * forward[0] + 0.2 * forward[1], pelvis[1] + 0.5 * forward[1] - 0.2 * forward[0]];
+      const wanted = [pelvis[0] + 0.5 * forward[0], pelvis[1] + 0.5 * forward[1]];
       const slot = (i) => page.locator(`#joints input[type=checkbox][data-slot="${i}"]`);
       for (let i = 1; i < 6; i++) await slot(i).uncheck();
       // Paused, a click only sets a goal where it hits the floor (the pelvis's, cleared by the reset below): find
@@ -142,8 +142,11 @@ for (const backend of BACKENDS) {
       await slot(5).check();
       await page.locator('#joints input[type=range]').nth(5).evaluate((h) => { h.value = '1.2'; h.dispatchEvent(new Event('input')); });
       await page.mouse.click(best.x, best.y);
-      const target = await page.evaluate(() => window.__comet.lastTarget());
-      const goal = [target[0], target[1], 1.2];
+      const markers = await page.evaluate(() => window.__comet.goals());
+      const wrist = markers.findIndex((v, i) => i % 5 === 0 && v === 5);
+      assert.ok(wrist >= 0, `the click set a right-wrist goal (${markers})`);
+      const goal = markers.slice(wrist + 1, wrist + 4);
+      assert.ok(Math.abs(goal[2] - 1.2) < 1e-3, `the goal is at the slider's height: ${goal}`);
       let reachedAt = -1, run = 0, longest = 0, closest = Infinity;
       for (let frame = 1; frame <= 300; frame++) {
         await page.evaluate(() => window.__comet.stepFrames(1));

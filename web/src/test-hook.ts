@@ -64,6 +64,8 @@ export function installTestHook(page: HookedPage, readyMs: number, startup: Reco
       return Array.from(studio.positions().subarray(j * XYZ, j * XYZ + XYZ));
     },
     forwardOnFloor: () => view.forwardOnFloor(),
+    /** The goals pursued now and queued: `[slot, x, y, z, active]` per goal (`Studio.goalMarkers`). */
+    goals: () => Array.from(studio.goalMarkers()),
     frame: () => studio.frame,
     lastTarget: () => session.lastTarget,
     hasCharacter: () => view.gpu?.hasCharacter ?? null,
