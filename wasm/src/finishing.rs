@@ -635,16 +635,7 @@ mod tests {
     use crate::features::PoseState;
     use glam::Quat;
 
-    /// Bone lengths of a pose's 21 bones, metres (the pass keeps them).
-    fn bone_lengths_m(positions: &[Vec3; JOINT_COUNT]) -> [f32; JOINT_COUNT] {
-        let mut out = [0.0; JOINT_COUNT];
-        for (j, parent) in crate::skeleton::PARENTS.iter().enumerate() {
-            if let Some(p) = parent {
-                out[j] = positions[j].distance(positions[*p]);
-            }
-        }
-        out
-    }
+    use crate::skeleton::bone_lengths_m;
 
     fn standing() -> Pose {
         let s = PoseState::from_local(&[Quat::IDENTITY; JOINT_COUNT], Vec3::ZERO, None, 30.0);

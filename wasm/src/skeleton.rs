@@ -129,6 +129,17 @@ pub const PARENTS: [Option<usize>; JOINT_COUNT] = [
 ];
 
 /// The joints an intention can control (supplementary D.2, Figure 1), in the order of the intention tokens.
+/// Lengths of the skeleton's bones (each joint to its parent) in `positions_in_world`, metres; 0 for the root.
+pub fn bone_lengths_m(positions_in_world: &[glam::Vec3; JOINT_COUNT]) -> [f32; JOINT_COUNT] {
+    let mut out = [0.0; JOINT_COUNT];
+    for (j, parent) in PARENTS.iter().enumerate() {
+        if let Some(p) = parent {
+            out[j] = positions_in_world[j].distance(positions_in_world[*p]);
+        }
+    }
+    out
+}
+
 pub const CONTROLLABLE_JOINTS: [CanonicalJoint; 6] = [
     CanonicalJoint::Pelvis,
     CanonicalJoint::LeftAnkle,

@@ -130,9 +130,9 @@ impl Samples {
         let finite = |f: &[Vec3; JOINT_COUNT]| f.iter().all(|p| p.is_finite());
         let skate_threshold_m = FOOT_SKATE_M_PER_FRAME_AT_30FPS * 30.0 / fps;
         if let Some(first) = frames.iter().find(|f| finite(f)) {
-            let rest = bone_lengths_m(first);
+            let rest = crate::skeleton::bone_lengths_m(first);
             for f in frames.iter().filter(|f| finite(f)) {
-                for (a, b) in bone_lengths_m(f).iter().zip(&rest) {
+                for (a, b) in crate::skeleton::bone_lengths_m(f).iter().zip(&rest) {
                     self.bone_change_m = self.bone_change_m.max((a - b).abs());
                 }
             }
@@ -387,16 +387,6 @@ fn nan() -> f64 {
     f64::NAN
 }
 
-/// Lengths of the skeleton's bones (child joint to parent), metres; 0 for the root.
-fn bone_lengths_m(f: &[Vec3; JOINT_COUNT]) -> [f32; JOINT_COUNT] {
-    let mut out = [0.0; JOINT_COUNT];
-    for (j, parent) in crate::skeleton::PARENTS.iter().enumerate() {
-        if let Some(p) = parent {
-            out[j] = f[j].distance(f[*p]);
-        }
-    }
-    out
-}
 
 impl Stats {
     fn walking_foot_skate(&self) -> f64 {
