@@ -345,7 +345,8 @@ impl Finisher {
             let goal_target = reach_target[token].map(|g| (g, self.reach_blend(token, p[hip], g, limb_m, step)));
             // The lock's target is absolute: the drop moved the ankle, the lock did not move. A released foot
             // catching up with the model's steps over the floor rather than sliding along it.
-            let lift_m = if self.feet[foot].locked { 0.0 } else { (0.5 * offset.truncate().length()).min(MAX_CATCH_UP_LIFT_M) };
+            let lift_m =
+                if self.feet[foot].locked { 0.0 } else { (0.5 * offset.truncate().length()).min(MAX_CATCH_UP_LIFT_M) };
             let lock_target = (offset.length_squared() > 1e-10).then(|| base[ankle] + offset + Vec3::Z * lift_m);
             let target = match (goal_target, lock_target) {
                 (Some((g, w)), _) if w > 0.0 => Some(p[ankle].lerp(g, w)),
@@ -378,7 +379,8 @@ impl Finisher {
         // does not scrape along the floor before.
         for foot in 0..2 {
             let (_, lowest) = contact::lowest_joint_of_foot(&self.pose.positions_in_world, foot);
-            let swinging = !self.feet[foot].locked && self.feet[1 - foot].locked && reach_target[ankle_token(foot)].is_none();
+            let swinging =
+                !self.feet[foot].locked && self.feet[1 - foot].locked && reach_target[ankle_token(foot)].is_none();
             let floor_m = if swinging { SWING_CLEARANCE_M } else { 0.0 };
             if lowest.z < floor_m {
                 let ankle = LEGS[foot][2].index();
@@ -772,7 +774,8 @@ mod tests {
         let forward = forward_of(&base.positions_in_world).extend(0.0);
         let left = Vec3::Z.cross(forward);
         let target = pelvis.truncate().extend(1.2) + forward * 2.0;
-        let user = GoalSet::default().with_goal(J::RightWrist, Goal { position_in_world: target, deadline_frame: None });
+        let user =
+            GoalSet::default().with_goal(J::RightWrist, Goal { position_in_world: target, deadline_frame: None });
         let goals = body_goals(&user, &base);
         assert_eq!(goals.goals[5], user.goals[5], "the wrist goal stays");
         let stand = goals.goals[0].expect("a pelvis goal").position_in_world;
@@ -782,7 +785,8 @@ mod tests {
         assert!((1.4..1.85).contains(&ahead), "{ahead} m ahead");
         assert!(beside > 0.05 && beside < 0.3, "{beside} m to the left");
         assert!((stand.z - pelvis.z).abs() < 1e-5);
-        let with_pelvis = user.with_goal(J::Pelvis, Goal { position_in_world: Vec3::new(9.0, 9.0, 0.9), deadline_frame: None });
+        let with_pelvis =
+            user.with_goal(J::Pelvis, Goal { position_in_world: Vec3::new(9.0, 9.0, 0.9), deadline_frame: None });
         assert_eq!(body_goals(&with_pelvis, &base), with_pelvis, "the user's pelvis goal is the placement");
         let bad = GoalSet::default()
             .with_goal(J::Head, Goal { position_in_world: Vec3::splat(f32::NAN), deadline_frame: None });

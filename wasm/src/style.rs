@@ -13,7 +13,7 @@ use serde::Serialize;
 use crate::features::{self, quat_from_rot6d_in_place, POSE_ROT6D, RGF_DIM, ROT6D};
 use crate::gmm::{AdaptConfig, AdaptReport, FitConfig, FitReport, Gmm, GmmError, GmmScratch, Shrinkage};
 use crate::motion::Motion;
-use crate::skeleton::{JOINT_COUNT, JOINT_NAMES};
+use crate::skeleton::{CanonicalJoint, JOINT_COUNT, JOINT_NAMES};
 
 #[derive(Debug, thiserror::Error)]
 pub enum StyleError {
@@ -56,11 +56,49 @@ pub const DIAGONAL_FRAMES_PER_COMPONENT: usize = 10;
 /// 100STYLE 80–150, CMU walks 28–52), and runs no farther (Bandai-Namco runs and dashes 108–250); clips far
 /// outside all of these (a CMU 13_10 clip: 1561) fall back.
 pub const DEFAULT_MAX_DISTANCE_SQ_PER_DIM: f64 = 500.0;
-/// The adaptation the page and the style benchmark use (measured in `docs/results.md`): `r` = 4 frames, three
-/// MAP-EM rounds, weights and means adapted, covariances kept, components the clip does not visit (under one
-/// frame) dropped, the E-step on at most 150 evenly strided frames.
+/// The adaptation the page and the style benchmark use (measured in `docs/results.md`): frames assigned to
+/// components by gait phase ([`GAIT_CHANNELS`]), `r` = 1 frame, three MAP-EM rounds, weights and means adapted,
+/// covariances kept, components the clip does not visit (under one frame) dropped, the E-step on at most 150
+/// evenly strided frames.
 pub fn default_adapt_config() -> AdaptConfig {
-    AdaptConfig { relevance_factor: 4.0, min_frames_kept: 1.0, iterations: 3, max_rows: 150, ..AdaptConfig::default() }
+    AdaptConfig {
+        relevance_factor: 1.0,
+        min_frames_kept: 1.0,
+        iterations: 3,
+        max_rows: 150,
+        assign_channels: Some(&GAIT_CHANNELS),
+        ..AdaptConfig::default()
+    }
+}
+
+/// The legs whose rotations say where in the gait cycle a frame is (the toes' rotations are constant channels
+/// of the model: FORMAT.md).
+const GAIT_JOINTS: [CanonicalJoint; 6] = [
+    CanonicalJoint::LeftHip,
+    CanonicalJoint::RightHip,
+    CanonicalJoint::LeftKnee,
+    CanonicalJoint::RightKnee,
+    CanonicalJoint::LeftAnkle,
+    CanonicalJoint::RightAnkle,
+];
+
+/// The RGF feature channels of [`GAIT_JOINTS`]' 6D rotations (`f[1 + 6j .. 7 + 6j]`, FORMAT.md): the
+/// adaptation assigns a clip's frames to the walk's components on these alone, by gait phase
+/// (`gmm/adapt.rs`).
+pub static GAIT_CHANNELS: [usize; 6 * GAIT_JOINTS.len()] = gait_channels();
+
+const fn gait_channels() -> [usize; 6 * GAIT_JOINTS.len()] {
+    let mut out = [0; 6 * GAIT_JOINTS.len()];
+    let mut j = 0;
+    while j < GAIT_JOINTS.len() {
+        let mut c = 0;
+        while c < 6 {
+            out[6 * j + c] = 1 + 6 * GAIT_JOINTS[j] as usize + c;
+            c += 1;
+        }
+        j += 1;
+    }
+    out
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -182,7 +220,11 @@ pub fn fit(
 }
 
 /// [`fit`] on RGF features already extracted (row-major `[n, 133]`).
-pub fn fit_features(data: &[f32], walk: Option<&Gmm>, options: &StyleOptions) -> Result<(Gmm, StyleReport), StyleError> {
+pub fn fit_features(
+    data: &[f32],
+    walk: Option<&Gmm>,
+    options: &StyleOptions,
+) -> Result<(Gmm, StyleReport), StyleError> {
     let walk = walk.filter(|g| g.dim() == RGF_DIM);
     let frames = data.len() / RGF_DIM;
     let mut fallback = None;
@@ -204,11 +246,23 @@ pub fn fit_features(data: &[f32], walk: Option<&Gmm>, options: &StyleOptions) ->
         }
     }
     let (gmm, method_used, adapt, em) = match adapted {
-        Some((gmm, report)) => (gmm, Method::Adapt, Some(report), None),
+        Some((gmm, report)) => {
+            // Adapted by gait phase, the mixture is also read by it: the feedback pulls a frame toward the
+            // style's pose at the same phase (`gmm/marginal.rs`).
+            let gmm = match options.adapt.assign_channels {
+                Some(channels) => gmm.with_selection(channels)?,
+                None => gmm,
+            };
+            (gmm, Method::Adapt, Some(report), None)
+        }
         None => {
             let method = if options.method == Method::ShortClip { Method::ShortClip } else { Method::Diagonal };
             let config = match method {
-                Method::ShortClip => FitConfig { components: options.components.clamp(1, 100), seed: options.seed, ..FitConfig::default() },
+                Method::ShortClip => FitConfig {
+                    components: options.components.clamp(1, 100),
+                    seed: options.seed,
+                    ..FitConfig::default()
+                },
                 _ => FitConfig {
                     components: options.components.clamp(1, 100),
                     seed: options.seed,
@@ -268,6 +322,9 @@ fn assignment_perplexity(gmm: &Gmm, data: &[f32]) -> f64 {
     entropy.exp()
 }
 
+/// [`pull_change`] reads at most about this many of the clip's frames.
+const PULL_CHANGE_ROWS: usize = 50;
+
 /// How the feedback target changes over the clip's frames: the mean, over frames, of the nearest component's
 /// mean under `style` minus that under `walk`; pelvis height in cm and the three joints whose mean pulled
 /// rotation turns most, in degrees.
@@ -275,7 +332,9 @@ fn pull_change(walk: &Gmm, style: &Gmm, data: &[f32]) -> (f64, Vec<JointChange>)
     let mut sums = [vec![0.0f64; RGF_DIM], vec![0.0f64; RGF_DIM]];
     let mut scratches: [GmmScratch; 2] = [walk.scratch(), style.scratch()];
     let mut frames = 0usize;
-    for row in data.chunks_exact(RGF_DIM) {
+    // Evenly strided, as the adaptation's E-step reads the clip: a far clip makes every walk query a full scan.
+    let stride = (data.len() / RGF_DIM).div_ceil(PULL_CHANGE_ROWS).max(1);
+    for row in data.chunks_exact(RGF_DIM).step_by(stride) {
         let (Ok((a, _)), Ok((b, _))) = (walk.nearest(row, &mut scratches[0]), style.nearest(row, &mut scratches[1]))
         else {
             continue;
@@ -347,7 +406,11 @@ mod tests {
         assert_eq!(gmm.components(), 1);
         // 60 frames, r = 4: the mean moves 60/64 of the way to 0.05 after the first round, all but the rest after three.
         assert!((gmm.mean(0).unwrap()[7] - 0.05).abs() < 0.01, "{}", gmm.mean(0).unwrap()[7]);
-        assert!(report.explainer().starts_with("Adapted the walk mixture: 1 components kept"), "{}", report.explainer());
+        assert!(
+            report.explainer().starts_with("Adapted the walk mixture: 1 components kept"),
+            "{}",
+            report.explainer()
+        );
         let (_, far) = fit_features(&clip(3.0, 60), Some(&walk), &StyleOptions::default()).unwrap();
         assert_eq!(far.method_used, Method::Diagonal);
         assert!(far.explainer().contains("far from walking"), "{}", far.explainer());

@@ -132,7 +132,14 @@ impl StyleFitter {
 
     /// Fits frames `[start, end)` of a clip (K for a fit from scratch); returns the mixture's binary file. The
     /// report (JSON with its explainer line) is `lastReport` afterwards.
-    pub fn fit(&mut self, clip: &MotionClip, start: usize, end: usize, k: usize, seed: JsValue) -> Result<Vec<u8>, JsError> {
+    pub fn fit(
+        &mut self,
+        clip: &MotionClip,
+        start: usize,
+        end: usize,
+        k: usize,
+        seed: JsValue,
+    ) -> Result<Vec<u8>, JsError> {
         let seed = seed_from_js(&seed, "StyleFitter.fit")?;
         let options = crate::style::StyleOptions { components: k, seed, ..Default::default() };
         let (gmm, report) = crate::style::fit(&clip.motion, start, end, self.walk.as_ref(), &options).map_err(js)?;

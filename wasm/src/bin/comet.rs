@@ -337,8 +337,8 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
             other => return Err(format!("--style-fit: `{other}` is not adapt, diagonal or short-clip")),
         };
         let options = comet::style::StyleOptions { method, components: a.k, seed: a.seed, ..Default::default() };
-        let (gmm, report) = comet::style::fit(&motion, 0, motion.frame_count, walk.as_ref(), &options)
-            .map_err(|e| e.to_string())?;
+        let (gmm, report) =
+            comet::style::fit(&motion, 0, motion.frame_count, walk.as_ref(), &options).map_err(|e| e.to_string())?;
         let distance = report.distance_sq_per_dim_to_walk.map_or(String::new(), |d| format!(" (clip distance {d:.1})"));
         eprintln!("style GMM: {}{distance}", report.explainer());
         Some(Reference::Mixture(gmm))

@@ -387,7 +387,6 @@ fn nan() -> f64 {
     f64::NAN
 }
 
-
 impl Stats {
     fn walking_foot_skate(&self) -> f64 {
         self.foot_skate_by_speed.get(WALK_BIN).map_or(f64::NAN, |b| b.foot_skate)
@@ -653,7 +652,8 @@ impl Driver<'_> {
                 }
             }
             let fps = 1.0 / self.dt_secs;
-            let state = PoseState::from_local(&local, shown.positions_in_world[J::Pelvis.index()], previous.as_ref(), fps);
+            let state =
+                PoseState::from_local(&local, shown.positions_in_world[J::Pelvis.index()], previous.as_ref(), fps);
             if state.pose.iter().all(|x| x.is_finite()) {
                 self.engine.replace_state(state);
             }
@@ -948,7 +948,11 @@ pub fn finishing_targets(g: &Generated, walk: &Stats, data: Option<&Stats>) -> V
         let rows: Vec<&TouchRow> = g.touch.iter().filter(|r| r.joint == joint.name()).collect();
         let trials: usize = rows.iter().map(|r| r.trials).sum();
         let hits: f64 = rows.iter().map(|r| f(r) * r.trials as f64).sum();
-        if trials == 0 { f64::NAN } else { hits / trials as f64 }
+        if trials == 0 {
+            f64::NAN
+        } else {
+            hits / trials as f64
+        }
     };
     let reached = pooled(J::RightWrist, |r| r.reached_fraction);
     push("right wrist 0.3–0.7 m ahead at 0.9–1.6 m: reached", reached, "≥ 0.95", reached >= 0.95);

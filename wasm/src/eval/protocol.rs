@@ -10,11 +10,11 @@ use glam::{Quat, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
 use crate::engine::{Engine, EngineConfig, Pose};
-use crate::finishing::{self, Finisher, FinishingConfig};
 use crate::eval::dataset::{self, Dataset, DatasetError, PoseSource};
 use crate::eval::metrics::{self, nan_from_null, NpssTerms};
 use crate::features::PoseState;
 use crate::feedback::Reference;
+use crate::finishing::{self, Finisher, FinishingConfig};
 use crate::gmm::GmmError;
 use crate::intention::{Goal, GoalSet, InbetweenTarget};
 use crate::model::{Model, ModelError};

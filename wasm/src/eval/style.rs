@@ -108,7 +108,8 @@ pub fn pose_features(frames: &[[Vec3; JOINT_COUNT]], fps: f32) -> PoseFeatures {
     let half = ((fps * 0.5).round() as usize).max(1);
     let pelvis = J::Pelvis.index();
     let mut swings: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
-    let (mut moving, mut moving_secs, mut distance_m, mut steps, mut leg_m_sum) = (0usize, 0.0f64, 0.0f64, 0usize, 0.0f64);
+    let (mut moving, mut moving_secs, mut distance_m, mut steps, mut leg_m_sum) =
+        (0usize, 0.0f64, 0.0f64, 0usize, 0.0f64);
     let mut side: Option<bool> = None;
     for t in 0..n {
         let f = &frames[t];

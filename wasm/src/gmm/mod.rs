@@ -12,6 +12,7 @@ mod adapt;
 mod fit;
 mod format;
 mod linalg;
+mod marginal;
 mod search;
 #[cfg(test)]
 mod tests;
@@ -112,6 +113,8 @@ pub struct Gmm {
     ordered_means: Vec<f32>,
     /// Per component `ln|W_k| − d/2 · ln 2π`.
     log_normalisers: Vec<f64>,
+    /// When set, [`Gmm::nearest`] compares components on these channels only (`marginal.rs`).
+    selection: Option<Box<marginal::Selection>>,
 }
 
 impl Gmm {
@@ -130,6 +133,7 @@ impl Gmm {
             order: (0..d).collect(),
             ordered_means: vec![0.0; k * d],
             log_normalisers: vec![0.0; k],
+            selection: None,
         };
         let within: Vec<f64> =
             (0..d).map(|j| (0..k).map(|c| params.covariances[c * d * d + j * d + j]).sum::<f64>() / k as f64).collect();
@@ -183,6 +187,22 @@ impl Gmm {
             }
         }
         Ok(gmm)
+    }
+
+    /// This mixture with [`Gmm::nearest`] choosing on `channels` only (a style mixture adapted by gait phase:
+    /// `marginal.rs`); an empty list chooses on every channel again.
+    pub fn with_selection(mut self, channels: &[usize]) -> Result<Gmm, GmmError> {
+        self.selection = None;
+        if !channels.is_empty() {
+            let marginal = self.marginal(channels)?;
+            self.selection = Some(Box::new(marginal::Selection { channels: channels.to_vec(), marginal }));
+        }
+        Ok(self)
+    }
+
+    /// The channels [`Gmm::nearest`] chooses on, when not all.
+    pub fn selection_channels(&self) -> Option<&[usize]> {
+        self.selection.as_ref().map(|s| s.channels.as_slice())
     }
 
     /// The parameters back in `f64` (from the stored `f32`).

@@ -12,12 +12,21 @@ pub struct GmmScratch {
     centred: Vec<f32>,
     /// The last answer of [`Gmm::nearest`], tried first next time: consecutive frames mostly share a component.
     last_nearest: usize,
+    /// The query on the selection channels, and the marginal's scratch (mixtures with a selection).
+    selected: Vec<f32>,
+    marginal: Option<Box<GmmScratch>>,
 }
 
 impl Gmm {
     /// Scratch sized for this model; reuse it for every query.
     pub fn scratch(&self) -> GmmScratch {
-        GmmScratch { ordered: vec![0.0; self.dim], centred: vec![0.0; self.dim], last_nearest: 0 }
+        GmmScratch {
+            ordered: vec![0.0; self.dim],
+            centred: vec![0.0; self.dim],
+            last_nearest: 0,
+            selected: vec![0.0; self.selection_channels().map_or(0, <[usize]>::len)],
+            marginal: self.selection.as_ref().map(|s| Box::new(s.marginal.scratch())),
+        }
     }
 
     /// Checks `features` and returns them in the factors' order, with the buffer the distances centre into.
@@ -100,13 +109,28 @@ impl Gmm {
     }
 
     /// The component with the smallest Mahalanobis distance and that distance (Algorithm 1, line 8). Ties go to
-    /// the lower index. Allocates nothing.
+    /// the lower index. Allocates nothing. A mixture with a selection ([`Gmm::with_selection`]) measures the
+    /// distance on its marginal over those channels.
     ///
     /// Exact branch and bound: the last answer (kept in `scratch`) is measured first, and every other
     /// component is abandoned as soon as its partial sum of squared rows exceeds the best distance so far.
     /// Rows of the triangular factor grow in length, so a component cut at row `j` costs `j²/2` instead of
     /// `d²/2`; the result is bit-identical to measuring every component in full.
     pub fn nearest(&self, features: &[f32], scratch: &mut GmmScratch) -> Result<(usize, f32), GmmError> {
+        if let Some(selection) = &self.selection {
+            check_len("features", self.dim, features.len())?;
+            if features.iter().any(|v| !v.is_finite()) {
+                return Err(GmmError::NonFiniteInput);
+            }
+            let GmmScratch { selected, marginal, .. } = scratch;
+            // No-ops after the first call with a scratch from `scratch()`.
+            selected.resize(selection.channels.len(), 0.0);
+            let marginal = marginal.get_or_insert_with(|| Box::new(selection.marginal.scratch()));
+            for (dst, &c) in selected.iter_mut().zip(&selection.channels) {
+                *dst = features[c];
+            }
+            return selection.marginal.nearest(selected, marginal);
+        }
         let components = self.components();
         let first = if scratch.last_nearest < components { scratch.last_nearest } else { 0 };
         let (ordered, centred) = self.check_input(features, scratch)?;

@@ -339,3 +339,77 @@ fn a_diagonal_fit_has_no_off_diagonal_terms() {
     assert_eq!((c[1], c[2]), (0.0, 0.0));
     assert!(c[0] > 0.5 && c[3] > 0.5, "{c:?}");
 }
+
+/// Two 2-D components: close in channel 0 (the "phase"), far apart in channel 1 (the "style").
+fn phase_and_style_components() -> Gmm {
+    Gmm::from_params(&GmmParams {
+        dim: 2,
+        weights: vec![0.5, 0.5],
+        means: vec![0.0, 0.0, 10.0, 50.0],
+        covariances: vec![1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0],
+    })
+    .unwrap()
+}
+
+#[test]
+fn a_selection_picks_the_nearest_component_on_its_channels_and_survives_the_files() {
+    let gmm = phase_and_style_components();
+    let mut scratch = gmm.scratch();
+    // On both channels (9.5, 1) is nearest component 0 (channel 1 dominates) ...
+    assert_eq!(gmm.nearest(&[9.5, 1.0], &mut scratch).unwrap().0, 0);
+    let selected = gmm.clone().with_selection(&[0]).unwrap();
+    assert_eq!(selected.selection_channels(), Some(&[0][..]));
+    let mut scratch = selected.scratch();
+    // ... on channel 0 alone, component 1, at distance 0.5.
+    let (k, distance) = selected.nearest(&[9.5, 1.0], &mut scratch).unwrap();
+    assert_eq!(k, 1);
+    assert!((distance - 0.5).abs() < 1e-6, "{distance}");
+    assert!(selected.nearest(&[f32::NAN, 0.0], &mut scratch).is_err());
+    assert!(selected.nearest(&[1.0], &mut scratch).is_err());
+    // A default scratch works too (it is sized on first use).
+    assert_eq!(selected.nearest(&[9.5, 1.0], &mut GmmScratch::default()).unwrap().0, 1);
+    // The marginal keeps the weights and takes μ_S, Σ_SS.
+    let marginal = gmm.marginal(&[1]).unwrap();
+    assert_eq!((marginal.dim(), marginal.mean(1).unwrap()), (1, &[50.0f32][..]));
+    assert!(gmm.marginal(&[]).is_err() && gmm.marginal(&[2]).is_err());
+    assert!(gmm.clone().with_selection(&[5]).is_err());
+    // Both files keep the selection; a mixture without one still writes version 1.
+    assert_eq!(Gmm::from_json(&selected.to_json()).unwrap(), selected);
+    let bytes = selected.to_bytes();
+    assert_eq!(Gmm::from_bytes(&bytes).unwrap(), selected);
+    assert_eq!(u32::from_le_bytes([bytes[4], bytes[5], bytes[6], bytes[7]]), 2);
+    assert_eq!(gmm.to_bytes()[4], 1);
+    assert!(Gmm::from_bytes(&bytes[..bytes.len() - 4]).is_err(), "a selection shorter than its count");
+    let mut bad_channel = bytes.clone();
+    let last = bad_channel.len() - 4;
+    bad_channel[last..].copy_from_slice(&9u32.to_le_bytes());
+    assert!(Gmm::from_bytes(&bad_channel).is_err(), "a channel past the dimension");
+    let mut v1_with_tail = gmm.to_bytes();
+    v1_with_tail.extend_from_slice(&[0; 4]);
+    assert!(Gmm::from_bytes(&v1_with_tail).is_err());
+    // Clearing the selection restores the full-channel rule.
+    assert_eq!(selected.with_selection(&[]).unwrap(), gmm);
+}
+
+#[test]
+fn adaptation_assigned_on_some_channels_moves_every_channel_of_the_components_by_phase() {
+    let prior = phase_and_style_components();
+    // The clip's "phase" (channel 0) alternates between the two components' 0 and 10, with a "style" of 20 in
+    // channel 1 that neither component has.
+    let data: Vec<f32> = (0..40).flat_map(|i| [if i % 2 == 0 { 0.0 } else { 10.0 }, 20.0]).collect();
+    let by_phase =
+        AdaptConfig { relevance_factor: 0.0, iterations: 2, assign_channels: Some(&[0]), ..AdaptConfig::default() };
+    let (adapted, report) = prior.adapt(&data, &by_phase).unwrap();
+    // Half the frames each: both components kept and moved to the clip's style, each at its own phase.
+    assert!((report.effective_components - 2.0).abs() < 1e-3, "{}", report.effective_components);
+    assert!((adapted.mean(0).unwrap()[1] - 20.0).abs() < 1e-3 && adapted.mean(0).unwrap()[0].abs() < 1e-3);
+    assert!((adapted.mean(1).unwrap()[1] - 20.0).abs() < 1e-3 && (adapted.mean(1).unwrap()[0] - 10.0).abs() < 1e-3);
+    // On all channels the style decides: every frame lands on component 0 (20 is nearer 0 than 50), whose
+    // mean averages the two phases away.
+    let on_all = AdaptConfig { assign_channels: None, ..by_phase };
+    let (adapted, report) = prior.adapt(&data, &on_all).unwrap();
+    assert!((report.effective_components - 1.0).abs() < 1e-3, "{}", report.effective_components);
+    assert!((adapted.mean(0).unwrap()[0] - 5.0).abs() < 1e-3);
+    let bad = AdaptConfig { assign_channels: Some(&[3]), ..by_phase };
+    assert!(prior.adapt(&data, &bad).is_err());
+}

@@ -155,6 +155,13 @@ pub struct EvalArgs {
     /// Style: temper the adaptation's E-step by the clip's distance to the walk mixture.
     #[arg(long)]
     temper: bool,
+    /// Style: which channels assign the clip's frames to the walk's components (legs = the gait phase, the
+    /// page's default; all = every feature).
+    #[arg(long, default_value = "legs")]
+    adapt_assign: String,
+    /// Style: components with fewer of the clip's frames than this (soft count) are dropped.
+    #[arg(long)]
+    adapt_min_frames: Option<f64>,
     /// Style: the clips' file names, `{}` standing for the style.
     #[arg(long, default_value = "dataset-1_walk_{}_001.bvh")]
     style_clip: String,
@@ -470,8 +477,21 @@ fn run_naturalness(args: &EvalArgs) -> Result<(), String> {
 
 /// The 15 styles of Bandai-Namco Research Motion dataset 1.
 const BANDAI_NAMCO_1_STYLES: [&str; 15] = [
-    "active", "angry", "childish", "chimpira", "feminine", "giant", "happy", "masculinity", "musical", "normal",
-    "not-confident", "old", "proud", "sad", "tired",
+    "active",
+    "angry",
+    "childish",
+    "chimpira",
+    "feminine",
+    "giant",
+    "happy",
+    "masculinity",
+    "musical",
+    "normal",
+    "not-confident",
+    "old",
+    "proud",
+    "sad",
+    "tired",
 ];
 
 /// The first file named `name` under `dir` (depth-first, sorted).
@@ -519,8 +539,16 @@ fn run_style(args: &EvalArgs) -> Result<(), String> {
     }
     settings.fit.adapt.adapt_covariances = args.adapt_covariances;
     settings.fit.adapt.temper = args.temper;
+    settings.fit.adapt.assign_channels = match args.adapt_assign.as_str() {
+        "legs" => Some(&comet::style::GAIT_CHANNELS[..]),
+        "all" => None,
+        other => return Err(format!("--adapt-assign: `{other}` is not legs or all")),
+    };
     if let Some(n) = args.adapt_max_rows {
         settings.fit.adapt.max_rows = n;
+    }
+    if let Some(n) = args.adapt_min_frames {
+        settings.fit.adapt.min_frames_kept = n;
     }
     if let Some(n) = args.adapt_iterations {
         settings.fit.adapt.iterations = n;
@@ -546,16 +574,21 @@ fn run_style(args: &EvalArgs) -> Result<(), String> {
         latent_scale: args.latent_scale,
         guidance: args.guidance.weights(),
     };
-    let mut engine =
-        comet::engine::Engine::new(model.build().map_err(|e| e.to_string())?, start.standing.clone(), engine_config, None)
-            .map_err(|e| e.to_string())?;
+    let mut engine = comet::engine::Engine::new(
+        model.build().map_err(|e| e.to_string())?,
+        start.standing.clone(),
+        engine_config,
+        None,
+    )
+    .map_err(|e| e.to_string())?;
     let labels = style::Labels {
         warning: model.is_untrained().then(|| report::UNTRAINED_WARNING.to_string()),
         model: model_info,
         commit: commit_hash(),
     };
-    let report = style::evaluate(&mut engine, &walk, &start.standing, &clips, &settings, labels, &mut |m| eprintln!("  {m}"))
-        .map_err(|e| e.to_string())?;
+    let report =
+        style::evaluate(&mut engine, &walk, &start.standing, &clips, &settings, labels, &mut |m| eprintln!("  {m}"))
+            .map_err(|e| e.to_string())?;
     let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
     match &args.output {
         Some(o) => write(o, &json)?,
