@@ -50,9 +50,13 @@ async function openApp() {
   await page.waitForFunction(() => window.__comet.referenceState !== 'loading', null, { timeout: 60_000, polling: 100 });
 }
 
-/** Uploads a BVH, fits it under `name` and waits until the library lists it as the active style. */
+/** Uploads a BVH, fits it under `name` and waits until the library lists it as the active style. The file is
+ * handed over from disk: a buffer is decoded inside the page by the test driver, one main-thread task of its
+ * own (800 ms for the 5-min clip). */
 async function fitStyle(name, text, timeoutMs) {
-  await page.setInputFiles('#file', { name: `${name}.bvh`, mimeType: 'text/plain', buffer: Buffer.from(text) });
+  const file = join(artifacts, `${name}.bvh`);
+  writeFileSync(file, text);
+  await page.setInputFiles('#file', file);
   await page.waitForFunction(() => !document.getElementById('trim').hidden, null, { timeout: timeoutMs, polling: 100 });
   await page.fill('#style-name', name);
   await page.click('#fit');
@@ -92,18 +96,26 @@ describe('style capture', () => {
         for (const e of list.getEntries()) window.__longTasks.push([Math.round(e.startTime), Math.round(e.duration)]);
       }).observe({ type: 'longtask' });
     });
-    // The idle page first (paused; it still draws): what the view alone costs the main thread here.
-    const idleFrom = await page.evaluate(() => performance.now());
+    // The idle page first (paused: once settled, it draws nothing).
+    const idleFrom = await page.evaluate(() => performance.now() + 1500);
     await page.waitForTimeout(5000);
+    // Here one software-rendered frame of the clip preview takes 200-300 ms by itself, so the upload and fit
+    // are measured with the frame loop's drawing off: what they cost the main thread.
+    await page.evaluate(() => window.__comet.setDrawing(false));
     const uploadFrom = await page.evaluate(() => performance.now());
     const started = Date.now();
     await fitStyle('five-minutes', mixamoBvh(LONG_FRAMES), 240_000);
     timings.longUploadAndFitWallMs = Date.now() - started;
+    const uploadTo = await page.evaluate(() => performance.now());
+    await page.evaluate(() => window.__comet.setDrawing(true));
     const tasks = await page.evaluate(() => window.__longTasks);
     const idle = tasks.filter(([t]) => t >= idleFrom && t < uploadFrom).map(([, d]) => d);
-    const during = tasks.filter(([t]) => t >= uploadFrom).map(([, d]) => d);
+    const during = tasks.filter(([t]) => t >= uploadFrom && t < uploadTo).map(([, d]) => d);
     timings.idleLongTasks = { count: idle.length, maxMs: idle.length ? Math.max(...idle) : 0 };
     timings.uploadAndFitLongTasks = { count: during.length, maxMs: during.length ? Math.max(...during) : 0, all: tasks };
+    assert.ok(timings.idleLongTasks.maxMs <= 100, `the idle paused page: ${JSON.stringify(timings.idleLongTasks)}`);
+    assert.ok(timings.uploadAndFitLongTasks.maxMs <= 100,
+      `no main-thread task over 100 ms during the 5-min upload and fit: ${JSON.stringify(timings.uploadAndFitLongTasks)}`);
     timings.longFitExplainer = await page.textContent('#style-explainer');
     const item = await page.textContent('#styles li[data-name="five-minutes"]');
     assert.match(item, /K \d+ kept, log-lik/, item);

@@ -50,6 +50,8 @@ impl Method {
 
 /// Frames per component of the diagonal fit: 133 variances and a mean need far fewer than full covariances.
 pub const DIAGONAL_FRAMES_PER_COMPONENT: usize = 10;
+/// The diagonal fit reads at most about this many of a clip's frames, evenly strided.
+pub const DIAGONAL_MAX_FRAMES: usize = 1500;
 /// Above this median squared Mahalanobis distance per dimension to the walk mixture, a clip is "far from
 /// walking" and the adaptation falls back to the diagonal fit. Measured (`comet generate --style`): the walk
 /// mixture is tight, so even walks of other captures lie far from it (Bandai-Namco dataset-1 walks 35–300,
@@ -273,7 +275,18 @@ pub fn fit_features(
                     ..FitConfig::default()
                 },
             };
-            let (gmm, report) = Gmm::fit(data, RGF_DIM, &config)?;
+            // A long clip's frames 33 ms apart are near duplicates: the diagonal EM reads at most
+            // DIAGONAL_MAX_FRAMES of them, evenly strided (a 5-min upload fits in seconds, not minutes).
+            let stride = match method {
+                Method::Diagonal => frames.div_ceil(DIAGONAL_MAX_FRAMES).max(1),
+                _ => 1,
+            };
+            let (gmm, report) = if stride > 1 {
+                let strided: Vec<f32> = data.chunks_exact(RGF_DIM).step_by(stride).flatten().copied().collect();
+                Gmm::fit(&strided, RGF_DIM, &config)?
+            } else {
+                Gmm::fit(data, RGF_DIM, &config)?
+            };
             (gmm, method, None, Some(report))
         }
     };
@@ -301,11 +314,13 @@ pub fn fit_features(
     Ok((gmm, report))
 }
 
-/// `exp` of the entropy of the hard nearest-component assignment of `data` (the diagonal fit's effective K).
+/// `exp` of the entropy of the hard nearest-component assignment of `data` (the diagonal fit's effective K; at
+/// most about [`DIAGONAL_MAX_FRAMES`] rows read, evenly strided).
 fn assignment_perplexity(gmm: &Gmm, data: &[f32]) -> f64 {
     let mut counts = vec![0usize; gmm.components()];
     let mut scratch = gmm.scratch();
-    for row in data.chunks_exact(RGF_DIM) {
+    let stride = (data.len() / RGF_DIM).div_ceil(DIAGONAL_MAX_FRAMES).max(1);
+    for row in data.chunks_exact(RGF_DIM).step_by(stride) {
         if let Ok((k, _)) = gmm.nearest(row, &mut scratch) {
             counts[k] += 1;
         }

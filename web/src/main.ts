@@ -24,6 +24,11 @@ const START_KEYFRAME = 'standing';
 const REFERENCE_DELAY_MS = 50;
 /** Below this window width the panels start closed (a phone: the view first, each panel a tap away). */
 const NARROW_QUERY = '(max-width: 760px)';
+/** A paused view that nothing changes stops drawing after this long (a camera still easing settles first), ms:
+ * an idle page then costs the main thread (and a laptop's battery) nothing. */
+const SETTLE_DRAW_MS = 1000;
+/** Events that may change what the view shows (clicks, drags, keys, panel inputs, the window's size). */
+const VIEW_EVENTS = ['pointerdown', 'pointermove', 'pointerup', 'wheel', 'keydown', 'keyup', 'input', 'change', 'click', 'resize'];
 /** Buttons that stay disabled until the page is wired. */
 const WIRED_BUTTONS = ['pause', 'step', 'restart', 'scrub', 'record', 'export-bvh', 'export-glb', 'screenshot', 'ib-go'];
 
@@ -120,7 +125,15 @@ async function main() {
   mark('firstFrameMs');
   const ttiMs = performance.now() - startup.scriptMs;
   setStatus(`Ready (${view.backend}, interactive after ${ttiMs.toFixed(0)} ms). ${STATUS_HINT}`);
-  installTestHook({ session, view, setPaused: (p) => transport.setPaused(p), restart, draw }, performance.now(), startup);
+  // Drawing follows change: while the character runs or a clip plays, every frame; paused, until the view
+  // has settled after the last input (or test-hook draw).
+  let changedMs = performance.now();
+  const changed = () => { changedMs = performance.now(); };
+  for (const type of VIEW_EVENTS) window.addEventListener(type, changed, { capture: true, passive: true });
+  const hookDraw = () => { changed(); draw(); };
+  let drawing = true;
+  const setDrawing = (on: boolean) => { drawing = on; changed(); };
+  installTestHook({ session, view, setPaused: (p) => transport.setPaused(p), restart, draw: hookDraw, setDrawing }, performance.now(), startup);
 
   startFrameLoop({
     input: () => input.steering(() => view.forwardOnFloor()),
@@ -128,6 +141,7 @@ async function main() {
       if (preview.playing) {
         preview.advance(dtSecs);
         session.speed.clear();
+        changed();
       } else if (!session.paused) {
         const steps = clock.takeSteps(dtSecs);
         if (steps > 0) {
@@ -135,11 +149,14 @@ async function main() {
           session.advance(steps);
         }
         session.speed.record(clock.lastWallSecs, steps);
+        changed();
       } else {
         session.speed.clear();
       }
     },
-    draw,
+    draw: () => {
+      if (drawing && performance.now() - changedMs < SETTLE_DRAW_MS) draw();
+    },
   });
   setInterval(() => readouts.update(), READOUT_INTERVAL_MS);
   readouts.update();

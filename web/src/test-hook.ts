@@ -30,6 +30,8 @@ export interface HookedPage {
   restart(): void;
   /** Draws the current frame. */
   draw(): void;
+  /** Turns the frame loop's drawing on or off (the simulation goes on). */
+  setDrawing(on: boolean): void;
 }
 
 /** `readyMs`: when the page became interactive, ms since navigation start; `startup`: the times of its stages. */
@@ -53,6 +55,9 @@ export function installTestHook(page: HookedPage, readyMs: number, startup: Reco
     get backend() { return view.backend; },
     get referenceState() { return session.referenceState; },
     pause: () => page.setPaused(true),
+    /** The frame loop's drawing off or on: measures what the rest of the page costs the main thread where a
+     * software-rendered frame alone takes longer than a long task. */
+    setDrawing: (on: boolean) => page.setDrawing(on),
     /** Back to the standing start with seed 1, no goals, camera on the character (deterministic tests). */
     reset: () => { page.setPaused(true); byId<HTMLInputElement>('seed').value = RESET_SEED; page.restart(); page.draw(); },
     stepFrames: (n: number) => { session.advance(n); page.draw(); return pelvis(); },
