@@ -50,6 +50,9 @@ impl Method {
 
 /// Frames per component of the diagonal fit: 133 variances and a mean need far fewer than full covariances.
 pub const DIAGONAL_FRAMES_PER_COMPONENT: usize = 10;
+/// A walk-mixture channel with at most this variance in every component is held constant (`fit_features`): the
+/// fit's covariance floor (1e-6) and rounding.
+pub const HELD_VARIANCE: f32 = 2e-6;
 /// The diagonal fit reads at most about this many of a clip's frames, evenly strided.
 pub const DIAGONAL_MAX_FRAMES: usize = 1500;
 /// Above this median squared Mahalanobis distance per dimension to the walk mixture, a clip is "far from
@@ -229,6 +232,23 @@ pub fn fit_features(
 ) -> Result<(Gmm, StyleReport), StyleError> {
     let walk = walk.filter(|g| g.dim() == RGF_DIM);
     let frames = data.len() / RGF_DIM;
+    // Channels the walk mixture holds constant (the model's leaf joints: toes, head, wrists, which it never
+    // rotates) carry no style the model can show; a clip's values there (another rig's posed head, the
+    // finishing pass's neck turn) would only make it look far from walking. They take the mixture's values.
+    let held = walk.map(|w| w.held_channels(HELD_VARIANCE)).unwrap_or_default();
+    let owned;
+    let data = if held.is_empty() {
+        data
+    } else {
+        let mut rows = data.to_vec();
+        for row in rows.chunks_exact_mut(RGF_DIM) {
+            for &(j, value) in &held {
+                row[j] = value;
+            }
+        }
+        owned = rows;
+        &owned[..]
+    };
     let mut fallback = None;
     let mut adapted = None;
     if options.method == Method::Adapt {

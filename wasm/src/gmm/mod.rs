@@ -237,6 +237,16 @@ impl Gmm {
         let dd = self.dim * self.dim;
         self.covariances.get(k * dd..(k + 1) * dd)
     }
+
+    /// The channels whose variance stays at or below `max_variance` in every component (held constant in the
+    /// data the mixture was fitted on), each with its mean in the first component.
+    pub fn held_channels(&self, max_variance: f32) -> Vec<(usize, f32)> {
+        let d = self.dim;
+        (0..d)
+            .filter(|&j| (0..self.components()).all(|c| self.covariances[c * d * d + j * d + j] <= max_variance))
+            .map(|j| (j, self.means[j]))
+            .collect()
+    }
 }
 
 fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), GmmError> {

@@ -1,0 +1,67 @@
+// Node tests of style capture on the WASM build (pkg/node): the page's worker API (`StyleFitter`) adapts the walk
+// mixture to a clip and hands the mixture back as bytes that `Studio.useStyleMixture` installs; bad bytes are an
+// error, not a crash. They need the walk mixture (models/rgf-walk-gmm.json) and a model for the Studio.
+import { test } from 'node:test';
+import assert from 'node:assert/strict';
+import { createRequire } from 'node:module';
+import { existsSync, readFileSync } from 'node:fs';
+import { join, dirname } from 'node:path';
+import { fileURLToPath } from 'node:url';
+
+const root = join(dirname(fileURLToPath(import.meta.url)), '..', '..');
+const require = createRequire(import.meta.url);
+const core = require(join(root, 'pkg', 'node', 'comet.js'));
+const modelDir = process.env.COMET_MODEL_DIR || join(root, 'models');
+const walkPath = join(modelDir, 'rgf-walk-gmm.json');
+const haveModel = ['comet.onnx', 'comet.json', 'rgf-walk-gmm.json'].every((f) => existsSync(join(modelDir, f)));
+const SKIP = 'no model: comet.onnx, comet.json and rgf-walk-gmm.json are not in models/ (set COMET_MODEL_DIR)';
+
+function studio() {
+  const keyframes = JSON.parse(readFileSync(join(root, 'models', 'keyframes.json'), 'utf8')).keyframes;
+  const standing = keyframes.find((k) => k.name === 'standing');
+  return new core.Studio(readFileSync(join(modelDir, 'comet.onnx')), readFileSync(join(modelDir, 'comet.json'), 'utf8'),
+    readFileSync(walkPath, 'utf8'), new Float32Array(standing.pose), new Float32Array(standing.root), 1n);
+}
+
+/** The Studio's own guided walk toward a goal 3 m ahead, exported as BVH and opened again (as an animator's
+ * file comes in: the import re-derives the rotations from the bones, as for the training data), `frames`
+ * frames. */
+function walkedClip(s, frames) {
+  const p = s.positions();
+  s.setGoal(0, p[0] + 3, p[1], 0.9, -1);
+  s.step(frames);
+  const recorded = s.recentClip(frames);
+  const clip = core.MotionClip.fromBvh(new TextEncoder().encode(recorded.toBvh()));
+  recorded.free();
+  return clip;
+}
+
+test('a walk clip adapts the walk mixture by gait phase, and the page installs the result', (t) => {
+  if (!haveModel) return t.skip(SKIP);
+  const s = studio();
+  const clip = walkedClip(s, 240);
+  const fitter = new core.StyleFitter(readFileSync(walkPath, 'utf8'));
+  const bytes = fitter.fit(clip, 0, clip.frameCount, 50, 1n);
+  const report = JSON.parse(fitter.lastReport);
+  assert.equal(report.method_used, 'adapt', report.explainer);
+  assert.ok(report.components_kept >= 1 && report.components_kept <= 50, `${report.components_kept} kept`);
+  assert.ok(report.effective_components >= 1 && report.effective_components <= report.components_kept + 1e-9);
+  assert.ok(Number.isFinite(report.log_likelihood));
+  assert.match(report.explainer, /components kept/);
+  // The mixture's binary file carries its selection (version 2) and installs as the feedback's reference.
+  assert.equal(String.fromCharCode(...bytes.subarray(0, 4)), 'CGMM');
+  assert.equal(new DataView(bytes.buffer, bytes.byteOffset).getUint32(4, true), 2);
+  s.useStyleMixture(bytes);
+  s.step(30);
+  assert.ok(Array.from(s.positions()).every(Number.isFinite));
+  // The same clip fits the same way.
+  assert.deepEqual(fitter.fit(clip, 0, clip.frameCount, 50, 1n), bytes);
+  // Broken bytes are an error and the style in use stays.
+  assert.throws(() => s.useStyleMixture(bytes.subarray(0, bytes.length - 4)), /selection|length/);
+  assert.throws(() => s.useStyleMixture(new Uint8Array([1, 2, 3])), /truncated|CGMM/);
+  assert.throws(() => fitter.fit(clip, 10, 10, 50, 1n), /empty/);
+  s.step(1);
+  clip.free();
+  fitter.free();
+  s.free();
+});
