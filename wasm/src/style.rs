@@ -297,12 +297,8 @@ pub fn fit_features(
             };
             // A long clip's frames 33 ms apart are near duplicates: the diagonal EM reads at most
             // DIAGONAL_MAX_FRAMES of them, evenly strided (a 5-min upload fits in seconds, not minutes).
-            let stride = match method {
-                Method::Diagonal => frames.div_ceil(DIAGONAL_MAX_FRAMES).max(1),
-                _ => 1,
-            };
-            let (gmm, report) = if stride > 1 {
-                let strided: Vec<f32> = data.chunks_exact(RGF_DIM).step_by(stride).flatten().copied().collect();
+            let (gmm, report) = if method == Method::Diagonal && frames > DIAGONAL_MAX_FRAMES {
+                let strided: Vec<f32> = strided_rows(data, DIAGONAL_MAX_FRAMES).flatten().copied().collect();
                 Gmm::fit(&strided, RGF_DIM, &config)?
             } else {
                 Gmm::fit(data, RGF_DIM, &config)?
@@ -334,13 +330,18 @@ pub fn fit_features(
     Ok((gmm, report))
 }
 
+/// The rows of `data` (`RGF_DIM` wide), evenly strided to at most about `max_rows`.
+fn strided_rows(data: &[f32], max_rows: usize) -> impl Iterator<Item = &[f32]> {
+    let stride = (data.len() / RGF_DIM).div_ceil(max_rows.max(1)).max(1);
+    data.chunks_exact(RGF_DIM).step_by(stride)
+}
+
 /// `exp` of the entropy of the hard nearest-component assignment of `data` (the diagonal fit's effective K; at
 /// most about [`DIAGONAL_MAX_FRAMES`] rows read, evenly strided).
 fn assignment_perplexity(gmm: &Gmm, data: &[f32]) -> f64 {
     let mut counts = vec![0usize; gmm.components()];
     let mut scratch = gmm.scratch();
-    let stride = (data.len() / RGF_DIM).div_ceil(DIAGONAL_MAX_FRAMES).max(1);
-    for row in data.chunks_exact(RGF_DIM).step_by(stride) {
+    for row in strided_rows(data, DIAGONAL_MAX_FRAMES) {
         if let Ok((k, _)) = gmm.nearest(row, &mut scratch) {
             counts[k] += 1;
         }
@@ -368,8 +369,7 @@ fn pull_change(walk: &Gmm, style: &Gmm, data: &[f32]) -> (f64, Vec<JointChange>)
     let mut scratches: [GmmScratch; 2] = [walk.scratch(), style.scratch()];
     let mut frames = 0usize;
     // Evenly strided, as the adaptation's E-step reads the clip: a far clip makes every walk query a full scan.
-    let stride = (data.len() / RGF_DIM).div_ceil(PULL_CHANGE_ROWS).max(1);
-    for row in data.chunks_exact(RGF_DIM).step_by(stride) {
+    for row in strided_rows(data, PULL_CHANGE_ROWS) {
         let (Ok((a, _)), Ok((b, _))) = (walk.nearest(row, &mut scratches[0]), style.nearest(row, &mut scratches[1]))
         else {
             continue;

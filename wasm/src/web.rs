@@ -110,6 +110,23 @@ fn style_report_json(report: &crate::style::StyleReport) -> Result<String, JsErr
     Ok(value.to_string())
 }
 
+/// Fits frames `[start, end)` of `clip` as a style (K for a fit from scratch) against the walk mixture `walk`;
+/// the mixture and the report as JSON. `what` names the call in a bad seed's message.
+fn fit_style_clip(
+    clip: &MotionClip,
+    start: usize,
+    end: usize,
+    k: usize,
+    seed: &JsValue,
+    walk: Option<&crate::gmm::Gmm>,
+    what: &str,
+) -> Result<(crate::gmm::Gmm, String), JsError> {
+    let seed = seed_from_js(seed, what)?;
+    let options = crate::style::StyleOptions { components: k, seed, ..Default::default() };
+    let (gmm, report) = crate::style::fit(&clip.motion, start, end, walk, &options).map_err(js)?;
+    Ok((gmm, style_report_json(&report)?))
+}
+
 /// Style fitting away from the live character (the page runs it in a Web Worker): the walk mixture to adapt,
 /// and a fit that returns the style mixture as its binary file (`Gmm::to_bytes`) for [`Studio::use_style_mixture`].
 #[wasm_bindgen]
@@ -140,10 +157,8 @@ impl StyleFitter {
         k: usize,
         seed: JsValue,
     ) -> Result<Vec<u8>, JsError> {
-        let seed = seed_from_js(&seed, "StyleFitter.fit")?;
-        let options = crate::style::StyleOptions { components: k, seed, ..Default::default() };
-        let (gmm, report) = crate::style::fit(&clip.motion, start, end, self.walk.as_ref(), &options).map_err(js)?;
-        self.last_report = style_report_json(&report)?;
+        let (gmm, report) = fit_style_clip(clip, start, end, k, &seed, self.walk.as_ref(), "StyleFitter.fit")?;
+        self.last_report = report;
         Ok(gmm.to_bytes())
     }
 
@@ -455,11 +470,7 @@ impl Studio {
         k: usize,
         seed: JsValue,
     ) -> Result<String, JsError> {
-        let seed = seed_from_js(&seed, "fitStyle")?;
-        let options = crate::style::StyleOptions { components: k, seed, ..Default::default() };
-        let (gmm, report) =
-            crate::style::fit(&clip.motion, start, end, self.default_reference.as_ref(), &options).map_err(js)?;
-        let report = style_report_json(&report)?;
+        let (gmm, report) = fit_style_clip(clip, start, end, k, &seed, self.default_reference.as_ref(), "fitStyle")?;
         self.install_style(gmm)?;
         Ok(report)
     }

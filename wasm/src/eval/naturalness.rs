@@ -14,7 +14,7 @@ use crate::rng::Rng;
 use crate::skeleton::{CanonicalJoint as J, JOINT_COUNT};
 
 use super::metrics::{FOOT_SKATE_M_PER_FRAME_AT_30FPS, SUCCESS_RADIUS_M};
-use super::report::{Machine, ModelInfo, RgfInfo};
+use super::report::{cell, Machine, ModelInfo, RgfInfo};
 
 /// The demo page's default feedback scale (`web/index.html`): the report measures what a visitor sees.
 pub const PAGE_ALPHA: f32 = 0.1;
@@ -1044,14 +1044,6 @@ pub fn evaluate(
         keyframes: generated.keyframes,
         recovered_steps: generated.recovered_steps,
         finished,
-    }
-}
-
-fn cell(v: f64, digits: usize) -> String {
-    if v.is_finite() {
-        format!("{v:.digits$}")
-    } else {
-        "–".into()
     }
 }
 

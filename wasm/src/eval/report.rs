@@ -390,6 +390,15 @@ pub const PAPER_FIG1_DTG: [[f64; 7]; 6] = [
     [2.67, 10.57, 13.36, 8.17, 8.33, 11.37, 9.08],
 ];
 
+/// `v` with `digits` decimals, or "–" when it is not finite (a statistic with nothing to measure).
+pub(crate) fn cell(v: f64, digits: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.digits$}")
+    } else {
+        "–".into()
+    }
+}
+
 fn fmt(e: &Estimate) -> String {
     if !e.mean.is_finite() {
         return "–".into();

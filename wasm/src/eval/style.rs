@@ -19,7 +19,7 @@ use crate::rng::Rng;
 use crate::skeleton::{CanonicalJoint as J, JOINT_COUNT};
 use crate::style::{StyleOptions, StyleReport};
 
-use super::report::{Machine, ModelInfo};
+use super::report::{cell, Machine, ModelInfo};
 
 /// The pose features, in the order of [`PoseFeatures::values`].
 pub const FEATURE_NAMES: [&str; 8] = [
@@ -438,14 +438,6 @@ pub fn evaluate(
         styles: rows,
         wall_secs: started.elapsed().as_secs_f64(),
     })
-}
-
-fn cell(v: f64, digits: usize) -> String {
-    if v.is_finite() {
-        format!("{v:.digits$}")
-    } else {
-        "–".into()
-    }
 }
 
 /// The report as Markdown: the pair shares, the gap closed, and per style the features of clip and output.

@@ -255,15 +255,20 @@ fn invalid_parameters_are_errors() {
     assert_eq!(Gmm::fit(&[0.0; 4], 2, &zero_config).unwrap_err(), GmmError::NoComponents);
 }
 
-/// Two far-apart 2-D components with unit covariances, equal weights.
-fn two_far_components() -> Gmm {
+/// Two 2-D components with unit covariances and equal weights, at `(a.x, a.y)` and `(b.x, b.y)`.
+fn two_unit_components(a: [f64; 2], b: [f64; 2]) -> Gmm {
     Gmm::from_params(&GmmParams {
         dim: 2,
         weights: vec![0.5, 0.5],
-        means: vec![0.0, 0.0, 100.0, 0.0],
+        means: vec![a[0], a[1], b[0], b[1]],
         covariances: vec![1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0],
     })
     .unwrap()
+}
+
+/// Two far-apart components.
+fn two_far_components() -> Gmm {
+    two_unit_components([0.0, 0.0], [100.0, 0.0])
 }
 
 #[test]
@@ -340,15 +345,9 @@ fn a_diagonal_fit_has_no_off_diagonal_terms() {
     assert!(c[0] > 0.5 && c[3] > 0.5, "{c:?}");
 }
 
-/// Two 2-D components: close in channel 0 (the "phase"), far apart in channel 1 (the "style").
+/// Two components: 10 apart in channel 0 (the "phase"), 50 apart in channel 1 (the "style").
 fn phase_and_style_components() -> Gmm {
-    Gmm::from_params(&GmmParams {
-        dim: 2,
-        weights: vec![0.5, 0.5],
-        means: vec![0.0, 0.0, 10.0, 50.0],
-        covariances: vec![1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0],
-    })
-    .unwrap()
+    two_unit_components([0.0, 0.0], [10.0, 50.0])
 }
 
 #[test]

@@ -186,6 +186,22 @@ fn write(path: &Path, text: &str) -> Result<(), String> {
     std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))
 }
 
+/// A report's JSON to `-o` (else stdout) and its Markdown to `--markdown` (else stderr).
+fn write_reports(args: &EvalArgs, report: &impl serde::Serialize, markdown: &str) -> Result<(), String> {
+    let json = serde_json::to_string_pretty(report).map_err(|e| e.to_string())?;
+    match &args.output {
+        Some(o) => write(o, &json)?,
+        None => println!("{json}"),
+    }
+    match &args.markdown {
+        Some(p) => write(p, markdown),
+        None => {
+            eprintln!("{markdown}");
+            Ok(())
+        }
+    }
+}
+
 fn commit_hash() -> String {
     std::process::Command::new("git")
         .args(["rev-parse", "HEAD"])
@@ -458,16 +474,7 @@ fn run_naturalness(args: &EvalArgs) -> Result<(), String> {
         labels,
         (!args.no_finish).then(comet::finishing::FinishingConfig::default),
     );
-    let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
-    match &args.output {
-        Some(o) => write(o, &json)?,
-        None => println!("{json}"),
-    }
-    let md = naturalness::markdown(&report);
-    match &args.markdown {
-        Some(p) => write(p, &md)?,
-        None => eprintln!("{md}"),
-    }
+    write_reports(args, &report, &naturalness::markdown(&report))?;
     if report.recovered_steps > 0 {
         eprintln!("warning: {} non-finite steps were replaced by the previous pose", report.recovered_steps);
     }
@@ -589,16 +596,7 @@ fn run_style(args: &EvalArgs) -> Result<(), String> {
     let report =
         style::evaluate(&mut engine, &walk, &start.standing, &clips, &settings, labels, &mut |m| eprintln!("  {m}"))
             .map_err(|e| e.to_string())?;
-    let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
-    match &args.output {
-        Some(o) => write(o, &json)?,
-        None => println!("{json}"),
-    }
-    let md = style::markdown(&report);
-    match &args.markdown {
-        Some(p) => write(p, &md)?,
-        None => eprintln!("{md}"),
-    }
+    write_reports(args, &report, &style::markdown(&report))?;
     eprintln!("style benchmark in {:.1} s", report.wall_secs);
     Ok(())
 }
