@@ -67,8 +67,9 @@ class Attention(nn.Module):
         v = self.v(x_kv).reshape(b, nk, h, hd).transpose(1, 2)
         scores = (q @ k.transpose(-1, -2)) * (1.0 / math.sqrt(hd)) + key_bias[:, None, None, :]
         if self.training:
-            # Same softmax, written out: torch's kernel is ~10x slower on CPU for rows of 9.
-            e = torch.exp(scores - scores.amax(-1, keepdim=True).detach())
+            # Same softmax, written out: torch's kernel is ~10x slower on CPU for rows of 9. The clamp keeps the
+            # masked keys' −1e9 off exp's slow path (7x slower there); e^−80 is zero beside the row's e^0.
+            e = torch.exp((scores - scores.amax(-1, keepdim=True).detach()).clamp_min(-80.0))
             a = e / e.sum(-1, keepdim=True)
         else:
             a = torch.softmax(scores, dim=-1)
@@ -158,8 +159,11 @@ class Decoder(nn.Module):
         self.head = nn.Linear(d, cfg["delta_dim"])
 
     def forward(self, pose, intention, mask, z):
-        h = self.transformer(self.z_embed(z), self.pose_mlp(pose), intention, mask)
-        return self.head(h)
+        return self.from_embedding(self.pose_mlp(pose), intention, mask, z)
+
+    def from_embedding(self, embedding, intention, mask, z):
+        """The step after the pose MLP: intention guidance's second pass reuses the first's `pose_mlp(pose)`."""
+        return self.head(self.transformer(self.z_embed(z), embedding, intention, mask))
 
 
 class Encoder(nn.Module):

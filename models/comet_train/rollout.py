@@ -3,6 +3,7 @@
 import torch
 
 from . import features as F
+from .model import Decoder
 
 
 # δ channels of the root's trajectory (pelvis XY step, turn): the runtime's `TRAJECTORY_CHANNELS`.
@@ -13,14 +14,21 @@ def guided(step, pose_s, tokens, mask, z, guidance):
     """Intention guidance, as the runtime's `Model::predict_guided`: δ = δ(I) + w·(δ(I) − δ(∅)), with
     w = guidance[0] on the trajectory channels and guidance[1] on the rest; rows without an active token and
     w = (0, 0) are the plain step."""
-    cond = step(pose_s, tokens, mask, z)
     w_path, w_pose = guidance
     with_goal = (mask > 0.5).any(-1)
     if (w_path == 0 and w_pose == 0) or not with_goal.any():
-        return cond
-    # The goal-free pass only for the rows it changes (as the runtime, which skips it without a goal).
+        return step(pose_s, tokens, mask, z)
+    # The goal-free pass only for the rows it changes (as the runtime, which skips it without a goal); a torch
+    # decoder shares the pose MLP between the two passes, as the runtime does.
     rows = with_goal.nonzero(as_tuple=True)[0]
-    free = step(pose_s[rows], torch.zeros_like(tokens[rows]), torch.zeros_like(mask[rows]), z[rows])
+    free_in = (torch.zeros_like(tokens[rows]), torch.zeros_like(mask[rows]), z[rows])
+    if isinstance(step, Decoder):
+        embedding = step.pose_mlp(pose_s)
+        cond = step.from_embedding(embedding, tokens, mask, z)
+        free = step.from_embedding(embedding[rows], *free_in)
+    else:
+        cond = step(pose_s, tokens, mask, z)
+        free = step(pose_s[rows], *free_in)
     w = torch.full((cond.shape[-1],), float(w_pose), dtype=cond.dtype, device=cond.device)
     w[:TRAJECTORY_CHANNELS] = float(w_path)
     return cond.index_put((rows,), cond[rows] + w * (cond[rows] - free))

@@ -181,6 +181,50 @@ def test_guidance_extrapolates_from_the_goal_free_step():
     assert torch.equal(plain, step(torch.zeros(2, 5), tokens, mask, None))
 
 
+def test_guidance_with_a_torch_decoder_shares_the_pose_mlp_and_matches_two_full_passes():
+    from comet_train import features as F
+    from comet_train.model import Comet
+    from comet_train.rollout import guided
+
+    decoder = Comet({"mlp_width": 32, "mlp_layers": 4}).decoder.eval()
+    calls = []
+    decoder.pose_mlp.register_forward_hook(lambda *_: calls.append(1))
+    g = torch.Generator().manual_seed(0)
+    pose, tokens, z = torch.randn(4, F.POSE_DIM, generator=g), torch.randn(4, 7, 3, generator=g), torch.randn(4, 64, generator=g)
+    mask = torch.tensor([[1.0, 0, 0, 0, 0, 0, 1], [0.0] * 7, [0, 1.0, 1, 0, 0, 0, 0], [0.0] * 6 + [1.0]])
+    with torch.no_grad():
+        shared = guided(decoder, pose, tokens, mask, z, (7.0, 0.5))
+        assert len(calls) == 1, "one pose-MLP pass for both"
+        two_passes = guided(lambda *a: decoder(*a), pose, tokens, mask, z, (7.0, 0.5))
+    assert torch.allclose(shared, two_passes, atol=1e-5)
+
+
+def test_the_encoder_runs_only_on_the_rows_that_decode_its_sample(trained):
+    from comet_train.data import Dataset, sample_goals
+    from comet_train.model import Comet
+
+    data, _, _ = trained
+    ds = Dataset(data)
+    starts, ends = ds.starts("train", 4)
+    rng = np.random.default_rng(1)
+    idx = rng.choice(len(starts), 64)
+    goals, mask = sample_goals(ds, starts[idx], ends[idx], 4, rng, {})
+    model = Comet({"mlp_width": 32, "mlp_layers": 4})
+    rows = []
+    model.encoder.register_forward_hook(lambda m, inputs, out: rows.append(inputs[0].shape[0]))
+    for frac, expect in ((1.0, []), (0.0, [64] * 4)):
+        rows.clear()
+        args = train.parse_args(["--data", str(data), "--out", "unused", "--prior-z-frac", str(frac), *SMALL])
+        args.prior_z_frac = frac
+        out = train.rollout_losses(model, ds, torch.from_numpy(starts[idx]), goals, mask, 4, 1.0, args, torch.Generator())
+        assert torch.isfinite(out["loss"])
+        assert rows == expect, (frac, rows)
+    rows.clear()
+    args.prior_z_frac = 0.75
+    train.rollout_losses(model, ds, torch.from_numpy(starts[idx]), goals, mask, 4, 1.0, args, torch.Generator().manual_seed(2))
+    assert len(rows) == 4 and all(0 < r < 40 for r in rows), rows  # about a quarter of 64 rows each step
+
+
 def test_drift_pool_training_step_runs_and_the_ground_loss_is_zero_in_range(trained, tmp_path):
     data, _, _ = trained
     out = tmp_path / "drift"
