@@ -114,10 +114,18 @@ impl Feedback {
         self.active && self.config.enabled && self.reference.is_some()
     }
 
-    /// Lines 6–13 of Algorithm 1 on the freshly updated `state`. `mean_goal_xy` is G_avg (None without goals:
-    /// the feedback then never switches off). Allocates nothing.
+    /// Lines 6–13 of Algorithm 1 on the freshly updated `state`. `mean_goal_xy` is G_avg. Without goals a
+    /// mixture does not pull (there is no way to a goal to keep natural, and a walking prior only walks the
+    /// character off: models/README.md, "Naturalness"), unless `hold_near_goals` keeps a style on; a keyframe
+    /// always pulls. Allocates nothing.
     pub fn apply(&mut self, state: &mut PoseState, mean_goal_xy: Option<Vec2>, fps: f32) -> FeedbackReport {
         if !self.is_active() {
+            return FeedbackReport::OFF;
+        }
+        if mean_goal_xy.is_none()
+            && !self.config.hold_near_goals
+            && matches!(self.reference, Some(Reference::Mixture(_)))
+        {
             return FeedbackReport::OFF;
         }
         let alpha = self.config.alpha.clamp(0.0, 1.0);
@@ -190,10 +198,24 @@ mod tests {
         let mut fb =
             Feedback::new(FeedbackConfig::default(), Some(Reference::Mixture(one_component_prior(1.0)))).unwrap();
         let mut s = state_at(5.0, 0.8);
-        let report = fb.apply(&mut s, None, 30.0);
+        let report = fb.apply(&mut s, Some(Vec2::new(10.0, 0.0)), 30.0);
         assert!(report.active && report.component == Some(0));
         assert!((report.mahalanobis - 2.0).abs() < 1e-3, "{}", report.mahalanobis); // 0.2 m over σ = 0.1 m
         assert!((s.pose[0] - (0.8 + 0.01 * 0.2)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_mixture_does_not_pull_without_goals_unless_the_style_is_held() {
+        let mut fb =
+            Feedback::new(FeedbackConfig::default(), Some(Reference::Mixture(one_component_prior(1.0)))).unwrap();
+        let mut s = state_at(5.0, 0.8);
+        assert!(!fb.apply(&mut s, None, 30.0).active);
+        assert_eq!(s.pose[0], 0.8);
+        assert!(fb.is_active(), "stays armed for the next goal");
+        let held = FeedbackConfig { hold_near_goals: true, ..FeedbackConfig::default() };
+        let mut fb = Feedback::new(held, Some(Reference::Mixture(one_component_prior(1.0)))).unwrap();
+        assert!(fb.apply(&mut s, None, 30.0).active);
+        assert!(s.pose[0] > 0.8);
     }
 
     #[test]

@@ -531,7 +531,7 @@ pub fn keyframes_from_json(text: &str) -> Result<Vec<Keyframe>, serde_json::Erro
 
 /// What to pick: a label, the category it comes from, and which frame of the clip.
 const KEYFRAME_PICKS: [(&str, &str, Pick); 10] = [
-    ("standing", "locomotion:walk", Pick::First),
+    ("standing", "", Pick::StandingStill),
     ("walking", "locomotion:walk", Pick::Middle),
     ("running", "locomotion-run:run", Pick::Middle),
     ("turning left", "locomotion-turn:walk-turn-left", Pick::Middle),
@@ -545,13 +545,50 @@ const KEYFRAME_PICKS: [(&str, &str, Pick); 10] = [
 
 #[derive(Clone, Copy)]
 enum Pick {
-    First,
+    /// The first frame of the clip that starts from rest (reaching, gestures) whose pelvis moves least over its
+    /// first [`STILL_FRAMES`], of the neutral style where the names carry one: a person standing, not a walk's
+    /// first frame (which already walks) nor a styled stance that the motion would carry on.
+    StandingStill,
     Middle,
     HighestWrists,
 }
 
+/// Categories whose clips start from a standing pose.
+const STANDING_CATEGORIES: [&str; 2] = ["reach-up:", "gesture:"];
+/// The neutral style in the Bandai-Namco names (`dataset-2_wave-right-hand_normal_010.bvh`).
+const NEUTRAL_STYLE: &str = "_normal_";
+/// Two seconds at the dataset's 30 fps.
+const STILL_FRAMES: usize = 60;
+
+/// The test clip of [`Pick::StandingStill`]: its first row.
+fn standing_still_row<'a>(clips: &'a [serde_json::Value], roots: &[f32]) -> Option<(usize, &'a serde_json::Value)> {
+    let standing: Vec<&serde_json::Value> = clips
+        .iter()
+        .filter(|c| {
+            c["split"] == "test"
+                && c["category"].as_str().is_some_and(|k| STANDING_CATEGORIES.iter().any(|s| k.starts_with(s)))
+        })
+        .collect();
+    let neutral: Vec<&serde_json::Value> =
+        standing.iter().copied().filter(|c| c["name"].as_str().is_some_and(|n| n.contains(NEUTRAL_STYLE))).collect();
+    let pool = if neutral.is_empty() { standing } else { neutral };
+    let travel_m = |c: &serde_json::Value| -> Option<f32> {
+        let (first, frames) = (c["first_row"].as_u64()? as usize, c["frames"].as_u64()? as usize);
+        let xy = |r: usize| Some(glam::Vec2::new(*roots.get(r * 3)?, *roots.get(r * 3 + 1)?));
+        let start = xy(first)?;
+        (first..first + frames.min(STILL_FRAMES)).map(|r| xy(r).map(|p| p.distance(start))).try_fold(0.0, |m, d| {
+            d.map(|d| f32::max(m, d))
+        })
+    };
+    pool.into_iter()
+        .filter_map(|c| Some((travel_m(c)?, c)))
+        // Ties go to the name, so the choice is stable.
+        .min_by(|(a, ca), (b, cb)| a.total_cmp(b).then_with(|| ca["name"].as_str().cmp(&cb["name"].as_str())))
+        .and_then(|(_, c)| Some((c["first_row"].as_u64()? as usize, c)))
+}
+
 /// Picks [`KEYFRAME_PICKS`] from a dataset built by [`run`] (test split only; the first clip of each category in
-/// name order, so the choice is stable).
+/// name order, or for `standing` the stillest standing start, so the choice is stable).
 pub fn keyframes(dataset_dir: &Path) -> Result<Vec<Keyframe>, PrepError> {
     let read = |name: &str| {
         let path = dataset_dir.join(name);
@@ -560,37 +597,47 @@ pub fn keyframes(dataset_dir: &Path) -> Result<Vec<Keyframe>, PrepError> {
     let bad = |problem: String| PrepError::Manifest { path: dataset_dir.join("poses.npy"), line: 0, problem };
     let poses = npy::read_f32(&read("poses.npy")?).map_err(bad)?;
     let positions = npy::read_f32(&read("positions.npy")?).map_err(bad)?;
+    let roots = npy::read_f32(&read("roots.npy")?).map_err(bad)?;
     let clips: Vec<serde_json::Value> = serde_json::from_slice(&read("clips.json")?).map_err(|e| bad(e.to_string()))?;
     if poses.shape.get(1) != Some(&POSE_DIM) {
         return Err(bad(format!("poses.npy has shape {:?}", poses.shape)));
     }
-    let mut out = Vec::new();
-    for (name, category, pick) in KEYFRAME_PICKS {
-        let mut candidates: Vec<&serde_json::Value> = clips
+    if roots.shape.get(1) != Some(&3) {
+        return Err(bad(format!("roots.npy has shape {:?}", roots.shape)));
+    }
+    let first_in_category = |category: &str| -> Option<&serde_json::Value> {
+        clips
             .iter()
             .filter(|c| c["split"] == "test" && c["category"].as_str().is_some_and(|k| k.starts_with(category)))
-            .collect();
-        candidates.sort_by_key(|c| c["name"].as_str().unwrap_or("").to_string());
-        let Some(clip) = candidates.first() else { continue };
-        let (Some(first), Some(frames)) = (clip["first_row"].as_u64(), clip["frames"].as_u64()) else { continue };
-        let (first, frames) = (first as usize, frames as usize);
-        let row = match pick {
-            Pick::First => first,
-            Pick::Middle => first + frames / 2,
-            Pick::HighestWrists => (first..first + frames)
-                .max_by(|&a, &b| {
-                    let h = |r: usize| {
-                        let p = &positions.data[r * JOINT_COUNT * 3..(r + 1) * JOINT_COUNT * 3];
-                        p[CanonicalJoint::LeftWrist.index() * 3 + 2].max(p[CanonicalJoint::RightWrist.index() * 3 + 2])
-                    };
-                    h(a).total_cmp(&h(b))
-                })
-                .unwrap_or(first),
+            .min_by_key(|c| c["name"].as_str().unwrap_or("").to_string())
+    };
+    let highest_wrists = |first: usize, frames: usize| {
+        let h = |r: usize| {
+            let p = positions.data.get(r * JOINT_COUNT * 3..(r + 1) * JOINT_COUNT * 3);
+            p.map_or(f32::NEG_INFINITY, |p| {
+                p[CanonicalJoint::LeftWrist.index() * 3 + 2].max(p[CanonicalJoint::RightWrist.index() * 3 + 2])
+            })
         };
+        (first..first + frames).max_by(|&a, &b| h(a).total_cmp(&h(b))).unwrap_or(first)
+    };
+    let mut out = Vec::new();
+    for (name, category, pick) in KEYFRAME_PICKS {
+        let picked = match pick {
+            Pick::StandingStill => standing_still_row(&clips, &roots.data),
+            Pick::Middle | Pick::HighestWrists => first_in_category(category).and_then(|clip| {
+                let (first, frames) = (clip["first_row"].as_u64()? as usize, clip["frames"].as_u64()? as usize);
+                let row = match pick {
+                    Pick::Middle => first + frames / 2,
+                    _ => highest_wrists(first, frames),
+                };
+                Some((row, clip))
+            }),
+        };
+        let Some((row, clip)) = picked else { continue };
         let Some(pose) = poses.data.get(row * POSE_DIM..(row + 1) * POSE_DIM) else { continue };
         out.push(Keyframe {
             name: name.into(),
-            category: category.into(),
+            category: clip["category"].as_str().unwrap_or(category).into(),
             clip: clip["name"].as_str().unwrap_or("").into(),
             pose: pose.to_vec(),
             root: [0.0, 0.0, 0.0],
