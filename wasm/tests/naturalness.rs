@@ -120,7 +120,8 @@ fn every_scenario_runs_on_the_committed_model_and_summarises_to_finite_numbers()
     assert!(md.contains("Reach envelope") && md.contains("| target | of |") && md.contains("with finishing"));
     // Same seed, same engine build: the same report numbers.
     let again = naturalness::evaluate(&mut engine, &start, None, &settings, labels(), None);
-    assert_eq!(again.generated, report.generated);
+    // (Compared as text: a speed bin without frames holds NaN, which is unequal to itself.)
+    assert_eq!(format!("{:?}", again.generated), format!("{:?}", report.generated));
     assert_eq!(again.reach, report.reach);
     assert!(again.finished.is_none());
     // The finishing pass plants the feet and holds a character that has no goal.
