@@ -26,6 +26,17 @@ def trained(tmp_path_factory):
     return data, out, state
 
 
+def goal_batch(ds, seed: int, goal_cfg: dict, size: int = 64):
+    """`size` random 4-step training windows of `ds` and their pseudo-goals: starts, ends, idx, goals, mask."""
+    from comet_train.data import sample_goals
+
+    starts, ends = ds.starts("train", 4)
+    rng = np.random.default_rng(seed)
+    idx = rng.choice(len(starts), size)
+    goals, mask = sample_goals(ds, starts[idx], ends[idx], 4, rng, goal_cfg)
+    return starts, ends, idx, goals, mask
+
+
 def test_one_training_step_writes_a_checkpoint(trained):
     data, out, state = trained
     assert state["iter"] == 2
@@ -146,14 +157,11 @@ def test_prior_z_training_step_runs(trained, tmp_path):
 def test_near_goals_stay_within_their_horizon(trained):
     """With near_frac = 1 every pseudo-goal comes from the first `horizon_frames` frames after the rollout."""
     from comet_train import features as F
-    from comet_train.data import Dataset, sample_goals
+    from comet_train.data import Dataset
 
     data, _, _ = trained
     ds = Dataset(data)
-    starts, ends = ds.starts("train", 4)
-    rng = np.random.default_rng(3)
-    idx = rng.choice(len(starts), 64)
-    goals, mask = sample_goals(ds, starts[idx], ends[idx], 4, rng, {"near_frac": 1.0, "horizon_frames": 3, "no_goal_p": 0.0})
+    starts, ends, idx, goals, mask = goal_batch(ds, 3, {"near_frac": 1.0, "horizon_frames": 3, "no_goal_p": 0.0})
     controlled = ds.positions[:, F.CONTROLLABLE_JOINTS]
     for b in range(len(idx)):
         lo = int(starts[idx][b]) + 4
@@ -200,15 +208,12 @@ def test_guidance_with_a_torch_decoder_shares_the_pose_mlp_and_matches_two_full_
 
 
 def test_the_encoder_runs_only_on_the_rows_that_decode_its_sample(trained):
-    from comet_train.data import Dataset, sample_goals
+    from comet_train.data import Dataset
     from comet_train.model import Comet
 
     data, _, _ = trained
     ds = Dataset(data)
-    starts, ends = ds.starts("train", 4)
-    rng = np.random.default_rng(1)
-    idx = rng.choice(len(starts), 64)
-    goals, mask = sample_goals(ds, starts[idx], ends[idx], 4, rng, {})
+    starts, _, idx, goals, mask = goal_batch(ds, 1, {})
     model = Comet({"mlp_width": 32, "mlp_layers": 4})
     rows = []
     model.encoder.register_forward_hook(lambda m, inputs, out: rows.append(inputs[0].shape[0]))

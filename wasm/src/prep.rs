@@ -467,6 +467,27 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_standing_keyframe_is_the_stillest_neutral_standing_start_of_the_test_split() {
+        let clip = |name: &str, category: &str, split: &str, first: usize| serde_json::json!({ "name": name, "category": category, "split": split, "first_row": first, "frames": 10 });
+        let clips = [
+            clip("walk_normal_1", "locomotion:walk", "test", 0),
+            clip("wave_active_1", "gesture:wave-right-hand", "test", 10),
+            clip("wave_normal_1", "gesture:wave-right-hand", "test", 20),
+            clip("raise_normal_2", "reach-up:raise-up-right-hand", "test", 30),
+            clip("raise_normal_3", "reach-up:raise-up-right-hand", "train", 40),
+        ];
+        // Root x drifts per clip: the walk 1 m a frame, the active wave not at all, the neutral ones 2 and 1 cm.
+        let drift = [1.0, 0.0, 0.02, 0.01, 0.0];
+        let roots: Vec<f32> = (0..50).flat_map(|r| [drift[r / 10] * (r % 10) as f32, 0.0, 0.0]).collect();
+        let (row, picked) = standing_still_row(&clips, &roots).expect("a standing clip");
+        assert_eq!((row, picked["name"].as_str()), (30, Some("raise_normal_2")));
+        // Without a neutral-style name, the stillest of all standing starts.
+        let unnamed: Vec<_> =
+            clips.iter().filter(|c| !c["name"].as_str().unwrap().contains("normal")).cloned().collect();
+        assert_eq!(standing_still_row(&unnamed, &roots).map(|(row, _)| row), Some(10));
+    }
+
+    #[test]
     fn csv_fields_may_hold_quoted_commas() {
         let f = parse_csv_line(r#"a.amc,241,"bend, reach: ""low""",x"#);
         assert_eq!(f, vec!["a.amc", "241", "bend, reach: \"low\"", "x"]);
@@ -545,7 +566,7 @@ const KEYFRAME_PICKS: [(&str, &str, Pick); 10] = [
 
 #[derive(Clone, Copy)]
 enum Pick {
-    /// The first frame of the clip that starts from rest (reaching, gestures) whose pelvis moves least over its
+    /// The first frame of the clip that starts standing ([`starts_standing`]) whose pelvis moves least over its
     /// first [`STILL_FRAMES`], of the neutral style where the names carry one: a person standing, not a walk's
     /// first frame (which already walks) nor a styled stance that the motion would carry on.
     StandingStill,
@@ -553,38 +574,42 @@ enum Pick {
     HighestWrists,
 }
 
-/// Categories whose clips start from a standing pose.
-const STANDING_CATEGORIES: [&str; 2] = ["reach-up:", "gesture:"];
+/// Whether a clip of this category starts from a standing pose (reaching and gestures).
+pub fn starts_standing(category: &str) -> bool {
+    category.starts_with("reach-up:") || category.starts_with("gesture:")
+}
+
 /// The neutral style in the Bandai-Namco names (`dataset-2_wave-right-hand_normal_010.bvh`).
 const NEUTRAL_STYLE: &str = "_normal_";
 /// Two seconds at the dataset's 30 fps.
 const STILL_FRAMES: usize = 60;
 
-/// The test clip of [`Pick::StandingStill`]: its first row.
+/// A `clips.json` record's first row and frame count.
+fn span(clip: &serde_json::Value) -> Option<(usize, usize)> {
+    Some((clip["first_row"].as_u64()? as usize, clip["frames"].as_u64()? as usize))
+}
+
+/// The test clip of [`Pick::StandingStill`] and its first row.
 fn standing_still_row<'a>(clips: &'a [serde_json::Value], roots: &[f32]) -> Option<(usize, &'a serde_json::Value)> {
-    let standing: Vec<&serde_json::Value> = clips
-        .iter()
-        .filter(|c| {
-            c["split"] == "test"
-                && c["category"].as_str().is_some_and(|k| STANDING_CATEGORIES.iter().any(|s| k.starts_with(s)))
-        })
-        .collect();
+    let standing: Vec<&serde_json::Value> =
+        clips.iter().filter(|c| c["split"] == "test" && c["category"].as_str().is_some_and(starts_standing)).collect();
     let neutral: Vec<&serde_json::Value> =
         standing.iter().copied().filter(|c| c["name"].as_str().is_some_and(|n| n.contains(NEUTRAL_STYLE))).collect();
     let pool = if neutral.is_empty() { standing } else { neutral };
-    let travel_m = |c: &serde_json::Value| -> Option<f32> {
-        let (first, frames) = (c["first_row"].as_u64()? as usize, c["frames"].as_u64()? as usize);
-        let xy = |r: usize| Some(glam::Vec2::new(*roots.get(r * 3)?, *roots.get(r * 3 + 1)?));
+    let xy = |r: usize| Some(glam::Vec2::new(*roots.get(r * 3)?, *roots.get(r * 3 + 1)?));
+    // How far the pelvis gets from where it starts over the first STILL_FRAMES.
+    let travel_m = |first: usize, frames: usize| -> Option<f32> {
         let start = xy(first)?;
-        (first..first + frames.min(STILL_FRAMES)).map(|r| xy(r).map(|p| p.distance(start))).try_fold(0.0, |m, d| {
-            d.map(|d| f32::max(m, d))
-        })
+        (first..first + frames.min(STILL_FRAMES)).try_fold(0.0, |m: f32, r| Some(m.max(xy(r)?.distance(start))))
     };
     pool.into_iter()
-        .filter_map(|c| Some((travel_m(c)?, c)))
+        .filter_map(|c| {
+            let (first, frames) = span(c)?;
+            Some((travel_m(first, frames)?, first, c))
+        })
         // Ties go to the name, so the choice is stable.
-        .min_by(|(a, ca), (b, cb)| a.total_cmp(b).then_with(|| ca["name"].as_str().cmp(&cb["name"].as_str())))
-        .and_then(|(_, c)| Some((c["first_row"].as_u64()? as usize, c)))
+        .min_by(|(a, _, ca), (b, _, cb)| a.total_cmp(b).then_with(|| ca["name"].as_str().cmp(&cb["name"].as_str())))
+        .map(|(_, first, c)| (first, c))
 }
 
 /// Picks [`KEYFRAME_PICKS`] from a dataset built by [`run`] (test split only; the first clip of each category in
@@ -624,14 +649,10 @@ pub fn keyframes(dataset_dir: &Path) -> Result<Vec<Keyframe>, PrepError> {
     for (name, category, pick) in KEYFRAME_PICKS {
         let picked = match pick {
             Pick::StandingStill => standing_still_row(&clips, &roots.data),
-            Pick::Middle | Pick::HighestWrists => first_in_category(category).and_then(|clip| {
-                let (first, frames) = (clip["first_row"].as_u64()? as usize, clip["frames"].as_u64()? as usize);
-                let row = match pick {
-                    Pick::Middle => first + frames / 2,
-                    _ => highest_wrists(first, frames),
-                };
-                Some((row, clip))
-            }),
+            Pick::Middle => first_in_category(category).and_then(|c| span(c).map(|(first, n)| (first + n / 2, c))),
+            Pick::HighestWrists => {
+                first_in_category(category).and_then(|c| span(c).map(|(first, n)| (highest_wrists(first, n), c)))
+            }
         };
         let Some((row, clip)) = picked else { continue };
         let Some(pose) = poses.data.get(row * POSE_DIM..(row + 1) * POSE_DIM) else { continue };

@@ -125,7 +125,7 @@ impl ClipInfo {
 
     /// Clips that start from a standing pose (reaching and gestures).
     pub fn is_standing(&self) -> bool {
-        self.category.starts_with("reach-up:") || self.category.starts_with("gesture:")
+        crate::prep::starts_standing(&self.category)
     }
 }
 
