@@ -210,6 +210,13 @@ def parse_args(argv=None):
         "a transition pays its ankle and toe slide and their height error",
     )
     p.add_argument(
+        "--w-skate",
+        type=float,
+        default=0.0,
+        help="foot-skate loss (m²) in the rollouts and the drift pool: the lowest foot joint's slide per frame beyond "
+        "0.3 cm, squared (NOTES.md's FS as a loss, on the model's own motion, no labels needed)",
+    )
+    p.add_argument(
         "--extreme-goal-frac",
         type=float,
         default=0.0,
@@ -279,8 +286,9 @@ def rollout_losses(model, ds, start, goals, goal_mask, steps, p_ar, args, gen, p
     """Mean losses over a `steps`-transition rollout from dataset rows `start` (LongTensor [B])."""
     st = ds.stats
     pose, root = ds.poses[start], ds.roots[start]
-    totals = {"rec": 0.0, "kl": 0.0, "pos": 0.0, "ctrl": 0.0, "floor": 0.0, "contact": 0.0}
+    totals = {"rec": 0.0, "kl": 0.0, "pos": 0.0, "ctrl": 0.0, "floor": 0.0, "contact": 0.0, "skate": 0.0}
     w_contact = getattr(args, "w_contact", 0.0)
+    w_skate = getattr(args, "w_skate", 0.0)
     feet = torch.tensor(FEET, device=pose.device)  # [2 feet, (ankle, toes)]
     for k in range(steps):
         row = start + k
@@ -329,6 +337,8 @@ def rollout_losses(model, ds, start, goals, goal_mask, steps, p_ar, args, gen, p
             height = (next_pos[:, feet, 2] - gt_pos[:, feet, 2]) ** 2
             per_foot = (slide + height).mean(-1)
             totals["contact"] = totals["contact"] + (per_foot * planted).sum() / planted.sum().clamp_min(1.0)
+        if w_skate:
+            totals["skate"] = totals["skate"] + lowest_foot_slide(cur_pos, next_pos)
         if k + 1 < steps:
             use = (torch.rand(pose.shape[0], 1, generator=gen, device=pose.device) < p_ar).float()
             pose = use * next_pose + (1 - use) * ds.poses[row + 1]
@@ -339,6 +349,10 @@ def rollout_losses(model, ds, start, goals, goal_mask, steps, p_ar, args, gen, p
         out["loss"] = out["loss"] + w_contact * out["contact"]
     else:
         del out["contact"]
+    if w_skate:
+        out["loss"] = out["loss"] + w_skate * out["skate"]
+    else:
+        del out["skate"]
     w_floor = getattr(args, "w_floor", 0.0)
     if w_floor:
         out["loss"] = out["loss"] + w_floor * out["floor"]
@@ -354,6 +368,22 @@ def still_starts(ds, starts: np.ndarray, ends: np.ndarray, horizon: int = 60, st
         rows = np.minimum(starts + k, ends - 1)
         far |= np.linalg.norm(pelvis[rows] - pelvis[starts], axis=-1) > still_m
     return np.flatnonzero(~far)
+
+
+SKATE_TOLERANCE_M = 0.003
+"""`lowest_foot_slide`'s free slide per frame: under half of NOTES.md's 0.667 cm, so the loss acts before FS counts."""
+
+
+def lowest_foot_slide(prev_pos: torch.Tensor, pos: torch.Tensor, soft_m: float = 0.01, flight_m: float = 0.05) -> torch.Tensor:
+    """NOTES.md's foot skate as a loss, m²: the horizontal slide of the lowest foot joint from `prev_pos` to `pos`
+    ([B,22,3], world) beyond `SKATE_TOLERANCE_M`, squared, mean over the batch. Which joint is lowest is a softmin
+    over heights (temperature `soft_m`) held fixed, so the gradient stops the slide rather than swapping the feet;
+    a lowest joint more than `flight_m` above the floor is in flight and pays less and less."""
+    h = pos[:, F.FOOT_JOINTS, 2].detach()
+    weight = torch.softmax(-h / soft_m, -1) * torch.sigmoid((flight_m - h) / soft_m)
+    step = pos[:, F.FOOT_JOINTS, :2] - prev_pos[:, F.FOOT_JOINTS, :2]
+    slide = torch.sqrt((step**2).sum(-1) + 1e-12)
+    return (weight * torch.relu(slide - SKATE_TOLERANCE_M) ** 2).sum(-1).mean()
 
 
 def under_floor(pos: torch.Tensor) -> torch.Tensor:
@@ -507,7 +537,8 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     `floor` (`under_floor`), `progress` (goal-carrying rollouts farther than 1 m from their goal: pelvis speed
     toward it short of `--progress-mps`), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the
     nearest component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), `nearest` (with --w-nearest:
-    `nearest_rms` to `bank` above `bounds["nearest_m"]`, squared, m²), and the detached new pool.
+    `nearest_rms` to `bank` above `bounds["nearest_m"]`, squared, m²), `skate` (with --w-skate: `lowest_foot_slide`),
+    and the detached new pool.
     These states are the model's own after seconds of free running, where the bare decoder drifts off the floor (models/README.md); the ground and
     floor losses are zero wherever the data's range holds."""
     st = ds.stats
@@ -539,7 +570,9 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         with torch.no_grad():
             for _ in range(skip):
                 pose, root, _, active = step(pose, root, active)
-    ground = floor = progress = manifold = nearest = 0.0
+    ground = floor = progress = manifold = nearest = skate = 0.0
+    w_skate = getattr(args, "w_skate", 0.0)
+    prev_pos = F.world_positions(pose, root) if w_skate else None
     w_nearest = getattr(args, "w_nearest", 0.0)
     if w_nearest and (bank is None or bounds.get("nearest_m") is None):
         raise ValueError("--w-nearest needs the bank of training frames (nearest_bank)")
@@ -566,6 +599,9 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         far = (pacers & (dist > 1.0)).float()
         previous_xy = root[:, :2]
         pose, root, pos, active = step(pose, root, active)
+        if w_skate:
+            skate = skate + lowest_foot_slide(prev_pos, pos)
+            prev_pos = pos
         lowest = pos[:, F.FOOT_JOINTS, 2].amin(-1)
         off_ground = outside(lowest, *bounds["foot"]) + outside(pose[:, F.POSE_HEIGHT], *bounds["pelvis"])
         if joint_lo is not None:
@@ -594,6 +630,8 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         losses["manifold"] = manifold / n
     if w_nearest:
         losses["nearest"] = nearest / n
+    if w_skate:
+        losses["skate"] = skate / n
     moved = replace(pool, pose=pose.detach(), root=root.detach(), goal_frames_left=left, rgf_active=active.detach())
     return losses, moved
 
@@ -836,6 +874,9 @@ def train(args) -> dict:
             if getattr(args, "w_nearest", 0.0):
                 losses["nearest"] = drift["nearest"]
                 losses["loss"] = losses["loss"] + args.w_nearest * drift["nearest"]
+            if getattr(args, "w_skate", 0.0):
+                losses["drift_skate"] = drift["skate"]
+                losses["loss"] = losses["loss"] + args.w_skate * drift["skate"]
         opt.zero_grad(set_to_none=True)
         losses["loss"].backward()
         ranks.average_gradients(model.parameters())
@@ -865,6 +906,8 @@ def train(args) -> dict:
                 + (f"ground_free_cm {100 * math.sqrt(line['ground_free']):.2f} " if "ground_free" in line else "")
                 + f"floor_cm {100 * math.sqrt(line['floor']):.2f} "
                 + (f"contact_cm {100 * math.sqrt(line['contact']):.2f} " if "contact" in line else "")
+                + (f"skate_cm {100 * math.sqrt(line['skate']):.2f} " if "skate" in line else "")
+                + (f"drift_skate_cm {100 * math.sqrt(line['drift_skate']):.2f} " if "drift_skate" in line else "")
                 + (f"drift_floor_cm {100 * math.sqrt(line['drift_floor']):.2f} " if "drift_floor" in line else "")
                 + (f"progress_mps {math.sqrt(line['progress']):.2f} " if "progress" in line else "")
                 + (f"manifold {line['manifold']:.3f} " if "manifold" in line else "")

@@ -742,6 +742,42 @@ def test_the_naturalness_flags_train_and_log_the_contact_loss(tmp_path):
     assert all(torch.isfinite(v).all() for v in ck["model"].values())
 
 
+def test_the_skate_loss_charges_a_sliding_lowest_foot_and_not_a_planted_or_lifted_one():
+    prev = torch.zeros(3, 22, 3)
+    prev[:, :, 2] = 0.5  # everything but the feet far above the floor
+    prev[:, [7, 8], 2] = 0.08  # ankles
+    prev[:, [10, 11], 2] = 0.0  # toes on the floor
+    pos = prev.clone()
+    pos[:, :, 0] += 0.02  # the body moves 2 cm forward...
+    pos[0, 10, 0] = 0.0  # ...sample 0 keeps its left toes planted (the right toes slide with the body)
+    pos[0, [8, 11], 2] += 0.1  # and lifts its right foot
+    pos[1, [10, 11], 2] = 0.0  # sample 1 slides both toes along the floor
+    pos[2, [7, 8, 10, 11], 2] += 0.2  # sample 2 is in flight
+    per = [float(train.lowest_foot_slide(prev[i : i + 1], pos[i : i + 1])) for i in range(3)]
+    slide = (0.02 - train.SKATE_TOLERANCE_M) ** 2
+    assert per[0] < 1e-4 * slide
+    assert per[1] == pytest.approx(slide, rel=0.01)  # a foot on the floor is 99 % "not in flight"
+    assert per[2] < 1e-3 * slide
+    # The gradient moves the sliding toes back, not up.
+    moved = pos[1:2].clone().requires_grad_(True)
+    train.lowest_foot_slide(prev[1:2], moved).backward()
+    assert moved.grad[0, 10, 0] > 0 and moved.grad[0, 10, 2] == 0
+
+
+def test_the_skate_loss_trains_in_the_rollouts_and_the_drift_pool(tmp_path, capsys):
+    data = synthetic.write_dataset(tmp_path / "data", clips=6, frames=60)
+    out = tmp_path / "ckpt"
+    args = train.parse_args([
+        "--data", str(data), "--out", str(out), "--epochs", "50", "--max-iters", "2", *SMALL,
+        "--w-skate", "1000", "--drift-pool", "4", "--drift-steps", "2",
+    ])  # fmt: skip
+    train.train(args)
+    progress = capsys.readouterr().out
+    assert " skate_cm " in progress and " drift_skate_cm " in progress
+    ck = torch.load(out / "last.pt", weights_only=False)
+    assert all(torch.isfinite(v).all() for v in ck["model"].values())
+
+
 def test_wrist_goals_at_the_window_extremes_and_no_goal_only_when_standing(tmp_path):
     from comet_train.data import Dataset, sample_goals
 
