@@ -101,7 +101,6 @@ for (const backend of BACKENDS) {
 
     // The finishing pass (on by default) walks the body up beside a wrist goal and puts the hand on it.
     test('a click-to-touch right-wrist goal is reached and held within 5 cm for 3 simulated seconds', async () => {
-      const box = await page.locator('#stage canvas[aria-label]:not([hidden])').boundingBox();
       await page.evaluate(() => window.__comet.reset());
       const pelvis = await page.evaluate(() => window.__comet.pelvis());
       // A floor point half a metre ahead of the standing character (forward: across the hips, crossed with up);
@@ -113,25 +112,19 @@ for (const backend of BACKENDS) {
       const wanted = [pelvis[0] + 0.5 * forward[0], pelvis[1] + 0.5 * forward[1]];
       const slot = (i) => page.locator(`#joints input[type=checkbox][data-slot="${i}"]`);
       for (let i = 1; i < 6; i++) await slot(i).uncheck();
-      // Paused, a click only sets a goal where it hits the floor (the pelvis's, cleared by the reset below): find
-      // the pixel over the wanted point.
+      // Paused, a click only sets a goal where it hits the floor (the pelvis's, cleared by the reset below): click
+      // where the view draws the wanted point, then, should rounding miss it, around there.
       const hit = async (x, y) => {
         await page.mouse.click(x, y);
         const p = await page.evaluate(() => window.__comet.lastTarget());
         return p ? Math.hypot(p[0] - wanted[0], p[1] - wanted[1]) : Infinity;
       };
-      let best = { d: Infinity, x: 0, y: 0 };
-      for (let i = 0; i <= 12; i++) {
-        for (let j = 0; j <= 12; j++) {
-          const x = box.x + box.width * (0.2 + 0.6 * i / 12), y = box.y + box.height * (0.35 + 0.6 * j / 12);
-          const d = await hit(x, y);
-          if (d < best.d) best = { d, x, y };
-        }
-      }
-      const cell = { x: box.width * 0.05, y: box.height * 0.05 };
-      for (let i = -4; i <= 4; i++) {
-        for (let j = -4; j <= 4; j++) {
-          const x = best.x + cell.x * i / 4, y = best.y + cell.y * j / 4;
+      const drawn = await page.evaluate((w) => window.__comet.clientPixelOf([w[0], w[1], 0]), wanted);
+      assert.ok(drawn, 'the wanted floor point is in front of the camera');
+      let best = { d: await hit(drawn[0], drawn[1]), x: drawn[0], y: drawn[1] };
+      for (let i = -2; i <= 2 && best.d >= 0.1; i++) {
+        for (let j = -2; j <= 2; j++) {
+          const x = drawn[0] + 4 * i, y = drawn[1] + 4 * j;
           const d = await hit(x, y);
           if (d < best.d) best = { d, x, y };
         }
@@ -147,10 +140,14 @@ for (const backend of BACKENDS) {
       assert.ok(wrist >= 0, `the click set a right-wrist goal (${markers})`);
       const goal = markers.slice(wrist + 1, wrist + 4);
       assert.ok(Math.abs(goal[2] - 1.2) < 1e-3, `the goal is at the slider's height: ${goal}`);
+      // Every frame's right wrist, stepped in one call (drawing only the last).
+      const wrists = await page.evaluate((frames) => {
+        const c = window.__comet, j = c.jointNames().indexOf('right_wrist'), all = c.walkFrames(frames), stride = all.length / frames;
+        return Array.from({ length: frames }, (_, f) => all.slice(f * stride + 3 * j, f * stride + 3 * j + 3));
+      }, 300);
       let reachedAt = -1, run = 0, longest = 0, closest = Infinity;
-      for (let frame = 1; frame <= 300; frame++) {
-        await page.evaluate(() => window.__comet.stepFrames(1));
-        const w = await page.evaluate(() => window.__comet.joint('right_wrist'));
+      for (let frame = 1; frame <= wrists.length; frame++) {
+        const w = wrists[frame - 1];
         const d = Math.hypot(w[0] - goal[0], w[1] - goal[1], w[2] - goal[2]);
         closest = Math.min(closest, d);
         if (d <= 0.1 && reachedAt < 0) reachedAt = frame;

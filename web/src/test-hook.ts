@@ -69,6 +69,16 @@ export function installTestHook(page: HookedPage, readyMs: number, startup: Reco
       return Array.from(studio.positions().subarray(j * XYZ, j * XYZ + XYZ));
     },
     forwardOnFloor: () => view.forwardOnFloor(),
+    /** Where a world point (metres, Z-up) is drawn, in the page's CSS pixels as `page.mouse` takes them; null
+     * behind the camera. */
+    clientPixelOf: (xyz: [number, number, number]) => {
+      const px = view.pixelOf(xyz);
+      if (!px) return null;
+      const canvas = view.canvas, r = canvas.getBoundingClientRect();
+      return [r.left + (px[0] * r.width) / canvas.width, r.top + (px[1] * r.height) / canvas.height];
+    },
+    /** The canonical joints' names, in the order of `positions` and `walkFrames`. */
+    jointNames: () => canonicalJointNames(),
     /** The goals pursued now and queued: `[slot, x, y, z, active]` per goal (`Studio.goalMarkers`). */
     goals: () => Array.from(studio.goalMarkers()),
     frame: () => studio.frame,

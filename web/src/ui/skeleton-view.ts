@@ -141,6 +141,11 @@ export class SkeletonView {
     return [this.canvas.width / 2 + (b.focal * dot(v, b.r)) / z, this.canvas.height / 2 - (b.focal * dot(v, b.u)) / z];
   }
 
+  /** The canvas pixel where world point `p` is drawn, or null behind the camera. */
+  pixelOf(p: V3): [number, number] | null {
+    return this.project(p);
+  }
+
   /** The floor point (z = 0) under a canvas pixel, or null above the horizon. */
   floorPoint(xPx: number, yPx: number): [number, number] | null {
     const b = this.basis();

@@ -48,6 +48,13 @@ export class CharacterView {
     return this.gpu ? this.gpu.floorPoint(xPx, yPx) : this.view2d.floorPoint(xPx, yPx);
   }
 
+  /** The canvas pixel where world point `p` (metres, Z-up) is drawn, or null behind the camera. */
+  pixelOf(p: [number, number, number]): [number, number] | null {
+    if (!this.gpu) return this.view2d.pixelOf(p);
+    const [x, y] = this.gpu.project(new Float32Array(p));
+    return Number.isFinite(x) && Number.isFinite(y) ? [x, y] : null;
+  }
+
   /** The camera's forward direction on the floor, world xy. */
   forwardOnFloor(): [number, number] {
     return this.gpu ? this.gpu.forwardOnFloor() : this.view2d.forwardOnFloor();
