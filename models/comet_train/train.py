@@ -374,11 +374,12 @@ SKATE_TOLERANCE_M = 0.003
 """`lowest_foot_slide`'s free slide per frame: under half of NOTES.md's 0.667 cm, so the loss acts before FS counts."""
 
 
-def lowest_foot_slide(prev_pos: torch.Tensor, pos: torch.Tensor, soft_m: float = 0.01, flight_m: float = 0.05) -> torch.Tensor:
+def lowest_foot_slide(prev_pos: torch.Tensor, pos: torch.Tensor, soft_m: float = 0.01, flight_m: float = 0.15) -> torch.Tensor:
     """NOTES.md's foot skate as a loss, m²: the horizontal slide of the lowest foot joint from `prev_pos` to `pos`
     ([B,22,3], world) beyond `SKATE_TOLERANCE_M`, squared, mean over the batch. Which joint is lowest is a softmin
-    over heights (temperature `soft_m`) held fixed, so the gradient stops the slide rather than swapping the feet;
-    a lowest joint more than `flight_m` above the floor is in flight and pays less and less."""
+    over heights (temperature `soft_m`) held fixed, so the gradient stops the slide rather than swapping the feet.
+    A lowest joint more than `flight_m` above the floor is in flight and pays less and less: above the data's
+    highest lowest foot (12 cm at its 99.9th percentile), so lifting both feet off the floor is no way out."""
     h = pos[:, F.FOOT_JOINTS, 2].detach()
     weight = torch.softmax(-h / soft_m, -1) * torch.sigmoid((flight_m - h) / soft_m)
     step = pos[:, F.FOOT_JOINTS, :2] - prev_pos[:, F.FOOT_JOINTS, :2]

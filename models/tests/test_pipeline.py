@@ -752,10 +752,10 @@ def test_the_skate_loss_charges_a_sliding_lowest_foot_and_not_a_planted_or_lifte
     pos[0, 10, 0] = 0.0  # ...sample 0 keeps its left toes planted (the right toes slide with the body)
     pos[0, [8, 11], 2] += 0.1  # and lifts its right foot
     pos[1, [10, 11], 2] = 0.0  # sample 1 slides both toes along the floor
-    pos[2, [7, 8, 10, 11], 2] += 0.2  # sample 2 is in flight
+    pos[2, [7, 8, 10, 11], 2] += 0.3  # sample 2 is in flight
     per = [float(train.lowest_foot_slide(prev[i : i + 1], pos[i : i + 1])) for i in range(3)]
     slide = (0.02 - train.SKATE_TOLERANCE_M) ** 2
-    assert per[0] < 1e-4 * slide
+    assert per[0] < 1e-3 * slide
     assert per[1] == pytest.approx(slide, rel=0.01)  # a foot on the floor is 99 % "not in flight"
     assert per[2] < 1e-3 * slide
     # The gradient moves the sliding toes back, not up.
