@@ -374,14 +374,14 @@ SKATE_TOLERANCE_M = 0.003
 """`lowest_foot_slide`'s free slide per frame: under half of NOTES.md's 0.667 cm, so the loss acts before FS counts."""
 
 
-def lowest_foot_slide(prev_pos: torch.Tensor, pos: torch.Tensor, soft_m: float = 0.01, flight_m: float = 0.15) -> torch.Tensor:
+def lowest_foot_slide(prev_pos: torch.Tensor, pos: torch.Tensor, soft_m: float = 0.01) -> torch.Tensor:
     """NOTES.md's foot skate as a loss, m²: the horizontal slide of the lowest foot joint from `prev_pos` to `pos`
     ([B,22,3], world) beyond `SKATE_TOLERANCE_M`, squared, mean over the batch. Which joint is lowest is a softmin
     over heights (temperature `soft_m`) held fixed, so the gradient stops the slide rather than swapping the feet.
-    A lowest joint more than `flight_m` above the floor is in flight and pays less and less: above the data's
-    highest lowest foot (12 cm at its 99.9th percentile), so lifting both feet off the floor is no way out."""
+    The lowest foot pays at any height: with a flight phase exempt, the drift pool learned to float both feet
+    (its lowest foot 16 cm up within 40 iterations) rather than plant one."""
     h = pos[:, F.FOOT_JOINTS, 2].detach()
-    weight = torch.softmax(-h / soft_m, -1) * torch.sigmoid((flight_m - h) / soft_m)
+    weight = torch.softmax(-h / soft_m, -1)
     step = pos[:, F.FOOT_JOINTS, :2] - prev_pos[:, F.FOOT_JOINTS, :2]
     slide = torch.sqrt((step**2).sum(-1) + 1e-12)
     return (weight * torch.relu(slide - SKATE_TOLERANCE_M) ** 2).sum(-1).mean()

@@ -742,7 +742,7 @@ def test_the_naturalness_flags_train_and_log_the_contact_loss(tmp_path):
     assert all(torch.isfinite(v).all() for v in ck["model"].values())
 
 
-def test_the_skate_loss_charges_a_sliding_lowest_foot_and_not_a_planted_or_lifted_one():
+def test_the_skate_loss_charges_a_sliding_lowest_foot_at_any_height_and_not_a_planted_one():
     prev = torch.zeros(3, 22, 3)
     prev[:, :, 2] = 0.5  # everything but the feet far above the floor
     prev[:, [7, 8], 2] = 0.08  # ankles
@@ -752,12 +752,12 @@ def test_the_skate_loss_charges_a_sliding_lowest_foot_and_not_a_planted_or_lifte
     pos[0, 10, 0] = 0.0  # ...sample 0 keeps its left toes planted (the right toes slide with the body)
     pos[0, [8, 11], 2] += 0.1  # and lifts its right foot
     pos[1, [10, 11], 2] = 0.0  # sample 1 slides both toes along the floor
-    pos[2, [7, 8, 10, 11], 2] += 0.3  # sample 2 is in flight
+    pos[2, [7, 8, 10, 11], 2] += 0.3  # sample 2 floats both feet: no way out
     per = [float(train.lowest_foot_slide(prev[i : i + 1], pos[i : i + 1])) for i in range(3)]
     slide = (0.02 - train.SKATE_TOLERANCE_M) ** 2
     assert per[0] < 1e-3 * slide
-    assert per[1] == pytest.approx(slide, rel=0.01)  # a foot on the floor is 99 % "not in flight"
-    assert per[2] < 1e-3 * slide
+    assert per[1] == pytest.approx(slide, rel=1e-4)
+    assert per[2] == pytest.approx(slide, rel=1e-4)
     # The gradient moves the sliding toes back, not up.
     moved = pos[1:2].clone().requires_grad_(True)
     train.lowest_foot_slide(prev[1:2], moved).backward()
