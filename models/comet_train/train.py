@@ -214,7 +214,7 @@ def parse_args(argv=None):
         type=float,
         default=0.0,
         help="foot-skate loss (m²) in the rollouts and the drift pool: the lowest foot joint's slide per frame beyond "
-        "0.3 cm, squared (NOTES.md's FS as a loss, on the model's own motion, no labels needed)",
+        "0.3 cm, at most 1.5 cm, squared (NOTES.md's FS as a loss, on the model's own motion, no labels needed)",
     )
     p.add_argument(
         "--extreme-goal-frac",
@@ -372,19 +372,24 @@ def still_starts(ds, starts: np.ndarray, ends: np.ndarray, horizon: int = 60, st
 
 SKATE_TOLERANCE_M = 0.003
 """`lowest_foot_slide`'s free slide per frame: under half of NOTES.md's 0.667 cm, so the loss acts before FS counts."""
+SKATE_CAP_M = 0.015
+"""…and the most a frame's excess slide counts: beyond 1.8 cm a frame (0.54 m/s) the lowest joint is a foot
+swinging or the lowest joint passing from one foot to the other, which the data does too (uncapped, the data's
+own loss is 2.5 cm RMS, as large as the model's; capped, 0.37 cm)."""
 
 
 def lowest_foot_slide(prev_pos: torch.Tensor, pos: torch.Tensor, soft_m: float = 0.01) -> torch.Tensor:
     """NOTES.md's foot skate as a loss, m²: the horizontal slide of the lowest foot joint from `prev_pos` to `pos`
-    ([B,22,3], world) beyond `SKATE_TOLERANCE_M`, squared, mean over the batch. Which joint is lowest is a softmin
-    over heights (temperature `soft_m`) held fixed, so the gradient stops the slide rather than swapping the feet.
-    The lowest foot pays at any height: with a flight phase exempt, the drift pool learned to float both feet
-    (its lowest foot 16 cm up within 40 iterations) rather than plant one."""
+    ([B,22,3], world) beyond `SKATE_TOLERANCE_M`, at most `SKATE_CAP_M`, squared, mean over the batch. Which joint
+    is lowest is a softmin over heights (temperature `soft_m`) held fixed, so the gradient stops the slide rather
+    than swapping the feet. The lowest foot pays at any height: with a flight phase exempt, the drift pool learned
+    to float both feet (its lowest foot 16 cm up within 40 iterations) rather than plant one."""
     h = pos[:, F.FOOT_JOINTS, 2].detach()
     weight = torch.softmax(-h / soft_m, -1)
     step = pos[:, F.FOOT_JOINTS, :2] - prev_pos[:, F.FOOT_JOINTS, :2]
     slide = torch.sqrt((step**2).sum(-1) + 1e-12)
-    return (weight * torch.relu(slide - SKATE_TOLERANCE_M) ** 2).sum(-1).mean()
+    excess = torch.clamp(torch.relu(slide - SKATE_TOLERANCE_M), max=SKATE_CAP_M)
+    return (weight * excess**2).sum(-1).mean()
 
 
 def under_floor(pos: torch.Tensor) -> torch.Tensor:

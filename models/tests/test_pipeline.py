@@ -748,13 +748,13 @@ def test_the_skate_loss_charges_a_sliding_lowest_foot_at_any_height_and_not_a_pl
     prev[:, [7, 8], 2] = 0.08  # ankles
     prev[:, [10, 11], 2] = 0.0  # toes on the floor
     pos = prev.clone()
-    pos[:, :, 0] += 0.02  # the body moves 2 cm forward...
+    pos[:, :, 0] += 0.012  # the body moves 1.2 cm forward...
     pos[0, 10, 0] = 0.0  # ...sample 0 keeps its left toes planted (the right toes slide with the body)
     pos[0, [8, 11], 2] += 0.1  # and lifts its right foot
     pos[1, [10, 11], 2] = 0.0  # sample 1 slides both toes along the floor
     pos[2, [7, 8, 10, 11], 2] += 0.3  # sample 2 floats both feet: no way out
     per = [float(train.lowest_foot_slide(prev[i : i + 1], pos[i : i + 1])) for i in range(3)]
-    slide = (0.02 - train.SKATE_TOLERANCE_M) ** 2
+    slide = (0.012 - train.SKATE_TOLERANCE_M) ** 2
     assert per[0] < 1e-3 * slide
     assert per[1] == pytest.approx(slide, rel=1e-4)
     assert per[2] == pytest.approx(slide, rel=1e-4)
@@ -762,6 +762,13 @@ def test_the_skate_loss_charges_a_sliding_lowest_foot_at_any_height_and_not_a_pl
     moved = pos[1:2].clone().requires_grad_(True)
     train.lowest_foot_slide(prev[1:2], moved).backward()
     assert moved.grad[0, 10, 0] > 0 and moved.grad[0, 10, 2] == 0
+    # A swing (5 cm a frame) pays the cap and no gradient: the data's feet do that too.
+    swing = pos[1:2].clone()
+    swing[0, [7, 8, 10, 11], 0] = 0.05
+    swing.requires_grad_(True)
+    assert float(train.lowest_foot_slide(prev[1:2], swing)) == pytest.approx(train.SKATE_CAP_M**2, rel=1e-3)
+    train.lowest_foot_slide(prev[1:2], swing).backward()
+    assert swing.grad.abs().max() == 0
 
 
 def test_the_skate_loss_trains_in_the_rollouts_and_the_drift_pool(tmp_path, capsys):
