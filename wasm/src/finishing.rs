@@ -19,7 +19,10 @@ pub struct FinishingConfig {
     pub enabled: bool,
     pub foot_locking: bool,
     pub reach: bool,
-    /// A locked foot lets go once the model's foot has moved this far from the lock (horizontally).
+    /// A locked foot lets go once the model's foot has moved this far from the lock (horizontally). The model's
+    /// planted feet slide far: 0.35 m rather than 0.25 took foot skate at walking speed from 6.5 to 4.5 % and
+    /// from 7.2 to 6.1 %, and the touches held from 93 to 96 % and 97 to 98 % (two seeds of the naturalness
+    /// report on the committed model).
     pub unlock_radius_m: f32,
     /// Frames over which a lock, a release or a reach blends in or out.
     pub blend_frames: f32,
@@ -35,7 +38,7 @@ impl Default for FinishingConfig {
             enabled: true,
             foot_locking: true,
             reach: true,
-            unlock_radius_m: 0.25,
+            unlock_radius_m: 0.35,
             blend_frames: 5.0,
             reach_start_m: 0.35,
             reach_full_m: 0.05,
