@@ -84,8 +84,9 @@ def rollout(
 class Feedback:
     """Reference-Guided Feedback (Algorithm 1, lines 6-13): f = p[0:133] is pulled toward the mean of the
     Mahalanobis-nearest GMM component, f += alpha (mu_k* - f); stops for good once the pelvis XY is within
-    `stop_m` of the mean XY of the active goals. The correction is added to δ's f channels and the update re-run
-    from the previous state (so velocities stay relative to the previous frame)."""
+    `stop_m` of the mean XY of the active goals, and a row without goals is not pulled (the runtime's
+    `feedback.rs`: a walking prior only walks a goal-free character off). The correction is added to δ's f
+    channels and the update re-run from the previous state (so velocities stay relative to the previous frame)."""
 
     def __init__(self, gmm: dict, alpha: float = 0.01, stop_m: float = 1.0, dtype=torch.float64, device=None):
         self.means = torch.tensor(gmm["means"], dtype=torch.float64)
@@ -106,12 +107,13 @@ class Feedback:
     def correct(self, delta, next_pose, next_root, goals, goal_mask, active):
         f = next_pose[:, : F.RGF_DIM].to(self.means.dtype)
         nearest = self.distances2(next_pose).argmin(-1)
-        corr = (self.alpha * (self.means[nearest] - f)).float() * active[:, None].float()
+        m = goal_mask.float()
+        count = m.sum(-1)
+        pulled = active & (count > 0)
+        corr = (self.alpha * (self.means[nearest] - f)).float() * pulled[:, None].float()
         delta = delta.clone()
         delta[:, F.DELTA_HEIGHT] += corr[:, 0]
         delta[:, F.DELTA_ROT6D :] += corr[:, 1:]
-        m = goal_mask.float()
-        count = m.sum(-1)
         mean_xy = (goals[..., :2] * m[..., None]).sum(-2) / count.clamp_min(1.0)[:, None]
         near = (count > 0) & (torch.linalg.vector_norm(next_root[:, :2] - mean_xy, dim=-1) < self.stop_m)
         return delta, active & ~near

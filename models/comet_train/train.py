@@ -140,10 +140,16 @@ def parse_args(argv=None):
         default=None,
         metavar="GMM_JSON",
         help="run a share (--drift-rgf-frac) of the drift pool with Reference-Guided Feedback toward this GMM "
-        "(alpha 0.01, off within 1 m of the goal, as the runtime), so the losses see the states the default "
-        "runtime reaches",
+        "(--drift-rgf-alpha, off within 1 m of the goal and without goals, as the runtime), so the losses see the "
+        "states the runtime reaches",
     )
     p.add_argument("--drift-rgf-frac", type=float, default=0.5, help="share of the drift pool run with --drift-rgf")
+    p.add_argument(
+        "--drift-rgf-alpha",
+        type=float,
+        default=0.01,
+        help="--drift-rgf's alpha (the paper's 0.01; the page runs 0.1)",
+    )
     p.add_argument(
         "--w-manifold",
         type=float,
@@ -790,7 +796,11 @@ def train(args) -> dict:
         bounds = ground_bounds(ds, np.random.default_rng(7), joint_quantile=getattr(args, "joint_quantile", 0.001))
         rows = torch.from_numpy(starts[rng.integers(0, len(starts), size=args.drift_pool)]).to(device)
         rgf_path = getattr(args, "drift_rgf", None)
-        feedback = Feedback(json.loads(Path(rgf_path).read_text()), dtype=torch.float32, device=device) if rgf_path else None
+        feedback = (
+            Feedback(json.loads(Path(rgf_path).read_text()), alpha=getattr(args, "drift_rgf_alpha", 0.01), dtype=torch.float32, device=device)
+            if rgf_path
+            else None
+        )
         goal_frac = getattr(args, "drift_goal_frac", 0.0)
         rgf_frac = getattr(args, "drift_rgf_frac", 0.5) if feedback else 0.0
         pool, how = restore_pool(DriftPool.start(ds, rows, goal_frac, rng, rgf_frac), saved_pool, goal_frac, rgf_frac)

@@ -113,23 +113,25 @@ def test_evaluation_and_gmm_run(trained, tmp_path):
     assert abs(sum(g["weights"]) - 1) < 1e-5
 
 
-def test_feedback_pulls_f_toward_the_nearest_mean_and_stops_near_the_goal():
+def test_feedback_pulls_f_toward_the_nearest_mean_stops_near_the_goal_and_leaves_a_goal_free_row():
     from comet_train import features as F
     from comet_train.rollout import Feedback
 
     eye = np.eye(133).tolist()
     gmm_dict = {"means": [[0.0] * 133, [5.0] * 133], "covariances": [eye, eye]}
     rgf = Feedback(gmm_dict, alpha=0.1, stop_m=1.0)
-    pose = torch.zeros(2, F.POSE_DIM)
+    pose = torch.zeros(3, F.POSE_DIM)
     pose[:, : F.RGF_DIM] = 1.0  # nearer the zero mean
-    root = torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
-    goals = torch.zeros(2, 6, 3)
+    root = torch.zeros(3, 3)
+    goals = torch.zeros(3, 6, 3)
+    goals[0, 0, 0] = 3.0  # sample 0: a far goal
     goals[1, 0, 0] = 0.5  # sample 1: the goal is within the stop distance
-    mask = torch.tensor([[0.0] * 6, [1.0, 0, 0, 0, 0, 0]])
-    delta, active = rgf.correct(torch.zeros(2, F.DELTA_DIM), pose, root, goals, mask, torch.ones(2, dtype=torch.bool))
-    assert torch.allclose(delta[:, F.DELTA_HEIGHT], torch.full((2,), -0.1))
-    assert torch.allclose(delta[:, F.DELTA_ROT6D :], torch.full((2, 132), -0.1))
-    assert active.tolist() == [True, False]
+    mask = torch.tensor([[1.0, 0, 0, 0, 0, 0], [1.0, 0, 0, 0, 0, 0], [0.0] * 6])  # sample 2: no goal
+    delta, active = rgf.correct(torch.zeros(3, F.DELTA_DIM), pose, root, goals, mask, torch.ones(3, dtype=torch.bool))
+    assert torch.allclose(delta[:, F.DELTA_HEIGHT], torch.tensor([-0.1, -0.1, 0.0]))
+    assert torch.allclose(delta[:2, F.DELTA_ROT6D :], torch.full((2, 132), -0.1))
+    assert torch.equal(delta[2], torch.zeros(F.DELTA_DIM)), "a goal-free row is not pulled (feedback.rs)"
+    assert active.tolist() == [True, False, True]
 
 
 def test_constant_delta_channels_stay_at_their_mean(trained):
@@ -419,7 +421,9 @@ def test_the_drift_pool_runs_its_rgf_share_with_feedback(trained, tmp_path):
     bounds = {"foot": (0.0, 0.2), "pelvis": (0.5, 1.2)}
     path = _gmm_json(tmp_path, ds)
     fb = Feedback(json.loads(path.read_text()), alpha=0.5, dtype=torch.float32)
-    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:6]), 0.0, np.random.default_rng(0), rgf_frac=0.5)
+    # Every row carries a goal: without one the feedback does not pull.
+    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:6]), 1.0, np.random.default_rng(0), rgf_frac=0.5)
+    pool = train.new_goals(pool, np.random.default_rng(1), 120.0)
     assert 0 < int(pool.rgf.sum()) < 6
     _, plain = train.drift_losses(model, ds, pool, args, torch.Generator().manual_seed(0), bounds)
     _, fed = train.drift_losses(model, ds, pool, args, torch.Generator().manual_seed(0), bounds, fb)
@@ -427,7 +431,8 @@ def test_the_drift_pool_runs_its_rgf_share_with_feedback(trained, tmp_path):
     assert torch.equal(moved, pool.rgf), "feedback changes exactly the rgf share"
     # And through the trainer's options.
     out = tmp_path / "rgf"
-    extra = ["--drift-pool", "8", "--drift-steps", "2", "--drift-goal-frac", "0.5", "--drift-rgf", str(path), "--w-progress", "1"]
+    extra = ["--drift-pool", "8", "--drift-steps", "2", "--drift-goal-frac", "0.5", "--drift-rgf", str(path), "--w-progress", "1",
+             "--drift-rgf-alpha", "0.1"]  # fmt: skip
     state = train.train(train.parse_args(["--data", str(data), "--out", str(out), "--max-iters", "2", *extra, *SMALL]))
     assert state["iter"] == 2
 
@@ -443,7 +448,9 @@ def test_the_ground_loss_weighs_the_share_without_feedback_by_w_ground_free(trai
     # Bounds no pose of the fixture meets, so every rollout pays the ground loss.
     bounds = {"foot": (5.0, 6.0), "pelvis": (5.0, 6.0)}
     fb = Feedback(json.loads(_gmm_json(tmp_path, ds).read_text()), dtype=torch.float32)
-    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:6]), 0.0, np.random.default_rng(0), rgf_frac=0.5)
+    # Every row carries a goal: without one the feedback does not pull.
+    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:6]), 1.0, np.random.default_rng(0), rgf_frac=0.5)
+    pool = train.new_goals(pool, np.random.default_rng(1), 120.0)
     free = ~pool.rgf
     assert 0 < int(free.sum()) < 6
 
