@@ -22,7 +22,9 @@ pub struct FinishingConfig {
     /// A locked foot lets go once the model's foot has moved this far from the lock (horizontally). The model's
     /// planted feet slide far: 0.35 m rather than 0.25 took foot skate at walking speed from 6.5 to 4.5 % and
     /// from 7.2 to 6.1 %, and the touches held from 93 to 96 % and 97 to 98 % (two seeds of the naturalness
-    /// report on the committed model).
+    /// report on the committed model). The price: the pelvis drops more to keep the longer locks (head 1.28 →
+    /// 1.26 m, knees 43 → 45°; the data: 1.32 m, 38°). Releasing a lock that needs more than 2–5 cm of drop
+    /// instead gave 23–37 % foot skate.
     pub unlock_radius_m: f32,
     /// Frames over which a lock, a release or a reach blends in or out.
     pub blend_frames: f32,
