@@ -1,7 +1,7 @@
 """Trainer throughput on this machine: transitions per second of whole training iterations (rollout, drift pool,
 backward, Adam), run through `comet_train.train` itself on a real dataset, for the committed recipe's stages.
 
-    models/.venv/bin/python bench/train-iteration.py --data DATA [--recipe rollout|pool] [--iters 6] [--threads 1]
+    models/.venv/bin/python bench/train-iteration.py --data DATA [--recipe rollout|pool] [--iters 6] [--threads 1] [--batch 512]
     models/.venv/bin/torchrun --nproc-per-node 2 bench/train-iteration.py --data DATA --out DIR [...]  # 2 processes
 
 `rollout` is a stage without the drift pool (batch 512, 20-step free-running rollouts, 75 % prior z, contact and
@@ -42,12 +42,14 @@ def main():
     p.add_argument("--recipe", choices=("rollout", "pool"), default="rollout")
     p.add_argument("--iters", type=int, default=6, help="iterations timed after the first")
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--batch", type=int, default=512, help="rollouts per iteration (the recipe's 512)")
     p.add_argument("--out", help="checkpoint folder (default: a temporary one; under torchrun, one folder for all)")
     a = p.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         out = a.out or tmp
         argv = ["--data", a.data, "--out", out, "--threads", str(a.threads), "--max-iters", str(a.iters + 1),
-                "--log-every", "1", "--epochs", "1000", *ROLLOUT, *(POOL if a.recipe == "pool" else [])]  # fmt: skip
+                "--log-every", "1", "--epochs", "1000", *ROLLOUT, *(POOL if a.recipe == "pool" else []),
+                "--batch", str(a.batch)]  # fmt: skip
         log = io.StringIO()
         with contextlib.redirect_stdout(log):
             trainer.train(trainer.parse_args(argv))
@@ -55,6 +57,7 @@ def main():
     result = {
         "recipe": a.recipe,
         "threads": a.threads,
+        "batch": a.batch,
         "processes": int(os.environ.get("WORLD_SIZE", "1")),
         "iterations": len(rates),
         "transitions_per_s_median": statistics.median(rates) if rates else None,
