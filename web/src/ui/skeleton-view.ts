@@ -134,16 +134,12 @@ export class SkeletonView {
     return { eye, f, r, u, focal };
   }
 
-  private project(p: V3, b = this.basis()): [number, number] | null {
+  /** The canvas pixel where world point `p` is drawn, or null behind the camera. */
+  project(p: V3, b = this.basis()): [number, number] | null {
     const v: V3 = [p[0] - b.eye[0], p[1] - b.eye[1], p[2] - b.eye[2]];
     const z = dot(v, b.f);
     if (z < NEAR_M) return null;
     return [this.canvas.width / 2 + (b.focal * dot(v, b.r)) / z, this.canvas.height / 2 - (b.focal * dot(v, b.u)) / z];
-  }
-
-  /** The canvas pixel where world point `p` is drawn, or null behind the camera. */
-  pixelOf(p: V3): [number, number] | null {
-    return this.project(p);
   }
 
   /** The floor point (z = 0) under a canvas pixel, or null above the horizon. */

@@ -50,7 +50,7 @@ export class CharacterView {
 
   /** The canvas pixel where world point `p` (metres, Z-up) is drawn, or null behind the camera. */
   pixelOf(p: [number, number, number]): [number, number] | null {
-    if (!this.gpu) return this.view2d.pixelOf(p);
+    if (!this.gpu) return this.view2d.project(p);
     const [x, y] = this.gpu.project(new Float32Array(p));
     return Number.isFinite(x) && Number.isFinite(y) ? [x, y] : null;
   }
