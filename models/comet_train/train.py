@@ -388,8 +388,7 @@ def lowest_foot_slide(prev_pos: torch.Tensor, pos: torch.Tensor, soft_m: float =
     """NOTES.md's foot skate as a loss, m²: the horizontal slide of the lowest foot joint from `prev_pos` to `pos`
     ([B,22,3], world) beyond `SKATE_TOLERANCE_M`, at most `SKATE_CAP_M`, squared, mean over the batch. Which joint
     is lowest is a softmin over heights (temperature `soft_m`) held fixed, so the gradient stops the slide rather
-    than swapping the feet. The lowest foot pays at any height: with a flight phase exempt, the drift pool learned
-    to float both feet (its lowest foot 16 cm up within 40 iterations) rather than plant one."""
+    than swapping the feet. The lowest foot pays at any height, so lifting both feet is no way out of it."""
     h = pos[:, F.FOOT_JOINTS, 2].detach()
     weight = torch.softmax(-h / soft_m, -1)
     step = pos[:, F.FOOT_JOINTS, :2] - prev_pos[:, F.FOOT_JOINTS, :2]
