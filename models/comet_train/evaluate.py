@@ -1,4 +1,5 @@
-"""Evaluation of a trained model: a long goal-free rollout (stability) and pelvis goal reaching (3 m, 8 s)."""
+"""Evaluation of a trained model: a long goal-free rollout (stability), pelvis goal reaching (3 m, 8 s) and the
+foot skate of one decoder step from the data's walking poses."""
 
 import argparse
 import json
@@ -11,6 +12,7 @@ import torch
 from . import features as F
 from .data import Dataset
 from .export import load_model
+from .foot_skate import one_step_foot_skate, walking_rows
 from .rollout import Feedback, rollout
 from .verify import held_out_start
 
@@ -127,6 +129,7 @@ def main(argv=None):
         "initial_row": row,
         "free_rollout": free_rollout(model.decoder, ds, row, a.seconds, a.free_trials, a.seed),
         "pelvis_goal": goal_reaching(model.decoder, ds, row, a.goal_trials, a.seed),
+        "one_step_foot_skate": one_step_foot_skate(model.decoder, ds, walking_rows(ds, "test"), a.seed),
     }
     guidance = tuple(a.guidance)
     if any(guidance):

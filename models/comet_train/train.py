@@ -22,6 +22,7 @@ import torch
 from . import features as F
 from .data import FEET, Dataset, sample_goals
 from .distributed import Ranks, autocast_bf16, uses_bf16
+from .foot_skate import one_step_foot_skate, walking_rows
 from .model import DEFAULT_CONFIG, Comet, parameter_count
 from .rollout import Feedback, guided
 
@@ -703,24 +704,31 @@ def validation_subset(ds, args, device) -> tuple:
         vs, ve = ds.starts("train", args.steps)
     pick = vrng.choice(len(vs), size=min(args.val_samples, len(vs)), replace=False)
     vg, vm = sample_goals(ds, vs[pick], ve[pick], args.steps, vrng, {})
-    return torch.from_numpy(vs[pick]).to(device), vg, vm
+    split = "val" if len(ds.starts("val", 1)[0]) else "train"
+    walking = walking_rows(ds, split, samples=args.val_samples).to(device)
+    return torch.from_numpy(vs[pick]).to(device), vg, vm, walking
 
 
 def validate(model, ds, val, args, gen):
-    """Teacher-forced reconstruction/KL and the free-running position error (prior z) on a fixed val subset."""
-    start, goals, goal_mask = val
+    """Teacher-forced reconstruction/KL and the free-running position error (prior z) on a fixed val subset, and
+    the foot skate of one step from its walking poses (`foot_skate.one_step_foot_skate`, prior z)."""
+    start, goals, goal_mask, walking = val
     model.eval()
     with torch.no_grad():
         tf = rollout_losses(model, ds, start, goals, goal_mask, args.steps, 0.0, args, gen)
         ar = rollout_losses(model, ds, start, goals, goal_mask, args.steps, 1.0, args, gen, prior_z=True)
+        skate = one_step_foot_skate(model.decoder, ds, walking)
     model.train()
-    return {
+    record = {
         "val_rec": float(tf["rec"]),
         "val_kl": float(tf["kl"]),
         "val_pos_cm": 100.0 * math.sqrt(float(tf["pos"])),
         "val_ar_rec": float(ar["rec"]),
         "val_ar_pos_cm": 100.0 * math.sqrt(float(ar["pos"])),
     }
+    if skate["rows"]:
+        record["val_one_step_foot_skate"] = skate["prior_z"]
+    return record
 
 
 def save_checkpoint(out: Path, model, opt, state, args, pool: dict | None = None):

@@ -600,7 +600,7 @@ def test_average_takes_the_mean_of_the_snapshots_in_the_window(trained, tmp_path
     # With the data, the averaged weights are validated themselves, and the export reports that.
     average.main(["--run", str(run), "--from-minutes", "0", "--to-minutes", "1e9", "--out", str(out), "--data", str(data)])
     own = torch.load(out, weights_only=False)["state"]["averaged_validation"]
-    assert {"val_rec", "val_kl", "val_pos_cm", "val_ar_rec", "val_ar_pos_cm"} == set(own)
+    assert {"val_rec", "val_kl", "val_pos_cm", "val_ar_rec", "val_ar_pos_cm", "val_one_step_foot_skate"} == set(own)
     assert all(np.isfinite(v) for v in own.values())
     # Not the last snapshot's numbers copied over: the mean's weights score differently.
     assert own["val_rec"] != cks[-1]["state"]["history"][-1]["val_rec"]
@@ -815,3 +815,44 @@ def test_wrist_goals_at_the_window_extremes_and_no_goal_only_when_standing(tmp_p
     _, free = sample_goals(ds, starts[idx], ends[idx], 4, rng, {"no_goal_p": 1.0, "stand_when_free": True})
     moving = [np.linalg.norm(ds.positions[starts[i] : ends[i], 0, :2].numpy() - ds.positions[starts[i], 0, :2].numpy(), axis=-1).max() > 0.25 for i in idx]
     assert (free[:, 0].numpy() > 0).tolist() == moving
+
+
+def test_one_step_foot_skate_is_the_datas_for_an_exact_decoder_and_counts_a_sliding_one(trained):
+    from comet_train import foot_skate
+
+    data, _, _ = trained
+    ds = verify.Dataset(data)
+    rows = foot_skate.walking_rows(ds, "train", band=(0.0, math.inf))
+    assert len(rows) > 0
+
+    class DataDelta(torch.nn.Module):
+        """Returns the data's own δ at `rows` (standardised), its root step pushed forward by `push_m`."""
+
+        def __init__(self, push_m):
+            super().__init__()
+            self.z_embed = torch.nn.Linear(64, 64)
+            self.push_m = push_m
+
+        def forward(self, pose_s, tokens, mask, z):
+            delta = ds.deltas[rows].clone()
+            delta[:, 0] += self.push_m
+            return ds.stats.delta(delta)
+
+    exact = foot_skate.one_step_foot_skate(DataDelta(0.0), ds, rows)
+    assert exact["rows"] == len(rows)
+    assert abs(exact["prior_z"] - exact["data"]) <= 1.0 / len(rows) and exact["zero_z"] == exact["prior_z"]
+    assert exact["prior_z_foot_error_cm_mean"] < 0.01
+    pushed = foot_skate.one_step_foot_skate(DataDelta(0.5), ds, rows)
+    assert pushed["prior_z"] == 1.0 and pushed["prior_z_foot_error_cm_mean"] > 40.0
+    none = foot_skate.walking_rows(ds, "train", band=(1e6, math.inf))
+    assert len(none) == 0 and foot_skate.one_step_foot_skate(DataDelta(0.0), ds, none) == {"rows": 0}
+
+
+def test_report_prints_the_one_step_foot_skate_where_the_log_has_it():
+    from comet_train import report
+
+    old = {"epoch": 1.0, "minutes": 2.0, "p_ar": 0.5, "val_rec": 0.4, "val_kl": 3.0, "val_pos_cm": 1.0,
+           "val_ar_rec": 0.5, "val_ar_pos_cm": 6.0}  # fmt: skip
+    rows = report.table([old, old | {"val_one_step_foot_skate": 0.393}]).splitlines()
+    assert rows[0].count("|") == rows[2].count("|") == rows[3].count("|") == 10
+    assert rows[2].endswith("| – |") and rows[3].endswith("| 39.3 |")
