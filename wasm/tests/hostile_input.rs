@@ -318,6 +318,23 @@ fn generate_refuses_extreme_and_non_finite_flags() {
     assert!(!ok && stderr.contains("deadline"), "{stderr}");
 }
 
+/// `eval`'s finishing flags are checked before the model or the data load; each message names the flag.
+#[test]
+fn eval_refuses_out_of_range_finishing_flags() {
+    for (flag, value) in [
+        ("--unlock-radius", "NaN"),
+        ("--unlock-radius", "0"),
+        ("--unlock-radius", "-1"),
+        ("--blend-frames", "inf"),
+        ("--blend-frames", "0.5"),
+    ] {
+        let (ok, stderr) =
+            comet(&["eval", "--protocol", "naturalness", "--data", "/nonexistent", &format!("{flag}={value}")]);
+        assert!(!ok, "{flag} {value}: succeeded");
+        assert!(stderr.starts_with(&format!("error: {flag}:")), "{flag} {value}: {stderr}");
+    }
+}
+
 /// Case 7: the up axis and the units come from the body (hips, spine, legs), not from End Sites, and
 /// `bvh-info` says how sure it is.
 #[test]

@@ -13,6 +13,7 @@ use comet::eval::reference::{self, ReferenceOptions, RgfChoice};
 use comet::eval::report::{self, ModelInfo, Report};
 use comet::eval::{self, sha256, Request};
 use comet::feedback::FeedbackConfig;
+use comet::finishing::FinishingConfig;
 use comet::skeleton::CONTROLLABLE_JOINTS;
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -129,6 +130,18 @@ pub struct EvalArgs {
     /// model (foot locking, body placement and reach IK), instead of the model alone.
     #[arg(long)]
     finish: bool,
+    /// Finishing pass: a locked foot lets go once the model's foot is this far from its lock, metres.
+    #[arg(long, default_value_t = FinishingConfig::default().unlock_radius_m)]
+    unlock_radius: f32,
+    /// Finishing pass: frames over which a lock, a release or a reach blends in or out.
+    #[arg(long, default_value_t = FinishingConfig::default().blend_frames)]
+    blend_frames: f32,
+    /// Finishing pass without foot locking (reach and standing still only).
+    #[arg(long)]
+    no_foot_locking: bool,
+    /// Finishing pass without the hands' and feet's reach toward their goals.
+    #[arg(long)]
+    no_reach: bool,
     /// Style: how the style mixture is made (adapt = MAP adaptation of the walk mixture; diagonal, short-clip =
     /// EM from scratch).
     #[arg(long, default_value = "adapt")]
@@ -264,6 +277,17 @@ fn walking_reference(
 
 /// The feedback settings of the flags, with `default_alpha` where `--alpha` is not given. `--rgf off` disables
 /// the feedback altogether (the in-betweening keyframe pull too).
+/// The finishing pass's settings from the flags (the defaults are the page's).
+fn finishing_config(args: &EvalArgs) -> FinishingConfig {
+    FinishingConfig {
+        unlock_radius_m: args.unlock_radius,
+        blend_frames: args.blend_frames,
+        foot_locking: !args.no_foot_locking,
+        reach: !args.no_reach,
+        ..FinishingConfig::default()
+    }
+}
+
 fn feedback_config(args: &EvalArgs, default_alpha: f32) -> FeedbackConfig {
     let mut feedback = FeedbackConfig { alpha: args.alpha.unwrap_or(default_alpha), ..FeedbackConfig::default() };
     if let Some(d) = args.d_goal {
@@ -273,7 +297,19 @@ fn feedback_config(args: &EvalArgs, default_alpha: f32) -> FeedbackConfig {
     feedback
 }
 
+/// The finishing flags' bounds, checked before anything loads.
+fn check_finishing_flags(args: &EvalArgs) -> Result<(), String> {
+    if !(args.unlock_radius.is_finite() && args.unlock_radius > 0.0 && args.unlock_radius <= 5.0) {
+        return Err(format!("--unlock-radius: {} is not a distance in (0, 5] metres", args.unlock_radius));
+    }
+    if !(args.blend_frames.is_finite() && (1.0..=300.0).contains(&args.blend_frames)) {
+        return Err(format!("--blend-frames: {} is not a frame count in [1, 300]", args.blend_frames));
+    }
+    Ok(())
+}
+
 pub fn run(args: EvalArgs) -> Result<(), String> {
+    check_finishing_flags(&args)?;
     if !args.merge.is_empty() {
         let reports = args.merge.iter().map(|p| read_report(p)).collect::<Result<Vec<_>, _>>()?;
         let merged =
@@ -368,7 +404,7 @@ pub fn run(args: EvalArgs) -> Result<(), String> {
         threads,
         shard,
         dump_dir: args.dump.clone(),
-        finishing: args.finish.then(comet::finishing::FinishingConfig::default),
+        finishing: args.finish.then(|| finishing_config(&args)),
         commit: commit_hash(),
     };
     eprintln!(
@@ -472,7 +508,7 @@ fn run_naturalness(args: &EvalArgs) -> Result<(), String> {
         data_clips.as_ref(),
         &settings,
         labels,
-        (!args.no_finish).then(comet::finishing::FinishingConfig::default),
+        (!args.no_finish).then(|| finishing_config(args)),
     );
     write_reports(args, &report, &naturalness::markdown(&report))?;
     if report.recovered_steps > 0 {
@@ -572,9 +608,7 @@ fn run_style(args: &EvalArgs) -> Result<(), String> {
         settings.walk_feedback.stop_distance_m = d;
     }
     settings.style_feedback.hold_near_goals = args.style_everywhere == OnOff::On;
-    if args.no_finish {
-        settings.finishing = None;
-    }
+    settings.finishing = (!args.no_finish).then(|| finishing_config(args));
     let engine_config = EngineConfig {
         seed: args.seed,
         feedback: settings.walk_feedback,
