@@ -19,7 +19,8 @@ def walking_rows(ds, split: str, samples: int = 4096, seed: int = 0, band=WALKIN
     at a speed within `band` (m/s) from the row to the next."""
     starts, _ = ds.starts(split, 1)
     rows = torch.from_numpy(starts)
-    speed = torch.linalg.vector_norm(ds.positions[rows + 1, 0, :2] - ds.positions[rows, 0, :2], dim=-1) * 30.0
+    step = ds.positions[rows + 1, 0, :2].cpu() - ds.positions[rows, 0, :2].cpu()
+    speed = torch.linalg.vector_norm(step, dim=-1) * 30.0
     rows = rows[(speed >= band[0]) & (speed < band[1])]
     if len(rows) > samples:
         pick = np.random.default_rng(seed).choice(len(rows), size=samples, replace=False)
@@ -45,7 +46,8 @@ def one_step_foot_skate(decoder, ds, rows: torch.Tensor, seed: int = 0) -> dict:
         return {"rows": 0}
     st = ds.stats
     pose, root, here, there = ds.poses[rows], ds.roots[rows], ds.positions[rows], ds.positions[rows + 1]
-    tokens, mask = F.intention(here, root, torch.zeros(len(rows), 6, 3), torch.zeros(len(rows), 6))
+    no_goals = torch.zeros(len(rows), 6, 3, device=pose.device)
+    tokens, mask = F.intention(here, root, no_goals, torch.zeros(len(rows), 6, device=pose.device))
     gen = torch.Generator(device=pose.device).manual_seed(seed)
     data_share, data_cm = lowest_foot_skate(here, there)
     out = {"rows": int(len(rows)), "data": data_share, "data_slide_cm_median": data_cm}
