@@ -697,14 +697,16 @@ def refresh_pool(
 
 def validation_subset(ds, args, device) -> tuple:
     """The fixed validation windows and their goals (seeded apart from training, so every run and
-    `comet_train.average` score the same subset): starts, goals, goal mask."""
+    `comet_train.average` score the same subset): starts, goals, goal mask, and the split's walking rows for the
+    one-step foot skate."""
     vrng = np.random.default_rng(12345)
-    vs, ve = ds.starts("val", args.steps)
+    split = "val"
+    vs, ve = ds.starts(split, args.steps)
     if len(vs) == 0:
-        vs, ve = ds.starts("train", args.steps)
+        split = "train"
+        vs, ve = ds.starts(split, args.steps)
     pick = vrng.choice(len(vs), size=min(args.val_samples, len(vs)), replace=False)
     vg, vm = sample_goals(ds, vs[pick], ve[pick], args.steps, vrng, {})
-    split = "val" if len(ds.starts("val", 1)[0]) else "train"
     walking = walking_rows(ds, split, samples=args.val_samples).to(device)
     return torch.from_numpy(vs[pick]).to(device), vg, vm, walking
 

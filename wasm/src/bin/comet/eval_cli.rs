@@ -277,6 +277,15 @@ fn walking_reference(
 
 /// The feedback settings of the flags, with `default_alpha` where `--alpha` is not given. `--rgf off` disables
 /// the feedback altogether (the in-betweening keyframe pull too).
+fn feedback_config(args: &EvalArgs, default_alpha: f32) -> FeedbackConfig {
+    let mut feedback = FeedbackConfig { alpha: args.alpha.unwrap_or(default_alpha), ..FeedbackConfig::default() };
+    if let Some(d) = args.d_goal {
+        feedback.stop_distance_m = d;
+    }
+    feedback.enabled = args.rgf == OnOff::On;
+    feedback
+}
+
 /// The finishing pass's settings from the flags (the defaults are the page's).
 fn finishing_config(args: &EvalArgs) -> FinishingConfig {
     FinishingConfig {
@@ -286,15 +295,6 @@ fn finishing_config(args: &EvalArgs) -> FinishingConfig {
         reach: !args.no_reach,
         ..FinishingConfig::default()
     }
-}
-
-fn feedback_config(args: &EvalArgs, default_alpha: f32) -> FeedbackConfig {
-    let mut feedback = FeedbackConfig { alpha: args.alpha.unwrap_or(default_alpha), ..FeedbackConfig::default() };
-    if let Some(d) = args.d_goal {
-        feedback.stop_distance_m = d;
-    }
-    feedback.enabled = args.rgf == OnOff::On;
-    feedback
 }
 
 /// The finishing flags' bounds, checked before anything loads.
