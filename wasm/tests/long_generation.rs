@@ -81,6 +81,8 @@ struct Run {
     recovered_steps: u64,
     /// Frames whose body leaves the heights a standing or walking person reaches (see [`off_body`]).
     off_body_share: f64,
+    /// Grounded share of each minute, so a late collapse shows apart from a run that is off from the start.
+    grounded_by_minute: Vec<f64>,
     /// Median head height (the data's median: 1.33 m standing or walking upright; lower is hunched).
     head_median_m: f32,
 }
@@ -116,6 +118,7 @@ fn run(model: Model, initial: &PoseState, reference: Option<Reference>, alpha: f
     let mut lowest_range = (f32::INFINITY, f32::NEG_INFINITY);
     let mut height_range = (f32::INFINITY, f32::NEG_INFINITY);
     let mut head_heights = Vec::with_capacity(frames);
+    let mut grounded_by_minute = vec![0usize; MINUTES];
     let (mut goals, mut reached, mut goal_xy, mut this_reached) = (0, 0, Vec2::ZERO, false);
     for frame in 0..frames {
         if frame % GOAL_EVERY_FRAMES == 0 {
@@ -143,6 +146,7 @@ fn run(model: Model, initial: &PoseState, reference: Option<Reference>, alpha: f
             floating += 1;
         } else {
             grounded += 1;
+            grounded_by_minute[frame / (60 * FPS)] += 1;
         }
         if !this_reached && pelvis.truncate().distance(goal_xy) < 0.2 {
             this_reached = true;
@@ -160,6 +164,7 @@ fn run(model: Model, initial: &PoseState, reference: Option<Reference>, alpha: f
         goals,
         recovered_steps: engine.recovered_steps,
         off_body_share: off as f64 / frames as f64,
+        grounded_by_minute: grounded_by_minute.iter().map(|&g| g as f64 / (60 * FPS) as f64).collect(),
         head_median_m: median(&mut head_heights),
     }
 }
@@ -199,7 +204,7 @@ fn ten_minutes_with_goals_stay_finite_and_grounded() {
         println!(
             "long-run: {{\"rgf\": \"{name}\", \"alpha\": {alpha}, \"minutes\": {MINUTES}, \"grounded_share\": {:.4}, \"floating_share\": {:.4}, \
              \"sunk_share\": {:.4}, \"lowest_foot_m\": [{:.3}, {:.3}], \"pelvis_height_m\": [{:.3}, {:.3}], \
-             \"goals_reached\": {}, \"goals\": {}, \"recovered_steps\": {}, \"off_body_share\": {:.4}, \"head_median_m\": {:.3}}}",
+             \"goals_reached\": {}, \"goals\": {}, \"recovered_steps\": {}, \"off_body_share\": {:.4}, \"head_median_m\": {:.3}, \"grounded_by_minute\": [{}]}}",
             r.grounded_share,
             r.floating_share,
             r.sunk_share,
@@ -211,7 +216,8 @@ fn ten_minutes_with_goals_stay_finite_and_grounded() {
             r.goals,
             r.recovered_steps,
             r.off_body_share,
-            r.head_median_m
+            r.head_median_m,
+            r.grounded_by_minute.iter().map(|g| format!("{g:.3}")).collect::<Vec<_>>().join(", ")
         );
         assert_eq!(r.frames, MINUTES * 60 * FPS);
         if r.recovered_steps > 0 {
