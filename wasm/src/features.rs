@@ -250,6 +250,14 @@ impl PoseState {
         self.finish_update(self.root, &previous, fps);
     }
 
+    /// Moves the pelvis (and the whole body with it) by `by` on the floor, keeping the rotations; velocities
+    /// stay relative to the previous frame.
+    pub fn shift_root_xy(&mut self, by: Vec2, fps: f32) {
+        let previous = self.previous_positions_in_world(fps);
+        let root = Root { pelvis_xy_in_world: self.root.pelvis_xy_in_world + by, yaw: self.root.yaw };
+        self.finish_update(root, &previous, fps);
+    }
+
     /// The delta that takes `self` to `next` (ground truth for training; `apply_delta` inverts it up to the
     /// 6D re-orthonormalisation, which is exact for valid rotations).
     pub fn delta_to(&self, next: &PoseState, out: &mut [f32; DELTA_DIM]) {

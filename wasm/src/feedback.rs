@@ -8,6 +8,7 @@ use glam::Vec2;
 
 use crate::features::{PoseState, RGF_DIM};
 use crate::gmm::{Gmm, GmmError, GmmScratch};
+use crate::skeleton::CanonicalJoint;
 
 /// C.2: α = 0.01 for control, 0.05 for in-betweening toward a fixed keyframe.
 pub const DEFAULT_ALPHA: f32 = 0.01;
@@ -24,6 +25,11 @@ pub struct FeedbackConfig {
     /// Algorithm 1's rule.
     #[serde(default)]
     pub hold_near_goals: bool,
+    /// Shift the pelvis so the pull leaves the planted foot where the step put it: the pull changes the leg
+    /// rotations about a fixed pelvis, which slides a foot on the floor (models/README.md, "Naturalness"). Off
+    /// is Algorithm 1 as published.
+    #[serde(default)]
+    pub keep_planted_foot: bool,
 }
 
 impl Default for FeedbackConfig {
@@ -33,6 +39,7 @@ impl Default for FeedbackConfig {
             alpha: DEFAULT_ALPHA,
             stop_distance_m: DEFAULT_STOP_DISTANCE_M,
             hold_near_goals: false,
+            keep_planted_foot: false,
         }
     }
 }
@@ -153,7 +160,12 @@ impl Feedback {
             None => return FeedbackReport::OFF,
         };
         if self.features.iter().all(|x| x.is_finite()) {
+            let planted = if self.config.keep_planted_foot { planted_foot(state) } else { None };
             state.set_rgf_features(&self.features, fps);
+            if let Some((joint, xy)) = planted {
+                let moved_by = state.positions_in_world[joint.index()].truncate() - xy;
+                state.shift_root_xy(-moved_by, fps);
+            }
         } else {
             self.rejected_frames += 1;
         }
@@ -164,6 +176,20 @@ impl Feedback {
         }
         FeedbackReport { active: true, component, mahalanobis }
     }
+}
+
+/// A foot joint lower than this counts as planted for [`FeedbackConfig::keep_planted_foot`].
+pub const PLANTED_FOOT_M: f32 = 0.05;
+
+/// The lowest of the four foot joints and its floor position, when it is planted.
+fn planted_foot(state: &PoseState) -> Option<(CanonicalJoint, Vec2)> {
+    let feet =
+        [CanonicalJoint::LeftAnkle, CanonicalJoint::RightAnkle, CanonicalJoint::LeftFoot, CanonicalJoint::RightFoot];
+    let lowest = feet
+        .into_iter()
+        .min_by(|a, b| state.positions_in_world[a.index()].z.total_cmp(&state.positions_in_world[b.index()].z))?;
+    let p = state.positions_in_world[lowest.index()];
+    (p.z < PLANTED_FOOT_M).then(|| (lowest, p.truncate()))
 }
 
 #[cfg(test)]
@@ -242,6 +268,41 @@ mod tests {
         }
         assert!(fb.is_active());
         assert!(s.pose[0] > 0.8, "the pull went on: {}", s.pose[0]);
+    }
+
+    #[test]
+    fn keeping_the_planted_foot_moves_the_pelvis_instead_of_the_foot() {
+        // Standing with the feet on the floor, pulled toward the same stance with both legs swung forward.
+        let standing = |hip: Quat| {
+            let mut local = [Quat::IDENTITY; JOINT_COUNT];
+            local[CanonicalJoint::LeftHip.index()] = hip;
+            local[CanonicalJoint::RightHip.index()] = hip;
+            let s = PoseState::from_local(&local, Vec3::new(0.0, 0.0, 1.0), None, 30.0);
+            let lowest = s.positions_in_world.iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
+            PoseState::from_local(&local, Vec3::new(0.0, 0.0, 1.0 - lowest), None, 30.0)
+        };
+        let target = standing(Quat::from_rotation_y(-0.4));
+        let reference = || Some(Reference::Keyframe(Box::new(target.pose[..RGF_DIM].try_into().unwrap())));
+        let foot = |s: &PoseState| s.positions_in_world[CanonicalJoint::LeftFoot.index()].truncate();
+        let start = standing(Quat::IDENTITY);
+        for keep in [false, true] {
+            let config = FeedbackConfig { alpha: 0.5, keep_planted_foot: keep, ..FeedbackConfig::default() };
+            let mut fb = Feedback::new(config, reference()).unwrap();
+            let mut s = start.clone();
+            assert!(fb.apply(&mut s, None, 30.0).active);
+            let slide = foot(&s).distance(foot(&start));
+            let pelvis_moved = s.root.pelvis_xy_in_world.length();
+            if keep {
+                assert!(slide < 1e-4, "the planted foot slid {slide} m");
+                assert!(pelvis_moved > 0.05, "the pelvis moved {pelvis_moved} m");
+                // The velocities follow the shifted pelvis (relative to the frame before).
+                let previous = s.previous_positions_in_world(30.0);
+                assert!(previous[0].distance(start.positions_in_world[0]) < 1e-4);
+            } else {
+                assert!(slide > 0.05, "the pull should swing the feet: {slide} m");
+                assert!(pelvis_moved < 1e-6);
+            }
+        }
     }
 
     #[test]

@@ -437,6 +437,7 @@ impl Studio {
             alpha: if alpha.is_finite() { alpha.clamp(0.0, 1.0) } else { crate::feedback::DEFAULT_ALPHA },
             stop_distance_m: if stop_distance_m.is_finite() { stop_distance_m.max(0.0) } else { 1.0 },
             hold_near_goals: self.style_everywhere && self.style_active,
+            ..crate::feedback::FeedbackConfig::default()
         };
         self.engine.set_feedback_config(config);
     }

@@ -98,7 +98,9 @@ fn off_body(p: &[Vec3]) -> bool {
 
 fn run(model: Model, initial: &PoseState, reference: Option<Reference>, alpha: f32, seed: u64) -> Run {
     let rgf = reference.is_some();
-    let feedback = FeedbackConfig { enabled: rgf, alpha, ..Default::default() };
+    // COMET_LONG_KEEP_FOOT=1 runs the feedback that keeps the planted foot.
+    let keep_planted_foot = std::env::var("COMET_LONG_KEEP_FOOT").is_ok_and(|v| v == "1");
+    let feedback = FeedbackConfig { enabled: rgf, alpha, keep_planted_foot, ..Default::default() };
     // COMET_LONG_GUIDANCE=trajectory,pose overrides the intention guidance likewise.
     let guidance = std::env::var("COMET_LONG_GUIDANCE")
         .ok()

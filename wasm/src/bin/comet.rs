@@ -201,6 +201,9 @@ struct GenerateArgs {
     /// Keep the style's feedback on near goals and while standing (Algorithm 1 stops it within d_goal).
     #[arg(long)]
     style_everywhere: bool,
+    /// The feedback shifts the pelvis so its pull leaves the planted foot where the step put it.
+    #[arg(long)]
+    keep_planted_foot: bool,
     /// The model's own motion, without the finishing pass (foot locking, reach, standing still without a goal).
     #[arg(long)]
     no_finish: bool,
@@ -352,6 +355,7 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
             alpha: a.alpha,
             stop_distance_m: a.d_goal,
             hold_near_goals: a.style_everywhere,
+            keep_planted_foot: a.keep_planted_foot,
         },
         latent_scale: 1.0,
         guidance: a.guidance.weights(),

@@ -102,6 +102,9 @@ pub struct EvalArgs {
     /// Feedback stopping distance d_goal, metres (C.3).
     #[arg(long)]
     d_goal: Option<f32>,
+    /// The feedback shifts the pelvis so its pull leaves the planted foot where the step put it.
+    #[arg(long)]
+    keep_planted_foot: bool,
     /// Scale of the latent sample.
     #[arg(long, default_value_t = 1.0)]
     latent_scale: f32,
@@ -283,6 +286,7 @@ fn feedback_config(args: &EvalArgs, default_alpha: f32) -> FeedbackConfig {
         feedback.stop_distance_m = d;
     }
     feedback.enabled = args.rgf == OnOff::On;
+    feedback.keep_planted_foot = args.keep_planted_foot;
     feedback
 }
 
