@@ -1055,7 +1055,7 @@ pub fn markdown(r: &NaturalnessReport) -> String {
         s.push_str(&format!("**{w}**\n\n"));
     }
     s.push_str(&format!(
-        "Model `{}` (sha256 {}), RGF {} (K = {}, α = {}, d_goal {} m), guidance {} / {}, latent scale {}; {} trials \
+        "Model `{}` (sha256 {}), RGF {} (K = {}, α = {}, d_goal {} m{}), guidance {} / {}, latent scale {}; {} trials \
          per scenario, seed {}; commit {}; {} cores ({}), {:.1} s. Data: {} held-out clips, through the same code.\n\n",
         r.model.path.as_deref().unwrap_or("untrained"),
         r.model.sha256.as_deref().map_or("–", |h| &h[..h.len().min(12)]),
@@ -1063,6 +1063,7 @@ pub fn markdown(r: &NaturalnessReport) -> String {
         r.rgf.k,
         r.feedback.alpha,
         r.feedback.stop_distance_m,
+        if r.feedback.keep_planted_foot { ", keeping the planted foot" } else { "" },
         r.guidance.trajectory,
         r.guidance.pose,
         r.latent_scale,
