@@ -251,11 +251,21 @@ impl PoseState {
     }
 
     /// Moves the pelvis (and the whole body with it) by `by` on the floor, keeping the rotations; velocities
-    /// stay relative to the previous frame.
+    /// stay relative to the previous frame. A translation: the heading-frame positions do not change, so no
+    /// forward kinematics is re-run.
     pub fn shift_root_xy(&mut self, by: Vec2, fps: f32) {
-        let previous = self.previous_positions_in_world(fps);
-        let root = Root { pelvis_xy_in_world: self.root.pelvis_xy_in_world + by, yaw: self.root.yaw };
-        self.finish_update(root, &previous, fps);
+        let shift = by.extend(0.0);
+        self.root.pelvis_xy_in_world += by;
+        for p in self.positions_in_world.iter_mut() {
+            *p += shift;
+        }
+        let dv = heading_from_world(self.root.yaw) * (shift * fps);
+        for j in 0..JOINT_COUNT {
+            let v = &mut self.pose[POSE_VELOCITIES + j * 3..POSE_VELOCITIES + j * 3 + 3];
+            for (x, d) in v.iter_mut().zip(dv.to_array()) {
+                *x += d;
+            }
+        }
     }
 
     /// The delta that takes `self` to `next` (ground truth for training; `apply_delta` inverts it up to the

@@ -116,7 +116,7 @@ fn run(model: Model, initial: &PoseState, reference: Option<Reference>, alpha: f
     let frames = MINUTES * 60 * FPS;
     let feet =
         [CanonicalJoint::LeftAnkle, CanonicalJoint::RightAnkle, CanonicalJoint::LeftFoot, CanonicalJoint::RightFoot];
-    let (mut grounded, mut floating, mut sunk, mut off) = (0usize, 0usize, 0usize, 0usize);
+    let (mut floating, mut sunk, mut off) = (0usize, 0usize, 0usize);
     let mut lowest_range = (f32::INFINITY, f32::NEG_INFINITY);
     let mut height_range = (f32::INFINITY, f32::NEG_INFINITY);
     let mut head_heights = Vec::with_capacity(frames);
@@ -147,7 +147,6 @@ fn run(model: Model, initial: &PoseState, reference: Option<Reference>, alpha: f
         } else if lowest > FLOAT_M {
             floating += 1;
         } else {
-            grounded += 1;
             grounded_by_minute[frame / (60 * FPS)] += 1;
         }
         if !this_reached && pelvis.truncate().distance(goal_xy) < 0.2 {
@@ -157,7 +156,7 @@ fn run(model: Model, initial: &PoseState, reference: Option<Reference>, alpha: f
     }
     Run {
         frames,
-        grounded_share: grounded as f64 / frames as f64,
+        grounded_share: grounded_by_minute.iter().sum::<usize>() as f64 / frames as f64,
         floating_share: floating as f64 / frames as f64,
         sunk_share: sunk as f64 / frames as f64,
         lowest_foot_m: lowest_range,
