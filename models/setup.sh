@@ -26,9 +26,18 @@ for line in open(sys.argv[1]):
 PY
 )"
 if [ -n "$missing" ]; then
+  # torch with its CUDA libraries is most of the 5 GB. One package per pip call and no wheel cache, so the disk
+  # holds the venv plus one wheel at a time (pip would otherwise keep all 2.7 GB of wheels until the end).
+  free_kib=$(df -Pk "$here" | awk 'NR == 2 {print $4}')
+  if [[ "$missing" == *torch==* ]] && [ "$free_kib" -lt $((6 * 1024 * 1024)) ]; then
+    echo "models/.venv needs about 6 GB of free disk for torch and its CUDA libraries; $((free_kib / 1024)) MB free" >&2
+    exit 1
+  fi
   echo "installing: $(echo $missing | tr '\n' ' ')"
-  "$venv/bin/python" -m pip install --quiet --upgrade pip
-  "$venv/bin/python" -m pip install --quiet -r "$req"
+  "$venv/bin/python" -m pip install --quiet --no-cache-dir --upgrade pip
+  for pin in $missing; do
+    "$venv/bin/python" -m pip install --quiet --no-cache-dir --no-deps "$pin"
+  done
 else
   echo "models/.venv is up to date"
 fi
