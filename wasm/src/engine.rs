@@ -9,6 +9,7 @@ use crate::feedback::{Feedback, FeedbackConfig, FeedbackReport, Reference, INBET
 use crate::gmm::GmmError;
 use crate::intention::{self, GoalSequence, GoalSet, InbetweenTarget, Intention, JOINT_TOKENS};
 use crate::model::{Guidance, Model, LATENT_DIM};
+use crate::restyle::Restyle;
 use crate::rng::Rng;
 use crate::skeleton::{CONTROLLABLE_JOINTS, JOINT_COUNT};
 
@@ -72,6 +73,9 @@ pub struct Engine {
     diagnostics: Diagnostics,
     /// The reference and α to restore when in-betweening ends.
     saved_reference: Option<(Option<Reference>, f32)>,
+    /// A captured style's offsets on the shown pose, and the pose they are added to (the model keeps `state`).
+    restyle: Option<Restyle>,
+    shown: PoseState,
     /// Steps whose result was non-finite and were replaced by the previous pose (should stay 0).
     pub recovered_steps: u64,
 }
@@ -92,6 +96,8 @@ impl Engine {
         Ok(Engine {
             model,
             config,
+            shown: initial.clone(),
+            restyle: None,
             previous_state: initial.clone(),
             state: initial,
             control: Control::Goals(GoalSet::default()),
@@ -152,6 +158,17 @@ impl Engine {
     /// Swaps the feedback reference (a style GMM, a keyframe or none).
     pub fn set_reference(&mut self, reference: Option<Reference>) -> Result<(), GmmError> {
         self.feedback.set_reference(reference)
+    }
+
+    /// A captured style's offsets on the shown pose ([`Restyle`]), or none: the pose is then the model's own.
+    /// The model's state ([`Engine::state`]) never carries them.
+    pub fn set_restyle(&mut self, restyle: Option<Restyle>) {
+        self.restyle = restyle;
+        self.publish();
+    }
+
+    pub fn restyle_active(&self) -> bool {
+        self.restyle.is_some()
     }
 
     /// New goals for any subset of the controllable joints (Algorithm 1 restarts its feedback).
@@ -262,8 +279,16 @@ impl Engine {
 
     fn publish(&mut self) {
         self.pose.frame = self.frame;
-        self.pose.positions_in_world = self.state.positions_in_world;
-        self.pose.rotations_in_world = self.state.rotations_in_world;
+        let shown = match self.restyle.as_mut() {
+            Some(restyle) => {
+                self.shown.clone_from(&self.state);
+                restyle.apply(&mut self.shown, self.model.meta.fps);
+                &self.shown
+            }
+            None => &self.state,
+        };
+        self.pose.positions_in_world = shown.positions_in_world;
+        self.pose.rotations_in_world = shown.rotations_in_world;
     }
 }
 

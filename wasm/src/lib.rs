@@ -25,6 +25,7 @@ pub mod npy;
 pub mod onnx;
 pub mod prep;
 pub mod render;
+pub mod restyle;
 pub mod retarget;
 pub mod rng;
 pub mod skeleton;

@@ -502,6 +502,7 @@ impl Studio {
     pub fn use_default_reference(&mut self) -> Result<(), JsError> {
         let reference = self.default_reference.clone().map(crate::feedback::Reference::Mixture);
         self.engine.set_reference(reference).map_err(js)?;
+        self.engine.set_restyle(None);
         self.active_mixture = self.default_reference.clone();
         self.rgf_scratch = self.active_mixture.as_ref().map(|g| g.scratch()).unwrap_or_default();
         self.style_active = false;
@@ -516,6 +517,8 @@ impl Studio {
         self.default_reference = Some(crate::gmm::Gmm::from_json(gmm_json).map_err(js)?);
         if !self.style_active {
             self.use_default_reference()?;
+        } else if let Some(style) = self.active_mixture.clone() {
+            self.install_style(style)?;
         }
         Ok(())
     }
@@ -765,7 +768,13 @@ impl Studio {
 
     /// Makes a captured style's mixture the feedback's reference, with the stop rule its setting asks for.
     fn install_style(&mut self, gmm: crate::gmm::Gmm) -> Result<(), JsError> {
+        // The style's offsets need the walk mixture; until it has loaded, the pull alone carries the style.
+        let restyle = match &self.default_reference {
+            Some(walk) => Some(crate::restyle::Restyle::new(&gmm, walk).map_err(js)?),
+            None => None,
+        };
         self.engine.set_reference(Some(crate::feedback::Reference::Mixture(gmm.clone()))).map_err(js)?;
+        self.engine.set_restyle(restyle);
         self.rgf_scratch = gmm.scratch();
         self.active_mixture = Some(gmm);
         self.style_active = true;

@@ -1,8 +1,8 @@
 //! "Nothing allocates per frame", enforced: a counting global allocator around `Engine::step` with
 //! Reference-Guided Feedback on (a style mixture), intention guidance on and goals set, on the seeded untrained
 //! model and, where the repository's model folder is present, on the exported model and its walk mixture;
-//! toward a goal set, along a goal sequence and while in-betweening. After a warm-up, every step must make zero
-//! allocations.
+//! toward a goal set, along a goal sequence and while in-betweening, with a style's offsets on the shown pose.
+//! After a warm-up, every step must make zero allocations.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -15,6 +15,7 @@ use comet::finishing::{Finisher, FinishingConfig};
 use comet::gmm::{Gmm, GmmParams};
 use comet::intention::{Goal, GoalSequence, GoalSet, InbetweenTarget, Waypoint};
 use comet::model::Model;
+use comet::restyle::Restyle;
 use comet::skeleton::{CanonicalJoint, JOINT_COUNT};
 use glam::{Quat, Vec3};
 
@@ -117,7 +118,10 @@ fn assert_steps_allocate_nothing(what: &str, model: Model, initial: PoseState, r
         latent_scale: 1.0,
         guidance: DEFAULT_GUIDANCE,
     };
+    // The style's offsets against a second mixture standing in for the walk one.
+    let restyle = Restyle::new(&reference, &mixture_around(&initial, 7)).expect("restyle");
     let mut engine = Engine::new(model, initial, config, Some(Reference::Mixture(reference))).expect("engine");
+    engine.set_restyle(Some(restyle));
     assert!(!engine.config().guidance.is_off());
     engine.set_goals(goals());
     // The finishing pass runs after every step, as on the page.

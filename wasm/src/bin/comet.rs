@@ -327,6 +327,8 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
             None
         }
     };
+    // A style's offsets on the shown pose, as the page adds them (`restyle.rs`).
+    let mut restyle = None;
     let reference = if a.no_rgf {
         None
     } else if let Some(style) = &a.style {
@@ -344,6 +346,9 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
             comet::style::fit(&motion, 0, motion.frame_count, walk.as_ref(), &options).map_err(|e| e.to_string())?;
         let distance = report.distance_sq_per_dim_to_walk.map_or(String::new(), |d| format!(" (clip distance {d:.1})"));
         eprintln!("style GMM: {}{distance}", report.explainer());
+        if let Some(w) = walk.as_ref() {
+            restyle = Some(comet::restyle::Restyle::new(&gmm, w).map_err(|e| e.to_string())?);
+        }
         Some(Reference::Mixture(gmm))
     } else {
         walk.map(Reference::Mixture)
@@ -362,6 +367,7 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
     };
     let mut engine =
         Engine::new(model, initial_state(model_dir, &a.init)?, config, reference).map_err(|e| e.to_string())?;
+    engine.set_restyle(restyle);
     let plan = if let Some(every) = a.random_goals_every {
         Plan::RandomPelvisGoals { every_secs: every, min_m: 1.0, max_m: 4.0, seed: a.seed }
     } else if let Some(w) = &a.waypoints {

@@ -15,6 +15,7 @@ use crate::finishing::{Finisher, FinishingConfig};
 use crate::gmm::Gmm;
 use crate::intention::{Goal, GoalSet};
 use crate::motion::Motion;
+use crate::restyle::Restyle;
 use crate::rng::Rng;
 use crate::skeleton::{CanonicalJoint as J, JOINT_COUNT};
 use crate::style::{StyleOptions, StyleReport};
@@ -55,6 +56,8 @@ pub struct Settings {
     /// The feedback of the baseline walk (the page's walking reference: α = 0.1, Algorithm 1's d_goal rule).
     pub walk_feedback: FeedbackConfig,
     pub fit: StyleOptions,
+    /// The style's offsets on the shown pose ([`Restyle`]) beside the feedback's pull.
+    pub restyle: bool,
     /// The finishing pass (what the page shows); None measures the model's own motion.
     pub finishing: Option<FinishingConfig>,
 }
@@ -71,6 +74,7 @@ impl Settings {
             style_feedback: FeedbackConfig { hold_near_goals: true, ..walk_feedback },
             walk_feedback,
             fit: StyleOptions::default(),
+            restyle: true,
             finishing: Some(FinishingConfig::default()),
         }
     }
@@ -230,6 +234,8 @@ pub struct StyleBenchReport {
     pub relevance_factor: f64,
     pub style_alpha: f32,
     pub style_held_near_goals: bool,
+    /// The style's offsets on the shown pose ([`Restyle`]).
+    pub style_offsets: bool,
     pub finishing: bool,
     pub walk_secs: f32,
     pub seeds: usize,
@@ -363,6 +369,7 @@ pub fn evaluate(
     let fps = engine.model().meta.fps;
     engine.set_reference(Some(Reference::Mixture(walk.clone())))?;
     engine.set_feedback_config(settings.walk_feedback);
+    engine.set_restyle(None);
     let unstyled = walk_features(&walks(engine, start, settings), settings.seeds, fps);
     let mut rows = Vec::with_capacity(clips.len());
     for clip in clips {
@@ -370,6 +377,7 @@ pub fn evaluate(
         let fit_started = std::time::Instant::now();
         let (gmm, fit) = crate::style::fit_features(&features, Some(walk), &settings.fit)?;
         let fit_ms = fit_started.elapsed().as_secs_f64() * 1e3;
+        engine.set_restyle(if settings.restyle { Some(Restyle::new(&gmm, walk)?) } else { None });
         engine.set_reference(Some(Reference::Mixture(gmm)))?;
         engine.set_feedback_config(settings.style_feedback);
         let styled = walk_features(&walks(engine, start, settings), settings.seeds, fps);
@@ -384,6 +392,7 @@ pub fn evaluate(
             styled,
         });
     }
+    engine.set_restyle(None);
     let clip_values: Vec<[f64; FEATURES]> = rows.iter().map(|r| r.clip.values).collect();
     let styled_values: Vec<[f64; FEATURES]> = rows.iter().map(|r| r.styled.values).collect();
     let unstyled_values = vec![unstyled.values; rows.len()];
@@ -425,6 +434,7 @@ pub fn evaluate(
         relevance_factor: settings.fit.adapt.relevance_factor,
         style_alpha: settings.style_feedback.alpha,
         style_held_near_goals: settings.style_feedback.hold_near_goals,
+        style_offsets: settings.restyle,
         finishing: settings.finishing.is_some(),
         walk_secs: settings.walk_secs,
         seeds: settings.seeds,
@@ -448,13 +458,14 @@ pub fn markdown(r: &StyleBenchReport) -> String {
     }
     s.push_str(&format!(
         "Style benchmark: {} styles, {} ordered pairs; fit `{}` (r = {}), α = {}, style held near goals: {}, \
-         finishing: {}; {} seeded walks of {} s per style.\n\n",
+         style offsets on the shown pose: {}, finishing: {}; {} seeded walks of {} s per style.\n\n",
         r.styles.len(),
         r.pairs,
         r.fit_method,
         r.relevance_factor,
         r.style_alpha,
         r.style_held_near_goals,
+        r.style_offsets,
         r.finishing,
         r.seeds,
         r.walk_secs

@@ -155,6 +155,10 @@ pub struct EvalArgs {
     /// Style: keep the style's feedback on near goals (the page's default) or stop it within d_goal.
     #[arg(long, value_enum, default_value = "on")]
     style_everywhere: OnOff,
+    /// Style: add the style's offsets at the current gait phase to the shown pose (the page's default), or
+    /// leave the style to the feedback's pull alone.
+    #[arg(long, value_enum, default_value = "on")]
+    style_offsets: OnOff,
     /// Style: the adaptation falls back to the diagonal fit above this median squared Mahalanobis distance per
     /// dimension of the clip to the walk mixture.
     #[arg(long)]
@@ -612,6 +616,7 @@ fn run_style(args: &EvalArgs) -> Result<(), String> {
         settings.walk_feedback.stop_distance_m = d;
     }
     settings.style_feedback.hold_near_goals = args.style_everywhere == OnOff::On;
+    settings.restyle = args.style_offsets == OnOff::On;
     settings.finishing = (!args.no_finish).then(|| finishing_config(args));
     let engine_config = EngineConfig {
         seed: args.seed,
