@@ -167,10 +167,6 @@ impl Engine {
         self.publish();
     }
 
-    pub fn restyle_active(&self) -> bool {
-        self.restyle.is_some()
-    }
-
     /// New goals for any subset of the controllable joints (Algorithm 1 restarts its feedback).
     pub fn set_goals(&mut self, goals: GoalSet) {
         self.end_inbetween();

@@ -16,7 +16,7 @@ pub struct Restyle {
     offsets: Vec<[f32; RGF_DIM]>,
     scratch: GmmScratch,
     gait_features: [f32; GAIT_CHANNELS.len()],
-    /// `ln w_k − D²_k / 2T` per component, then the soft weights.
+    /// Per component, its squared gait-channel distance `D²_k`, then its weight `w_k·exp(−(D²_k − D²_min) / 2T)`.
     weights: Vec<f64>,
     features: [f32; RGF_DIM],
 }
@@ -41,7 +41,7 @@ impl Restyle {
         let mut query = [0.0f32; GAIT_CHANNELS.len()];
         let mut offsets = Vec::with_capacity(style.components());
         for k in 0..style.components() {
-            let (Some(style_mean), Some(_)) = (style.mean(k), gait.mean(k)) else {
+            let Some(style_mean) = style.mean(k) else {
                 return Err(GmmError::ShapeMismatch { what: "style component", expected: style.components(), got: k });
             };
             gather(style_mean, &mut query);
@@ -85,9 +85,8 @@ impl Restyle {
         let temperature = (nearest_sq / GAIT_CHANNELS.len() as f64).max(1.0);
         let mut total = 0.0;
         for (k, w) in self.weights.iter_mut().enumerate() {
-            let prior = f64::from(self.gait.weights()[k]).max(1e-12);
-            *w = prior.ln() - (*w - nearest_sq) / (2.0 * temperature);
-            *w = w.exp();
+            // The nearest component's factor is 1, so the total never underflows to zero.
+            *w = f64::from(self.gait.weights()[k]).max(1e-12) * (-(*w - nearest_sq) / (2.0 * temperature)).exp();
             total += *w;
         }
         self.features.copy_from_slice(&state.pose[..RGF_DIM]);
