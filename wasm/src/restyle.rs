@@ -17,7 +17,7 @@ pub struct Restyle {
     scratch: GmmScratch,
     gait_features: [f32; GAIT_CHANNELS.len()],
     /// Per component, its squared gait-channel distance `D²_k`, then its weight `w_k·exp(−(D²_k − D²_min) / 2T)`.
-    weights: Vec<f64>,
+    weights: Vec<f32>,
     features: [f32; RGF_DIM],
 }
 
@@ -70,28 +70,24 @@ impl Restyle {
     /// it is.
     pub fn apply(&mut self, state: &mut PoseState, fps: f32) {
         gather(&state.pose[..RGF_DIM], &mut self.gait_features);
-        let mut nearest_sq = f64::INFINITY;
-        for k in 0..self.weights.len() {
-            let Ok(d) = self.gait.mahalanobis(k, &self.gait_features, &mut self.scratch) else {
-                return;
-            };
-            let d_sq = f64::from(d) * f64::from(d);
-            self.weights[k] = d_sq;
-            nearest_sq = nearest_sq.min(d_sq);
+        if self.gait.distances_sq(&self.gait_features, &mut self.weights, &mut self.scratch).is_err() {
+            return;
         }
+        let nearest_sq = f64::from(self.weights.iter().copied().fold(f32::INFINITY, f32::min));
         if !nearest_sq.is_finite() {
             return;
         }
         let temperature = (nearest_sq / GAIT_CHANNELS.len() as f64).max(1.0);
-        let mut total = 0.0;
-        for (k, w) in self.weights.iter_mut().enumerate() {
+        let mut total = 0.0f64;
+        for (w, &prior) in self.weights.iter_mut().zip(self.gait.weights()) {
             // The nearest component's factor is 1, so the total never underflows to zero.
-            *w = f64::from(self.gait.weights()[k]).max(1e-12) * (-(*w - nearest_sq) / (2.0 * temperature)).exp();
-            total += *w;
+            let weight = f64::from(prior).max(1e-12) * (-(f64::from(*w) - nearest_sq) / (2.0 * temperature)).exp();
+            *w = weight as f32;
+            total += weight;
         }
         self.features.copy_from_slice(&state.pose[..RGF_DIM]);
-        for (w, offset) in self.weights.iter().zip(&self.offsets) {
-            let share = (*w / total) as f32;
+        for (&w, offset) in self.weights.iter().zip(&self.offsets) {
+            let share = (f64::from(w) / total) as f32;
             for (f, o) in self.features.iter_mut().zip(offset) {
                 *f += share * o;
             }
@@ -140,6 +136,15 @@ mod tests {
         Gmm::from_params(&GmmParams { dim: d, weights: vec![1.0; 2], means, covariances }).expect("mixture")
     }
 
+    /// The standing pose, and a restyle whose style lowers the pelvis by 5 cm at both phases.
+    fn lowered_pelvis() -> (PoseState, Restyle) {
+        let state = standing();
+        let walk = two_phases(&state, &[]);
+        let style = two_phases(&state, &[(0, -0.05)]);
+        let restyle = Restyle::new(&style, &walk).expect("restyle");
+        (state, restyle)
+    }
+
     #[test]
     fn a_style_equal_to_the_walk_shows_the_models_pose() {
         let state = standing();
@@ -154,11 +159,7 @@ mod tests {
 
     #[test]
     fn the_shown_pose_carries_the_styles_offset_at_its_phase() {
-        let state = standing();
-        let walk = two_phases(&state, &[]);
-        // The style lowers the pelvis by 5 cm at both phases.
-        let style = two_phases(&state, &[(0, -0.05)]);
-        let mut restyle = Restyle::new(&style, &walk).expect("restyle");
+        let (state, mut restyle) = lowered_pelvis();
         let mut shown = state.clone();
         restyle.apply(&mut shown, 30.0);
         assert!((shown.pose[0] - (state.pose[0] - 0.05)).abs() < 1e-4, "pelvis height {}", shown.pose[0]);
@@ -203,10 +204,7 @@ mod tests {
 
     #[test]
     fn a_non_finite_pose_is_left_alone() {
-        let state = standing();
-        let walk = two_phases(&state, &[]);
-        let style = two_phases(&state, &[(0, -0.05)]);
-        let mut restyle = Restyle::new(&style, &walk).expect("restyle");
+        let (state, mut restyle) = lowered_pelvis();
         let mut shown = state.clone();
         shown.pose[GAIT_CHANNELS[0]] = f32::NAN;
         let before = shown.pose[0];

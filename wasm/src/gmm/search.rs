@@ -147,6 +147,17 @@ impl Gmm {
         Ok((best.0, best.1.sqrt()))
     }
 
+    /// The squared Mahalanobis distance to every component, into `out` (one per component): the input is
+    /// checked and ordered once for all of them. Allocates nothing.
+    pub fn distances_sq(&self, features: &[f32], out: &mut [f32], scratch: &mut GmmScratch) -> Result<(), GmmError> {
+        check_len("distances", self.components(), out.len())?;
+        let (ordered, centred) = self.check_input(features, scratch)?;
+        for (k, d) in out.iter_mut().enumerate() {
+            *d = self.mahalanobis_sq_unchecked(k, ordered, centred);
+        }
+        Ok(())
+    }
+
     /// `ln N(x | μ_k, Σ_k)` of one component.
     pub fn component_log_density(&self, k: usize, features: &[f32], scratch: &mut GmmScratch) -> Result<f64, GmmError> {
         let distance = self.mahalanobis(k, features, scratch)?;

@@ -46,6 +46,13 @@ fn mahalanobis_matches_a_hand_computed_2d_case() {
     let expected = -0.5 * (2.0 * LN_2PI + 8.0f64.ln() + 1.0);
     assert!((log_density - expected).abs() < 1e-6, "{log_density} vs {expected}");
     assert!(gmm.mahalanobis(2, &[0.0, 0.0], &mut scratch).is_err());
+    let mut all = vec![0.0f32; gmm.components()];
+    gmm.distances_sq(&[3.0, 0.0], &mut all, &mut scratch).unwrap();
+    for (k, d_sq) in all.iter().enumerate() {
+        let d = gmm.mahalanobis(k, &[3.0, 0.0], &mut scratch).unwrap();
+        assert!((d_sq - d * d).abs() < 1e-5, "component {k}: {d_sq} vs {}", d * d);
+    }
+    assert!(gmm.distances_sq(&[3.0, 0.0], &mut all[..1], &mut scratch).is_err(), "one slot for two components");
 }
 
 #[test]
