@@ -54,6 +54,19 @@ test('a walk clip adapts the walk mixture by gait phase, and the page installs t
   s.useStyleMixture(bytes);
   s.step(30);
   assert.ok(Array.from(s.positions()).every(Number.isFinite));
+  assert.equal(s.playbackRate, 1, 'without the clip\'s cadence the model steps once a frame');
+  // The clip's cadence from the report plays the walk at it: a clip at half the model's own steps per second
+  // slows the playback once the model has walked a few seconds toward a goal.
+  assert.ok(report.steps_per_s > 0.5 && report.steps_per_s < 3.5, `${report.steps_per_s} steps/s`);
+  assert.match(report.explainer, /steps\/s/);
+  s.useStyleMixture(bytes, report.steps_per_s / 2);
+  const p = s.positions();
+  s.setGoal(0, p[0] + 4, p[1], 0.9, -1);
+  s.step(150);
+  assert.ok(s.playbackRate < 0.9, `playback rate ${s.playbackRate}`);
+  assert.ok(Array.from(s.positions()).every(Number.isFinite));
+  s.useStyleMixture(bytes, Number.NaN);
+  assert.equal(s.playbackRate, 1, 'a cadence that is not a number is ignored');
   // The same clip fits the same way.
   assert.deepEqual(fitter.fit(clip, 0, clip.frameCount, 50, 1n), bytes);
   // Broken bytes are an error and the style in use stays.

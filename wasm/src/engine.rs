@@ -4,6 +4,7 @@
 
 use glam::{Quat, Vec3};
 
+use crate::cadence::Cadence;
 use crate::features::{PoseState, DELTA_DIM, RGF_DIM};
 use crate::feedback::{Feedback, FeedbackConfig, FeedbackReport, Reference, INBETWEEN_ALPHA};
 use crate::gmm::GmmError;
@@ -76,6 +77,12 @@ pub struct Engine {
     /// A captured style's offsets on the shown pose, and the pose they are added to (the model keeps `state`).
     restyle: Option<Restyle>,
     shown: PoseState,
+    /// A captured style's cadence; with it the shown pose lies `lag_frames` (0…1) of a model frame before the
+    /// latest one, between `shown_before` and `shown_latest` (the shown poses of the model's last two frames).
+    cadence: Option<Cadence>,
+    lag_frames: f32,
+    shown_before: Pose,
+    shown_latest: Pose,
     /// Steps whose result was non-finite and were replaced by the previous pose (should stay 0).
     pub recovered_steps: u64,
 }
@@ -98,6 +105,10 @@ impl Engine {
             config,
             shown: initial.clone(),
             restyle: None,
+            cadence: None,
+            lag_frames: 0.0,
+            shown_before: pose.clone(),
+            shown_latest: pose.clone(),
             previous_state: initial.clone(),
             state: initial,
             control: Control::Goals(GoalSet::default()),
@@ -126,6 +137,9 @@ impl Engine {
         self.previous_state = initial.clone();
         self.state = initial;
         self.feedback.reset();
+        if let Some(cadence) = self.cadence.as_mut() {
+            cadence.reset();
+        }
         self.publish();
     }
 
@@ -165,6 +179,24 @@ impl Engine {
     pub fn set_restyle(&mut self, restyle: Option<Restyle>) {
         self.restyle = restyle;
         self.publish();
+    }
+
+    /// A captured style's cadence ([`Cadence`]), or none. With one, the model steps [`Cadence::rate`] times a
+    /// shown frame on average (at most twice) and the pose shown lies between its last two frames; without,
+    /// it steps once a frame.
+    pub fn set_cadence(&mut self, cadence: Option<Cadence>) {
+        self.cadence = cadence;
+        self.publish();
+    }
+
+    /// The cadence the walk is played at, steps per second (none without one).
+    pub fn cadence_target_steps_per_s(&self) -> Option<f32> {
+        self.cadence.as_ref().map(Cadence::target_steps_per_s)
+    }
+
+    /// Model frames per shown frame (1 without a cadence).
+    pub fn playback_rate(&self) -> f32 {
+        self.cadence.as_ref().map_or(1.0, Cadence::rate)
     }
 
     /// New goals for any subset of the controllable joints (Algorithm 1 restarts its feedback).
@@ -237,8 +269,42 @@ impl Engine {
         }
     }
 
-    /// Advances one frame (Algorithm 1, lines 3–15) and returns the new pose. Allocates nothing.
+    /// Advances one shown frame and returns its pose: one model step (Algorithm 1, lines 3–15), or with a
+    /// cadence as many as its rate asks (zero, one or two). Allocates nothing.
     pub fn step(&mut self) -> &Pose {
+        let Some(rate) = self.cadence.as_ref().map(Cadence::rate) else {
+            self.advance();
+            self.publish();
+            return &self.pose;
+        };
+        let fps = self.model.meta.fps;
+        self.lag_frames -= rate;
+        while self.lag_frames < 0.0 {
+            self.shown_before.clone_from(&self.shown_latest);
+            self.advance();
+            if let Some(cadence) = self.cadence.as_mut() {
+                cadence.observe(&self.state.positions_in_world, fps);
+            }
+            self.show_state();
+            self.lag_frames += 1.0;
+        }
+        let t = 1.0 - self.lag_frames;
+        if t >= 1.0 {
+            self.pose.clone_from(&self.shown_latest);
+            return &self.pose;
+        }
+        let (before, latest) = (&self.shown_before, &self.shown_latest);
+        self.pose.frame = latest.frame;
+        for j in 0..JOINT_COUNT {
+            self.pose.positions_in_world[j] = before.positions_in_world[j].lerp(latest.positions_in_world[j], t);
+            self.pose.rotations_in_world[j] =
+                before.rotations_in_world[j].slerp(latest.rotations_in_world[j], t).normalize();
+        }
+        &self.pose
+    }
+
+    /// One model step (Algorithm 1, lines 3–15) on the state.
+    fn advance(&mut self) {
         let fps = self.model.meta.fps;
         let goals = self.current_goals();
         intention::compute(&mut self.diagnostics.intention, &self.state, &goals, self.frame);
@@ -269,12 +335,19 @@ impl Engine {
                 None => f32::NAN,
             };
         }
-        self.publish();
-        &self.pose
     }
 
+    /// Shows the model's current state: the shown pose snaps to it.
     fn publish(&mut self) {
-        self.pose.frame = self.frame;
+        self.show_state();
+        self.shown_before.clone_from(&self.shown_latest);
+        self.lag_frames = 0.0;
+        self.pose.clone_from(&self.shown_latest);
+    }
+
+    /// The shown pose of the model's current state (the style's offsets added) into `shown_latest`.
+    fn show_state(&mut self) {
+        self.shown_latest.frame = self.frame;
         let shown = match self.restyle.as_mut() {
             Some(restyle) => {
                 self.shown.clone_from(&self.state);
@@ -283,8 +356,8 @@ impl Engine {
             }
             None => &self.state,
         };
-        self.pose.positions_in_world = shown.positions_in_world;
-        self.pose.rotations_in_world = shown.rotations_in_world;
+        self.shown_latest.positions_in_world = shown.positions_in_world;
+        self.shown_latest.rotations_in_world = shown.rotations_in_world;
     }
 }
 
@@ -420,6 +493,25 @@ mod tests {
         // Reset replays the same stream.
         a.reset(standing(), 3);
         assert_eq!(rollout(&mut a, 120), ra);
+    }
+
+    #[test]
+    fn a_cadence_at_rate_one_shows_the_same_motion_and_a_reset_restarts_it() {
+        let goals = GoalSet::default().with_goal(
+            CanonicalJoint::Pelvis,
+            Goal { position_in_world: Vec3::new(3.0, 0.0, 0.9), deadline_frame: None },
+        );
+        let (mut plain, mut paced) = (engine(3), engine(3));
+        // The untrained model does not walk, so the rate stays at 1.
+        paced.set_cadence(Cadence::new(1.0));
+        for e in [&mut plain, &mut paced] {
+            e.set_goals(goals);
+        }
+        assert_eq!(rollout(&mut plain, 60), rollout(&mut paced, 60));
+        assert_eq!((paced.frame(), paced.playback_rate()), (60, 1.0));
+        assert_eq!(paced.cadence_target_steps_per_s(), Some(1.0));
+        paced.set_cadence(None);
+        assert_eq!(paced.playback_rate(), 1.0);
     }
 
     #[test]

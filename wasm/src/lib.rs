@@ -4,6 +4,7 @@
 
 pub mod asf;
 pub mod bvh;
+pub mod cadence;
 pub mod contact;
 pub mod engine;
 pub mod eval;

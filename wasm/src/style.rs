@@ -159,6 +159,9 @@ pub struct StyleReport {
     /// mean, style mixture against the walk mixture): pelvis height in cm, and the three joints that turn most.
     pub pelvis_height_change_cm: Option<f64>,
     pub largest_joint_changes: Vec<JointChange>,
+    /// The clip's cadence while it walks, steps per second (`cadence.rs`; none for a clip that does not walk
+    /// or a fit on features alone): the engine plays the model's walk at it.
+    pub steps_per_s: Option<f64>,
     pub adapt: Option<AdaptReport>,
     pub em: Option<FitReport>,
 }
@@ -187,6 +190,9 @@ impl StyleReport {
                 self.largest_joint_changes.iter().map(|c| format!("{} {:.0}°", c.joint, c.degrees)).collect();
             line.push_str(&format!("; most changed: {}", joints.join(", ")));
         }
+        if let Some(rate) = self.steps_per_s {
+            line.push_str(&format!("; walks at the clip's {rate:.1} steps/s"));
+        }
         line.push('.');
         line
     }
@@ -195,6 +201,10 @@ impl StyleReport {
 /// The RGF features (row-major `[n, 133]`) of frames `[start, end)` of a canonical-rig motion at 30 fps, on the
 /// canonical proportions, re-grounded, exactly as the dataset is.
 pub fn clip_features(motion: &Motion, start: usize, end: usize) -> Result<Vec<f32>, StyleError> {
+    Ok(rows(&clip_states(motion, start, end)?))
+}
+
+fn clip_states(motion: &Motion, start: usize, end: usize) -> Result<Vec<features::PoseState>, StyleError> {
     if motion.joint_count() != JOINT_COUNT {
         return Err(StyleError::NotCanonical);
     }
@@ -203,12 +213,15 @@ pub fn clip_features(motion: &Motion, start: usize, end: usize) -> Result<Vec<f3
         return Err(StyleError::EmptySegment);
     }
     let motion = crate::import::reground(crate::retarget::with_canonical_proportions(&motion.slice(start, end)));
-    let states = features::states_from_motion(&motion);
+    Ok(features::states_from_motion(&motion))
+}
+
+fn rows(states: &[features::PoseState]) -> Vec<f32> {
     let mut data = Vec::with_capacity(states.len() * RGF_DIM);
-    for s in &states {
+    for s in states {
         data.extend_from_slice(&s.pose[..RGF_DIM]);
     }
-    Ok(data)
+    data
 }
 
 /// Fits a style mixture on frames `[start, end)` of a canonical-rig motion; `walk` is the shipped walk mixture
@@ -220,8 +233,11 @@ pub fn fit(
     walk: Option<&Gmm>,
     options: &StyleOptions,
 ) -> Result<(Gmm, StyleReport), StyleError> {
-    let data = clip_features(motion, start, end)?;
-    fit_features(&data, walk, options)
+    let states = clip_states(motion, start, end)?;
+    let (gmm, mut report) = fit_features(&rows(&states), walk, options)?;
+    let positions: Vec<_> = states.iter().map(|s| s.positions_in_world).collect();
+    report.steps_per_s = crate::cadence::steps_per_s(&positions, motion.fps()).map(f64::from);
+    Ok((gmm, report))
 }
 
 /// [`fit`] on RGF features already extracted (row-major `[n, 133]`).
@@ -324,6 +340,7 @@ pub fn fit_features(
         distance_sq_per_dim_to_walk: adapt.as_ref().map(|a| a.median_distance_sq_per_dim),
         pelvis_height_change_cm: changes.as_ref().map(|c| c.0),
         largest_joint_changes: changes.map(|c| c.1).unwrap_or_default(),
+        steps_per_s: None,
         adapt,
         em,
     };

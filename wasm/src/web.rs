@@ -111,7 +111,7 @@ fn style_report_json(report: &crate::style::StyleReport) -> Result<String, JsErr
 }
 
 /// Fits frames `[start, end)` of `clip` as a style (K for a fit from scratch) against the walk mixture `walk`;
-/// the mixture and the report as JSON. `what` names the call in a bad seed's message.
+/// the mixture and its report. `what` names the call in a bad seed's message.
 fn fit_style_clip(
     clip: &MotionClip,
     start: usize,
@@ -120,11 +120,10 @@ fn fit_style_clip(
     seed: &JsValue,
     walk: Option<&crate::gmm::Gmm>,
     what: &str,
-) -> Result<(crate::gmm::Gmm, String), JsError> {
+) -> Result<(crate::gmm::Gmm, crate::style::StyleReport), JsError> {
     let seed = seed_from_js(seed, what)?;
     let options = crate::style::StyleOptions { components: k, seed, ..Default::default() };
-    let (gmm, report) = crate::style::fit(&clip.motion, start, end, walk, &options).map_err(js)?;
-    Ok((gmm, style_report_json(&report)?))
+    crate::style::fit(&clip.motion, start, end, walk, &options).map_err(js)
 }
 
 /// Style fitting away from the live character (the page runs it in a Web Worker): the walk mixture to adapt,
@@ -148,7 +147,8 @@ impl StyleFitter {
     }
 
     /// Fits frames `[start, end)` of a clip (K for a fit from scratch); returns the mixture's binary file. The
-    /// report (JSON with its explainer line) is `lastReport` afterwards.
+    /// report (JSON with its explainer line and the clip's cadence, `steps_per_s`, for
+    /// [`Studio::use_style_mixture`]) is `lastReport` afterwards.
     pub fn fit(
         &mut self,
         clip: &MotionClip,
@@ -158,7 +158,7 @@ impl StyleFitter {
         seed: JsValue,
     ) -> Result<Vec<u8>, JsError> {
         let (gmm, report) = fit_style_clip(clip, start, end, k, &seed, self.walk.as_ref(), "StyleFitter.fit")?;
-        self.last_report = report;
+        self.last_report = style_report_json(&report)?;
         Ok(gmm.to_bytes())
     }
 
@@ -472,16 +472,23 @@ impl Studio {
         seed: JsValue,
     ) -> Result<String, JsError> {
         let (gmm, report) = fit_style_clip(clip, start, end, k, &seed, self.default_reference.as_ref(), "fitStyle")?;
-        self.install_style(gmm)?;
-        Ok(report)
+        self.install_style(gmm, report.steps_per_s.map(|r| r as f32))?;
+        style_report_json(&report)
     }
 
     /// Installs a style mixture fitted elsewhere (the page's fitting worker: [`StyleFitter`]) from its binary
-    /// file (`Gmm::to_bytes`) as the feedback reference.
+    /// file (`Gmm::to_bytes`) as the feedback reference. `steps_per_s`, the clip's cadence from the fit's
+    /// report, plays the walk at it; without one (or one that is not a positive number) the model keeps its own.
     #[wasm_bindgen(js_name = useStyleMixture)]
-    pub fn use_style_mixture(&mut self, bytes: &[u8]) -> Result<(), JsError> {
+    pub fn use_style_mixture(&mut self, bytes: &[u8], steps_per_s: Option<f32>) -> Result<(), JsError> {
         let gmm = crate::gmm::Gmm::from_bytes(bytes).map_err(js)?;
-        self.install_style(gmm)
+        self.install_style(gmm, steps_per_s)
+    }
+
+    /// Model frames per shown frame: 1, or with a style's cadence the rate that walks at it.
+    #[wasm_bindgen(getter, js_name = playbackRate)]
+    pub fn playback_rate(&self) -> f32 {
+        self.engine.playback_rate()
     }
 
     /// Style everywhere: while a style is the reference, keep its feedback on near goals and while standing
@@ -503,6 +510,7 @@ impl Studio {
         let reference = self.default_reference.clone().map(crate::feedback::Reference::Mixture);
         self.engine.set_reference(reference).map_err(js)?;
         self.engine.set_restyle(None);
+        self.engine.set_cadence(None);
         self.active_mixture = self.default_reference.clone();
         self.rgf_scratch = self.active_mixture.as_ref().map(|g| g.scratch()).unwrap_or_default();
         self.style_active = false;
@@ -518,7 +526,8 @@ impl Studio {
         if !self.style_active {
             self.use_default_reference()?;
         } else if let Some(style) = self.active_mixture.clone() {
-            self.install_style(style)?;
+            let cadence = self.engine.cadence_target_steps_per_s();
+            self.install_style(style, cadence)?;
         }
         Ok(())
     }
@@ -767,7 +776,7 @@ impl Studio {
     }
 
     /// Makes a captured style's mixture the feedback's reference, with the stop rule its setting asks for.
-    fn install_style(&mut self, gmm: crate::gmm::Gmm) -> Result<(), JsError> {
+    fn install_style(&mut self, gmm: crate::gmm::Gmm, steps_per_s: Option<f32>) -> Result<(), JsError> {
         // The style's offsets need the walk mixture; until it has loaded, the pull alone carries the style.
         let restyle = match &self.default_reference {
             Some(walk) => Some(crate::restyle::Restyle::new(&gmm, walk).map_err(js)?),
@@ -775,6 +784,7 @@ impl Studio {
         };
         self.engine.set_reference(Some(crate::feedback::Reference::Mixture(gmm.clone()))).map_err(js)?;
         self.engine.set_restyle(restyle);
+        self.engine.set_cadence(steps_per_s.and_then(crate::cadence::Cadence::new));
         self.rgf_scratch = gmm.scratch();
         self.active_mixture = Some(gmm);
         self.style_active = true;

@@ -122,6 +122,7 @@ fn assert_steps_allocate_nothing(what: &str, model: Model, initial: PoseState, r
     let restyle = Restyle::new(&reference, &mixture_around(&initial, 7)).expect("restyle");
     let mut engine = Engine::new(model, initial, config, Some(Reference::Mixture(reference))).expect("engine");
     engine.set_restyle(Some(restyle));
+    engine.set_cadence(comet::cadence::Cadence::new(1.3));
     assert!(!engine.config().guidance.is_off());
     engine.set_goals(goals());
     // The finishing pass runs after every step, as on the page.

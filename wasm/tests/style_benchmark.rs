@@ -1,6 +1,7 @@
 //! The style benchmark on the committed model, small: two clips the engine itself walks (with and without the
 //! walk mixture's feedback, so their poses differ), each adapted and walked in; the report covers both ordered
-//! pairs, its shares are fractions, and a clip's own walk features are finite.
+//! pairs, its shares are fractions, and a clip's own walk features are finite. A style's cadence sets how often
+//! the model steps.
 
 use std::path::PathBuf;
 
@@ -78,4 +79,45 @@ fn the_style_benchmark_reports_every_ordered_pair() {
     }
     let md = style::markdown(&report);
     assert!(md.contains("with RGF") && md.contains("all features"));
+}
+
+#[test]
+fn a_clips_cadence_sets_how_often_the_model_steps() {
+    let dir = models_dir();
+    let (Ok(onnx), Ok(meta), Ok(gmm_text)) = (
+        std::fs::read(dir.join("comet.onnx")),
+        std::fs::read_to_string(dir.join("comet.json")),
+        std::fs::read_to_string(dir.join("rgf-walk-gmm.json")),
+    ) else {
+        eprintln!("skipped: no model files in models/");
+        return;
+    };
+    let walk = Gmm::from_json(&gmm_text).expect("walk mixture");
+    let keyframes = comet::prep::keyframes_from_json(&std::fs::read_to_string(dir.join("keyframes.json")).unwrap())
+        .expect("keyframes");
+    let start = Start::from_keyframes(&keyframes).expect("standing");
+    let model = Model::load(&onnx, &meta).expect("model");
+    let mut engine =
+        Engine::new(model, start.standing.clone(), EngineConfig::default(), Some(Reference::Mixture(walk)))
+            .expect("engine");
+    // 20 s toward a goal 40 m ahead; the shown poses and the model frames taken.
+    let walk_far = |engine: &mut Engine, cadence: Option<comet::cadence::Cadence>| {
+        engine.set_cadence(cadence);
+        engine.reset(start.standing.clone(), 5);
+        let goal = Goal { position_in_world: glam::Vec3::new(40.0, 0.0, 0.0), deadline_frame: None };
+        engine.set_goals(GoalSet::default().with_goal(CanonicalJoint::Pelvis, goal));
+        let shown: Vec<_> = (0..600).map(|_| engine.step().positions_in_world).collect();
+        assert!(shown.iter().flatten().all(|p| p.is_finite()));
+        (comet::cadence::steps_per_s(&shown[150..], 30.0).expect("it walks"), engine.frame())
+    };
+    let (own, frames) = walk_far(&mut engine, None);
+    assert_eq!(frames, 600);
+    // Played at 0.7 and at 1.3 times its own cadence, the model takes fewer and more steps a shown frame, and
+    // the shown walk's cadence lies nearer the one asked than the model's own.
+    for (factor, model_frames) in [(0.7, 380..=500), (1.3, 700..=820)] {
+        let target = own * factor;
+        let (shown, frames) = walk_far(&mut engine, comet::cadence::Cadence::new(target));
+        assert!(model_frames.contains(&frames), "{target} steps/s: {frames} model frames in 600");
+        assert!((shown - target).abs() < (shown - own).abs(), "{target} asked, {shown} shown, {own} own");
+    }
 }

@@ -327,8 +327,9 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
             None
         }
     };
-    // A style's offsets on the shown pose, as the page adds them (`restyle.rs`).
+    // A style's offsets on the shown pose and its cadence, as the page adds them (`restyle.rs`, `cadence.rs`).
     let mut restyle = None;
+    let mut cadence = None;
     let reference = if a.no_rgf {
         None
     } else if let Some(style) = &a.style {
@@ -349,6 +350,7 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
         if let Some(w) = walk.as_ref() {
             restyle = Some(comet::restyle::Restyle::new(&gmm, w).map_err(|e| e.to_string())?);
         }
+        cadence = report.steps_per_s.and_then(|r| comet::cadence::Cadence::new(r as f32));
         Some(Reference::Mixture(gmm))
     } else {
         walk.map(Reference::Mixture)
@@ -368,6 +370,7 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
     let mut engine =
         Engine::new(model, initial_state(model_dir, &a.init)?, config, reference).map_err(|e| e.to_string())?;
     engine.set_restyle(restyle);
+    engine.set_cadence(cadence);
     let plan = if let Some(every) = a.random_goals_every {
         Plan::RandomPelvisGoals { every_secs: every, min_m: 1.0, max_m: 4.0, seed: a.seed }
     } else if let Some(w) = &a.waypoints {

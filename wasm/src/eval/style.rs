@@ -8,6 +8,7 @@
 use glam::{Vec2, Vec3};
 use serde::Serialize;
 
+use crate::cadence::{forward_of, pelvis_speed_m_per_s, Cadence, StepCounter};
 use crate::engine::Engine;
 use crate::features::{PoseState, RGF_DIM};
 use crate::feedback::{FeedbackConfig, Reference};
@@ -36,9 +37,7 @@ pub const FEATURE_NAMES: [&str; 8] = [
 const FEATURES: usize = FEATURE_NAMES.len();
 
 /// Frames whose 1-s pelvis speed is below this are not walking and are left out of the pose features.
-pub const MOVING_M_PER_S: f32 = 0.3;
-/// A step: the ankles' forward gap changes sign beyond this dead band (as the naturalness report counts them).
-const STEP_DEAD_BAND_M: f32 = 0.05;
+pub use crate::cadence::MOVING_M_PER_S;
 /// A pelvis goal within this distance is reached and the walk picks the next one.
 const ARRIVED_M: f32 = 0.3;
 
@@ -58,6 +57,8 @@ pub struct Settings {
     pub fit: StyleOptions,
     /// The style's offsets on the shown pose ([`Restyle`]) beside the feedback's pull.
     pub restyle: bool,
+    /// The clip's cadence ([`Cadence`]): the model's walk played at the clip's steps per second.
+    pub cadence: bool,
     /// The finishing pass (what the page shows); None measures the model's own motion.
     pub finishing: Option<FinishingConfig>,
 }
@@ -75,6 +76,7 @@ impl Settings {
             walk_feedback,
             fit: StyleOptions::default(),
             restyle: true,
+            cadence: true,
             finishing: Some(FinishingConfig::default()),
         }
     }
@@ -92,12 +94,6 @@ fn angle_deg(a: Vec3, b: Vec3) -> f64 {
     f64::from(a.normalize_or_zero().dot(b.normalize_or_zero()).clamp(-1.0, 1.0).acos().to_degrees())
 }
 
-/// Forward from the hips: left hip minus right hip, crossed with up, horizontal.
-fn forward_of(f: &[Vec3; JOINT_COUNT]) -> Vec3 {
-    let across = f[J::LeftHip.index()] - f[J::RightHip.index()];
-    across.cross(Vec3::Z).truncate().normalize_or_zero().extend(0.0)
-}
-
 /// Measures [`FEATURE_NAMES`] on world joint positions (Z-up, metres) at `fps`.
 pub fn pose_features(frames: &[[Vec3; JOINT_COUNT]], fps: f32) -> PoseFeatures {
     let mut sums = [0.0f64; FEATURES];
@@ -109,32 +105,22 @@ pub fn pose_features(frames: &[[Vec3; JOINT_COUNT]], fps: f32) -> PoseFeatures {
         }
     };
     let n = frames.len();
-    let half = ((fps * 0.5).round() as usize).max(1);
     let pelvis = J::Pelvis.index();
     let mut swings: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
     let (mut moving, mut moving_secs, mut distance_m, mut steps, mut leg_m_sum) =
         (0usize, 0.0f64, 0.0f64, 0usize, 0.0f64);
-    let mut side: Option<bool> = None;
+    let mut counter = StepCounter::default();
     for t in 0..n {
         let f = &frames[t];
-        if !f.iter().all(|p| p.is_finite()) || n < 2 {
+        if !f.iter().all(|p| p.is_finite()) {
             continue;
         }
-        let (a, b) = (t.saturating_sub(half), (t + half).min(n - 1));
-        if b <= a {
-            continue;
+        // Counted as the style's cadence is (`cadence.rs`).
+        let is_moving = pelvis_speed_m_per_s(frames, t, fps) >= MOVING_M_PER_S;
+        if counter.update(f) && is_moving {
+            steps += 1;
         }
-        let speed = (frames[b][pelvis] - frames[a][pelvis]).truncate().length() * fps / (b - a) as f32;
         let forward = forward_of(f);
-        let gap = (f[J::LeftAnkle.index()] - f[J::RightAnkle.index()]).dot(forward);
-        let is_moving = speed.is_finite() && speed >= MOVING_M_PER_S;
-        if gap.abs() > STEP_DEAD_BAND_M {
-            let now = gap > 0.0;
-            if is_moving && side.is_some_and(|s| s != now) {
-                steps += 1;
-            }
-            side = Some(now);
-        }
         if !is_moving {
             continue;
         }
@@ -236,6 +222,8 @@ pub struct StyleBenchReport {
     pub style_held_near_goals: bool,
     /// The style's offsets on the shown pose ([`Restyle`]).
     pub style_offsets: bool,
+    /// The model's walk played at the clip's cadence ([`Cadence`]).
+    pub style_cadence: bool,
     pub finishing: bool,
     pub walk_secs: f32,
     pub seeds: usize,
@@ -370,6 +358,7 @@ pub fn evaluate(
     engine.set_reference(Some(Reference::Mixture(walk.clone())))?;
     engine.set_feedback_config(settings.walk_feedback);
     engine.set_restyle(None);
+    engine.set_cadence(None);
     let unstyled = walk_features(&walks(engine, start, settings), settings.seeds, fps);
     let mut rows = Vec::with_capacity(clips.len());
     for clip in clips {
@@ -377,11 +366,14 @@ pub fn evaluate(
         let fit_started = std::time::Instant::now();
         let (gmm, fit) = crate::style::fit_features(&features, Some(walk), &settings.fit)?;
         let fit_ms = fit_started.elapsed().as_secs_f64() * 1e3;
+        let clip_positions = clip_positions(&clip.motion);
+        let clip_features = pose_features(&clip_positions, clip.motion.fps());
         engine.set_restyle(if settings.restyle { Some(Restyle::new(&gmm, walk)?) } else { None });
+        let clip_steps_per_s = crate::cadence::steps_per_s(&clip_positions, clip.motion.fps());
+        engine.set_cadence(clip_steps_per_s.filter(|_| settings.cadence).and_then(Cadence::new));
         engine.set_reference(Some(Reference::Mixture(gmm)))?;
         engine.set_feedback_config(settings.style_feedback);
         let styled = walk_features(&walks(engine, start, settings), settings.seeds, fps);
-        let clip_features = pose_features(&clip_positions(&clip.motion), clip.motion.fps());
         progress(&format!("{}: {} (fit {fit_ms:.1} ms)", clip.name, fit.explainer()));
         rows.push(StyleRow {
             name: clip.name.clone(),
@@ -393,6 +385,7 @@ pub fn evaluate(
         });
     }
     engine.set_restyle(None);
+    engine.set_cadence(None);
     let clip_values: Vec<[f64; FEATURES]> = rows.iter().map(|r| r.clip.values).collect();
     let styled_values: Vec<[f64; FEATURES]> = rows.iter().map(|r| r.styled.values).collect();
     let unstyled_values = vec![unstyled.values; rows.len()];
@@ -435,6 +428,7 @@ pub fn evaluate(
         style_alpha: settings.style_feedback.alpha,
         style_held_near_goals: settings.style_feedback.hold_near_goals,
         style_offsets: settings.restyle,
+        style_cadence: settings.cadence,
         finishing: settings.finishing.is_some(),
         walk_secs: settings.walk_secs,
         seeds: settings.seeds,
@@ -458,7 +452,8 @@ pub fn markdown(r: &StyleBenchReport) -> String {
     }
     s.push_str(&format!(
         "Style benchmark: {} styles, {} ordered pairs; fit `{}` (r = {}), α = {}, style held near goals: {}, \
-         style offsets on the shown pose: {}, finishing: {}; {} seeded walks of {} s per style.\n\n",
+         style offsets on the shown pose: {}, the clip's cadence: {}, finishing: {}; {} seeded walks of {} s per \
+         style.\n\n",
         r.styles.len(),
         r.pairs,
         r.fit_method,
@@ -466,6 +461,7 @@ pub fn markdown(r: &StyleBenchReport) -> String {
         r.style_alpha,
         r.style_held_near_goals,
         r.style_offsets,
+        r.style_cadence,
         r.finishing,
         r.seeds,
         r.walk_secs

@@ -14,6 +14,8 @@ export interface StyleFitReport {
   components_kept: number;
   effective_components: number;
   log_likelihood: number;
+  /** The clip's cadence while it walks (none for a clip that does not walk): the walk is played at it. */
+  steps_per_s: number | null;
   explainer: string;
 }
 

@@ -92,7 +92,7 @@ export class StyleLibrary {
 
   /** Installs a fitted style as the reference, shows what it changed and the side-by-side preview. */
   private install(record: StyleRecord, fitted: FittedStyle) {
-    this.session.studio.useStyleMixture(fitted.mixture);
+    this.session.studio.useStyleMixture(fitted.mixture, fitted.report.steps_per_s ?? undefined);
     this.session.activeStyle = record.name;
     this.active = record;
     writeActiveStyle(record.id);
