@@ -1,6 +1,7 @@
 //! Reference-Guided Feedback (supplementary C, Algorithm 1 lines 6–13): after each step, pull the RGF features
 //! toward the nearest GMM component mean, `f ← f + α(μ_k* − f)`, until the pelvis is within d_goal of the mean
-//! goal XY. A style GMM, or a fixed keyframe for in-betweening (α = 0.05, C.2), can be swapped in.
+//! goal XY. A style GMM, or a fixed keyframe for in-betweening (α = 0.05, C.2), can be swapped in; a style
+//! adapted from the walk mixture leaves the legs to the walk's pull ([`Reference::Style`]).
 //! [`FeedbackConfig::hold_near_goals`] keeps the pull on within d_goal and while standing, so a captured style
 //! holds everywhere; off (the default) is Algorithm 1 as the paper's protocols run it.
 
@@ -9,6 +10,7 @@ use glam::Vec2;
 use crate::features::{PoseState, RGF_DIM};
 use crate::gmm::{Gmm, GmmError, GmmScratch};
 use crate::skeleton::CanonicalJoint;
+use crate::style::GAIT_CHANNELS;
 
 /// C.2: α = 0.01 for control, 0.05 for in-betweening toward a fixed keyframe.
 pub const DEFAULT_ALPHA: f32 = 0.01;
@@ -49,6 +51,11 @@ impl Default for FeedbackConfig {
 pub enum Reference {
     /// A pose prior: the nearest component (by Mahalanobis distance) each frame.
     Mixture(Gmm),
+    /// A captured style beside the walk mixture: the style's nearest component pulls every channel but the
+    /// legs' ([`GAIT_CHANNELS`]), which the walk's nearest component pulls. A short clip's leg poses, pulled
+    /// on, damp the model's steps (it glides: docs/results.md, "Style capture"); the style's legs are shown
+    /// by its offsets instead (`restyle.rs`).
+    Style { style: Gmm, walk: Gmm },
     /// A single target pose's features (in-betweening).
     Keyframe(Box<[f32; RGF_DIM]>),
 }
@@ -70,6 +77,8 @@ pub struct Feedback {
     pub config: FeedbackConfig,
     reference: Option<Reference>,
     scratch: GmmScratch,
+    /// The walk mixture's, for [`Reference::Style`].
+    walk_scratch: GmmScratch,
     features: [f32; RGF_DIM],
     /// Algorithm 1's `feedback_active`: set on reset (new goals), cleared near the goal.
     active: bool,
@@ -79,20 +88,27 @@ pub struct Feedback {
 
 impl Feedback {
     pub fn new(config: FeedbackConfig, reference: Option<Reference>) -> Result<Feedback, GmmError> {
-        let scratch = match &reference {
-            Some(Reference::Mixture(gmm)) => {
-                if gmm.dim() != RGF_DIM {
-                    return Err(GmmError::ShapeMismatch {
-                        what: "RGF feature width",
-                        expected: RGF_DIM,
-                        got: gmm.dim(),
-                    });
-                }
-                gmm.scratch()
+        let check = |gmm: &Gmm| {
+            if gmm.dim() == RGF_DIM {
+                Ok(gmm.scratch())
+            } else {
+                Err(GmmError::ShapeMismatch { what: "RGF feature width", expected: RGF_DIM, got: gmm.dim() })
             }
-            _ => GmmScratch::default(),
         };
-        Ok(Feedback { config, reference, scratch, features: [0.0; RGF_DIM], active: true, rejected_frames: 0 })
+        let (scratch, walk_scratch) = match &reference {
+            Some(Reference::Mixture(gmm)) => (check(gmm)?, GmmScratch::default()),
+            Some(Reference::Style { style, walk }) => (check(style)?, check(walk)?),
+            _ => (GmmScratch::default(), GmmScratch::default()),
+        };
+        Ok(Feedback {
+            config,
+            reference,
+            scratch,
+            walk_scratch,
+            features: [0.0; RGF_DIM],
+            active: true,
+            rejected_frames: 0,
+        })
     }
 
     /// Swaps the reference (a style GMM, a keyframe, or none) and re-arms the feedback.
@@ -131,7 +147,7 @@ impl Feedback {
         }
         if mean_goal_xy.is_none()
             && !self.config.hold_near_goals
-            && matches!(self.reference, Some(Reference::Mixture(_)))
+            && matches!(self.reference, Some(Reference::Mixture(_) | Reference::Style { .. }))
         {
             return FeedbackReport::OFF;
         }
@@ -151,6 +167,26 @@ impl Feedback {
                     return FeedbackReport::OFF;
                 }
             },
+            Some(Reference::Style { style, walk }) => {
+                let (Ok((k, distance)), Ok((k_walk, _))) = (
+                    style.nearest(&self.features, &mut self.scratch),
+                    walk.nearest(&self.features, &mut self.walk_scratch),
+                ) else {
+                    self.rejected_frames += 1;
+                    return FeedbackReport::OFF;
+                };
+                let (Some(mean), Some(walk_mean)) = (style.mean(k), walk.mean(k_walk)) else {
+                    return FeedbackReport::OFF;
+                };
+                for (f, &m) in self.features.iter_mut().zip(mean) {
+                    *f += alpha * (m - *f);
+                }
+                for &c in GAIT_CHANNELS.iter() {
+                    let own = state.pose[c];
+                    self.features[c] = own + alpha * (walk_mean[c] - own);
+                }
+                (Some(k), distance)
+            }
             Some(Reference::Keyframe(target)) => {
                 for (f, &m) in self.features.iter_mut().zip(target.iter()) {
                     *f += alpha * (m - *f);
@@ -315,6 +351,49 @@ mod tests {
         let mut s = state_at(0.0, 1.0);
         fb.apply(&mut s, None, 30.0);
         assert!((s.pose[0] - (1.0 - 0.05 * 0.5)).abs() < 1e-6);
+    }
+
+    /// One component at `state`'s features.
+    fn prior_at(state: &PoseState) -> Gmm {
+        let mut covariance = vec![0.0f64; RGF_DIM * RGF_DIM];
+        for i in 0..RGF_DIM {
+            covariance[i * RGF_DIM + i] = 0.01;
+        }
+        let means = state.pose[..RGF_DIM].iter().map(|&x| f64::from(x)).collect();
+        Gmm::from_params(&GmmParams { weights: vec![1.0], means, covariances: covariance, dim: RGF_DIM }).unwrap()
+    }
+
+    #[test]
+    fn a_style_pulls_all_but_the_legs_which_the_walk_pulls() {
+        let with_knee = |height: f32, knee_rad: f32| {
+            let mut local = [Quat::IDENTITY; JOINT_COUNT];
+            local[CanonicalJoint::LeftKnee.index()] = Quat::from_rotation_x(knee_rad);
+            PoseState::from_local(&local, Vec3::new(0.0, 0.0, height), None, 30.0)
+        };
+        // The style stands 20 cm higher with its knee bent; the walk stands where the pose does, knee straight.
+        let (style, walk) = (prior_at(&with_knee(1.0, 0.6)), prior_at(&with_knee(0.8, 0.0)));
+        let config = FeedbackConfig { alpha: 0.5, ..FeedbackConfig::default() };
+        let mut fb = Feedback::new(config, Some(Reference::Style { style, walk: walk.clone() })).unwrap();
+        let before = with_knee(0.8, 0.3);
+        let mut s = before.clone();
+        assert!(fb.apply(&mut s, Some(Vec2::new(10.0, 0.0)), 30.0).active);
+        assert!((s.pose[0] - 0.9).abs() < 1e-5, "pelvis height {}: half way to the style's", s.pose[0]);
+        let walk_mean = walk.mean(0).unwrap();
+        for &c in GAIT_CHANNELS.iter() {
+            let expected = before.pose[c] + 0.5 * (walk_mean[c] - before.pose[c]);
+            // Re-orthonormalising the 6D rotation moves a channel a little.
+            assert!((s.pose[c] - expected).abs() < 0.05, "channel {c}: {} against {expected}", s.pose[c]);
+        }
+        // Either mixture of the wrong width is refused.
+        let narrow = Gmm::from_params(&GmmParams {
+            weights: vec![1.0],
+            means: vec![0.0; 2],
+            covariances: vec![1.0, 0.0, 0.0, 1.0],
+            dim: 2,
+        })
+        .unwrap();
+        let reference = Reference::Style { style: prior_at(&before), walk: narrow };
+        assert!(Feedback::new(FeedbackConfig::default(), Some(reference)).is_err());
     }
 
     #[test]

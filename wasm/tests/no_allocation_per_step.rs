@@ -118,9 +118,12 @@ fn assert_steps_allocate_nothing(what: &str, model: Model, initial: PoseState, r
         latent_scale: 1.0,
         guidance: DEFAULT_GUIDANCE,
     };
-    // The style's offsets against a second mixture standing in for the walk one.
-    let restyle = Restyle::new(&reference, &mixture_around(&initial, 7)).expect("restyle");
-    let mut engine = Engine::new(model, initial, config, Some(Reference::Mixture(reference))).expect("engine");
+    // A style as the page installs it: its pull beside a second mixture standing in for the walk one (which
+    // pulls the legs), its offsets against that mixture, and a cadence.
+    let walk = mixture_around(&initial, 7);
+    let restyle = Restyle::new(&reference, &walk).expect("restyle");
+    let style = Reference::Style { style: reference, walk };
+    let mut engine = Engine::new(model, initial, config, Some(style)).expect("engine");
     engine.set_restyle(Some(restyle));
     engine.set_cadence(comet::cadence::Cadence::new(1.3));
     assert!(!engine.config().guidance.is_off());

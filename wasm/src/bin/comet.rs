@@ -351,7 +351,10 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
             restyle = Some(comet::restyle::Restyle::new(&gmm, w).map_err(|e| e.to_string())?);
         }
         cadence = report.steps_per_s.and_then(|r| comet::cadence::Cadence::new(r as f32));
-        Some(Reference::Mixture(gmm))
+        Some(match walk {
+            Some(walk) => Reference::Style { style: gmm, walk },
+            None => Reference::Mixture(gmm),
+        })
     } else {
         walk.map(Reference::Mixture)
     };

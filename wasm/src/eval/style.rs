@@ -59,6 +59,8 @@ pub struct Settings {
     pub restyle: bool,
     /// The clip's cadence ([`Cadence`]): the model's walk played at the clip's steps per second.
     pub cadence: bool,
+    /// The walk mixture pulls the legs and the style the rest ([`Reference::Style`]); off, the style pulls all.
+    pub walk_legs: bool,
     /// The finishing pass (what the page shows); None measures the model's own motion.
     pub finishing: Option<FinishingConfig>,
 }
@@ -77,6 +79,7 @@ impl Settings {
             fit: StyleOptions::default(),
             restyle: true,
             cadence: true,
+            walk_legs: true,
             finishing: Some(FinishingConfig::default()),
         }
     }
@@ -224,6 +227,8 @@ pub struct StyleBenchReport {
     pub style_offsets: bool,
     /// The model's walk played at the clip's cadence ([`Cadence`]).
     pub style_cadence: bool,
+    /// The walk mixture's pull on the legs ([`Reference::Style`]).
+    pub style_walk_legs: bool,
     pub finishing: bool,
     pub walk_secs: f32,
     pub seeds: usize,
@@ -371,7 +376,12 @@ pub fn evaluate(
         engine.set_restyle(if settings.restyle { Some(Restyle::new(&gmm, walk)?) } else { None });
         let clip_steps_per_s = crate::cadence::steps_per_s(&clip_positions, clip.motion.fps());
         engine.set_cadence(clip_steps_per_s.filter(|_| settings.cadence).and_then(Cadence::new));
-        engine.set_reference(Some(Reference::Mixture(gmm)))?;
+        let reference = if settings.walk_legs {
+            Reference::Style { style: gmm, walk: walk.clone() }
+        } else {
+            Reference::Mixture(gmm)
+        };
+        engine.set_reference(Some(reference))?;
         engine.set_feedback_config(settings.style_feedback);
         let styled = walk_features(&walks(engine, start, settings), settings.seeds, fps);
         progress(&format!("{}: {} (fit {fit_ms:.1} ms)", clip.name, fit.explainer()));
@@ -429,6 +439,7 @@ pub fn evaluate(
         style_held_near_goals: settings.style_feedback.hold_near_goals,
         style_offsets: settings.restyle,
         style_cadence: settings.cadence,
+        style_walk_legs: settings.walk_legs,
         finishing: settings.finishing.is_some(),
         walk_secs: settings.walk_secs,
         seeds: settings.seeds,
@@ -452,8 +463,8 @@ pub fn markdown(r: &StyleBenchReport) -> String {
     }
     s.push_str(&format!(
         "Style benchmark: {} styles, {} ordered pairs; fit `{}` (r = {}), α = {}, style held near goals: {}, \
-         style offsets on the shown pose: {}, the clip's cadence: {}, finishing: {}; {} seeded walks of {} s per \
-         style.\n\n",
+         style offsets on the shown pose: {}, the clip's cadence: {}, the walk's pull on the legs: {}, finishing: {}; \
+         {} seeded walks of {} s per style.\n\n",
         r.styles.len(),
         r.pairs,
         r.fit_method,
@@ -462,6 +473,7 @@ pub fn markdown(r: &StyleBenchReport) -> String {
         r.style_held_near_goals,
         r.style_offsets,
         r.style_cadence,
+        r.style_walk_legs,
         r.finishing,
         r.seeds,
         r.walk_secs

@@ -162,6 +162,10 @@ pub struct EvalArgs {
     /// Style: play the model's walk at the clip's steps per second (the page's default), or at its own.
     #[arg(long, value_enum, default_value = "on")]
     style_cadence: OnOff,
+    /// Style: the walk mixture pulls the legs and the style the rest (the page's default), or the style pulls
+    /// every channel.
+    #[arg(long, value_enum, default_value = "on")]
+    style_walk_legs: OnOff,
     /// Style: the adaptation falls back to the diagonal fit above this median squared Mahalanobis distance per
     /// dimension of the clip to the walk mixture.
     #[arg(long)]
@@ -621,6 +625,7 @@ fn run_style(args: &EvalArgs) -> Result<(), String> {
     settings.style_feedback.hold_near_goals = args.style_everywhere == OnOff::On;
     settings.restyle = args.style_offsets == OnOff::On;
     settings.cadence = args.style_cadence == OnOff::On;
+    settings.walk_legs = args.style_walk_legs == OnOff::On;
     settings.finishing = (!args.no_finish).then(|| finishing_config(args));
     let engine_config = EngineConfig {
         seed: args.seed,
