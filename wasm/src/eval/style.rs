@@ -369,12 +369,13 @@ pub fn evaluate(
     for clip in clips {
         let features: Vec<f32> = crate::style::clip_features(&clip.motion, 0, clip.motion.frame_count)?;
         let fit_started = std::time::Instant::now();
-        let (gmm, fit) = crate::style::fit_features(&features, Some(walk), &settings.fit)?;
+        let (gmm, mut fit) = crate::style::fit_features(&features, Some(walk), &settings.fit)?;
         let fit_ms = fit_started.elapsed().as_secs_f64() * 1e3;
         let clip_positions = clip_positions(&clip.motion);
         let clip_features = pose_features(&clip_positions, clip.motion.fps());
         engine.set_restyle(if settings.restyle { Some(Restyle::new(&gmm, walk)?) } else { None });
         let clip_steps_per_s = crate::cadence::steps_per_s(&clip_positions, clip.motion.fps());
+        fit.steps_per_s = clip_steps_per_s.map(f64::from);
         engine.set_cadence(clip_steps_per_s.filter(|_| settings.cadence).and_then(Cadence::new));
         let reference = if settings.walk_legs {
             Reference::Style { style: gmm, walk: walk.clone() }
