@@ -102,6 +102,8 @@ export class Readouts {
       `chosen component k*: ${comp >= 0 ? comp : '–'}`,
       `Mahalanobis: ${Number.isFinite(d[DIAG.mahalanobis]) ? d[DIAG.mahalanobis].toFixed(2) : '–'}`,
       `waypoint: ${d[DIAG.waypoint]}   recovered steps: ${d[DIAG.recovered]}`,
+      // A style plays the model's walk at its clip's steps per second (cadence.rs).
+      `pace: ${studio.playbackRate.toFixed(2)} model frames a frame${session.activeStyle ? ' (the style\'s cadence)' : ''}`,
     ].join('\n');
     // Layout of Studio.finishingReport(): planted L/R, lock weight L/R, reach weight per goal slot, pelvis drop.
     const f = studio.finishingReport();
