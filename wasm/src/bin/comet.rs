@@ -562,6 +562,27 @@ fn bench_step(model_dir: &Path, frames: usize) -> Result<(), String> {
             })
             .collect(),
     );
+    // A style as the page installs one, the walk mixture standing in for it (an adapted style keeps at most the
+    // walk's 50 components): its pull beside the walk's on the legs, and its offsets on the shown pose. Per model
+    // frame; a cadence runs 0.6–1.6 of them a shown frame.
+    let styled_ms = match &gmm_only {
+        Some(walk) => {
+            engine
+                .set_reference(Some(comet::feedback::Reference::Style { style: walk.clone(), walk: walk.clone() }))
+                .map_err(|e| e.to_string())?;
+            engine.set_restyle(Some(comet::restyle::Restyle::new(walk, walk).map_err(|e| e.to_string())?));
+            Some(median(
+                (0..frames)
+                    .map(|_| {
+                        let t = std::time::Instant::now();
+                        engine.step();
+                        t.elapsed().as_secs_f64() * 1e3
+                    })
+                    .collect(),
+            ))
+        }
+        None => None,
+    };
     let z = [0.0f32; comet::model::LATENT_DIM];
     let mut delta = [0.0f32; comet::features::DELTA_DIM];
     let decoder_ms = median(
@@ -607,6 +628,7 @@ fn bench_step(model_dir: &Path, frames: usize) -> Result<(), String> {
         &serde_json::json!({
             "engine_native_ms": engine_ms,
             "engine_native_guided_ms": guided_ms,
+            "engine_native_guided_style_ms": styled_ms,
             "decoder_native_ms": decoder_ms,
             "gmm_nearest_native_ms": nearest_ms,
             "gmm_full_scan_native_ms": gmm_scan_ms,
