@@ -132,7 +132,11 @@ impl Cadence {
 
     /// Forgets the measured walk (a new run); the rate starts again at 1.
     pub fn reset(&mut self) {
-        *self = Cadence::new(self.target_steps_per_s).unwrap_or_else(|| self.clone());
+        self.counter = StepCounter::default();
+        self.seen = 0;
+        self.recent_steps = 0.0;
+        self.recent_walking_secs = 0.0;
+        self.rate = 1.0;
     }
 
     /// Reads the model's pose after one of its steps (at `fps`) and moves the rate toward the target's ratio to

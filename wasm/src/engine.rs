@@ -1,6 +1,7 @@
 //! The per-frame loop of Algorithm 1 (supplementary C): intention → decoder (with our intention guidance,
 //! [`Model::predict_guided`]) → pose update → Reference-Guided Feedback, seeded so the same seed gives the same
-//! motion bit for bit on one build.
+//! motion bit for bit on one build; with a captured style, its offsets on the shown pose (`restyle.rs`) and the
+//! model's steps played at its cadence (`cadence.rs`).
 
 use glam::{Quat, Vec3};
 
