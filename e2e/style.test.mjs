@@ -126,13 +126,18 @@ describe('style capture', () => {
   test('two style clips each move the trunk lean toward their own clip', async () => {
     await page.click('#default-style');
     const unstyled = trunkLeanDeg(await walk());
+    assert.equal(await page.evaluate(() => window.__comet.playbackRate()), 1, 'the default walk plays at the model\'s own pace');
     const clips = { forward: mixamoBvh(300, { spineX: 30 }), back: mixamoBvh(300, { spineX: -30 }) };
     const result = { unstyled };
     for (const [name, text] of Object.entries(clips)) {
       const clipLean = trunkLeanDeg(await page.evaluate((t) => window.__comet.bvhPositions(t), text));
       await fitStyle(name, text, 60_000);
+      assert.match(await page.textContent('#style-explainer'), /steps\/s/, 'the explainer gives the clip\'s cadence');
       const styled = trunkLeanDeg(await walk());
-      result[name] = { clipLean, styled };
+      // The walk plays at the clip's cadence: the rate has left 1 and stays within its bounds.
+      const playbackRate = await page.evaluate(() => window.__comet.playbackRate());
+      assert.ok(Math.abs(playbackRate - 1) > 1e-3 && playbackRate >= 0.6 && playbackRate <= 1.6, `style "${name}": rate ${playbackRate}`);
+      result[name] = { clipLean, styled, playbackRate };
       assert.ok(Math.abs(styled - clipLean) < Math.abs(unstyled - clipLean),
         `style "${name}": trunk lean ${styled.toFixed(1)}° is no closer to the clip's ${clipLean.toFixed(1)}° than the unstyled ${unstyled.toFixed(1)}°`);
     }

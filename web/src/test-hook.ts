@@ -87,6 +87,8 @@ export function installTestHook(page: HookedPage, readyMs: number, startup: Reco
     diagnostics: () => Array.from(studio.diagnostics()),
     styles: () => Array.from(document.querySelectorAll('#styles li')).map((li) => (li as HTMLElement).dataset.name),
     activeStyle: () => session.activeStyle,
+    /** Model frames per shown frame: 1, or with a style the rate that plays the walk at its clip's cadence. */
+    playbackRate: () => studio.playbackRate,
     timings: () => ({ stepMs: session.stepEmaMs, rgfMs: studio.rgfCostMs(TIMINGS_RGF_REPS), renderMs: view.renderEmaMs }),
     /** The live loop's speed: simulated frames per wall second and the real-time ratio (NaN while it measures). */
     speed: () => ({ simFps: session.speed.simFps(), realTimeRatio: session.speed.realTimeRatio() }),
