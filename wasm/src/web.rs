@@ -360,11 +360,12 @@ impl Studio {
 
     /// Sets the goal of controllable joint `joint` (0 pelvis, 1 left ankle, 2 right ankle, 3 head, 4 left wrist,
     /// 5 right wrist) at world point (x, y, z), metres, Z-up; `deadline_frames` < 0 means untimed, else the goal
-    /// lapses that many frames from now.
+    /// lapses that many shown frames from now.
     #[wasm_bindgen(js_name = setGoal)]
     pub fn set_goal(&mut self, joint: usize, x: f32, y: f32, z: f32, deadline_frames: i32) -> Result<(), JsError> {
         let slot = joint_slot(joint)?;
-        let deadline_frame = (deadline_frames >= 0).then(|| self.engine.frame() + deadline_frames as u64);
+        let deadline_frame =
+            (deadline_frames >= 0).then(|| self.engine.frame() + self.model_frames(deadline_frames as u32));
         self.goals.goals[slot] =
             Some(crate::intention::Goal { position_in_world: finite_point(x, y, z)?, deadline_frame });
         self.waypoints.clear();
@@ -422,7 +423,7 @@ impl Studio {
                 "setInbetween: frames = {frames} is more than {max} (a negative number?)"
             )));
         }
-        let frame = self.engine.frame() + frames.max(1) as u64;
+        let frame = self.engine.frame() + self.model_frames(frames.max(1)).max(1);
         let target = crate::intention::InbetweenTarget { pose: target, frame };
         self.finish_goals = target.goals();
         self.engine.set_inbetween(target);
@@ -720,6 +721,7 @@ impl Studio {
         out
     }
 
+    /// The model's frame: with a style's cadence it runs at `playbackRate` model frames a shown frame.
     #[wasm_bindgen(getter)]
     pub fn frame(&self) -> f64 {
         self.engine.frame() as f64
@@ -776,6 +778,12 @@ impl Studio {
     }
 
     /// Makes a captured style's mixture the feedback's reference, with the stop rule its setting asks for.
+    /// Model frames in `shown` shown frames at the current playback rate (a style's cadence): deadlines the
+    /// user gives in seconds on screen stay seconds on screen.
+    fn model_frames(&self, shown: u32) -> u64 {
+        (f64::from(shown) * f64::from(self.engine.playback_rate())).round() as u64
+    }
+
     fn install_style(&mut self, gmm: crate::gmm::Gmm, steps_per_s: Option<f32>) -> Result<(), JsError> {
         // The style's offsets and the walk's pull on the legs need the walk mixture; until it has loaded, the
         // style's pull alone carries the style.
