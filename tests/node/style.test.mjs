@@ -63,8 +63,17 @@ test('a walk clip adapts the walk mixture by gait phase, and the page installs t
   const p = s.positions();
   s.setGoal(0, p[0] + 4, p[1], 0.9, -1);
   s.step(150);
-  assert.ok(s.playbackRate < 0.9, `playback rate ${s.playbackRate}`);
+  assert.ok(s.playbackRate < 0.75, `playback rate ${s.playbackRate}`);
   assert.ok(Array.from(s.positions()).every(Number.isFinite));
+  // A timed goal counts shown frames: a right-wrist goal due in 60 frames is pursued after 40 and has lapsed
+  // after 80, although at this rate 80 shown frames are under 60 of the model's.
+  const RIGHT_WRIST = 5, MASK = 7 * 3;
+  const q = s.positions();
+  s.setGoal(RIGHT_WRIST, q[0] + 0.4, q[1], 1.2, 60);
+  s.step(40);
+  assert.equal(s.diagnostics()[MASK + RIGHT_WRIST], 1, 'the wrist goal is pursued before its deadline');
+  s.step(40);
+  assert.equal(s.diagnostics()[MASK + RIGHT_WRIST], 0, `the wrist goal lapsed by its deadline (rate ${s.playbackRate})`);
   s.useStyleMixture(bytes, Number.NaN);
   assert.equal(s.playbackRate, 1, 'a cadence that is not a number is ignored');
   // The same clip fits the same way.
