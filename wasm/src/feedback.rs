@@ -385,26 +385,23 @@ mod tests {
             assert!((s.pose[c] - expected).abs() < 0.05, "channel {c}: {} against {expected}", s.pose[c]);
         }
         // Either mixture of the wrong width is refused.
-        let narrow = Gmm::from_params(&GmmParams {
+        let reference = Reference::Style { style: prior_at(&before), walk: two_dimensional() };
+        assert!(Feedback::new(FeedbackConfig::default(), Some(reference)).is_err());
+    }
+
+    /// A mixture over two features, not the RGF's.
+    fn two_dimensional() -> Gmm {
+        Gmm::from_params(&GmmParams {
             weights: vec![1.0],
             means: vec![0.0; 2],
             covariances: vec![1.0, 0.0, 0.0, 1.0],
             dim: 2,
         })
-        .unwrap();
-        let reference = Reference::Style { style: prior_at(&before), walk: narrow };
-        assert!(Feedback::new(FeedbackConfig::default(), Some(reference)).is_err());
+        .unwrap()
     }
 
     #[test]
     fn a_mixture_of_the_wrong_width_is_refused() {
-        let gmm = Gmm::from_params(&GmmParams {
-            weights: vec![1.0],
-            means: vec![0.0; 2],
-            covariances: vec![1.0, 0.0, 0.0, 1.0],
-            dim: 2,
-        })
-        .unwrap();
-        assert!(Feedback::new(FeedbackConfig::default(), Some(Reference::Mixture(gmm))).is_err());
+        assert!(Feedback::new(FeedbackConfig::default(), Some(Reference::Mixture(two_dimensional()))).is_err());
     }
 }

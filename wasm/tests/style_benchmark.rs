@@ -19,6 +19,19 @@ fn models_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models")
 }
 
+/// The committed model, its walk mixture and the standing start; None where models/ lacks them.
+fn committed() -> Option<(Model, Gmm, Start)> {
+    let dir = models_dir();
+    let onnx = std::fs::read(dir.join("comet.onnx")).ok()?;
+    let meta = std::fs::read_to_string(dir.join("comet.json")).ok()?;
+    let gmm_text = std::fs::read_to_string(dir.join("rgf-walk-gmm.json")).ok()?;
+    let walk = Gmm::from_json(&gmm_text).expect("walk mixture");
+    let keyframes = comet::prep::keyframes_from_json(&std::fs::read_to_string(dir.join("keyframes.json")).unwrap())
+        .expect("keyframes");
+    let start = Start::from_keyframes(&keyframes).expect("standing");
+    Some((Model::load(&onnx, &meta).expect("model"), walk, start))
+}
+
 /// A 6-s walk toward a pelvis goal 5 m ahead, as a canonical clip.
 fn walked_clip(engine: &mut Engine, start: &Start, seed: u64) -> comet::motion::Motion {
     engine.reset(start.standing.clone(), seed);
@@ -34,20 +47,10 @@ fn walked_clip(engine: &mut Engine, start: &Start, seed: u64) -> comet::motion::
 
 #[test]
 fn the_style_benchmark_reports_every_ordered_pair() {
-    let dir = models_dir();
-    let (Ok(onnx), Ok(meta), Ok(gmm_text)) = (
-        std::fs::read(dir.join("comet.onnx")),
-        std::fs::read_to_string(dir.join("comet.json")),
-        std::fs::read_to_string(dir.join("rgf-walk-gmm.json")),
-    ) else {
+    let Some((model, walk, start)) = committed() else {
         eprintln!("skipped: no model files in models/");
         return;
     };
-    let walk = Gmm::from_json(&gmm_text).expect("walk mixture");
-    let keyframes = comet::prep::keyframes_from_json(&std::fs::read_to_string(dir.join("keyframes.json")).unwrap())
-        .expect("keyframes");
-    let start = Start::from_keyframes(&keyframes).expect("standing");
-    let model = Model::load(&onnx, &meta).expect("model");
     let mut engine =
         Engine::new(model, start.standing.clone(), EngineConfig::default(), Some(Reference::Mixture(walk.clone())))
             .expect("engine");
@@ -83,20 +86,10 @@ fn the_style_benchmark_reports_every_ordered_pair() {
 
 #[test]
 fn a_clips_cadence_sets_how_often_the_model_steps() {
-    let dir = models_dir();
-    let (Ok(onnx), Ok(meta), Ok(gmm_text)) = (
-        std::fs::read(dir.join("comet.onnx")),
-        std::fs::read_to_string(dir.join("comet.json")),
-        std::fs::read_to_string(dir.join("rgf-walk-gmm.json")),
-    ) else {
+    let Some((model, walk, start)) = committed() else {
         eprintln!("skipped: no model files in models/");
         return;
     };
-    let walk = Gmm::from_json(&gmm_text).expect("walk mixture");
-    let keyframes = comet::prep::keyframes_from_json(&std::fs::read_to_string(dir.join("keyframes.json")).unwrap())
-        .expect("keyframes");
-    let start = Start::from_keyframes(&keyframes).expect("standing");
-    let model = Model::load(&onnx, &meta).expect("model");
     let mut engine =
         Engine::new(model, start.standing.clone(), EngineConfig::default(), Some(Reference::Mixture(walk)))
             .expect("engine");

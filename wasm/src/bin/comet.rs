@@ -552,16 +552,20 @@ fn bench_step(model_dir: &Path, frames: usize) -> Result<(), String> {
         v[v.len() / 2]
     };
     let engine_ms = median(times_ms);
+    // Median of `frames` engine steps as it is set up now.
+    let time_steps = |engine: &mut Engine| {
+        median(
+            (0..frames)
+                .map(|_| {
+                    let t = std::time::Instant::now();
+                    engine.step();
+                    t.elapsed().as_secs_f64() * 1e3
+                })
+                .collect(),
+        )
+    };
     engine.set_guidance(comet::engine::DEFAULT_GUIDANCE);
-    let guided_ms = median(
-        (0..frames)
-            .map(|_| {
-                let t = std::time::Instant::now();
-                engine.step();
-                t.elapsed().as_secs_f64() * 1e3
-            })
-            .collect(),
-    );
+    let guided_ms = time_steps(&mut engine);
     // A style as the page installs one, the walk mixture standing in for it (an adapted style keeps at most the
     // walk's 50 components): its pull beside the walk's on the legs, and its offsets on the shown pose. Per model
     // frame; a cadence runs 0.6–1.6 of them a shown frame.
@@ -571,15 +575,7 @@ fn bench_step(model_dir: &Path, frames: usize) -> Result<(), String> {
                 .set_reference(Some(comet::feedback::Reference::Style { style: walk.clone(), walk: walk.clone() }))
                 .map_err(|e| e.to_string())?;
             engine.set_restyle(Some(comet::restyle::Restyle::new(walk, walk).map_err(|e| e.to_string())?));
-            Some(median(
-                (0..frames)
-                    .map(|_| {
-                        let t = std::time::Instant::now();
-                        engine.step();
-                        t.elapsed().as_secs_f64() * 1e3
-                    })
-                    .collect(),
-            ))
+            Some(time_steps(&mut engine))
         }
         None => None,
     };
