@@ -56,6 +56,13 @@ def parse_args(argv=None):
     )
     p.add_argument("--steps", type=int, default=10, help="transitions per rollout (scheduled-sampling horizon)")
     p.add_argument("--tf-until", type=float, default=0.2, help="fraction of the epochs trained with teacher forcing")
+    p.add_argument(
+        "--p-ar-final",
+        type=float,
+        default=1.0,
+        help="share of steps that feed back the model's own state once the ramp is over (1 = free running; "
+        "below 1 the rest stay teacher-forced, which keeps each step accurate on the data's poses)",
+    )
     p.add_argument("--ramp-until", type=float, default=0.6, help="fraction at which free running is reached")
     p.add_argument("--decay-from", type=float, default=0.8, help="fraction after which lr decays linearly to 10 %%")
     p.add_argument("--beta", type=float, default=1e-2)
@@ -281,12 +288,14 @@ def model_config(args) -> dict:
 
 
 def ar_probability(progress: float, args) -> float:
-    """Scheduled sampling: teacher forcing, a linear ramp, then free running (MotionVAE's three phases)."""
+    """Scheduled sampling: teacher forcing, a linear ramp, then free running (MotionVAE's three phases); with
+    --p-ar-final below 1 the last phase keeps that share of steps free running."""
+    final = getattr(args, "p_ar_final", 1.0)
     if progress < args.tf_until:
         return 0.0
     if progress >= args.ramp_until:
-        return 1.0
-    return (progress - args.tf_until) / max(args.ramp_until - args.tf_until, 1e-9)
+        return final
+    return final * (progress - args.tf_until) / max(args.ramp_until - args.tf_until, 1e-9)
 
 
 def rollout_losses(model, ds, start, goals, goal_mask, steps, p_ar, args, gen, prior_z=False):

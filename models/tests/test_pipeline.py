@@ -856,3 +856,13 @@ def test_report_prints_the_one_step_foot_skate_where_the_log_has_it():
     rows = report.table([old, old | {"val_one_step_foot_skate": 0.393}]).splitlines()
     assert rows[0].count("|") == rows[2].count("|") == rows[3].count("|") == 10
     assert rows[2].endswith("| – |") and rows[3].endswith("| 39.3 |")
+
+
+def test_scheduled_sampling_ends_at_p_ar_final():
+    args = train.parse_args(["--data", "d", "--out", "o", "--tf-until", "0.1", "--ramp-until", "0.5", "--p-ar-final", "0.8"])
+    assert train.ar_probability(0.05, args) == 0.0
+    assert train.ar_probability(0.3, args) == pytest.approx(0.4)
+    assert train.ar_probability(0.5, args) == pytest.approx(0.8)
+    assert train.ar_probability(0.99, args) == pytest.approx(0.8)
+    free = train.parse_args(["--data", "d", "--out", "o", "--tf-until", "0.1", "--ramp-until", "0.5"])
+    assert train.ar_probability(0.7, free) == 1.0

@@ -1,0 +1,68 @@
+#!/usr/bin/env bash
+# One from-scratch recipe for the next default model, trained in chunks that survive a new machine.
+#
+# Each call continues the run in CKPT (or, where CKPT has no last.pt, rebuilds it from the compact state in
+# models/retrain/: the decoder as a model file and the encoder in float16), trains CHUNK more training minutes,
+# and writes the compact state back to models/retrain/ (comet.onnx, comet.json, encoder.pt, log.jsonl). The
+# schedules (teacher forcing, learning-rate decay) run on the training clock of a PLAN-minute run, so chunks of
+# any length make the same run. A resume from the compact state starts Adam afresh and the drift pool from data.
+#
+# Usage: models/retrain.sh DATA CKPT [CHUNK_MINUTES] [extra train arguments, e.g. --device cuda]
+# Environment: COMET_PROCS (default 2: data-parallel processes of one thread each, the faster way on two cores).
+set -euo pipefail
+if [ $# -lt 2 ]; then
+  echo "usage: $0 DATA CKPT [CHUNK_MINUTES] [train arguments...]" >&2
+  exit 2
+fi
+data=$(realpath "$1") out=$(realpath -m "$2")
+shift 2
+chunk=110
+if [ $# -gt 0 ] && [[ "$1" =~ ^[0-9]+([.][0-9]+)?$ ]]; then chunk=$1; shift; fi
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+cd "$here"
+py=.venv/bin/python
+export PYTHONPATH=.
+state="$here/retrain"
+rgf="$here/rgf-walk-gmm.json"
+plan=480
+procs=${COMET_PROCS:-2}
+
+mkdir -p "$out"
+if [ ! -f "$out/last.pt" ] && [ -f "$state/comet.onnx" ]; then
+  "$py" -m comet_train.from_onnx --onnx "$state/comet.onnx" --encoder "$state/encoder.pt" --out "$out"
+  [ -f "$state/log.jsonl" ] && cp "$state/log.jsonl" "$out/log.jsonl"
+fi
+minutes=0
+if [ -f "$out/last.pt" ]; then
+  minutes=$("$py" -c "import torch,sys; print(torch.load(sys.argv[1], map_location='cpu', weights_only=False)['state']['seconds'] / 60)" "$out/last.pt")
+fi
+stop=$("$py" -c "import sys; print(min(float(sys.argv[1]) + float(sys.argv[2]), float(sys.argv[3])))" "$minutes" "$chunk" "$plan")
+echo "training minutes $minutes -> $stop of $plan"
+
+recipe=(--data "$data" --out "$out" --resume --threads 1 --log-every 5 --keep-snapshots
+  --epochs 1000 --max-minutes "$plan" --stop-minutes "$stop"
+  --batch 512 --steps 30 --lr 4e-4 --decay-from 0.7
+  # Scheduled sampling: teacher forcing, a ramp, then a fifth of the steps stay teacher-forced.
+  --tf-until 0.01 --ramp-until 0.1 --p-ar-final 0.8
+  --prior-z-frac 0.75
+  # What the data asks of every rollout: planted feet stay put and on the floor, no foot under it.
+  --w-contact 3000 --w-floor 2000
+  # Goals over the data's whole range; no goal means stand.
+  --extreme-goal-frac 0.3 --still-frac 0.1 --stand-when-free --rest-start-frac 0.2
+  # The drift pool: long goal-free and guided runs, a share under RGF at the page's alpha, kept on the floor and
+  # near the data's poses.
+  --drift-pool 256 --drift-steps 10 --drift-skip 20 --drift-life-s 120 --drift-perturb-m 0.15 --drift-rest-frac 0.2
+  --drift-goal-frac 0.5 --drift-guidance 7 0.5 --drift-rgf "$rgf" --drift-rgf-frac 0.3 --drift-rgf-alpha 0.1
+  --w-ground 60 --w-nearest 100)
+
+if [ "$procs" -gt 1 ]; then
+  .venv/bin/torchrun --standalone --nproc-per-node "$procs" -m comet_train.train "${recipe[@]}" "$@"
+else
+  "$py" -m comet_train.train "${recipe[@]}" --threads 2 "$@"
+fi
+
+mkdir -p "$state"
+"$py" -m comet_train.export --checkpoint "$out/last.pt" --data "$data" --out "$state/comet.onnx"
+"$py" -m comet_train.encoder_file --checkpoint "$out/last.pt" --out "$state/encoder.pt"
+cp "$out/log.jsonl" "$state/log.jsonl"
+echo "compact state in $state"
