@@ -82,6 +82,13 @@ def parse_args(argv=None):
         help="free-running rollouts (z ~ N(0, I); goal-free unless --drift-goal-frac) kept across iterations, so "
         "they drift as long runs do; their frames get the ground loss. 0 = off",
     )
+    p.add_argument(
+        "--drift-from",
+        type=float,
+        default=0.0,
+        help="fraction of the run after which the drift pool trains: an untrained decoder's long runs leave the "
+        "data's heights by metres, and their ground loss would drown the rollouts' reconstruction",
+    )
     p.add_argument("--drift-steps", type=int, default=10, help="frames the drift pool advances (with gradients) per iteration")
     p.add_argument("--drift-life-s", type=float, default=20.0, help="mean life of a drift rollout before it restarts from data, seconds")
     p.add_argument(
@@ -881,7 +888,7 @@ def train(args) -> dict:
             model.decoder.requires_grad_(not warming)
             print(f"encoder warm-up {'starts' if warming else 'ends'} at iteration {state['iter']}", flush=True)
         losses = rollout_losses(model, ds, start, goals, goal_mask, args.steps, p_ar, args, gen)
-        if pool is not None and not warming:
+        if pool is not None and not warming and progress >= getattr(args, "drift_from", 0.0):
             pool = refresh_pool(
                 ds,
                 pool,

@@ -866,3 +866,14 @@ def test_scheduled_sampling_ends_at_p_ar_final():
     assert train.ar_probability(0.99, args) == pytest.approx(0.8)
     free = train.parse_args(["--data", "d", "--out", "o", "--tf-until", "0.1", "--ramp-until", "0.5"])
     assert train.ar_probability(0.7, free) == 1.0
+
+
+def test_the_drift_pool_waits_for_drift_from(trained, tmp_path, capsys):
+    data, _, _ = trained
+    common = ["--data", str(data), "--max-iters", "2", "--epochs", "50", "--drift-pool", "8", "--drift-steps", "2", *SMALL]
+    train.train(train.parse_args(["--out", str(tmp_path / "late"), "--drift-from", "0.5", *common]))
+    late = [l for l in capsys.readouterr().out.splitlines() if l.startswith("epoch")]
+    assert late and not any("ground_cm" in l for l in late)
+    train.train(train.parse_args(["--out", str(tmp_path / "early"), *common]))
+    early = [l for l in capsys.readouterr().out.splitlines() if l.startswith("epoch")]
+    assert early and all("ground_cm" in l for l in early)
