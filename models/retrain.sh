@@ -50,10 +50,10 @@ recipe=(--data "$data" --out "$out" --resume --threads 1 --log-every 5 --keep-sn
   # Goals over the data's whole range; no goal means stand.
   --extreme-goal-frac 0.3 --still-frac 0.1 --stand-when-free --rest-start-frac 0.2
   # The drift pool, from the end of the ramp on: long goal-free and guided runs, a share under RGF at the page's
-  # alpha, kept on the floor and near the data's poses.
+  # alpha, kept on the floor and near the data's poses; without a goal, or at it, they stand.
   --drift-from 0.1 --drift-pool 256 --drift-steps 10 --drift-skip 20 --drift-life-s 120 --drift-perturb-m 0.15 --drift-rest-frac 0.2
   --drift-goal-frac 0.5 --drift-guidance 7 0.5 --drift-rgf "$rgf" --drift-rgf-frac 0.3 --drift-rgf-alpha 0.1
-  --w-ground 60 --w-nearest 100)
+  --w-ground 60 --w-nearest 100 --w-stand 1)
 
 if [ "$procs" -gt 1 ]; then
   .venv/bin/torchrun --standalone --nproc-per-node "$procs" -m comet_train.train "${recipe[@]}" "$@"

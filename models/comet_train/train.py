@@ -204,6 +204,15 @@ def parse_args(argv=None):
     )
     p.add_argument("--progress-mps", type=float, default=0.6, help="pace the progress loss asks for, m/s")
     p.add_argument(
+        "--w-stand",
+        type=float,
+        default=0.0,
+        help="weight of the stand loss on the drift pool ((m/s)²): the goal-free rollouts, and the walkers within "
+        "0.3 m of their goal, pay their pelvis speed over the floor beyond --stand-mps, squared (no goal, or "
+        "arrived, means stand: the data's standing clips drift 3 cm in 10 s)",
+    )
+    p.add_argument("--stand-mps", type=float, default=0.1, help="pelvis speed the stand loss lets pass, m/s")
+    p.add_argument(
         "--progress-rgf-only",
         action="store_true",
         help="the progress loss only for the pool's --drift-rgf share (where feedback slows the walk down); the "
@@ -563,7 +572,8 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     `ground_weighted` with the per-share weights of --w-ground / --w-ground-free, `ground_free` over the
     rollouts without feedback),
     `floor` (`under_floor`), `progress` (goal-carrying rollouts farther than 1 m from their goal: pelvis speed
-    toward it short of `--progress-mps`), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the
+    toward it short of `--progress-mps`), `stand` (the goal-free rollouts and the walkers within 0.3 m of their
+    goal: pelvis speed beyond `--stand-mps`), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the
     nearest component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), `nearest` (with --w-nearest:
     `nearest_rms` to `bank` above `bounds["nearest_m"]`, squared, m²), `skate` (with --w-skate: `lowest_foot_slide`),
     and the detached new pool.
@@ -598,7 +608,8 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         with torch.no_grad():
             for _ in range(skip):
                 pose, root, _, active = step(pose, root, active)
-    ground = floor = progress = manifold = nearest = skate = 0.0
+    ground = floor = progress = stand = manifold = nearest = skate = 0.0
+    stand_mps = getattr(args, "stand_mps", 0.1)
     w_skate = getattr(args, "w_skate", 0.0)
     prev_pos = F.world_positions(pose, root) if w_skate else None
     w_nearest = getattr(args, "w_nearest", 0.0)
@@ -625,6 +636,7 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         to_goal = goal_xy - root[:, :2].detach()
         dist = torch.linalg.vector_norm(to_goal, dim=-1)
         far = (pacers & (dist > 1.0)).float()
+        standers = (~pool.walkers | (dist <= 0.3)).float()
         previous_xy = root[:, :2]
         pose, root, pos, active = step(pose, root, active)
         if w_skate:
@@ -645,6 +657,8 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
             nearest = nearest + torch.relu(nearest_rms(pose, bank) - bounds["nearest_m"]).pow(2).mean()
         speed = 30.0 * ((root[:, :2] - previous_xy) * to_goal).sum(-1) / dist.clamp_min(1e-6)
         progress = progress + (torch.relu(pace - speed) ** 2 * far).sum() / far.sum().clamp_min(1.0)
+        ground_speed = 30.0 * torch.linalg.vector_norm(root[:, :2] - previous_xy, dim=-1)
+        stand = stand + (torch.relu(ground_speed - stand_mps) ** 2 * standers).sum() / standers.sum().clamp_min(1.0)
     left = pool.goal_frames_left - skip - args.drift_steps
     n = args.drift_steps
     losses = {
@@ -653,6 +667,7 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         "ground_free": ground_free / n,
         "floor": floor / n,
         "progress": progress / n,
+        "stand": stand / n,
     }
     if w_manifold:
         losses["manifold"] = manifold / n
@@ -903,12 +918,15 @@ def train(args) -> dict:
             )
             drift, pool = drift_losses(model, ds, pool, args, gen, bounds, feedback, bank)
             losses["ground"], losses["drift_floor"], losses["progress"] = drift["ground"], drift["floor"], drift["progress"]
+            losses["stand"] = drift["stand"]
             losses["ground_free"] = drift["ground_free"]
             losses["loss"] = losses["loss"] + drift["ground_weighted"]
             if getattr(args, "w_floor", 0.0):
                 losses["loss"] = losses["loss"] + args.w_floor * drift["floor"]
             if getattr(args, "w_progress", 0.0):
                 losses["loss"] = losses["loss"] + args.w_progress * drift["progress"]
+            if getattr(args, "w_stand", 0.0):
+                losses["loss"] = losses["loss"] + args.w_stand * drift["stand"]
             if getattr(args, "w_manifold", 0.0):
                 losses["manifold"] = drift["manifold"]
                 losses["loss"] = losses["loss"] + args.w_manifold * drift["manifold"]
@@ -951,6 +969,7 @@ def train(args) -> dict:
                 + (f"drift_skate_cm {100 * math.sqrt(line['drift_skate']):.2f} " if "drift_skate" in line else "")
                 + (f"drift_floor_cm {100 * math.sqrt(line['drift_floor']):.2f} " if "drift_floor" in line else "")
                 + (f"progress_mps {math.sqrt(line['progress']):.2f} " if "progress" in line else "")
+                + (f"stand_mps {math.sqrt(line['stand']):.2f} " if "stand" in line else "")
                 + (f"manifold {line['manifold']:.3f} " if "manifold" in line else "")
                 + (f"nearest_cm {100 * math.sqrt(line['nearest']):.2f} " if "nearest" in line else "")
                 + f"transitions/s {n_log / max(dt, 1e-9):.0f}",

@@ -877,3 +877,30 @@ def test_the_drift_pool_waits_for_drift_from(trained, tmp_path, capsys):
     train.train(train.parse_args(["--out", str(tmp_path / "early"), *common]))
     early = [l for l in capsys.readouterr().out.splitlines() if l.startswith("epoch")]
     assert early and all("ground_cm" in l for l in early)
+
+
+def test_the_stand_loss_charges_goal_free_and_arrived_rollouts_that_move(trained):
+    from comet_train.data import Dataset
+
+    data, ckpt, _ = trained
+    ds = Dataset(data)
+    model = _eval_model(ckpt)
+    starts, _ = ds.starts("train", 4)
+    bounds = {"foot": (0.0, 0.2), "pelvis": (0.5, 1.2)}
+    args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "2", "--stand-mps", "0", *SMALL])
+    gen = lambda: torch.Generator().manual_seed(0)  # noqa: E731
+    # The untrained decoder moves its pelvis every frame: with nothing let pass, goal-free rollouts pay.
+    idle = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 0.0, np.random.default_rng(0))
+    losses, _ = train.drift_losses(model, ds, idle, args, gen(), bounds)
+    assert losses["stand"] > 0 and losses["stand"].requires_grad
+    # So do walkers at their goal; walkers 100 m from it do not.
+    walkers = train.new_goals(train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 1.0, np.random.default_rng(0)), np.random.default_rng(0), 30.0)
+    losses, _ = train.drift_losses(model, ds, replace_goals_at_pelvis(walkers), args, gen(), bounds)
+    assert losses["stand"] > 0
+    walkers.goals[:, 0, :2] = walkers.root[:, :2] + 100.0
+    losses, _ = train.drift_losses(model, ds, walkers, args, gen(), bounds)
+    assert float(losses["stand"]) == 0.0
+    # A pass speed above any the decoder reaches leaves everyone free.
+    loose = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "2", "--stand-mps", "1000", *SMALL])
+    losses, _ = train.drift_losses(model, ds, idle, loose, gen(), bounds)
+    assert float(losses["stand"]) == 0.0
