@@ -49,11 +49,12 @@ recipe=(--data "$data" --out "$out" --resume --threads 1 --log-every 5 --keep-sn
   --w-contact 3000 --w-floor 2000
   # Goals over the data's whole range; no goal means stand.
   --extreme-goal-frac 0.3 --still-frac 0.1 --stand-when-free --rest-start-frac 0.2
-  # The drift pool, from the end of the ramp on: long goal-free and guided runs, a share under RGF at the page's
-  # alpha, kept on the floor and near the data's poses; without a goal, or at it, they stand.
-  --drift-from 0.1 --drift-pool 256 --drift-steps 10 --drift-skip 20 --drift-life-s 120 --drift-perturb-m 0.15 --drift-rest-frac 0.2
+  # The drift pool, from the end of the ramp on: goal-free and guided runs of about 10 s, a share under RGF at the
+  # page's alpha, kept on the floor and near the data's poses; without a goal, or at it, they stand. (With lives
+  # of 2 minutes from the start, the pool left the floor by 35-50 cm and its losses undid the walk in minutes.)
+  --drift-from 0.1 --drift-pool 256 --drift-steps 10 --drift-skip 10 --drift-life-s 10 --drift-perturb-m 0.15 --drift-rest-frac 0.2
   --drift-goal-frac 0.5 --drift-guidance 7 0.5 --drift-rgf "$rgf" --drift-rgf-frac 0.3 --drift-rgf-alpha 0.1
-  --w-ground 60 --w-nearest 100 --w-stand 1)
+  --w-ground 20 --w-nearest 100 --w-stand 1)
 
 if [ "$procs" -gt 1 ]; then
   .venv/bin/torchrun --standalone --nproc-per-node "$procs" -m comet_train.train "${recipe[@]}" "$@"
