@@ -291,18 +291,22 @@ for (const backend of BACKENDS) {
     });
 
     test('export writes a BVH that the parser reads back, and a GLB', async () => {
+      // The history counts shown frames (under a style's cadence an earlier test may leave, the model's frame
+      // counter runs at another rate); it holds at most 60 s, so start it afresh.
+      await page.evaluate(() => window.__comet.reset());
       await page.evaluate(() => window.__comet.stepFrames(60));
-      const frames = await page.evaluate(() => window.__comet.frame());
+      const frames = await page.evaluate(() => window.__comet.historyLength());
+      assert.equal(frames, 61, 'the start pose and every shown frame are kept');
       const [bvh] = await Promise.all([page.waitForEvent('download'), page.click('#export-bvh')]);
       const bvhPath = join(artifacts, `${backend.name}-export.bvh`);
       await bvh.saveAs(bvhPath);
       const text = readFileSync(bvhPath, 'utf8');
       const parsedFrames = await page.evaluate((s) => window.__comet.bvhFrames(s), text);
-      assert.equal(parsedFrames, frames + 1, 'every simulated frame and the start pose are exported');
+      assert.equal(parsedFrames, frames, 'every shown frame and the start pose are exported');
       const cli = join(root, 'wasm', 'target', 'release', 'comet');
       if (existsSync(cli)) {
         const report = JSON.parse(execFileSync(cli, ['bvh-info', bvhPath], { encoding: 'utf8' }));
-        assert.equal(report.frames, frames + 1);
+        assert.equal(report.frames, frames);
         assert.equal(report.rig, 'canonical');
       }
       const [glb] = await Promise.all([page.waitForEvent('download'), page.click('#export-glb')]);
@@ -313,7 +317,7 @@ for (const backend of BACKENDS) {
       assert.equal(bytes.readUInt32LE(8), bytes.length);
       const json = JSON.parse(bytes.toString('utf8', 20, 20 + bytes.readUInt32LE(12)));
       assert.equal(json.animations[0].samplers.length > 0, true);
-      assert.equal(json.accessors[0].count, frames + 1);
+      assert.equal(json.accessors[0].count, frames);
       const [shot] = await Promise.all([page.waitForEvent('download'), page.click('#screenshot')]);
       await shot.saveAs(join(artifacts, `${backend.name}-screenshot.png`));
       assert.ok(readFileSync(join(artifacts, `${backend.name}-screenshot.png`)).length > 1000);

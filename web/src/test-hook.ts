@@ -82,6 +82,9 @@ export function installTestHook(page: HookedPage, readyMs: number, startup: Reco
     /** The goals pursued now and queued: `[slot, x, y, z, active]` per goal (`Studio.goalMarkers`). */
     goals: () => Array.from(studio.goalMarkers()),
     frame: () => studio.frame,
+    /** Shown frames kept for scrubbing and export, the start pose included (under a style's cadence the model's
+     * `frame` runs ahead of or behind them). */
+    historyLength: () => studio.historyLength,
     lastTarget: () => session.lastTarget,
     hasCharacter: () => view.gpu?.hasCharacter ?? null,
     diagnostics: () => Array.from(studio.diagnostics()),
