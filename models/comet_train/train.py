@@ -107,6 +107,13 @@ def parse_args(argv=None):
     )
     p.add_argument("--drift-goal-every-s", type=float, default=4.0, help="a drift goal is replaced this often, seconds")
     p.add_argument(
+        "--drift-wrist-frac",
+        type=float,
+        default=0.0,
+        help="share of the drift walkers' goals that are a wrist goal (0.5-3 m away at 0.5-1.8 m height, as the "
+        "single-joint protocol asks) instead of a pelvis goal: the walker must walk until the hand can reach",
+    )
+    p.add_argument(
         "--drift-rest-frac",
         type=float,
         default=0.0,
@@ -207,11 +214,18 @@ def parse_args(argv=None):
         "--w-stand",
         type=float,
         default=0.0,
-        help="weight of the stand loss on the drift pool ((m/s)²): the goal-free rollouts, and the walkers within "
-        "0.3 m of their goal, pay their pelvis speed over the floor beyond --stand-mps, squared (no goal, or "
+        help="weight of the stand loss on the drift pool ((m/s)²): the goal-free rollouts, and the walkers whose goal "
+        "joint is within 0.3 m of its goal, pay their pelvis speed over the floor beyond --stand-mps, squared (no goal, or "
         "arrived, means stand: the data's standing clips drift 3 cm in 10 s)",
     )
     p.add_argument("--stand-mps", type=float, default=0.1, help="pelvis speed the stand loss lets pass, m/s")
+    p.add_argument(
+        "--w-reach",
+        type=float,
+        default=0.0,
+        help="weight of the reach loss on the drift pool (m²): a walker whose goal is within 1 m of its pelvis "
+        "(horizontally) pays its goal joint's distance to the goal beyond 0.1 m (the success radius), squared",
+    )
     p.add_argument(
         "--progress-rgf-only",
         action="store_true",
@@ -487,7 +501,7 @@ def outside(x: torch.Tensor, lo: float, hi: float) -> torch.Tensor:
 
 @dataclass
 class DriftPool:
-    """Free-running rollouts kept across iterations: pose [P,265], root [P,3], pelvis goals [P,6,3] with
+    """Free-running rollouts kept across iterations: pose [P,265], root [P,3], one goal each [P,6,3] with
     goal_mask [P,6] (all zero for the goal-free share) and the frames until each goal is replaced [P]."""
 
     pose: torch.Tensor
@@ -539,22 +553,32 @@ def restore_pool(fresh: DriftPool, saved: dict | None, goal_frac: float, rgf_fra
     return replace(fresh, pose=saved["pose"].to(device), root=saved["root"].to(device)), "restored poses (new shares)"
 
 
-def new_goals(pool: DriftPool, rng: np.random.Generator, every_frames: float) -> DriftPool:
-    """Gives each goal-carrying rollout whose goal has run out a pelvis goal 1-3 m away in a random direction,
-    at its current pelvis height (as the long-run test and the app's clicks do)."""
+def new_goals(pool: DriftPool, rng: np.random.Generator, every_frames: float, wrist_frac: float = 0.0) -> DriftPool:
+    """Gives each goal-carrying rollout whose goal has run out one goal in a random direction: a pelvis goal 1-3 m
+    away at its current pelvis height (as the long-run test and the app's clicks do), or with probability
+    `wrist_frac` a left- or right-wrist goal 0.5-3 m away at 0.5-1.8 m height (the single-joint protocol's range)."""
     due = pool.walkers & (pool.goal_frames_left <= 0)
     if not due.any():
         return pool
     n, device = int(due.sum()), pool.pose.device
-    angle = torch.from_numpy(rng.uniform(-math.pi, math.pi, n).astype(np.float32)).to(device)
-    dist = torch.from_numpy(rng.uniform(1.0, 3.0, n).astype(np.float32)).to(device)
+    wrist = rng.random(n) < wrist_frac
+    angle = rng.uniform(-math.pi, math.pi, n)
+    dist = np.where(wrist, rng.uniform(0.5, 3.0, n), rng.uniform(1.0, 3.0, n))
+    slot = np.where(wrist, 4 + rng.integers(0, 2, n), 0)  # CONTROLLABLE_JOINTS: 4 left wrist, 5 right wrist
+    height = torch.where(
+        torch.from_numpy(wrist).to(device),
+        torch.from_numpy(rng.uniform(0.5, 1.8, n).astype(np.float32)).to(device),
+        pool.pose[due, F.POSE_HEIGHT],
+    )
+    rows = due.nonzero(as_tuple=True)[0]
+    slot_t = torch.from_numpy(slot).to(device)
     goals, mask, left = pool.goals.clone(), pool.goal_mask.clone(), pool.goal_frames_left.clone()
     goals[due] = 0.0
-    goals[due, 0, 0] = pool.root[due, 0] + dist * torch.cos(angle)
-    goals[due, 0, 1] = pool.root[due, 1] + dist * torch.sin(angle)
-    goals[due, 0, 2] = pool.pose[due, F.POSE_HEIGHT]
     mask[due] = 0.0
-    mask[due, 0] = 1.0
+    goals[rows, slot_t, 0] = pool.root[due, 0] + torch.from_numpy((dist * np.cos(angle)).astype(np.float32)).to(device)
+    goals[rows, slot_t, 1] = pool.root[due, 1] + torch.from_numpy((dist * np.sin(angle)).astype(np.float32)).to(device)
+    goals[rows, slot_t, 2] = height
+    mask[rows, slot_t] = 1.0
     left[due] = every_frames
     active = pool.rgf_active
     if active is not None:
@@ -572,8 +596,9 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     `ground_weighted` with the per-share weights of --w-ground / --w-ground-free, `ground_free` over the
     rollouts without feedback),
     `floor` (`under_floor`), `progress` (goal-carrying rollouts farther than 1 m from their goal: pelvis speed
-    toward it short of `--progress-mps`), `stand` (the goal-free rollouts and the walkers within 0.3 m of their
-    goal: pelvis speed beyond `--stand-mps`), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the
+    toward it short of `--progress-mps`), `stand` (the goal-free rollouts and the walkers whose goal joint is within
+    0.3 m of its goal: pelvis speed beyond `--stand-mps`), `reach` (with --w-reach: walkers within 1 m of their goal,
+    the goal joint's distance to it beyond 0.1 m, squared), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the
     nearest component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), `nearest` (with --w-nearest:
     `nearest_rms` to `bank` above `bounds["nearest_m"]`, squared, m²), `skate` (with --w-skate: `lowest_foot_slide`),
     and the detached new pool.
@@ -627,7 +652,15 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     joint_lo = joint_hi = None
     if getattr(args, "ground_every_joint", False):
         joint_lo, joint_hi = torch.tensor(bounds["joints"], dtype=pose.dtype, device=pose.device).unbind(-1)
-    goal_xy = pool.goals[:, 0, :2]
+    # Each walker has one goal (new_goals): its joint's slot and point; goal-free rows get slot 0, unused.
+    slot = pool.goal_mask.argmax(-1)
+    rows = torch.arange(p, device=pose.device)
+    goal_point = pool.goals[rows, slot]
+    goal_joint = torch.tensor(F.CONTROLLABLE_JOINTS, device=pose.device)[slot]
+    goal_xy = goal_point[:, :2]
+    w_reach = getattr(args, "w_reach", 0.0)
+    reach = 0.0
+    joint_dist = torch.linalg.vector_norm(F.world_positions(pose, root)[rows, goal_joint] - goal_point, dim=-1).detach()
     # Who pays the progress loss: the walkers, or with --progress-rgf-only those of them run with feedback.
     pacers = pool.walkers
     if getattr(args, "progress_rgf_only", False):
@@ -636,7 +669,7 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         to_goal = goal_xy - root[:, :2].detach()
         dist = torch.linalg.vector_norm(to_goal, dim=-1)
         far = (pacers & (dist > 1.0)).float()
-        standers = (~pool.walkers | (dist <= 0.3)).float()
+        standers = (~pool.walkers | (joint_dist <= 0.3)).float()
         previous_xy = root[:, :2]
         pose, root, pos, active = step(pose, root, active)
         if w_skate:
@@ -655,6 +688,11 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
             manifold = manifold + torch.relu(torch.log(d2) - math.log(bounds["manifold_d2"])).pow(2).mean()
         if w_nearest:
             nearest = nearest + torch.relu(nearest_rms(pose, bank) - bounds["nearest_m"]).pow(2).mean()
+        reached = torch.linalg.vector_norm(pos[rows, goal_joint] - goal_point, dim=-1)
+        joint_dist = reached.detach()
+        if w_reach:
+            within = (pool.walkers & (dist <= 1.0)).float()
+            reach = reach + (torch.relu(reached - 0.1) ** 2 * within).sum() / within.sum().clamp_min(1.0)
         speed = 30.0 * ((root[:, :2] - previous_xy) * to_goal).sum(-1) / dist.clamp_min(1e-6)
         progress = progress + (torch.relu(pace - speed) ** 2 * far).sum() / far.sum().clamp_min(1.0)
         ground_speed = 30.0 * torch.linalg.vector_norm(root[:, :2] - previous_xy, dim=-1)
@@ -675,6 +713,8 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         losses["nearest"] = nearest / n
     if w_skate:
         losses["skate"] = skate / n
+    if w_reach:
+        losses["reach"] = reach / n
     moved = replace(pool, pose=pose.detach(), root=root.detach(), goal_frames_left=left, rgf_active=active.detach())
     return losses, moved
 
@@ -703,6 +743,7 @@ def refresh_pool(
     goal_every_frames=120.0,
     rest_starts: np.ndarray | None = None,
     rest_frac: float = 0.0,
+    wrist_frac: float = 0.0,
 ) -> DriftPool:
     """Restarts each pool rollout from a random training row with probability steps / life_frames (and any that
     went non-finite), moved up or down by up to `perturb_m`; a share `rest_frac` of the restarts begins at one
@@ -723,7 +764,7 @@ def refresh_pool(
         left[restart] = 0.0
         if pool.rgf_active is not None:
             pool = replace(pool, rgf_active=pool.rgf_active | restart)
-    return new_goals(replace(pool, pose=pose, root=root, goal_frames_left=left), rng, goal_every_frames)
+    return new_goals(replace(pool, pose=pose, root=root, goal_frames_left=left), rng, goal_every_frames, wrist_frac)
 
 
 def validation_subset(ds, args, device) -> tuple:
@@ -915,6 +956,7 @@ def train(args) -> dict:
                 30 * getattr(args, "drift_goal_every_s", 4.0),
                 rest_starts,
                 getattr(args, "drift_rest_frac", 0.0),
+                getattr(args, "drift_wrist_frac", 0.0),
             )
             drift, pool = drift_losses(model, ds, pool, args, gen, bounds, feedback, bank)
             losses["ground"], losses["drift_floor"], losses["progress"] = drift["ground"], drift["floor"], drift["progress"]
@@ -927,6 +969,9 @@ def train(args) -> dict:
                 losses["loss"] = losses["loss"] + args.w_progress * drift["progress"]
             if getattr(args, "w_stand", 0.0):
                 losses["loss"] = losses["loss"] + args.w_stand * drift["stand"]
+            if getattr(args, "w_reach", 0.0):
+                losses["reach"] = drift["reach"]
+                losses["loss"] = losses["loss"] + args.w_reach * drift["reach"]
             if getattr(args, "w_manifold", 0.0):
                 losses["manifold"] = drift["manifold"]
                 losses["loss"] = losses["loss"] + args.w_manifold * drift["manifold"]
@@ -970,6 +1015,7 @@ def train(args) -> dict:
                 + (f"drift_floor_cm {100 * math.sqrt(line['drift_floor']):.2f} " if "drift_floor" in line else "")
                 + (f"progress_mps {math.sqrt(line['progress']):.2f} " if "progress" in line else "")
                 + (f"stand_mps {math.sqrt(line['stand']):.2f} " if "stand" in line else "")
+                + (f"reach_cm {100 * math.sqrt(line['reach']):.2f} " if "reach" in line else "")
                 + (f"manifold {line['manifold']:.3f} " if "manifold" in line else "")
                 + (f"nearest_cm {100 * math.sqrt(line['nearest']):.2f} " if "nearest" in line else "")
                 + f"transitions/s {n_log / max(dt, 1e-9):.0f}",

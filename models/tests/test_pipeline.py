@@ -904,3 +904,52 @@ def test_the_stand_loss_charges_goal_free_and_arrived_rollouts_that_move(trained
     loose = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "2", "--stand-mps", "1000", *SMALL])
     losses, _ = train.drift_losses(model, ds, idle, loose, gen(), bounds)
     assert float(losses["stand"]) == 0.0
+
+
+def test_drift_walkers_get_wrist_goals_in_the_single_joint_range(trained):
+    from comet_train.data import Dataset
+
+    data, _, _ = trained
+    ds = Dataset(data)
+    starts, _ = ds.starts("train", 4)
+    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:64]), 1.0, np.random.default_rng(0))
+    pool = train.new_goals(pool, np.random.default_rng(2), 120.0, wrist_frac=0.5)
+    assert torch.equal(pool.goal_mask.sum(-1), torch.ones(64)), "one goal per walker"
+    slot = pool.goal_mask.argmax(-1)
+    wrists = slot >= 4
+    assert 10 < int(wrists.sum()) < 54 and set(slot.tolist()) <= {0, 4, 5}
+    point = pool.goals[torch.arange(64), slot]
+    away = torch.linalg.vector_norm(point[:, :2] - pool.root[:, :2], dim=-1)
+    assert bool(((away >= 0.5 - 1e-4) & (away <= 3.0 + 1e-4))[wrists].all())
+    assert bool(((point[:, 2] >= 0.5) & (point[:, 2] <= 1.8))[wrists].all())
+    assert bool((away[~wrists] >= 1.0 - 1e-4).all())
+    none = train.new_goals(train.DriftPool.start(ds, torch.from_numpy(starts[:16]), 1.0, np.random.default_rng(0)), np.random.default_rng(2), 120.0)
+    assert bool((none.goal_mask[:, 0] == 1).all()), "without --drift-wrist-frac every goal is a pelvis goal"
+
+
+def test_the_reach_loss_charges_walkers_near_a_goal_their_joint_misses(trained):
+    from comet_train import features as F
+    from comet_train.data import Dataset
+
+    data, ckpt, _ = trained
+    ds = Dataset(data)
+    model = _eval_model(ckpt)
+    starts, _ = ds.starts("train", 4)
+    bounds = {"foot": (0.0, 0.2), "pelvis": (0.5, 1.2)}
+    args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "2", "--w-reach", "1", *SMALL])
+    gen = lambda: torch.Generator().manual_seed(0)  # noqa: E731
+    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 1.0, np.random.default_rng(0))
+    pool = train.new_goals(pool, np.random.default_rng(0), 30.0, wrist_frac=1.0)
+    slot = pool.goal_mask.argmax(-1)
+    # A wrist goal 0.5 m above the pelvis (within 1 m horizontally): no pose of the fixture puts a wrist there.
+    pool.goals[torch.arange(4), slot] = torch.cat([pool.root[:, :2], pool.pose[:, F.POSE_HEIGHT : F.POSE_HEIGHT + 1] + 0.5], -1)
+    losses, _ = train.drift_losses(model, ds, pool, args, gen(), bounds)
+    assert losses["reach"] > 0 and losses["reach"].requires_grad
+    # A goal 100 m away is not charged (the progress loss walks there first).
+    pool.goals[torch.arange(4), slot, 0] += 100.0
+    losses, _ = train.drift_losses(model, ds, pool, args, gen(), bounds)
+    assert float(losses["reach"]) == 0.0
+    # Goal-free rollouts are never charged.
+    idle = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 0.0, np.random.default_rng(0))
+    losses, _ = train.drift_losses(model, ds, idle, args, gen(), bounds)
+    assert float(losses["reach"]) == 0.0
