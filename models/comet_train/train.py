@@ -224,7 +224,8 @@ def parse_args(argv=None):
         type=float,
         default=0.0,
         help="weight of the reach loss on the drift pool (m²): a walker whose goal is within 1 m of its pelvis "
-        "(horizontally) pays its goal joint's distance to the goal beyond 0.1 m (the success radius), squared",
+        "(horizontally) pays its goal joint's distance to the goal beyond 0.1 m (the success radius), squared; the "
+        "gradient moves the posture, not the root",
     )
     p.add_argument(
         "--progress-rgf-only",
@@ -598,7 +599,7 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     `floor` (`under_floor`), `progress` (goal-carrying rollouts farther than 1 m from their goal: pelvis speed
     toward it short of `--progress-mps`), `stand` (the goal-free rollouts and the walkers whose goal joint is within
     0.3 m of its goal: pelvis speed beyond `--stand-mps`), `reach` (with --w-reach: walkers within 1 m of their goal,
-    the goal joint's distance to it beyond 0.1 m, squared), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the
+    the goal joint's distance to it beyond 0.1 m, squared, through the posture with the root held), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the
     nearest component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), `nearest` (with --w-nearest:
     `nearest_rms` to `bank` above `bounds["nearest_m"]`, squared, m²), `skate` (with --w-skate: `lowest_foot_slide`),
     and the detached new pool.
@@ -688,11 +689,14 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
             manifold = manifold + torch.relu(torch.log(d2) - math.log(bounds["manifold_d2"])).pow(2).mean()
         if w_nearest:
             nearest = nearest + torch.relu(nearest_rms(pose, bank) - bounds["nearest_m"]).pow(2).mean()
-        reached = torch.linalg.vector_norm(pos[rows, goal_joint] - goal_point, dim=-1)
-        joint_dist = reached.detach()
+        joint_dist = torch.linalg.vector_norm(pos[rows, goal_joint] - goal_point, dim=-1).detach()
         if w_reach:
+            # Through the body's posture only (the root held): the hand reaches, the legs carry the body there.
+            # Through the root as well, the cheapest way to the goal is to glide (0.1 steps/s, foot skate 100 %).
+            posture = F.world_positions(pose, root.detach())[rows, goal_joint]
+            miss = torch.linalg.vector_norm(posture - goal_point, dim=-1)
             within = (pool.walkers & (dist <= 1.0)).float()
-            reach = reach + (torch.relu(reached - 0.1) ** 2 * within).sum() / within.sum().clamp_min(1.0)
+            reach = reach + (torch.relu(miss - 0.1) ** 2 * within).sum() / within.sum().clamp_min(1.0)
         speed = 30.0 * ((root[:, :2] - previous_xy) * to_goal).sum(-1) / dist.clamp_min(1e-6)
         progress = progress + (torch.relu(pace - speed) ** 2 * far).sum() / far.sum().clamp_min(1.0)
         ground_speed = 30.0 * torch.linalg.vector_norm(root[:, :2] - previous_xy, dim=-1)
