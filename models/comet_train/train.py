@@ -197,6 +197,13 @@ def parse_args(argv=None):
     )
     p.add_argument("--nearest-bank", type=int, default=60_000, help="training frames --w-nearest compares against")
     p.add_argument(
+        "--nearest-velocity-s",
+        type=float,
+        default=0.0,
+        help="--w-nearest also compares the joint velocities (m/s) times this many seconds: without them a body "
+        "gliding over the floor, its feet moving with it, is as near the data as one standing; 0 = positions only",
+    )
+    p.add_argument(
         "--nearest-quantile",
         type=float,
         default=0.99,
@@ -470,28 +477,41 @@ def manifold_threshold(ds, feedback: Feedback, rng: np.random.Generator, quantil
 JOINT_POSITIONS = slice(F.POSE_POSITIONS, F.POSE_VELOCITIES)
 
 
-def nearest_rms(pose: torch.Tensor, bank: torch.Tensor, chunk: int = 512) -> torch.Tensor:
-    """Per pose [B, 265]: the RMS distance over the 22 joints (m) of its heading-frame joint positions to the
-    nearest row of `bank` [M, 66]. The search runs without gradients; the distance to the chosen row keeps them."""
-    q = pose[:, JOINT_POSITIONS]
+JOINT_VELOCITIES = slice(F.POSE_VELOCITIES, F.POSE_DIM)
+
+
+def nearest_features(pose: torch.Tensor, velocity_s: float = 0.0) -> torch.Tensor:
+    """What the nearest-frame loss compares, [B, 66], or [B, 132] with `velocity_s` > 0: the heading-frame joint
+    positions (m) and the joint velocities (m/s) times `velocity_s`. A body that glides, its feet moving with the
+    pelvis, is near a standing frame in position but near no frame of the data in motion."""
+    if velocity_s <= 0.0:
+        return pose[:, JOINT_POSITIONS]
+    return torch.cat([pose[:, JOINT_POSITIONS], velocity_s * pose[:, JOINT_VELOCITIES]], -1)
+
+
+def nearest_rms(pose: torch.Tensor, bank: torch.Tensor, velocity_s: float = 0.0, chunk: int = 512) -> torch.Tensor:
+    """Per pose [B, 265]: the RMS distance over the 22 joints (m) of its `nearest_features` to the nearest row of
+    `bank` (the same features of training frames). The search runs without gradients; the distance to the chosen
+    row keeps them."""
+    q = nearest_features(pose, velocity_s)
     with torch.no_grad():
         b2 = bank.pow(2).sum(-1)
         idx = torch.cat([(b2 - 2.0 * c @ bank.T).argmin(-1) for c in q.detach().split(chunk)])
     return ((q - bank[idx]).pow(2).sum(-1) / F.JOINT_COUNT).clamp_min(1e-12).sqrt()
 
 
-def nearest_bank(ds, rng: np.random.Generator, frames: int, quantile: float, queries: int = 5_000):
-    """`frames` random training frames' heading-frame joint positions [M, 66], and the `quantile` of the
-    validation frames' `nearest_rms` to them (m): the floor under which --w-nearest charges nothing."""
+def nearest_bank(ds, rng: np.random.Generator, frames: int, quantile: float, queries: int = 5_000, velocity_s: float = 0.0):
+    """`frames` random training frames' `nearest_features` [M, 66 or 132], and the `quantile` of the validation
+    frames' `nearest_rms` to them (m): the floor under which --w-nearest charges nothing."""
     rows = ds.rows("train")
     bank = ds.poses[torch.from_numpy(rng.choice(rows, size=min(frames, len(rows)), replace=False)).to(ds.poses.device)]
-    bank = bank[:, JOINT_POSITIONS].contiguous()
+    bank = nearest_features(bank, velocity_s).contiguous()
     held = ds.rows("val")
     if len(held) == 0:
         held = rows
     pick = torch.from_numpy(rng.choice(held, size=min(queries, len(held)), replace=False)).to(ds.poses.device)
     with torch.no_grad():
-        d = nearest_rms(ds.poses[pick], bank)
+        d = nearest_rms(ds.poses[pick], bank, velocity_s)
     return bank, float(torch.quantile(d.double(), quantile))
 
 
@@ -688,7 +708,8 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
             d2 = feedback.distances2(pose).amin(-1).clamp_min(1e-12)
             manifold = manifold + torch.relu(torch.log(d2) - math.log(bounds["manifold_d2"])).pow(2).mean()
         if w_nearest:
-            nearest = nearest + torch.relu(nearest_rms(pose, bank) - bounds["nearest_m"]).pow(2).mean()
+            d = nearest_rms(pose, bank, getattr(args, "nearest_velocity_s", 0.0))
+            nearest = nearest + torch.relu(d - bounds["nearest_m"]).pow(2).mean()
         joint_dist = torch.linalg.vector_norm(pos[rows, goal_joint] - goal_point, dim=-1).detach()
         if w_reach:
             # Through the body's posture only (the root held): the hand reaches, the legs carry the body there.
@@ -895,7 +916,9 @@ def train(args) -> dict:
         if getattr(args, "w_manifold", 0.0) and feedback is not None:
             bounds["manifold_d2"] = manifold_threshold(ds, feedback, np.random.default_rng(7), args.manifold_quantile)
         if getattr(args, "w_nearest", 0.0):
-            bank, bounds["nearest_m"] = nearest_bank(ds, np.random.default_rng(7), args.nearest_bank, args.nearest_quantile)
+            bank, bounds["nearest_m"] = nearest_bank(
+                ds, np.random.default_rng(7), args.nearest_bank, args.nearest_quantile, velocity_s=args.nearest_velocity_s
+            )
         print(f"drift pool: {args.drift_pool} rollouts ({how}); ground bounds {json.dumps(bounds)}", flush=True)
 
     def saved_pool_state():

@@ -531,6 +531,28 @@ def test_the_manifold_loss_charges_the_log_mahalanobis_distance_above_the_data_t
     assert state["iter"] == 1
 
 
+def test_the_nearest_frame_loss_with_velocities_tells_a_glide_from_a_stand(trained, tmp_path):
+    from comet_train.data import Dataset
+
+    data, _, _ = trained
+    ds = Dataset(data)
+    bank, threshold = train.nearest_bank(ds, np.random.default_rng(0), 1_000, 0.99, velocity_s=0.2)
+    assert bank.shape[1] == 132 and threshold > 0.0
+    frame = ds.poses[torch.from_numpy(ds.rows("train")[:1])].clone()
+    own = float(train.nearest_rms(frame, bank, 0.2))
+    # The same posture carried over the floor at 1 m/s, every joint with it: 20 cm of velocity feature a joint.
+    glide = frame.clone()
+    glide[:, train.JOINT_VELOCITIES] = frame[:, train.JOINT_VELOCITIES] + torch.tensor([1.0, 0.0, 0.0]).repeat(22)
+    assert float(train.nearest_rms(glide, bank, 0.2)) > own + 0.05
+    # Positions alone cannot tell them apart.
+    positions, _ = train.nearest_bank(ds, np.random.default_rng(0), 1_000, 0.99)
+    assert float(train.nearest_rms(glide, positions)) == pytest.approx(float(train.nearest_rms(frame, positions)))
+    out = tmp_path / "nearest-v"
+    extra = ["--drift-pool", "4", "--drift-steps", "1", "--w-nearest", "1", "--nearest-bank", "500", "--nearest-velocity-s", "0.2"]
+    state = train.train(train.parse_args(["--data", str(data), "--out", str(out), "--max-iters", "1", *extra, *SMALL]))
+    assert state["iter"] == 1
+
+
 def test_the_nearest_frame_loss_charges_the_distance_to_the_data_above_its_threshold(trained, tmp_path):
     from comet_train.data import Dataset
 
