@@ -214,7 +214,8 @@ def parse_args(argv=None):
         type=float,
         default=0.0,
         help="weight of the progress loss on the drift pool's goal-carrying rollouts: farther than 1 m from the "
-        "goal, the pelvis speed toward it short of --progress-mps ((m/s)², mean over those frames)",
+        "goal (0.5 m for a wrist goal), the pelvis speed toward it short of --progress-mps ((m/s)², mean over "
+        "those frames)",
     )
     p.add_argument("--progress-mps", type=float, default=0.6, help="pace the progress loss asks for, m/s")
     p.add_argument(
@@ -616,8 +617,8 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     --ground-every-joint every joint's height too;
     `ground_weighted` with the per-share weights of --w-ground / --w-ground-free, `ground_free` over the
     rollouts without feedback),
-    `floor` (`under_floor`), `progress` (goal-carrying rollouts farther than 1 m from their goal: pelvis speed
-    toward it short of `--progress-mps`), `stand` (the goal-free rollouts and the walkers whose goal joint is within
+    `floor` (`under_floor`), `progress` (goal-carrying rollouts farther than 1 m from their goal, 0.5 m for a wrist
+    goal: pelvis speed toward it short of `--progress-mps`), `stand` (the goal-free rollouts and the walkers whose goal joint is within
     0.3 m of its goal: pelvis speed beyond `--stand-mps`), `reach` (with --w-reach: walkers within 1 m of their goal,
     the goal joint's distance to it beyond 0.1 m, squared, through the posture with the root held), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the
     nearest component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), `nearest` (with --w-nearest:
@@ -686,10 +687,12 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     pacers = pool.walkers
     if getattr(args, "progress_rgf_only", False):
         pacers = pacers & pool.rgf if rgf_rows is not None else torch.zeros_like(pacers)
+    # Pace is asked until 1 m from a pelvis goal, and until a wrist goal is within an arm's reach of the pelvis.
+    pace_until_m = torch.where(slot >= 4, 0.5, 1.0)
     for _ in range(args.drift_steps):
         to_goal = goal_xy - root[:, :2].detach()
         dist = torch.linalg.vector_norm(to_goal, dim=-1)
-        far = (pacers & (dist > 1.0)).float()
+        far = (pacers & (dist > pace_until_m)).float()
         standers = (~pool.walkers | (joint_dist <= 0.3)).float()
         previous_xy = root[:, :2]
         pose, root, pos, active = step(pose, root, active)

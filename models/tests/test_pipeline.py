@@ -975,3 +975,28 @@ def test_the_reach_loss_charges_walkers_near_a_goal_their_joint_misses(trained):
     idle = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 0.0, np.random.default_rng(0))
     losses, _ = train.drift_losses(model, ds, idle, args, gen(), bounds)
     assert float(losses["reach"]) == 0.0
+
+
+def test_the_progress_loss_walks_a_wrist_walker_to_within_reach(trained):
+    from comet_train.data import Dataset
+
+    data, ckpt, _ = trained
+    ds = Dataset(data)
+    model = _eval_model(ckpt)
+    starts, _ = ds.starts("train", 4)
+    bounds = {"foot": (0.0, 0.2), "pelvis": (0.5, 1.2)}
+    args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "1", "--progress-mps", "100", *SMALL])
+    gen = lambda: torch.Generator().manual_seed(0)  # noqa: E731
+    start = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 1.0, np.random.default_rng(0))
+
+    def at(wrist_frac, metres):
+        pool = train.new_goals(start, np.random.default_rng(0), 30.0, wrist_frac=wrist_frac)
+        slot = pool.goal_mask.argmax(-1)
+        pool.goals[torch.arange(4), slot, 0] = pool.root[:, 0] + metres
+        pool.goals[torch.arange(4), slot, 1] = pool.root[:, 1]
+        return float(train.drift_losses(model, ds, pool, args, gen(), bounds)[0]["progress"].detach())
+
+    # 0.8 m away: a pelvis walker is there, a hand not yet within reach.
+    assert at(0.0, 0.8) == 0.0
+    assert at(1.0, 0.8) > 0.0
+    assert at(1.0, 0.3) == 0.0
