@@ -58,7 +58,7 @@ recipe=(--data "$data" --out "$out" --resume --threads 1 --log-every 5 --keep-sn
   # and a nearest-frame loss of positions only, they glided.)
   --drift-from 0.1 --drift-pool 256 --drift-steps 10 --drift-skip 10 --drift-life-s 10 --drift-perturb-m 0.15 --drift-rest-frac 0.2
   --drift-goal-frac 0.5 --drift-wrist-frac 0.5 --drift-guidance 7 0.5 --drift-rgf "$rgf" --drift-rgf-frac 0.3 --drift-rgf-alpha 0.1
-  --w-ground 20 --w-nearest 100 --nearest-velocity-s 0.2 --nearest-quantile 0.9
+  --w-ground 20 --w-nearest 300 --nearest-velocity-s 0.2 --nearest-quantile 0.9
   --w-stand 1 --w-progress 2 --progress-mps 0.6 --w-reach 2)
 
 if [ "$procs" -gt 1 ]; then

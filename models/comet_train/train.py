@@ -213,9 +213,9 @@ def parse_args(argv=None):
         "--w-progress",
         type=float,
         default=0.0,
-        help="weight of the progress loss on the drift pool's goal-carrying rollouts: farther than 1 m from the "
-        "goal (0.5 m for a wrist goal), the pelvis speed toward it short of --progress-mps ((m/s)², mean over "
-        "those frames)",
+        help="weight of the progress loss on the drift pool's goal-carrying rollouts: the pelvis speed toward the "
+        "goal short of --progress-mps, asked until the pelvis is within 0.1 m of a pelvis goal or 0.5 m of a wrist "
+        "goal and tapering over the last 0.3 m ((m/s)², mean over those frames)",
     )
     p.add_argument("--progress-mps", type=float, default=0.6, help="pace the progress loss asks for, m/s")
     p.add_argument(
@@ -223,7 +223,7 @@ def parse_args(argv=None):
         type=float,
         default=0.0,
         help="weight of the stand loss on the drift pool ((m/s)²): the goal-free rollouts, and the walkers whose goal "
-        "joint is within 0.3 m of its goal, pay their pelvis speed over the floor beyond --stand-mps, squared (no goal, or "
+        "joint is on its goal (0.1 m; a wrist 0.3 m), pay their pelvis speed over the floor beyond --stand-mps, squared (no goal, or "
         "arrived, means stand: the data's standing clips drift 3 cm in 10 s)",
     )
     p.add_argument("--stand-mps", type=float, default=0.1, help="pelvis speed the stand loss lets pass, m/s")
@@ -617,9 +617,9 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     --ground-every-joint every joint's height too;
     `ground_weighted` with the per-share weights of --w-ground / --w-ground-free, `ground_free` over the
     rollouts without feedback),
-    `floor` (`under_floor`), `progress` (goal-carrying rollouts farther than 1 m from their goal, 0.5 m for a wrist
-    goal: pelvis speed toward it short of `--progress-mps`), `stand` (the goal-free rollouts and the walkers whose goal joint is within
-    0.3 m of its goal: pelvis speed beyond `--stand-mps`), `reach` (with --w-reach: walkers within 1 m of their goal,
+    `floor` (`under_floor`), `progress` (goal-carrying rollouts farther than 0.1 m from a pelvis goal or 0.5 m from a
+    wrist goal: pelvis speed toward it short of `--progress-mps`, tapering over the last 0.3 m), `stand` (the goal-free rollouts and the walkers whose goal joint is within
+    0.1 m of a pelvis goal or 0.3 m of a wrist goal: pelvis speed beyond `--stand-mps`), `reach` (with --w-reach: walkers within 1 m of their goal,
     the goal joint's distance to it beyond 0.1 m, squared, through the posture with the root held), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the
     nearest component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), `nearest` (with --w-nearest:
     `nearest_rms` to `bank` above `bounds["nearest_m"]`, squared, m²), `skate` (with --w-skate: `lowest_foot_slide`),
@@ -687,13 +687,19 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     pacers = pool.walkers
     if getattr(args, "progress_rgf_only", False):
         pacers = pacers & pool.rgf if rgf_rows is not None else torch.zeros_like(pacers)
-    # Pace is asked until 1 m from a pelvis goal, and until a wrist goal is within an arm's reach of the pelvis.
-    pace_until_m = torch.where(slot >= 4, 0.5, 1.0)
+    # Pace is asked until the pelvis is on a pelvis goal (the success radius) or a wrist goal is within an arm's
+    # reach of the pelvis, slowing over the last 0.3 m so the walker arrives rather than overshoots; it then stands
+    # (a wrist walker once its hand is within 0.3 m, the posture's reach doing the rest). With 1 m and 0.3 m for
+    # the pelvis, walkers stopped 0.2-0.3 m short and D.2's pelvis goals were reached in 14 % of the cases.
+    wrist_goal = slot >= 4
+    pace_until_m = torch.where(wrist_goal, ARM_REACH_M, SUCCESS_RADIUS_M)
+    stand_within_m = torch.where(wrist_goal, 0.3, SUCCESS_RADIUS_M)
     for _ in range(args.drift_steps):
         to_goal = goal_xy - root[:, :2].detach()
         dist = torch.linalg.vector_norm(to_goal, dim=-1)
         far = (pacers & (dist > pace_until_m)).float()
-        standers = (~pool.walkers | (joint_dist <= 0.3)).float()
+        asked = torch.clamp((dist - pace_until_m) / ARRIVAL_M, max=1.0) * pace
+        standers = (~pool.walkers | (joint_dist <= stand_within_m)).float()
         previous_xy = root[:, :2]
         pose, root, pos, active = step(pose, root, active)
         if w_skate:
@@ -722,7 +728,7 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
             within = (pool.walkers & (dist <= 1.0)).float()
             reach = reach + (torch.relu(miss - 0.1) ** 2 * within).sum() / within.sum().clamp_min(1.0)
         speed = 30.0 * ((root[:, :2] - previous_xy) * to_goal).sum(-1) / dist.clamp_min(1e-6)
-        progress = progress + (torch.relu(pace - speed) ** 2 * far).sum() / far.sum().clamp_min(1.0)
+        progress = progress + (torch.relu(asked - speed) ** 2 * far).sum() / far.sum().clamp_min(1.0)
         ground_speed = 30.0 * torch.linalg.vector_norm(root[:, :2] - previous_xy, dim=-1)
         stand = stand + (torch.relu(ground_speed - stand_mps) ** 2 * standers).sum() / standers.sum().clamp_min(1.0)
     left = pool.goal_frames_left - skip - args.drift_steps
@@ -745,6 +751,14 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         losses["reach"] = reach / n
     moved = replace(pool, pose=pose.detach(), root=root.detach(), goal_frames_left=left, rgf_active=active.detach())
     return losses, moved
+
+
+SUCCESS_RADIUS_M = 0.1
+"""A goal is reached within this distance (the protocols' success radius, wasm/src/eval/metrics.rs)."""
+ARM_REACH_M = 0.5
+"""A wrist goal this close to the pelvis (horizontally) is the posture's to reach, not the legs'."""
+ARRIVAL_M = 0.3
+"""The progress loss asks for less pace over this last stretch before its goal, down to none at it."""
 
 
 def shift_height(pose: torch.Tensor, dz: torch.Tensor) -> torch.Tensor:

@@ -390,7 +390,7 @@ def test_the_progress_loss_asks_walkers_far_from_their_goal_for_pace(trained, tm
     far.goals[:, 0, :2] = far.root[:, :2] + 100.0
     losses, _ = train.drift_losses(model, ds, far, args, torch.Generator().manual_seed(0), bounds)
     assert losses["progress"] > 0 and losses["progress"].requires_grad
-    # Goal-free rollouts and goals within 1 m are free.
+    # Goal-free rollouts and walkers on their goal are free.
     idle = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 0.0, np.random.default_rng(0))
     losses, _ = train.drift_losses(model, ds, idle, args, torch.Generator().manual_seed(0), bounds)
     assert float(losses["progress"]) == 0.0
@@ -977,7 +977,7 @@ def test_the_reach_loss_charges_walkers_near_a_goal_their_joint_misses(trained):
     assert float(losses["reach"]) == 0.0
 
 
-def test_the_progress_loss_walks_a_wrist_walker_to_within_reach(trained):
+def test_the_progress_loss_walks_a_walker_onto_its_goal_or_within_reach(trained):
     from comet_train.data import Dataset
 
     data, ckpt, _ = trained
@@ -996,7 +996,9 @@ def test_the_progress_loss_walks_a_wrist_walker_to_within_reach(trained):
         pool.goals[torch.arange(4), slot, 1] = pool.root[:, 1]
         return float(train.drift_losses(model, ds, pool, args, gen(), bounds)[0]["progress"].detach())
 
-    # 0.8 m away: a pelvis walker is there, a hand not yet within reach.
-    assert at(0.0, 0.8) == 0.0
-    assert at(1.0, 0.8) > 0.0
-    assert at(1.0, 0.3) == 0.0
+    # 0.8 m away both still walk; 0.3 m away a hand is within reach, a pelvis not yet on its goal; on it, neither.
+    assert at(0.0, 0.8) > 0.0 and at(1.0, 0.8) > 0.0
+    assert at(1.0, 0.3) == 0.0 and at(0.0, 0.3) > 0.0
+    assert at(0.0, 0.05) == 0.0
+    # The pace asked tapers over the last 0.3 m: less is asked 0.2 m out than 2 m out.
+    assert at(0.0, 0.2) < at(0.0, 2.0)
