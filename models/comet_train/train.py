@@ -214,16 +214,23 @@ def parse_args(argv=None):
         type=float,
         default=0.0,
         help="weight of the progress loss on the drift pool's goal-carrying rollouts: the pelvis speed toward the "
-        "goal short of --progress-mps, asked until the pelvis is within 0.1 m of a pelvis goal or 0.5 m of a wrist "
-        "goal and tapering over the last 0.3 m ((m/s)², mean over those frames)",
+        "goal short of --progress-mps, asked beyond 1 m of a pelvis goal (see --progress-arrive) or 0.5 m of a "
+        "wrist goal ((m/s)², mean over those frames)",
     )
     p.add_argument("--progress-mps", type=float, default=0.6, help="pace the progress loss asks for, m/s")
+    p.add_argument(
+        "--progress-arrive",
+        action="store_true",
+        help="the progress loss walks a pelvis walker onto its goal: pace until 0.1 m (the success radius), "
+        "tapering over the last 0.3 m, and the stand loss from there; without it, pace beyond 1 m and stand "
+        "within 0.3 m (walkers then stop 0.2-0.3 m short of their goals)",
+    )
     p.add_argument(
         "--w-stand",
         type=float,
         default=0.0,
         help="weight of the stand loss on the drift pool ((m/s)²): the goal-free rollouts, and the walkers whose goal "
-        "joint is on its goal (0.1 m; a wrist 0.3 m), pay their pelvis speed over the floor beyond --stand-mps, squared (no goal, or "
+        "joint is within 0.3 m of its goal (a pelvis 0.1 m with --progress-arrive), pay their pelvis speed over the floor beyond --stand-mps, squared (no goal, or "
         "arrived, means stand: the data's standing clips drift 3 cm in 10 s)",
     )
     p.add_argument("--stand-mps", type=float, default=0.1, help="pelvis speed the stand loss lets pass, m/s")
@@ -617,9 +624,10 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     --ground-every-joint every joint's height too;
     `ground_weighted` with the per-share weights of --w-ground / --w-ground-free, `ground_free` over the
     rollouts without feedback),
-    `floor` (`under_floor`), `progress` (goal-carrying rollouts farther than 0.1 m from a pelvis goal or 0.5 m from a
-    wrist goal: pelvis speed toward it short of `--progress-mps`, tapering over the last 0.3 m), `stand` (the goal-free rollouts and the walkers whose goal joint is within
-    0.1 m of a pelvis goal or 0.3 m of a wrist goal: pelvis speed beyond `--stand-mps`), `reach` (with --w-reach: walkers within 1 m of their goal,
+    `floor` (`under_floor`), `progress` (goal-carrying rollouts farther than 1 m from a pelvis goal, with
+    --progress-arrive 0.1 m tapering over the last 0.3 m, or 0.5 m from a wrist goal: pelvis speed toward it short
+    of `--progress-mps`), `stand` (the goal-free rollouts and the walkers whose goal joint is within
+    0.3 m of its goal, a pelvis 0.1 m with --progress-arrive: pelvis speed beyond `--stand-mps`), `reach` (with --w-reach: walkers within 1 m of their goal,
     the goal joint's distance to it beyond 0.1 m, squared, through the posture with the root held), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the
     nearest component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), `nearest` (with --w-nearest:
     `nearest_rms` to `bank` above `bounds["nearest_m"]`, squared, m²), `skate` (with --w-skate: `lowest_foot_slide`),
@@ -687,18 +695,21 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     pacers = pool.walkers
     if getattr(args, "progress_rgf_only", False):
         pacers = pacers & pool.rgf if rgf_rows is not None else torch.zeros_like(pacers)
-    # Pace is asked until the pelvis is on a pelvis goal (the success radius) or a wrist goal is within an arm's
-    # reach of the pelvis, slowing over the last 0.3 m so the walker arrives rather than overshoots; it then stands
-    # (a wrist walker once its hand is within 0.3 m, the posture's reach doing the rest). With 1 m and 0.3 m for
-    # the pelvis, walkers stopped 0.2-0.3 m short and D.2's pelvis goals were reached in 14 % of the cases.
+    # With --progress-arrive, pace is asked until the pelvis is on a pelvis goal (the success radius), slowing over
+    # the last 0.3 m so that the walker arrives rather than overshoots, and it stands from there. Without it (the
+    # committed model's recipe): pace beyond 1 m, stand within 0.3 m, and walkers stop 0.2-0.3 m short (D.2 reached
+    # 14 % of its pelvis goals). A wrist walker walks until its goal is within an arm's reach of the pelvis and
+    # stands once the hand is within 0.3 m: the posture's reach does the rest.
+    arrive = getattr(args, "progress_arrive", False)
     wrist_goal = slot >= 4
-    pace_until_m = torch.where(wrist_goal, ARM_REACH_M, SUCCESS_RADIUS_M)
-    stand_within_m = torch.where(wrist_goal, 0.3, SUCCESS_RADIUS_M)
+    pace_until_m = torch.where(wrist_goal, ARM_REACH_M, SUCCESS_RADIUS_M if arrive else 1.0)
+    stand_within_m = torch.where(wrist_goal, 0.3, SUCCESS_RADIUS_M if arrive else 0.3)
+    taper_m = ARRIVAL_M if arrive else 1e-6
     for _ in range(args.drift_steps):
         to_goal = goal_xy - root[:, :2].detach()
         dist = torch.linalg.vector_norm(to_goal, dim=-1)
         far = (pacers & (dist > pace_until_m)).float()
-        asked = torch.clamp((dist - pace_until_m) / ARRIVAL_M, max=1.0) * pace
+        asked = torch.clamp((dist - pace_until_m) / taper_m, max=1.0) * pace
         standers = (~pool.walkers | (joint_dist <= stand_within_m)).float()
         previous_xy = root[:, :2]
         pose, root, pos, active = step(pose, root, active)

@@ -985,11 +985,12 @@ def test_the_progress_loss_walks_a_walker_onto_its_goal_or_within_reach(trained)
     model = _eval_model(ckpt)
     starts, _ = ds.starts("train", 4)
     bounds = {"foot": (0.0, 0.2), "pelvis": (0.5, 1.2)}
-    args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "1", "--progress-mps", "100", *SMALL])
+    arrive = ["--data", str(data), "--out", "unused", "--drift-steps", "1", "--progress-mps", "100", "--progress-arrive", *SMALL]
     gen = lambda: torch.Generator().manual_seed(0)  # noqa: E731
     start = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 1.0, np.random.default_rng(0))
 
-    def at(wrist_frac, metres):
+    def at(wrist_frac, metres, argv=arrive):
+        args = train.parse_args(argv)
         pool = train.new_goals(start, np.random.default_rng(0), 30.0, wrist_frac=wrist_frac)
         slot = pool.goal_mask.argmax(-1)
         pool.goals[torch.arange(4), slot, 0] = pool.root[:, 0] + metres
@@ -1002,3 +1003,6 @@ def test_the_progress_loss_walks_a_walker_onto_its_goal_or_within_reach(trained)
     assert at(0.0, 0.05) == 0.0
     # The pace asked tapers over the last 0.3 m: less is asked 0.2 m out than 2 m out.
     assert at(0.0, 0.2) < at(0.0, 2.0)
+    # Without --progress-arrive a pelvis walker is left alone within 1 m, a wrist walker is not.
+    plain = [a for a in arrive if a != "--progress-arrive"]
+    assert at(0.0, 0.8, plain) == 0.0 and at(1.0, 0.8, plain) > 0.0
