@@ -51,15 +51,16 @@ recipe=(--data "$data" --out "$out" --resume --threads 1 --log-every 5 --keep-sn
   --extreme-goal-frac 0.3 --still-frac 0.1 --stand-when-free --rest-start-frac 0.2
   # The drift pool, from the end of the ramp on: goal-free and guided runs of about 10 s, a share under RGF at the
   # page's alpha, kept on the floor and near the data's poses. Half the walkers' goals are wrist goals over the
-  # single-joint protocol's range. Without a goal, or at it, they stand; far from it they walk to it at a pace;
-  # within 1 m the goal joint reaches for it. The nearest-frame loss compares joint velocities as well, so that
-  # walking there means stepping. (With lives of 2 minutes from the start, the pool left the floor by 35-50 cm and
-  # its losses undid the walk in minutes; with the stand loss alone, walkers stopped walking; with the pace loss
-  # and a nearest-frame loss of positions only, they glided.)
+  # single-joint protocol's range. Without a goal, or on it, they stand; otherwise they walk onto it (a wrist goal:
+  # to within reach) at a pace, slowing over the last 0.3 m; within 1 m the goal joint reaches for it. The
+  # nearest-frame loss compares joint velocities as well, so that walking there means stepping (models/README.md:
+  # at 300 and 1.2 m/s they glided, at 1000 they hardly walked). (With lives of 2 minutes from the start, the pool
+  # left the floor by 35-50 cm and its losses undid the walk in minutes; with the stand loss alone, walkers stopped
+  # walking; with the pace loss and a nearest-frame loss of positions only, they glided.)
   --drift-from 0.1 --drift-pool 256 --drift-steps 10 --drift-skip 10 --drift-life-s 10 --drift-perturb-m 0.15 --drift-rest-frac 0.2
   --drift-goal-frac 0.5 --drift-wrist-frac 0.5 --drift-guidance 7 0.5 --drift-rgf "$rgf" --drift-rgf-frac 0.3 --drift-rgf-alpha 0.1
-  --w-ground 20 --w-nearest 300 --nearest-velocity-s 0.2 --nearest-quantile 0.9
-  --w-stand 1 --w-progress 2 --progress-mps 0.6 --w-reach 2)
+  --w-ground 20 --w-nearest 600 --nearest-velocity-s 0.2 --nearest-quantile 0.9
+  --w-stand 1 --w-progress 2 --progress-mps 1.0 --progress-arrive --w-reach 2)
 
 if [ "$procs" -gt 1 ]; then
   .venv/bin/torchrun --standalone --nproc-per-node "$procs" -m comet_train.train "${recipe[@]}" "$@"
