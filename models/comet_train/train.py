@@ -230,8 +230,9 @@ def parse_args(argv=None):
         type=float,
         default=0.0,
         help="weight of the stand loss on the drift pool ((m/s)²): the goal-free rollouts, and the walkers whose goal "
-        "joint is within 0.3 m of its goal (a pelvis 0.1 m with --progress-arrive), pay their pelvis speed over the floor beyond --stand-mps, squared (no goal, or "
-        "arrived, means stand: the data's standing clips drift 3 cm in 10 s)",
+        "joint is within 0.3 m of its goal (a pelvis 0.1 m with --progress-arrive), pay their pelvis speed over the "
+        "floor beyond --stand-mps, squared (no goal, or arrived, means stand: the data's standing clips drift 3 cm "
+        "in 10 s)",
     )
     p.add_argument("--stand-mps", type=float, default=0.1, help="pelvis speed the stand loss lets pass, m/s")
     p.add_argument(
@@ -508,7 +509,9 @@ def nearest_rms(pose: torch.Tensor, bank: torch.Tensor, velocity_s: float = 0.0,
     return ((q - bank[idx]).pow(2).sum(-1) / F.JOINT_COUNT).clamp_min(1e-12).sqrt()
 
 
-def nearest_bank(ds, rng: np.random.Generator, frames: int, quantile: float, queries: int = 5_000, velocity_s: float = 0.0):
+def nearest_bank(
+    ds, rng: np.random.Generator, frames: int, quantile: float, queries: int = 5_000, velocity_s: float = 0.0
+):
     """`frames` random training frames' `nearest_features` [M, 66 or 132], and the `quantile` of the validation
     frames' `nearest_rms` to them (m): the floor under which --w-nearest charges nothing."""
     rows = ds.rows("train")
@@ -626,10 +629,11 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     rollouts without feedback),
     `floor` (`under_floor`), `progress` (goal-carrying rollouts farther than 1 m from a pelvis goal, with
     --progress-arrive 0.1 m tapering over the last 0.3 m, or 0.5 m from a wrist goal: pelvis speed toward it short
-    of `--progress-mps`), `stand` (the goal-free rollouts and the walkers whose goal joint is within
-    0.3 m of its goal, a pelvis 0.1 m with --progress-arrive: pelvis speed beyond `--stand-mps`), `reach` (with --w-reach: walkers within 1 m of their goal,
-    the goal joint's distance to it beyond 0.1 m, squared, through the posture with the root held), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the
-    nearest component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), `nearest` (with --w-nearest:
+    of `--progress-mps`), `stand` (the goal-free rollouts and the walkers whose goal joint is within 0.3 m of its
+    goal, a pelvis 0.1 m with --progress-arrive: pelvis speed beyond `--stand-mps`), `reach` (with --w-reach:
+    walkers within 1 m of their goal, the goal joint's distance to it beyond 0.1 m, squared, through the posture
+    with the root held), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the nearest
+    component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), `nearest` (with --w-nearest:
     `nearest_rms` to `bank` above `bounds["nearest_m"]`, squared, m²), `skate` (with --w-skate: `lowest_foot_slide`),
     and the detached new pool.
     These states are the model's own after seconds of free running, where the bare decoder drifts off the floor (models/README.md); the ground and

@@ -945,7 +945,8 @@ def test_drift_walkers_get_wrist_goals_in_the_single_joint_range(trained):
     assert bool(((away >= 0.5 - 1e-4) & (away <= 3.0 + 1e-4))[wrists].all())
     assert bool(((point[:, 2] >= 0.5) & (point[:, 2] <= 1.8))[wrists].all())
     assert bool((away[~wrists] >= 1.0 - 1e-4).all())
-    none = train.new_goals(train.DriftPool.start(ds, torch.from_numpy(starts[:16]), 1.0, np.random.default_rng(0)), np.random.default_rng(2), 120.0)
+    plain = train.DriftPool.start(ds, torch.from_numpy(starts[:16]), 1.0, np.random.default_rng(0))
+    none = train.new_goals(plain, np.random.default_rng(2), 120.0)
     assert bool((none.goal_mask[:, 0] == 1).all()), "without --drift-wrist-frac every goal is a pelvis goal"
 
 
@@ -964,7 +965,8 @@ def test_the_reach_loss_charges_walkers_near_a_goal_their_joint_misses(trained):
     pool = train.new_goals(pool, np.random.default_rng(0), 30.0, wrist_frac=1.0)
     slot = pool.goal_mask.argmax(-1)
     # A wrist goal 0.5 m above the pelvis (within 1 m horizontally): no pose of the fixture puts a wrist there.
-    pool.goals[torch.arange(4), slot] = torch.cat([pool.root[:, :2], pool.pose[:, F.POSE_HEIGHT : F.POSE_HEIGHT + 1] + 0.5], -1)
+    above = pool.pose[:, F.POSE_HEIGHT : F.POSE_HEIGHT + 1] + 0.5
+    pool.goals[torch.arange(4), slot] = torch.cat([pool.root[:, :2], above], -1)
     losses, _ = train.drift_losses(model, ds, pool, args, gen(), bounds)
     assert losses["reach"] > 0 and losses["reach"].requires_grad
     # A goal 100 m away is not charged (the progress loss walks there first).
@@ -985,7 +987,8 @@ def test_the_progress_loss_walks_a_walker_onto_its_goal_or_within_reach(trained)
     model = _eval_model(ckpt)
     starts, _ = ds.starts("train", 4)
     bounds = {"foot": (0.0, 0.2), "pelvis": (0.5, 1.2)}
-    arrive = ["--data", str(data), "--out", "unused", "--drift-steps", "1", "--progress-mps", "100", "--progress-arrive", *SMALL]
+    arrive = ["--data", str(data), "--out", "unused", "--drift-steps", "1", "--progress-mps", "100", "--progress-arrive",
+              *SMALL]  # fmt: skip
     gen = lambda: torch.Generator().manual_seed(0)  # noqa: E731
     start = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 1.0, np.random.default_rng(0))
 
