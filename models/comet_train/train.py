@@ -531,6 +531,14 @@ def outside(x: torch.Tensor, lo: float, hi: float) -> torch.Tensor:
     return torch.relu(x - hi) ** 2 + torch.relu(lo - x) ** 2
 
 
+SUCCESS_RADIUS_M = 0.1
+"""A goal is reached within this distance (the protocols' success radius, wasm/src/eval/metrics.rs)."""
+ARM_REACH_M = 0.5
+"""A wrist goal this close to the pelvis (horizontally) is the posture's to reach, not the legs'."""
+ARRIVAL_M = 0.3
+"""The progress loss asks for less pace over this last stretch before its goal, down to none at it."""
+
+
 @dataclass
 class DriftPool:
     """Free-running rollouts kept across iterations: pose [P,265], root [P,3], one goal each [P,6,3] with
@@ -708,12 +716,11 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     wrist_goal = slot >= 4
     pace_until_m = torch.where(wrist_goal, ARM_REACH_M, SUCCESS_RADIUS_M if arrive else 1.0)
     stand_within_m = torch.where(wrist_goal, 0.3, SUCCESS_RADIUS_M if arrive else 0.3)
-    taper_m = ARRIVAL_M if arrive else 1e-6
     for _ in range(args.drift_steps):
         to_goal = goal_xy - root[:, :2].detach()
         dist = torch.linalg.vector_norm(to_goal, dim=-1)
         far = (pacers & (dist > pace_until_m)).float()
-        asked = torch.clamp((dist - pace_until_m) / taper_m, max=1.0) * pace
+        asked = torch.clamp((dist - pace_until_m) / ARRIVAL_M, max=1.0) * pace if arrive else pace
         standers = (~pool.walkers | (joint_dist <= stand_within_m)).float()
         previous_xy = root[:, :2]
         pose, root, pos, active = step(pose, root, active)
@@ -741,7 +748,7 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
             posture = F.world_positions(pose, root.detach())[rows, goal_joint]
             miss = torch.linalg.vector_norm(posture - goal_point, dim=-1)
             within = (pool.walkers & (dist <= 1.0)).float()
-            reach = reach + (torch.relu(miss - 0.1) ** 2 * within).sum() / within.sum().clamp_min(1.0)
+            reach = reach + (torch.relu(miss - SUCCESS_RADIUS_M) ** 2 * within).sum() / within.sum().clamp_min(1.0)
         speed = 30.0 * ((root[:, :2] - previous_xy) * to_goal).sum(-1) / dist.clamp_min(1e-6)
         progress = progress + (torch.relu(asked - speed) ** 2 * far).sum() / far.sum().clamp_min(1.0)
         ground_speed = 30.0 * torch.linalg.vector_norm(root[:, :2] - previous_xy, dim=-1)
@@ -766,14 +773,6 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         losses["reach"] = reach / n
     moved = replace(pool, pose=pose.detach(), root=root.detach(), goal_frames_left=left, rgf_active=active.detach())
     return losses, moved
-
-
-SUCCESS_RADIUS_M = 0.1
-"""A goal is reached within this distance (the protocols' success radius, wasm/src/eval/metrics.rs)."""
-ARM_REACH_M = 0.5
-"""A wrist goal this close to the pelvis (horizontally) is the posture's to reach, not the legs'."""
-ARRIVAL_M = 0.3
-"""The progress loss asks for less pace over this last stretch before its goal, down to none at it."""
 
 
 def shift_height(pose: torch.Tensor, dz: torch.Tensor) -> torch.Tensor:
