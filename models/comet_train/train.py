@@ -278,6 +278,13 @@ def parse_args(argv=None):
         "0.3 cm, at most 1.5 cm, squared (NOTES.md's FS as a loss, on the model's own motion, no labels needed)",
     )
     p.add_argument(
+        "--w-planted",
+        type=float,
+        default=0.0,
+        help="planted-foot loss (m) in the drift pool: the lowest foot joint's slide per frame beyond 0.3 cm, linear "
+        "and uncapped (planted_slide), so that walkers meet the pace by stepping rather than gliding",
+    )
+    p.add_argument(
         "--extreme-goal-frac",
         type=float,
         default=0.0,
@@ -452,6 +459,27 @@ def lowest_foot_slide(prev_pos: torch.Tensor, pos: torch.Tensor, soft_m: float =
     slide = torch.sqrt((step**2).sum(-1) + 1e-12)
     excess = torch.clamp(torch.relu(slide - SKATE_TOLERANCE_M), max=SKATE_CAP_M)
     return (weight * excess**2).sum(-1).mean()
+
+
+PLANTED_SMOOTH_M = 0.002
+"""`planted_slide` is linear in the slide beyond this and squared below it (a Huber loss), so its gradient is
+smooth at the tolerance."""
+
+
+def planted_slide(prev_pos: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
+    """NOTES.md's foot skate as a linear loss, m: the horizontal step of the lowest foot joint (the planted one,
+    by `pos`'s heights) from `prev_pos` to `pos` ([B,22,3], world) beyond `SKATE_TOLERANCE_M` (Huber, smooth
+    over `PLANTED_SMOOTH_M`), mean over the batch. Held-out data at 0.1-1.4 m/s pays 0.03-0.04 cm a frame, the
+    same poses carried along by the pelvis step (a glide) 1.6-3.5 cm. Linear, a glide pays in proportion to its
+    pace, so a weight above the pace loss's steepest gradient (60 × `--w-progress` × `--progress-mps` per metre
+    a frame) leaves stepping as the only way to meet the pace; squared, slow glides were nearly free. The lowest joint pays at any height, so
+    lifting both feet is no way out of it."""
+    feet = pos[:, F.FOOT_JOINTS]
+    lowest = feet[..., 2].detach().argmin(-1, keepdim=True)
+    step = (feet[..., :2] - prev_pos[:, F.FOOT_JOINTS, :2]).gather(1, lowest[..., None].expand(-1, -1, 2))[:, 0]
+    excess = torch.relu(torch.sqrt((step**2).sum(-1) + 1e-12) - SKATE_TOLERANCE_M)
+    q = PLANTED_SMOOTH_M
+    return torch.where(excess < q, excess**2 / (2.0 * q), excess - q / 2.0).mean()
 
 
 def under_floor(pos: torch.Tensor) -> torch.Tensor:
@@ -643,6 +671,7 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     with the root held), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the nearest
     component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), `nearest` (with --w-nearest:
     `nearest_rms` to `bank` above `bounds["nearest_m"]`, squared, m²), `skate` (with --w-skate: `lowest_foot_slide`),
+    `planted` (with --w-planted: `planted_slide`),
     and the detached new pool.
     These states are the model's own after seconds of free running, where the bare decoder drifts off the floor (models/README.md); the ground and
     floor losses are zero wherever the data's range holds."""
@@ -678,7 +707,9 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     ground = floor = progress = stand = manifold = nearest = skate = 0.0
     stand_mps = getattr(args, "stand_mps", 0.1)
     w_skate = getattr(args, "w_skate", 0.0)
-    prev_pos = F.world_positions(pose, root) if w_skate else None
+    w_planted = getattr(args, "w_planted", 0.0)
+    prev_pos = F.world_positions(pose, root) if w_skate or w_planted else None
+    planted = 0.0
     w_nearest = getattr(args, "w_nearest", 0.0)
     if w_nearest and (bank is None or bounds.get("nearest_m") is None):
         raise ValueError("--w-nearest needs the bank of training frames (nearest_bank)")
@@ -726,6 +757,9 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         pose, root, pos, active = step(pose, root, active)
         if w_skate:
             skate = skate + lowest_foot_slide(prev_pos, pos)
+        if w_planted:
+            planted = planted + planted_slide(prev_pos, pos)
+        if w_skate or w_planted:
             prev_pos = pos
         lowest = pos[:, F.FOOT_JOINTS, 2].amin(-1)
         off_ground = outside(lowest, *bounds["foot"]) + outside(pose[:, F.POSE_HEIGHT], *bounds["pelvis"])
@@ -769,6 +803,8 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         losses["nearest"] = nearest / n
     if w_skate:
         losses["skate"] = skate / n
+    if w_planted:
+        losses["planted"] = planted / n
     if w_reach:
         losses["reach"] = reach / n
     moved = replace(pool, pose=pose.detach(), root=root.detach(), goal_frames_left=left, rgf_active=active.detach())
@@ -1039,6 +1075,9 @@ def train(args) -> dict:
             if getattr(args, "w_skate", 0.0):
                 losses["drift_skate"] = drift["skate"]
                 losses["loss"] = losses["loss"] + args.w_skate * drift["skate"]
+            if getattr(args, "w_planted", 0.0):
+                losses["planted"] = drift["planted"]
+                losses["loss"] = losses["loss"] + args.w_planted * drift["planted"]
         opt.zero_grad(set_to_none=True)
         losses["loss"].backward()
         ranks.average_gradients(model.parameters())
@@ -1070,6 +1109,7 @@ def train(args) -> dict:
                 + (f"contact_cm {100 * math.sqrt(line['contact']):.2f} " if "contact" in line else "")
                 + (f"skate_cm {100 * math.sqrt(line['skate']):.2f} " if "skate" in line else "")
                 + (f"drift_skate_cm {100 * math.sqrt(line['drift_skate']):.2f} " if "drift_skate" in line else "")
+                + (f"planted_cm {100 * line['planted']:.3f} " if "planted" in line else "")
                 + (f"drift_floor_cm {100 * math.sqrt(line['drift_floor']):.2f} " if "drift_floor" in line else "")
                 + (f"progress_mps {math.sqrt(line['progress']):.2f} " if "progress" in line else "")
                 + (f"stand_mps {math.sqrt(line['stand']):.2f} " if "stand" in line else "")

@@ -814,6 +814,46 @@ def test_the_skate_loss_trains_in_the_rollouts_and_the_drift_pool(tmp_path, caps
     assert all(torch.isfinite(v).all() for v in ck["model"].values())
 
 
+def test_the_planted_loss_charges_a_glide_in_full_and_not_a_step():
+    prev = torch.zeros(4, 22, 3)
+    prev[:, :, 2] = 0.5
+    prev[:, [7, 8], 2] = 0.08  # ankles
+    prev[:, [10, 11], 2] = torch.tensor([0.0, 0.02])  # left toes planted, right toes just off the floor
+    pos = prev.clone()
+    pos[:, :, 0] += 0.04  # the body moves 4 cm a frame (1.2 m/s)...
+    pos[0, 10, 0] = 0.0  # ...sample 0 steps: its planted toes stay (the swinging right foot moves on)
+    # Sample 1 glides: every joint moves with the body. Sample 2 glides with both feet 10 cm up: no way out.
+    pos[2, [7, 8, 10, 11], 2] += 0.1
+    pos[3, 10, 0] = 0.0  # sample 3 steps and puts its right toes down, now the lowest: they slid 4 cm.
+    pos[3, 11, 2] = -0.001
+    per = [float(train.planted_slide(prev[i : i + 1], pos[i : i + 1])) for i in range(4)]
+    glide = 0.04 - train.SKATE_TOLERANCE_M - train.PLANTED_SMOOTH_M / 2  # linear: no cap
+    assert per[0] == 0.0
+    assert per[1] == pytest.approx(glide, rel=1e-4) and per[2] == pytest.approx(glide, rel=1e-4)
+    assert per[3] == pytest.approx(glide, rel=1e-4)
+    # Twice the pace pays twice the slide: the cost has no cap, unlike the skate loss's.
+    fast = prev[1:2].clone()
+    fast[..., 0] += 0.08
+    assert float(train.planted_slide(prev[1:2], fast)) == pytest.approx(glide + 0.04, rel=1e-4)
+    # The gradient moves the gliding foot back, not up.
+    moved = pos[1:2].clone().requires_grad_(True)
+    train.planted_slide(prev[1:2], moved).backward()
+    assert moved.grad[0, 10, 0] > 0 and moved.grad[0, 10, 2] == 0
+
+
+def test_the_planted_loss_trains_in_the_drift_pool(tmp_path, capsys):
+    data = synthetic.write_dataset(tmp_path / "data", clips=6, frames=60)
+    out = tmp_path / "ckpt"
+    args = train.parse_args([
+        "--data", str(data), "--out", str(out), "--epochs", "50", "--max-iters", "2", *SMALL,
+        "--w-planted", "5000", "--drift-pool", "4", "--drift-steps", "2",
+    ])  # fmt: skip
+    train.train(args)
+    assert " planted_cm " in capsys.readouterr().out
+    ck = torch.load(out / "last.pt", weights_only=False)
+    assert all(torch.isfinite(v).all() for v in ck["model"].values())
+
+
 def test_wrist_goals_at_the_window_extremes_and_no_goal_only_when_standing(tmp_path):
     from comet_train.data import Dataset, sample_goals
 

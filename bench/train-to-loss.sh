@@ -1,0 +1,70 @@
+#!/usr/bin/env bash
+# Training speed at equal validation loss: the committed model's recipe (the first stage of
+# models/train-default.sh) and the one-recipe run (models/retrain.sh) from scratch, side by side on one core
+# each so that both see the same machine at the same time, then how long each took to reach the other's
+# validation δ MSE and at how many transitions per second.
+#
+# Usage: bench/train-to-loss.sh DATA OUT [MINUTES]   (MINUTES of training each, default 16)
+set -euo pipefail
+if [ $# -lt 2 ]; then
+  echo "usage: $0 DATA OUT [MINUTES]" >&2
+  exit 2
+fi
+data=$(realpath "$1") out=$(realpath -m "$2") minutes=${3:-16}
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+py="$root/models/.venv/bin/python"
+if [ -e "$out/train-default" ] || [ -e "$out/retrain" ]; then
+  echo "$0: $out already holds a run; give a new folder" >&2
+  exit 2
+fi
+mkdir -p "$out"
+
+# The committed recipe's first stage, as train-default.sh runs it (one thread).
+(cd "$root/models" && PYTHONPATH=. "$py" -m comet_train.train --data "$data" --out "$out/train-default" \
+  --threads 1 --lr 4e-4 --log-every 5 --epochs 15 --max-minutes 55 --steps 10 --stop-minutes "$minutes") \
+  > "$out/train-default.log" 2>&1 &
+# The one recipe, one process of one thread; its compact state goes beside the run, not into models/retrain/.
+COMET_PROCS=1 COMET_RETRAIN_STATE="$out/retrain-state" "$root/models/retrain.sh" "$data" "$out/retrain" "$minutes" \
+  --threads 1 > "$out/retrain.log" 2>&1 &
+wait
+
+"$py" - "$out" <<'PY'
+import json, re, statistics, sys
+from pathlib import Path
+
+out = Path(sys.argv[1])
+runs = {}
+for name in ("train-default", "retrain"):
+    log = [json.loads(line) for line in open(out / name / "log.jsonl")]
+    rates = [float(r) for r in re.findall(r"transitions/s (\d+)", (out / f"{name}.log").read_text())][1:]
+    runs[name] = {"log": log, "transitions_per_s": statistics.median(rates)}
+
+
+def minutes_to(log, target):
+    """Training minutes at which the validation δ MSE first reaches `target` (linear between records)."""
+    prev = None
+    for r in log:
+        if r["val_rec"] <= target:
+            if prev is None:
+                return r["minutes"]
+            f = (prev["val_rec"] - target) / (prev["val_rec"] - r["val_rec"])
+            return prev["minutes"] + f * (r["minutes"] - prev["minutes"])
+        prev = r
+    return None
+
+
+old, new = runs["train-default"], runs["retrain"]
+target = old["log"][-1]["val_rec"]
+t_old, t_new = old["log"][-1]["minutes"], minutes_to(new["log"], target)
+print("| recipe | transitions/s (median) | validation δ MSE at the end | minutes |")
+print("|---|---|---|---|")
+for name, r in runs.items():
+    print(f"| {name} | {r['transitions_per_s']:.0f} | {r['log'][-1]['val_rec']:.4f} | {r['log'][-1]['minutes']:.1f} |")
+if t_new is None:
+    print(f"retrain.sh did not reach train-default.sh's final {target:.4f} in {new['log'][-1]['minutes']:.1f} minutes")
+else:
+    print(f"train-default.sh's final δ MSE {target:.4f}: after {t_old:.1f} minutes there, {t_new:.1f} with retrain.sh "
+          f"({t_old / t_new:.2f}x faster at equal validation loss)")
+print(json.dumps({"target_val_rec": target, "minutes_train_default": t_old, "minutes_retrain": t_new,
+                  "transitions_per_s": {k: r["transitions_per_s"] for k, r in runs.items()}}))
+PY
