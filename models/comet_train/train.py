@@ -281,7 +281,7 @@ def parse_args(argv=None):
         "--w-planted",
         type=float,
         default=0.0,
-        help="planted-foot loss (m) in the drift pool: the lowest foot joint's slide per frame beyond 0.3 cm, linear "
+        help="planted-foot loss (m) in the drift pool: the lowest foot joint's slide per frame beyond 0.1 cm, linear "
         "and uncapped (planted_slide), so that walkers meet the pace by stepping rather than gliding",
     )
     p.add_argument(
@@ -291,9 +291,23 @@ def parse_args(argv=None):
         help="share of samples whose wrist goal is the window's highest or lowest wrist position",
     )
     p.add_argument(
+        "--drift-foot-max-m",
+        type=float,
+        default=None,
+        help="the drift pool's ground loss: the lowest foot joint's highest height, m (default: the data's 99.9 %%, "
+        "which its jumps set; walkers whose feet hover above the floor pay from here)",
+    )
+    p.add_argument(
         "--stand-when-free",
         action="store_true",
         help="a sample without goals whose pelvis moves more than 0.25 m in its window keeps a pelvis goal",
+    )
+    p.add_argument(
+        "--onset-frac",
+        type=float,
+        default=0.0,
+        help="share of samples drawn from rows where a walk sets off (the pelvis under 0.3 m/s, then 1 m away within "
+        "3 s), with the usual pseudo-goals: the data holds few of them, so a far goal from standing gets a creep",
     )
     p.add_argument(
         "--still-frac",
@@ -440,6 +454,21 @@ def still_starts(ds, starts: np.ndarray, ends: np.ndarray, horizon: int = 60, st
     return np.flatnonzero(~far)
 
 
+def onset_starts(
+    ds, starts: np.ndarray, ends: np.ndarray, horizon: int = 90, still_mps: float = 0.3, go_m: float = 1.0
+) -> np.ndarray:
+    """Indices into `starts` where a walk sets off: the pelvis is slower than `still_mps` at the start and `go_m`
+    or more away (horizontally) within `horizon` frames, or by the window's end. The default data has 191 such
+    windows of 244,595 (63 from under 0.1 m/s to 1 m within 2 s): its walks start in motion."""
+    pelvis = ds.positions[:, 0, :2].cpu().numpy()
+    speed = 30.0 * np.linalg.norm(pelvis[np.minimum(starts + 1, ends - 1)] - pelvis[starts], axis=-1)
+    far = np.zeros(len(starts), dtype=bool)
+    for k in range(5, horizon + 1, 5):
+        rows = np.minimum(starts + k, ends - 1)
+        far |= np.linalg.norm(pelvis[rows] - pelvis[starts], axis=-1) >= go_m
+    return np.flatnonzero(far & (speed < still_mps))
+
+
 SKATE_TOLERANCE_M = 0.003
 """`lowest_foot_slide`'s free slide per frame: under half of NOTES.md's 0.667 cm, so the loss acts before FS counts."""
 SKATE_CAP_M = 0.015
@@ -461,23 +490,26 @@ def lowest_foot_slide(prev_pos: torch.Tensor, pos: torch.Tensor, soft_m: float =
     return (weight * excess**2).sum(-1).mean()
 
 
-PLANTED_SMOOTH_M = 0.002
-"""`planted_slide` is linear in the slide beyond this and squared below it (a Huber loss), so its gradient is
-smooth at the tolerance."""
+PLANTED_TOLERANCE_M = 0.001
+"""`planted_slide`'s free slide per frame: the data's planted foot rolls about a millimetre a frame (at 0.3 cm,
+walkers glided at 0.15-0.2 m/s just inside it)."""
+PLANTED_SMOOTH_M = 0.0005
+"""…beyond which the loss is linear in the slide, and squared below (a Huber loss), so its gradient is smooth at
+the tolerance."""
 
 
 def planted_slide(prev_pos: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
     """NOTES.md's foot skate as a linear loss, m: the horizontal step of the lowest foot joint (the planted one,
-    by `pos`'s heights) from `prev_pos` to `pos` ([B,22,3], world) beyond `SKATE_TOLERANCE_M` (Huber, smooth
-    over `PLANTED_SMOOTH_M`), mean over the batch. Held-out data at 0.1-1.4 m/s pays 0.03-0.04 cm a frame, the
-    same poses carried along by the pelvis step (a glide) 1.6-3.5 cm. Linear, a glide pays in proportion to its
+    by `pos`'s heights) from `prev_pos` to `pos` ([B,22,3], world) beyond `PLANTED_TOLERANCE_M` (Huber, smooth
+    over `PLANTED_SMOOTH_M`), mean over the batch. Held-out data at 0.1-1.4 m/s pays 0.05-0.09 cm a frame, the
+    same poses carried along by the pelvis step (a glide) 1.8-3.7 cm. Linear, a glide pays in proportion to its
     pace, so a weight above the pace loss's steepest gradient (60 × `--w-progress` × `--progress-mps` per metre
     a frame) leaves stepping as the only way to meet the pace; squared, slow glides were nearly free. The lowest joint pays at any height, so
     lifting both feet is no way out of it."""
     feet = pos[:, F.FOOT_JOINTS]
     lowest = feet[..., 2].detach().argmin(-1, keepdim=True)
     step = (feet[..., :2] - prev_pos[:, F.FOOT_JOINTS, :2]).gather(1, lowest[..., None].expand(-1, -1, 2))[:, 0]
-    excess = torch.relu(torch.sqrt((step**2).sum(-1) + 1e-12) - SKATE_TOLERANCE_M)
+    excess = torch.relu(torch.sqrt((step**2).sum(-1) + 1e-12) - PLANTED_TOLERANCE_M)
     q = PLANTED_SMOOTH_M
     return torch.where(excess < q, excess**2 / (2.0 * q), excess - q / 2.0).mean()
 
@@ -487,9 +519,12 @@ def under_floor(pos: torch.Tensor) -> torch.Tensor:
     return torch.relu(-pos[:, F.FOOT_JOINTS, 2]).pow(2).sum(-1).mean()
 
 
-def ground_bounds(ds, rng: np.random.Generator, samples: int = 50_000, joint_quantile: float = 0.001) -> dict:
+def ground_bounds(
+    ds, rng: np.random.Generator, samples: int = 50_000, joint_quantile: float = 0.001, foot_max_m: float | None = None
+) -> dict:
     """The training split's range (0.1–99.9 %, m) of the lowest foot joint's height and of the pelvis height, and
-    of every joint's height (`joints`, [22][lo, hi], between the `joint_quantile` and 1 − `joint_quantile`)."""
+    of every joint's height (`joints`, [22][lo, hi], between the `joint_quantile` and 1 − `joint_quantile`).
+    `foot_max_m` lowers the lowest foot's upper bound (the data's 99.9 % is set by its jumps: 12 cm)."""
     rows = ds.rows("train")
     pick = torch.from_numpy(rng.choice(rows, size=min(samples, len(rows)), replace=False)).to(ds.poses.device)
     lowest = ds.positions[pick][:, F.FOOT_JOINTS, 2].amin(-1)
@@ -498,6 +533,8 @@ def ground_bounds(ds, rng: np.random.Generator, samples: int = 50_000, joint_qua
     (f_lo, f_hi), (h_lo, h_hi) = torch.quantile(lowest, q).tolist(), torch.quantile(height, q).tolist()
     qj = torch.tensor([joint_quantile, 1.0 - joint_quantile], device=lowest.device)
     joints = torch.quantile(ds.positions[pick][:, :, 2], qj, dim=0).T.tolist()
+    if foot_max_m is not None:
+        f_hi = min(f_hi, foot_max_m)
     return {"foot": (f_lo, f_hi), "pelvis": (h_lo, h_hi), "joints": joints}
 
 
@@ -966,7 +1003,12 @@ def train(args) -> dict:
     )
     pool = bounds = rest_starts = feedback = bank = None
     if getattr(args, "drift_pool", 0) > 0:
-        bounds = ground_bounds(ds, np.random.default_rng(7), joint_quantile=getattr(args, "joint_quantile", 0.001))
+        bounds = ground_bounds(
+            ds,
+            np.random.default_rng(7),
+            joint_quantile=getattr(args, "joint_quantile", 0.001),
+            foot_max_m=getattr(args, "drift_foot_max_m", None),
+        )
         rows = torch.from_numpy(starts[rng.integers(0, len(starts), size=args.drift_pool)]).to(device)
         rgf_path = getattr(args, "drift_rgf", None)
         feedback = (
@@ -996,6 +1038,9 @@ def train(args) -> dict:
     still_idx = still_starts(ds, starts, ends) if getattr(args, "still_frac", 0.0) > 0 else np.zeros(0, dtype=np.int64)
     if len(still_idx):
         print(f"still starts: {len(still_idx)} of {len(starts)}", flush=True)
+    onset_idx = onset_starts(ds, starts, ends) if getattr(args, "onset_frac", 0.0) > 0 else np.zeros(0, dtype=np.int64)
+    if len(onset_idx):
+        print(f"onset starts: {len(onset_idx)} of {len(starts)}", flush=True)
     t_start = ranks.now() - state["seconds"]
     warmup_until = ranks.now() + 60 * getattr(args, "encoder_warmup_minutes", 0.0)
     warming = False
@@ -1016,6 +1061,10 @@ def train(args) -> dict:
         if rest_frac > 0 and len(rest_idx):
             at_rest = rng.random(args.batch) < rest_frac
             idx = np.where(at_rest, rest_idx[rng.integers(0, len(rest_idx), size=args.batch)], idx)
+        onset_frac = getattr(args, "onset_frac", 0.0)
+        if onset_frac > 0 and len(onset_idx):
+            onset = rng.random(args.batch) < onset_frac
+            idx = np.where(onset, onset_idx[rng.integers(0, len(onset_idx), size=args.batch)], idx)
         still_frac = getattr(args, "still_frac", 0.0)
         still = np.zeros(args.batch, dtype=bool)
         if still_frac > 0 and len(still_idx):

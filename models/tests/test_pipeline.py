@@ -493,6 +493,10 @@ def test_ground_every_joint_counts_each_joint_height_outside_the_data_range(trai
     assert len(b["joints"]) == 22 and all(lo <= hi for lo, hi in b["joints"])
     narrow = train.ground_bounds(ds, np.random.default_rng(0), joint_quantile=0.1)
     assert all(w[0] >= b_[0] and w[1] <= b_[1] for w, b_ in zip(narrow["joints"], b["joints"]))
+    # --drift-foot-max-m lowers the lowest foot's ceiling and leaves the rest.
+    low = train.ground_bounds(ds, np.random.default_rng(0), foot_max_m=b["foot"][0] + 0.01)
+    assert low["foot"] == (b["foot"][0], b["foot"][0] + 0.01) and low["pelvis"] == b["pelvis"]
+    assert train.parse_args(["--data", "d", "--out", "o", "--drift-foot-max-m", "0.02"]).drift_foot_max_m == 0.02
 
 
 def test_the_manifold_loss_charges_the_log_mahalanobis_distance_above_the_data_threshold(trained, tmp_path):
@@ -814,6 +818,20 @@ def test_the_skate_loss_trains_in_the_rollouts_and_the_drift_pool(tmp_path, caps
     assert all(torch.isfinite(v).all() for v in ck["model"].values())
 
 
+def test_onset_starts_are_the_still_rows_a_walk_sets_off_from():
+    from types import SimpleNamespace
+
+    # Clip 1 (rows 0-199) stands for 30 frames, then walks at 1.2 m/s; clip 2 (rows 200-399) only stands.
+    positions = torch.zeros(400, 22, 3)
+    positions[30:200, :, 0] = 0.04 * torch.arange(1, 171, dtype=torch.float32)[:, None]
+    starts = np.array([0, 10, 28, 40, 200, 250])
+    ends = np.array([200, 200, 200, 200, 400, 400])
+    onsets = train.onset_starts(SimpleNamespace(positions=positions), starts, ends)
+    assert onsets.tolist() == [0, 1, 2]  # not mid-walk (40), not a stand that never leaves (200, 250)
+    # From frame 0 the walk is 1 m away only after 54 frames: a shorter horizon misses it.
+    assert train.onset_starts(SimpleNamespace(positions=positions), starts, ends, horizon=50).tolist() == [1, 2]
+
+
 def test_the_planted_loss_charges_a_glide_in_full_and_not_a_step():
     prev = torch.zeros(4, 22, 3)
     prev[:, :, 2] = 0.5
@@ -827,7 +845,7 @@ def test_the_planted_loss_charges_a_glide_in_full_and_not_a_step():
     pos[3, 10, 0] = 0.0  # sample 3 steps and puts its right toes down, now the lowest: they slid 4 cm.
     pos[3, 11, 2] = -0.001
     per = [float(train.planted_slide(prev[i : i + 1], pos[i : i + 1])) for i in range(4)]
-    glide = 0.04 - train.SKATE_TOLERANCE_M - train.PLANTED_SMOOTH_M / 2  # linear: no cap
+    glide = 0.04 - train.PLANTED_TOLERANCE_M - train.PLANTED_SMOOTH_M / 2  # linear: no cap
     assert per[0] == 0.0
     assert per[1] == pytest.approx(glide, rel=1e-4) and per[2] == pytest.approx(glide, rel=1e-4)
     assert per[3] == pytest.approx(glide, rel=1e-4)
@@ -841,12 +859,13 @@ def test_the_planted_loss_charges_a_glide_in_full_and_not_a_step():
     assert moved.grad[0, 10, 0] > 0 and moved.grad[0, 10, 2] == 0
 
 
-def test_the_planted_loss_trains_in_the_drift_pool(tmp_path, capsys):
+def test_the_planted_loss_trains_in_the_drift_pool_beside_onset_starts_and_a_lower_foot_ceiling(tmp_path, capsys):
     data = synthetic.write_dataset(tmp_path / "data", clips=6, frames=60)
     out = tmp_path / "ckpt"
     args = train.parse_args([
         "--data", str(data), "--out", str(out), "--epochs", "50", "--max-iters", "2", *SMALL,
-        "--w-planted", "5000", "--drift-pool", "4", "--drift-steps", "2",
+        "--w-planted", "400", "--drift-pool", "4", "--drift-steps", "2", "--drift-foot-max-m", "0.02",
+        "--onset-frac", "0.5",
     ])  # fmt: skip
     train.train(args)
     assert " planted_cm " in capsys.readouterr().out
