@@ -50,18 +50,21 @@ recipe=(--data "$data" --out "$out" --resume --threads 1 --log-every 5 --keep-sn
   --w-contact 3000 --w-floor 2000
   # Goals over the data's whole range; no goal means stand.
   --extreme-goal-frac 0.3 --still-frac 0.1 --stand-when-free --rest-start-frac 0.2
+  # The data's few walks that set off from standing (191 windows), drawn for 5 % of the rows.
+  --onset-frac 0.05
   # The drift pool, from the end of the ramp on: goal-free and goal-carrying runs of about 10 s, a share under RGF
-  # at the page's alpha, kept on the floor and near the data's poses, each step the plain decoder's (with intention
-  # guidance the root's step outran the legs and the walk glided). Half the walkers' goals are wrist goals over the
-  # single-joint protocol's range. Without a goal, or on it, they stand; otherwise they walk onto it (a wrist goal:
-  # to within reach) at a pace, slowing over the last 0.3 m; within 1 m the goal joint reaches for it. The lowest
-  # foot joint pays for every centimetre it slides and the nearest-frame loss compares joint velocities as well, so
-  # that walking there means stepping (models/README.md: a pace alone is met by gliding). (With lives of 2 minutes
-  # from the start, the pool left the floor by 35-50 cm and its losses undid the walk in minutes; with the stand
-  # loss alone, walkers stopped walking.)
+  # at the page's alpha, kept on the floor (the lowest foot joint within 2 cm of it) and near the data's poses,
+  # each step the plain decoder's (with intention guidance the root's step outran the legs and the walk glided).
+  # Half the walkers' goals are wrist goals over the single-joint protocol's range. Without a goal, or on it, they
+  # stand; otherwise they walk onto it (a wrist goal: to within reach) at a pace, slowing over the last 0.3 m;
+  # within 1 m the goal joint reaches for it. The lowest foot joint pays for every millimetre it slides beyond
+  # one a frame, and the nearest-frame loss compares joint velocities as well, so that walking there means
+  # stepping (models/README.md: a pace alone is met by gliding). (With lives of 2 minutes from the start, the
+  # pool left the floor by 35-50 cm and its losses undid the walk in minutes; with the stand loss alone, walkers
+  # stopped walking.)
   --drift-from 0.1 --drift-pool 256 --drift-steps 10 --drift-skip 10 --drift-life-s 10 --drift-perturb-m 0.15 --drift-rest-frac 0.2
   --drift-goal-frac 0.5 --drift-wrist-frac 0.5 --drift-rgf "$rgf" --drift-rgf-frac 0.3 --drift-rgf-alpha 0.1
-  --w-ground 20 --w-nearest 600 --nearest-velocity-s 0.2 --nearest-quantile 0.9
+  --w-ground 500 --drift-foot-max-m 0.02 --w-nearest 600 --nearest-velocity-s 0.2 --nearest-quantile 0.9
   --w-stand 1 --w-progress 2 --progress-mps 1.0 --progress-arrive --w-reach 2 --w-planted 400)
 
 if [ "$procs" -gt 1 ]; then
