@@ -503,9 +503,9 @@ def planted_slide(prev_pos: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
     by `pos`'s heights) from `prev_pos` to `pos` ([B,22,3], world) beyond `PLANTED_TOLERANCE_M` (Huber, smooth
     over `PLANTED_SMOOTH_M`), mean over the batch. Held-out data at 0.1-1.4 m/s pays 0.05-0.09 cm a frame, the
     same poses carried along by the pelvis step (a glide) 1.8-3.7 cm. Linear, a glide pays in proportion to its
-    pace, so a weight above the pace loss's steepest gradient (60 × `--w-progress` × `--progress-mps` per metre
-    a frame) leaves stepping as the only way to meet the pace; squared, slow glides were nearly free. The lowest joint pays at any height, so
-    lifting both feet is no way out of it."""
+    pace, so with a weight above the pace loss's steepest gradient (60 × `--w-progress` × `--progress-mps` per
+    metre a frame) a glide costs more than it gains; squared, slow glides were nearly free. The lowest joint
+    pays at any height, so lifting both feet is no way out of it."""
     feet = pos[:, F.FOOT_JOINTS]
     lowest = feet[..., 2].detach().argmin(-1, keepdim=True)
     step = (feet[..., :2] - prev_pos[:, F.FOOT_JOINTS, :2]).gather(1, lowest[..., None].expand(-1, -1, 2))[:, 0]
