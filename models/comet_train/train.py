@@ -443,15 +443,21 @@ def rollout_losses(model, ds, start, goals, goal_mask, steps, p_ar, args, gen, p
     return out
 
 
+def pelvis_travel(ds, starts: np.ndarray, ends: np.ndarray, horizon: int) -> np.ndarray:
+    """How far (horizontally, m) the pelvis gets from each of `starts` within `horizon` frames or by its window's
+    end, looked at every 5 frames."""
+    pelvis = ds.positions[:, 0, :2].cpu().numpy()
+    travel = np.zeros(len(starts))
+    for k in range(5, horizon + 1, 5):
+        rows = np.minimum(starts + k, ends - 1)
+        travel = np.maximum(travel, np.linalg.norm(pelvis[rows] - pelvis[starts], axis=-1))
+    return travel
+
+
 def still_starts(ds, starts: np.ndarray, ends: np.ndarray, horizon: int = 60, still_m: float = 0.25) -> np.ndarray:
     """Indices into `starts` whose pelvis stays within `still_m` (horizontally) of the start for `horizon`
     frames, or to the window's end."""
-    pelvis = ds.positions[:, 0, :2].cpu().numpy()
-    far = np.zeros(len(starts), dtype=bool)
-    for k in range(5, horizon + 1, 5):
-        rows = np.minimum(starts + k, ends - 1)
-        far |= np.linalg.norm(pelvis[rows] - pelvis[starts], axis=-1) > still_m
-    return np.flatnonzero(~far)
+    return np.flatnonzero(pelvis_travel(ds, starts, ends, horizon) <= still_m)
 
 
 def onset_starts(
@@ -462,11 +468,16 @@ def onset_starts(
     windows of 244,595 (63 from under 0.1 m/s to 1 m within 2 s): its walks start in motion."""
     pelvis = ds.positions[:, 0, :2].cpu().numpy()
     speed = 30.0 * np.linalg.norm(pelvis[np.minimum(starts + 1, ends - 1)] - pelvis[starts], axis=-1)
-    far = np.zeros(len(starts), dtype=bool)
-    for k in range(5, horizon + 1, 5):
-        rows = np.minimum(starts + k, ends - 1)
-        far |= np.linalg.norm(pelvis[rows] - pelvis[starts], axis=-1) >= go_m
-    return np.flatnonzero(far & (speed < still_mps))
+    return np.flatnonzero((pelvis_travel(ds, starts, ends, horizon) >= go_m) & (speed < still_mps))
+
+
+def draw_share(idx: np.ndarray, frac: float, candidates: np.ndarray, rng: np.random.Generator):
+    """`idx` with a `frac` share of its entries replaced by random `candidates`, and which were (none where
+    `frac` is 0 or there are no candidates)."""
+    if frac <= 0 or not len(candidates):
+        return idx, np.zeros(len(idx), dtype=bool)
+    chosen = rng.random(len(idx)) < frac
+    return np.where(chosen, candidates[rng.integers(0, len(candidates), size=len(idx))], idx), chosen
 
 
 SKATE_TOLERANCE_M = 0.003
@@ -1057,19 +1068,9 @@ def train(args) -> dict:
         for group in opt.param_groups:
             group["lr"] = args.lr * lr_scale
         idx = rng.integers(0, len(starts), size=args.batch)
-        rest_frac = getattr(args, "rest_start_frac", 0.0)
-        if rest_frac > 0 and len(rest_idx):
-            at_rest = rng.random(args.batch) < rest_frac
-            idx = np.where(at_rest, rest_idx[rng.integers(0, len(rest_idx), size=args.batch)], idx)
-        onset_frac = getattr(args, "onset_frac", 0.0)
-        if onset_frac > 0 and len(onset_idx):
-            onset = rng.random(args.batch) < onset_frac
-            idx = np.where(onset, onset_idx[rng.integers(0, len(onset_idx), size=args.batch)], idx)
-        still_frac = getattr(args, "still_frac", 0.0)
-        still = np.zeros(args.batch, dtype=bool)
-        if still_frac > 0 and len(still_idx):
-            still = rng.random(args.batch) < still_frac
-            idx = np.where(still, still_idx[rng.integers(0, len(still_idx), size=args.batch)], idx)
+        idx, _ = draw_share(idx, getattr(args, "rest_start_frac", 0.0), rest_idx, rng)
+        idx, _ = draw_share(idx, getattr(args, "onset_frac", 0.0), onset_idx, rng)
+        idx, still = draw_share(idx, getattr(args, "still_frac", 0.0), still_idx, rng)
         goal_cfg = {
             "near_frac": getattr(args, "near_goal_frac", 0.0),
             "horizon_frames": round(30 * getattr(args, "goal_horizon_s", 2.0)),
