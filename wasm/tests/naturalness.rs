@@ -111,6 +111,11 @@ fn every_scenario_runs_on_the_committed_model_and_summarises_to_finite_numbers()
     assert!(report.reach.iter().all(|r| r.trials == settings.trials && (0.0..=1.0).contains(&r.reached_fraction)));
     assert_eq!(report.idle.trials, settings.trials);
     assert!(report.idle.median_m.is_finite() && report.arrival.median_m.is_finite());
+    // A trial that never arrives counts as the goal's whole distance, and the report says how many arrived.
+    assert!(report.arrived <= report.arrival.trials);
+    if report.arrived == 0 {
+        assert_eq!(report.arrival.max_m, settings.arrival_distance_m as f64);
+    }
     assert!(report.keyframes.iter().all(|k| k.wrist_error_cm_mean.is_finite()));
     assert_eq!(report.recovered_steps, 0, "no non-finite step");
     // Without a dataset the relative targets are left out, the absolute ones checked.
@@ -118,6 +123,7 @@ fn every_scenario_runs_on_the_committed_model_and_summarises_to_finite_numbers()
     assert!(report.targets.iter().any(|t| t.name.starts_with("foot skate")));
     let md = naturalness::markdown(&report);
     assert!(md.contains("Reach envelope") && md.contains("| target | of |") && md.contains("with finishing"));
+    assert!(md.contains(&format!("{} of {} trials arrived", report.arrived, report.arrival.trials)), "{md}");
     // Same seed, same engine build: the same report numbers.
     let again = naturalness::evaluate(&mut engine, &start, None, &settings, labels(), None);
     // (Compared as text: a speed bin without frames holds NaN, which is unequal to itself.)

@@ -502,8 +502,11 @@ pub struct NaturalnessReport {
     /// The data's standing clips (reaching, gestures): pelvis drift over their first 10 s.
     pub data_idle: Option<Drift>,
     /// After arriving at a pelvis goal (within 0.3 m) and a second to settle, the largest distance from the goal
-    /// while it stays.
+    /// while it stays; a trial that never arrives counts as the goal's whole distance.
     pub arrival: Drift,
+    /// How many of `arrival`'s trials arrived at all (within 10 s).
+    #[serde(default)]
+    pub arrived: usize,
     pub keyframes: Vec<KeyframeRow>,
     pub targets: Vec<Target>,
     pub recovered_steps: u64,
@@ -521,6 +524,8 @@ pub struct Finished {
     pub touch: Vec<TouchRow>,
     pub idle: Drift,
     pub arrival: Drift,
+    #[serde(default)]
+    pub arrived: usize,
     pub keyframes: Vec<KeyframeRow>,
     pub targets: Vec<Target>,
 }
@@ -597,6 +602,7 @@ pub struct Generated {
     pub touch: Vec<TouchRow>,
     pub idle: Drift,
     pub arrival: Drift,
+    pub arrived: usize,
     pub keyframes: Vec<KeyframeRow>,
     pub recovered_steps: u64,
 }
@@ -715,7 +721,7 @@ pub fn generate(
     }
 
     // A pelvis goal ahead; once within 0.3 m, how far the pelvis strays while the goal stays.
-    let mut arrival = Vec::new();
+    let (mut arrival, mut arrived_trials) = (Vec::new(), 0);
     for trial in 0..settings.trials {
         engine.reset(&start.standing, seed_of(3, trial));
         let target = pelvis_xy(&start.standing.positions_in_world) + Vec2::new(settings.arrival_distance_m, 0.0);
@@ -736,6 +742,7 @@ pub fn generate(
         // How far from the goal the pelvis is after a second to settle; never arriving counts as the distance.
         let settled = frames.get(frames_of(ARRIVAL_SETTLE_SECS).min(frames.len())..).unwrap_or(&[]);
         arrival.push(if arrived { max_distance_from(settled, target) } else { settings.arrival_distance_m });
+        arrived_trials += usize::from(arrived);
     }
 
     // The reach envelope: a right-wrist goal 0.5 m in front of the pelvis at each height.
@@ -857,6 +864,7 @@ pub fn generate(
         touch,
         idle: drift(&idle, IDLE_BOUND_M),
         arrival: drift(&arrival, IDLE_BOUND_M),
+        arrived: arrived_trials,
         keyframes,
         recovered_steps: engine.engine.recovered_steps - recovered_before,
     }
@@ -1014,6 +1022,7 @@ pub fn evaluate(
             touch: g.touch,
             idle: g.idle,
             arrival: g.arrival,
+            arrived: g.arrived,
             keyframes: g.keyframes,
         }
     });
@@ -1041,6 +1050,7 @@ pub fn evaluate(
         idle: generated.idle,
         data_idle,
         arrival: generated.arrival,
+        arrived: generated.arrived,
         keyframes: generated.keyframes,
         recovered_steps: generated.recovered_steps,
         finished,
@@ -1195,7 +1205,8 @@ pub fn markdown(r: &NaturalnessReport) -> String {
     s.push_str(&format!(
         "\n**Idle.** No goal, {} s from the standing start: pelvis drift median {} m, max {} m ({} of {} trials under {} m). \
          Data, standing clips over their first 10 s: median {} m, max {} m. After arriving at a pelvis goal {} m ahead \
-         (within {ARRIVED_M} m), over {} s after a second to settle: median {} m, max {} m from the goal.\n",
+         (within {ARRIVED_M} m; {} of {} trials arrived within 10 s, one that never arrives counts as the goal's {} m), \
+         over {} s after a second to settle: median {} m, max {} m from the goal.\n",
         r.settings.idle_secs,
         cell(r.idle.median_m, 2),
         cell(r.idle.max_m, 2),
@@ -1204,6 +1215,9 @@ pub fn markdown(r: &NaturalnessReport) -> String {
         r.idle.bound_m,
         r.data_idle.as_ref().map_or("–".into(), |x| cell(x.median_m, 2)),
         r.data_idle.as_ref().map_or("–".into(), |x| cell(x.max_m, 2)),
+        r.settings.arrival_distance_m,
+        r.arrived,
+        r.arrival.trials,
         r.settings.arrival_distance_m,
         r.settings.arrival_hold_secs,
         cell(r.arrival.median_m, 2),
@@ -1219,9 +1233,11 @@ pub fn markdown(r: &NaturalnessReport) -> String {
     if let Some(f) = fin {
         s.push_str(&format!(
             "\n**With finishing** (foot locking with the toes held, reach IK, and a body that stands at an arrived goal or, without a goal, where it is; `finishing.rs`): \
-             idle drift median {} m, max {} m; after arriving (and a second to settle) median {} m, max {} m from the goal; in-betweening wrist error {}.\n",
+             idle drift median {} m, max {} m; after arriving ({} of {} trials arrived; a second to settle) median {} m, max {} m from the goal; in-betweening wrist error {}.\n",
             cell(f.idle.median_m, 3),
             cell(f.idle.max_m, 3),
+            f.arrived,
+            f.arrival.trials,
             cell(f.arrival.median_m, 3),
             cell(f.arrival.max_m, 3),
             f.keyframes.iter().map(|k| format!("\"{}\" {} cm", k.name, cell(k.wrist_error_cm_mean, 1))).collect::<Vec<_>>().join(", ")
