@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from . import features as F
-from .data import FEET, Dataset, sample_goals
+from .data import FEET, SPLITS, Dataset, sample_goals
 from .distributed import Ranks, autocast_bf16, uses_bf16
 from .foot_skate import one_step_foot_skate, walking_rows
 from .model import DEFAULT_CONFIG, Comet, parameter_count
@@ -208,6 +208,30 @@ def parse_args(argv=None):
         type=float,
         default=0.99,
         help="--w-nearest's threshold: this quantile of the validation frames' distance to the nearest bank frame",
+    )
+    p.add_argument(
+        "--w-walking",
+        type=float,
+        default=0.0,
+        help="weight of the walking loss on the drift pool: a walker still more than --walking-from-m beyond where "
+        "its pace ends pays, per frame, for how far the last third of a second of its pelvis, feet and wrists "
+        "(`walking_features`) lies from the nearest of --nearest-bank such windows of the data's walks (pelvis at "
+        "--walking-mps) above the held-out walks' --nearest-quantile of it (m², squared): a glide moves its feet "
+        "with the pelvis, a creep is too slow, and only a step looks like a walk",
+    )
+    p.add_argument(
+        "--walking-mps",
+        type=float,
+        nargs=2,
+        default=(0.8, 1.6),
+        metavar=("LO", "HI"),
+        help="--w-walking's windows: those ending with the pelvis this fast (horizontally, m/s)",
+    )
+    p.add_argument(
+        "--walking-from-m",
+        type=float,
+        default=1.0,
+        help="--w-walking charges walkers this far (m) or more beyond where their pace loss ends",
     )
     p.add_argument(
         "--w-progress",
@@ -602,6 +626,67 @@ def nearest_bank(
     return bank, float(torch.quantile(d.double(), quantile))
 
 
+WALKING_JOINTS = [0, 7, 8, 10, 11, 20, 21]
+"""What `walking_features` follows: the pelvis, ankles, toes and wrists."""
+WALKING_LAGS = (0, 2, 4, 6, 8, 10)
+"""`walking_features`' frames, back from the current one: a third of a second, about half a step."""
+
+
+def walking_features(history: list[torch.Tensor], root: torch.Tensor) -> torch.Tensor:
+    """[B, 126]: the world positions [B,22,3] of `history` (oldest first, the current frame last) at
+    `WALKING_LAGS` frames back, of `WALKING_JOINTS`, in the current frame's heading frame (`root` [B,3], x, y, yaw;
+    metres). A walk holds its stance foot where it is and swings the other; a glide carries both with the pelvis."""
+    frames = torch.stack([history[-1 - lag][:, WALKING_JOINTS] for lag in WALKING_LAGS], 1)  # [B, L, J, 3]
+    origin = torch.stack([root[:, 0], root[:, 1], torch.zeros_like(root[:, 0])], -1)[:, None, None]
+    local = F.rotate_z(-root[:, 2][:, None, None], frames - origin)
+    return local.reshape(local.shape[0], -1)
+
+
+def walking_rms(features: torch.Tensor, bank: torch.Tensor, chunk: int = 512) -> torch.Tensor:
+    """Per window [B, 126]: the RMS distance (m, over its joints and frames) to the nearest row of `bank`; the
+    search runs without gradients, the distance to the chosen row keeps them."""
+    with torch.no_grad():
+        b2 = bank.pow(2).sum(-1)
+        idx = torch.cat([(b2 - 2.0 * c @ bank.T).argmin(-1) for c in features.detach().split(chunk)])
+    return ((features - bank[idx]).pow(2).sum(-1) / (features.shape[-1] / 3)).clamp_min(1e-12).sqrt()
+
+
+def walking_windows(ds, split: str, mps: tuple[float, float]) -> np.ndarray:
+    """Rows of `split` that end a `WALKING_LAGS` window inside their training window with the pelvis at `mps`
+    (horizontally, m/s, over the last frame)."""
+    span = max(WALKING_LAGS)
+    pelvis = ds.positions[:, 0, :2].cpu().numpy()
+    rows = []
+    for s, n, _ in ds.windows[ds.windows[:, 2] == SPLITS[split]]:
+        r = np.arange(s + span, s + n)
+        speed = 30.0 * np.linalg.norm(pelvis[r] - pelvis[r - 1], axis=-1)
+        rows.append(r[(speed >= mps[0]) & (speed <= mps[1])])
+    return np.concatenate(rows) if rows else np.zeros(0, dtype=np.int64)
+
+
+def data_walking_features(ds, rows: np.ndarray) -> torch.Tensor:
+    """`walking_features` of the data's windows ending at `rows`."""
+    r = torch.from_numpy(rows).to(ds.positions.device)
+    history = [ds.positions[r - lag] for lag in range(max(WALKING_LAGS), -1, -1)]
+    return walking_features(history, ds.roots[r])
+
+
+def walking_bank(ds, rng: np.random.Generator, windows: int, quantile: float, mps=(0.8, 1.6), queries: int = 5_000):
+    """Up to `windows` of the training split's walking windows (`walking_windows`) as `walking_features`, and the
+    `quantile` of the held-out walking windows' `walking_rms` to them (m): the floor under which --w-walking
+    charges nothing."""
+    rows = walking_windows(ds, "train", mps)
+    if len(rows) == 0:
+        raise ValueError(f"--w-walking: no training window ends with the pelvis at {mps[0]}-{mps[1]} m/s")
+    held = walking_windows(ds, "val", mps)
+    if len(held) == 0:
+        held = rows
+    bank = data_walking_features(ds, rng.choice(rows, size=min(windows, len(rows)), replace=False)).contiguous()
+    with torch.no_grad():
+        d = walking_rms(data_walking_features(ds, rng.choice(held, size=min(queries, len(held)), replace=False)), bank)
+    return bank, float(torch.quantile(d.double(), quantile))
+
+
 def outside(x: torch.Tensor, lo: float, hi: float) -> torch.Tensor:
     """Squared distance of x outside [lo, hi] (0 inside)."""
     return torch.relu(x - hi) ** 2 + torch.relu(lo - x) ** 2
@@ -703,7 +788,9 @@ def new_goals(pool: DriftPool, rng: np.random.Generator, every_frames: float, wr
     return replace(pool, goals=goals, goal_mask=mask, goal_frames_left=left, rgf_active=active)
 
 
-def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedback | None = None, bank=None):
+def drift_losses(
+    model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedback | None = None, bank=None, walking_bank=None
+):
     """Advances the drift pool by `--drift-skip` frames without gradients, then `--drift-steps` with them, free
     running with z ~ N(0, I) (the goal-carrying share toward its goals, with `--drift-guidance`; the `pool.rgf`
     share with `feedback` applied, as rollout.rollout does). Returns a dict of the graded frames' losses, m²
@@ -719,8 +806,9 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     with the root held), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the nearest
     component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), `nearest` (with --w-nearest:
     `nearest_rms` to `bank` above `bounds["nearest_m"]`, squared, m²), `skate` (with --w-skate: `lowest_foot_slide`),
-    `planted` (with --w-planted: `planted_slide`),
-    and the detached new pool.
+    `planted` (with --w-planted: `planted_slide`), `walking` (with --w-walking: walkers more than
+    --walking-from-m beyond where their pace ends, `walking_rms` of their last `WALKING_LAGS` frames, the skipped
+    ones included, to `walking_bank` above `bounds["walking_m"]`, squared, m²), and the detached new pool.
     These states are the model's own after seconds of free running, where the bare decoder drifts off the floor (models/README.md); the ground and
     floor losses are zero wherever the data's range holds."""
     st = ds.stats
@@ -748,10 +836,13 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
 
     pose, root = pool.pose, pool.root
     active = pool.rgf_active if pool.rgf_active is not None else torch.ones(p, dtype=torch.bool, device=pose.device)
+    # World positions of the frames so far (the skipped ones without gradients), for --w-walking's windows.
+    history = [F.world_positions(pose, root)]
     if skip > 0:
         with torch.no_grad():
             for _ in range(skip):
-                pose, root, _, active = step(pose, root, active)
+                pose, root, pos, active = step(pose, root, active)
+                history.append(pos)
     ground = floor = progress = stand = manifold = nearest = skate = 0.0
     stand_mps = getattr(args, "stand_mps", 0.1)
     w_skate = getattr(args, "w_skate", 0.0)
@@ -761,6 +852,13 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
     w_nearest = getattr(args, "w_nearest", 0.0)
     if w_nearest and (bank is None or bounds.get("nearest_m") is None):
         raise ValueError("--w-nearest needs the bank of training frames (nearest_bank)")
+    w_walking = getattr(args, "w_walking", 0.0)
+    if w_walking and (walking_bank is None or bounds.get("walking_m") is None):
+        raise ValueError("--w-walking needs the bank of walking frames (walking_bank)")
+    # A tensor from the start: with fewer than `WALKING_LAGS` frames of history (a short --drift-skip) the first
+    # frames have no window and pay nothing.
+    walking = torch.zeros((), device=pool.pose.device)
+    walking_from_m = getattr(args, "walking_from_m", 1.0)
     w_manifold = getattr(args, "w_manifold", 0.0)
     if w_manifold and (feedback is None or bounds.get("manifold_d2") is None):
         raise ValueError("--w-manifold needs --drift-rgf (the GMM it measures against)")
@@ -823,6 +921,11 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         if w_nearest:
             d = nearest_rms(pose, bank, getattr(args, "nearest_velocity_s", 0.0))
             nearest = nearest + torch.relu(d - bounds["nearest_m"]).pow(2).mean()
+        history = history[-max(WALKING_LAGS) :] + [pos]
+        if w_walking and len(history) > max(WALKING_LAGS):
+            goers = (pacers & (dist > pace_until_m + walking_from_m)).float()
+            d = walking_rms(walking_features(history, root), walking_bank)
+            walking = walking + (torch.relu(d - bounds["walking_m"]).pow(2) * goers).sum() / goers.sum().clamp_min(1.0)
         joint_dist = torch.linalg.vector_norm(pos[rows, goal_joint] - goal_point, dim=-1).detach()
         if w_reach:
             # Through the body's posture only (the root held): the hand reaches, the legs carry the body there.
@@ -849,6 +952,8 @@ def drift_losses(model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedba
         losses["manifold"] = manifold / n
     if w_nearest:
         losses["nearest"] = nearest / n
+    if w_walking:
+        losses["walking"] = walking / n
     if w_skate:
         losses["skate"] = skate / n
     if w_planted:
@@ -1012,7 +1117,7 @@ def train(args) -> dict:
         f"{rows_per_epoch} training rows, {iters_per_epoch} iterations/epoch, {total_iters} planned",
         flush=True,
     )
-    pool = bounds = rest_starts = feedback = bank = None
+    pool = bounds = rest_starts = feedback = bank = walk_bank = None
     if getattr(args, "drift_pool", 0) > 0:
         bounds = ground_bounds(
             ds,
@@ -1038,6 +1143,10 @@ def train(args) -> dict:
         if getattr(args, "w_nearest", 0.0):
             bank, bounds["nearest_m"] = nearest_bank(
                 ds, np.random.default_rng(7), args.nearest_bank, args.nearest_quantile, velocity_s=args.nearest_velocity_s
+            )
+        if getattr(args, "w_walking", 0.0):
+            walk_bank, bounds["walking_m"] = walking_bank(
+                ds, np.random.default_rng(8), args.nearest_bank, args.nearest_quantile, tuple(args.walking_mps)
             )
         print(f"drift pool: {args.drift_pool} rollouts ({how}); ground bounds {json.dumps(bounds)}", flush=True)
 
@@ -1102,7 +1211,7 @@ def train(args) -> dict:
                 getattr(args, "drift_rest_frac", 0.0),
                 getattr(args, "drift_wrist_frac", 0.0),
             )
-            drift, pool = drift_losses(model, ds, pool, args, gen, bounds, feedback, bank)
+            drift, pool = drift_losses(model, ds, pool, args, gen, bounds, feedback, bank, walk_bank)
             losses["ground"], losses["drift_floor"], losses["progress"] = drift["ground"], drift["floor"], drift["progress"]
             losses["stand"] = drift["stand"]
             losses["ground_free"] = drift["ground_free"]
@@ -1122,6 +1231,9 @@ def train(args) -> dict:
             if getattr(args, "w_nearest", 0.0):
                 losses["nearest"] = drift["nearest"]
                 losses["loss"] = losses["loss"] + args.w_nearest * drift["nearest"]
+            if getattr(args, "w_walking", 0.0):
+                losses["walking"] = drift["walking"]
+                losses["loss"] = losses["loss"] + args.w_walking * drift["walking"]
             if getattr(args, "w_skate", 0.0):
                 losses["drift_skate"] = drift["skate"]
                 losses["loss"] = losses["loss"] + args.w_skate * drift["skate"]
@@ -1166,6 +1278,7 @@ def train(args) -> dict:
                 + (f"reach_cm {100 * math.sqrt(line['reach']):.2f} " if "reach" in line else "")
                 + (f"manifold {line['manifold']:.3f} " if "manifold" in line else "")
                 + (f"nearest_cm {100 * math.sqrt(line['nearest']):.2f} " if "nearest" in line else "")
+                + (f"walking_cm {100 * math.sqrt(line['walking']):.2f} " if "walking" in line else "")
                 + f"transitions/s {n_log / max(dt, 1e-9):.0f}",
                 flush=True,
             )

@@ -1,5 +1,6 @@
 """Train -> resume -> export -> onnxruntime -> verify -> GMM on a tiny synthetic dataset the test writes itself."""
 
+import dataclasses
 import json
 import math
 
@@ -1068,3 +1069,54 @@ def test_the_progress_loss_walks_a_walker_onto_its_goal_or_within_reach(trained)
     # Without --progress-arrive a pelvis walker is left alone within 1 m, a wrist walker is not.
     plain = [a for a in arrive if a != "--progress-arrive"]
     assert at(0.0, 0.8, plain) == 0.0 and at(1.0, 0.8, plain) > 0.0
+
+
+def test_the_walking_loss_tells_a_step_from_a_glide_and_charges_far_walkers_only(trained, tmp_path):
+    from comet_train.data import Dataset
+
+    data, ckpt, _ = trained
+    ds = Dataset(data)
+    bank, threshold = train.walking_bank(ds, np.random.default_rng(0), 1_000, 0.9, (0.3, 5.0))
+    assert bank.shape[1] == len(train.WALKING_JOINTS) * len(train.WALKING_LAGS) * 3 and threshold > 0.0
+    rows = train.walking_windows(ds, "train", (0.3, 5.0))
+    with pytest.raises(ValueError, match="no training window"):
+        train.walking_bank(ds, np.random.default_rng(0), 1_000, 0.9, (50.0, 60.0))
+    # A window of the data is its own nearest window.
+    own = train.walking_rms(train.data_walking_features(ds, rows[:8]), train.data_walking_features(ds, rows[:8]))
+    assert float(own.max()) < 1e-5
+    # The current frame's posture carried over the floor at the same pace (every joint with the pelvis) is a glide:
+    # in the heading frame its feet sweep backwards over the window together, and it lies far from every walk.
+    r = torch.from_numpy(rows[:1])
+    root = ds.roots[r]
+    now = ds.positions[r]
+    pace = ds.positions[r, 0, :2] - ds.positions[r - 1, 0, :2]  # metres a frame
+    lifted = torch.cat([pace, torch.zeros(1, 1)], -1)[:, None]
+    glide = [now - lag * lifted for lag in range(max(train.WALKING_LAGS), -1, -1)]
+    walk = [ds.positions[r - lag] for lag in range(max(train.WALKING_LAGS), -1, -1)]
+    assert float(train.walking_rms(train.walking_features(glide, root), bank)) > float(
+        train.walking_rms(train.walking_features(walk, root), bank)
+    ) + 0.02
+    # In the pool only walkers far from their goals pay.
+    model = _eval_model(ckpt)
+    starts, _ = ds.starts("train", 4)
+    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 1.0, np.random.default_rng(0))
+    args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "2", "--drift-skip", "10",
+                             "--w-walking", "1", *SMALL])  # fmt: skip
+    bounds = {"foot": (-10.0, 10.0), "pelvis": (-10.0, 10.0), "walking_m": 0.0}
+
+    def walking(goal_m):
+        goals = pool.goals.clone()
+        goals[:, :, :2] = pool.root[:, None, :2] + torch.tensor([goal_m, 0.0])
+        p = dataclasses.replace(pool, goals=goals)
+        return train.drift_losses(model, ds, p, args, torch.Generator().manual_seed(0), bounds, walking_bank=bank)[0]
+
+    far = walking(50.0)["walking"]
+    assert far.requires_grad and float(far.detach()) > 0.0
+    assert float(walking(0.5)["walking"].detach()) == 0.0
+    with pytest.raises(ValueError, match="walking"):
+        train.drift_losses(model, ds, pool, args, torch.Generator().manual_seed(0), bounds)
+    out = tmp_path / "walking"
+    extra = ["--drift-pool", "4", "--drift-steps", "1", "--drift-skip", "10", "--drift-goal-frac", "1",
+             "--w-walking", "1", "--nearest-bank", "500", "--walking-mps", "0.3", "5.0"]  # fmt: skip
+    state = train.train(train.parse_args(["--data", str(data), "--out", str(out), "--max-iters", "1", *extra, *SMALL]))
+    assert state["iter"] == 1
