@@ -90,7 +90,6 @@ impl Motion {
     /// ([`limits::check_clip`]) before it gets here, so only a motion built in code could be cut. A
     /// non-positive or non-finite `fps`, or frame time, leaves the frames as they are.
     pub fn resampled(&self, fps: f32) -> Motion {
-        let n = self.joint_count();
         let usable = fps.is_finite() && fps > 0.0 && self.frame_time_secs.is_finite() && self.frame_time_secs > 0.0;
         if !usable {
             return self.clone();
@@ -102,12 +101,23 @@ impl Motion {
         }
         let duration_secs = (self.frame_count - 1) as f64 * f64::from(self.frame_time_secs);
         let new_count = limits::resampled_frame_count(duration_secs, fps).min(limits::MAX_FRAMES);
-        let mut local_rotations = Vec::with_capacity(new_count * n);
-        let mut local_translations = Vec::with_capacity(new_count * n);
-        for i in 0..new_count {
-            let source_frame = (i as f32 / fps) / self.frame_time_secs;
-            let a = (source_frame.floor() as usize).min(self.frame_count - 1);
-            let b = (a + 1).min(self.frame_count - 1);
+        let source_frames: Vec<f32> = (0..new_count).map(|i| (i as f32 / fps) / self.frame_time_secs).collect();
+        self.sampled_at(&source_frames, fps)
+    }
+
+    /// One frame at `fps` for each of `source_frames`, fractional frame indices into this clip (clamped into it;
+    /// a non-finite one reads frame 0): translations linearly, rotations by slerp. A time warp: a repeated index
+    /// holds a frame, indices closer than one apart play the motion slower. At most [`limits::MAX_FRAMES`] come out.
+    pub fn sampled_at(&self, source_frames: &[f32], fps: f32) -> Motion {
+        let n = self.joint_count();
+        let count = if self.frame_count == 0 { 0 } else { source_frames.len().min(limits::MAX_FRAMES) };
+        let mut local_rotations = Vec::with_capacity(count * n);
+        let mut local_translations = Vec::with_capacity(count * n);
+        let last = self.frame_count.saturating_sub(1);
+        for &source_frame in &source_frames[..count] {
+            let source_frame = limits::clamp_or_lo(source_frame, 0.0, last as f32);
+            let a = (source_frame.floor() as usize).min(last);
+            let b = (a + 1).min(last);
             let t = limits::clamp_or_lo(source_frame - a as f32, 0.0, 1.0);
             for j in 0..n {
                 let (qa, qb) = (self.local_rotations[a * n + j], self.local_rotations[b * n + j]);
@@ -119,7 +129,7 @@ impl Motion {
         Motion {
             joints: self.joints.clone(),
             frame_time_secs: 1.0 / fps,
-            frame_count: new_count,
+            frame_count: count,
             local_rotations,
             local_translations,
         }
@@ -318,6 +328,25 @@ mod tests {
         assert_eq!(r.frame_count, 5);
         let p = r.world_positions();
         assert!((p[4 * 3 + 2] - Vec3::new(0.0, 2.0, 1.0)).length() < 1e-5);
+    }
+
+    #[test]
+    fn a_time_warp_holds_repeats_and_clamps_its_frames() {
+        let m = chain();
+        let w = m.sampled_at(&[0.0, 0.0, 0.5, 1.0, 7.0, f32::NAN], 30.0);
+        assert_eq!(w.frame_count, 6);
+        let p = w.world_positions();
+        // Held frames are the same pose; half way the root is half way up; past the end (or NaN) clamps.
+        assert_eq!(&p[0..3], &p[3..6]);
+        assert!((p[2 * 3].z - 0.5).abs() < 1e-5);
+        assert_eq!(&p[3 * 3..4 * 3], &p[4 * 3..5 * 3]);
+        assert_eq!(&p[5 * 3..6 * 3], &p[0..3]);
+        assert_eq!(
+            Motion { frame_count: 0, local_rotations: vec![], local_translations: vec![], ..m }
+                .sampled_at(&[0.0], 30.0)
+                .frame_count,
+            0
+        );
     }
 
     #[test]

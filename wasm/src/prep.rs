@@ -49,6 +49,90 @@ pub struct PrepOptions {
     pub sources: Vec<String>,
     pub seed: u64,
     pub threads: usize,
+    /// Adds to the training split, for each walking clip, the same walk set off from standing and brought to a
+    /// stop ([`onset_stop_frames`]): the data's walks start and end in motion.
+    pub onset_stop: bool,
+}
+
+/// The onset and stop of [`onset_stop_frames`]: the first frame is held this long before the walk sets off, and
+/// its last frame after it stops (0.8 s).
+pub const ONSET_HOLD_FRAMES: usize = 24;
+/// The time warp's rate ramps from 0 to 1 (and back) over this many frames (1.5 s), a smoothstep.
+pub const ONSET_RAMP_FRAMES: usize = 45;
+/// Clips whose median pelvis speed lies in this range (m/s) are walks, and get an onset and a stop...
+pub const ONSET_WALK_MPS: (f32, f32) = (0.5, 2.0);
+/// ...unless the lowest foot joint ever rises this high (m): a flight phase, which slowed down would float.
+pub const ONSET_FLIGHT_M: f32 = 0.03;
+
+/// The time warp that makes a walk start and stop: fractional frame indices into a walking clip (`frames` long)
+/// that hold `start` for [`ONSET_HOLD_FRAMES`], ramp the playback rate up from 0 to 1 over [`ONSET_RAMP_FRAMES`],
+/// play on, ramp it down to 0 so as to land on `end`, and hold that. Slowing a recorded walk keeps its contacts
+/// (a planted foot stays where it is at any rate), so the start and stop step without sliding; they are slowed
+/// strides, not a person's first step. `start` and `end` should both be double-support frames. None when the clip
+/// between them is too short for both ramps and a second of walking.
+pub fn onset_stop_frames(start: usize, end: usize) -> Option<Vec<f32>> {
+    let ramp = ONSET_RAMP_FRAMES;
+    let smoothstep = |x: f32| x * x * (3.0 - 2.0 * x);
+    // A ramp's rates, and the source frames it covers (half its length).
+    let rates: Vec<f32> = (1..=ramp).map(|k| smoothstep(k as f32 / ramp as f32)).collect();
+    let covered: f32 = rates.iter().sum();
+    let (start_f, end_f) = (start as f32, end as f32);
+    if end_f - start_f < 2.0 * covered + FPS {
+        return None;
+    }
+    let mut frames = vec![start_f; ONSET_HOLD_FRAMES];
+    let mut u = start_f;
+    for &r in &rates {
+        u += r;
+        frames.push(u);
+    }
+    // Cruise at the recorded rate while the ramp down still fits before `end`.
+    while u + 1.0 + covered <= end_f {
+        u += 1.0;
+        frames.push(u);
+    }
+    // The ramp down, scaled to land on `end` exactly.
+    let scale = (end_f - u) / covered;
+    for &r in rates.iter().rev() {
+        u += r * scale;
+        frames.push(u.min(end_f));
+    }
+    frames.extend(std::iter::repeat_n(end_f, ONSET_HOLD_FRAMES));
+    Some(frames)
+}
+
+/// The frame of `states[range]` nearest double support: where the higher of the two feet (each its lowest joint)
+/// is lowest.
+fn double_support_frame(states: &[features::PoseState], range: std::ops::Range<usize>) -> usize {
+    let side = |s: &features::PoseState, joints: [CanonicalJoint; 2]| {
+        joints.iter().map(|j| s.positions_in_world[j.index()].z).fold(f32::INFINITY, f32::min)
+    };
+    let higher = |s: &features::PoseState| {
+        side(s, [CanonicalJoint::LeftAnkle, CanonicalJoint::LeftFoot])
+            .max(side(s, [CanonicalJoint::RightAnkle, CanonicalJoint::RightFoot]))
+    };
+    let mut best = (range.start, f32::INFINITY);
+    for i in range {
+        let h = higher(&states[i]);
+        if h < best.1 {
+            best = (i, h);
+        }
+    }
+    best.0
+}
+
+/// The median horizontal pelvis speed of `states` at [`FPS`], m/s.
+fn median_pelvis_speed(states: &[features::PoseState]) -> f32 {
+    let mut speeds: Vec<f32> = states
+        .windows(2)
+        .map(|w| (w[1].root.pelvis_xy_in_world - w[0].root.pelvis_xy_in_world).length() * FPS)
+        .filter(|v| v.is_finite())
+        .collect();
+    if speeds.is_empty() {
+        return 0.0;
+    }
+    speeds.sort_by(f32::total_cmp);
+    speeds[speeds.len() / 2]
 }
 
 /// One row of a source folder's MANIFEST.csv.
@@ -100,6 +184,8 @@ pub struct Manifest {
     pub minutes_per_category: BTreeMap<String, f32>,
     pub minutes_per_split: BTreeMap<String, f32>,
     pub dropped: Vec<DroppedClip>,
+    /// Walks of the training split that got an onset-and-stop copy (`PrepOptions::onset_stop`).
+    pub onset_stop_clips: usize,
     pub rules: BTreeMap<String, String>,
 }
 
@@ -129,11 +215,15 @@ struct PreparedClip {
 }
 
 enum ClipOutcome {
-    Kept(PreparedClip),
-    Dropped { reason: String, seconds: f32 },
+    /// The clip, and with [`PrepOptions::onset_stop`] for a walk, the same walk set off from standing and stopped.
+    Kept(PreparedClip, Option<PreparedClip>),
+    Dropped {
+        reason: String,
+        seconds: f32,
+    },
 }
 
-fn prepare_clip(path: &Path) -> ClipOutcome {
+fn prepare_clip(path: &Path, onset_stop: bool) -> ClipOutcome {
     let loaded = match import::load_canonical_file(path) {
         Ok(l) => l,
         Err(e) => return ClipOutcome::Dropped { reason: format!("import failed: {e}"), seconds: 0.0 },
@@ -163,7 +253,26 @@ fn prepare_clip(path: &Path) -> ClipOutcome {
     if states.iter().any(|s| s.pose.iter().any(|x| !x.is_finite())) {
         return ClipOutcome::Dropped { reason: "non-finite features".into(), seconds: source_seconds };
     }
-    // Frame 0 has no velocity: rows start at frame 1.
+    let walk = onset_stop
+        && (ONSET_WALK_MPS.0..=ONSET_WALK_MPS.1).contains(&median_pelvis_speed(&states))
+        && states.iter().all(|s| contact::lowest_foot_height_m(&s.positions_in_world) < ONSET_FLIGHT_M);
+    let warped = walk
+        .then(|| {
+            let n = states.len();
+            let start = double_support_frame(&states, 1..(1 + FPS as usize).min(n));
+            let end = double_support_frame(&states, n.saturating_sub(FPS as usize).max(start + 1)..n);
+            onset_stop_frames(start, end)
+        })
+        .flatten()
+        .map(|frames| {
+            let warped = import::reground(motion.sampled_at(&frames, FPS));
+            clip_from_states(&features::states_from_motion(&warped), loaded.rig.clone())
+        });
+    ClipOutcome::Kept(clip_from_states(&states, loaded.rig), warped)
+}
+
+/// A clip's rows from its frames' states. Frame 0 has no velocity: rows start at frame 1.
+fn clip_from_states(states: &[features::PoseState], rig: String) -> PreparedClip {
     let rows = &states[1..];
     let frames = rows.len();
     let mut clip = PreparedClip {
@@ -172,7 +281,7 @@ fn prepare_clip(path: &Path) -> ClipOutcome {
         roots: Vec::with_capacity(frames * 3),
         positions: Vec::with_capacity(frames * JOINT_COUNT * 3),
         frames,
-        rig: loaded.rig,
+        rig,
     };
     let mut delta = [0.0f32; DELTA_DIM];
     for (i, s) in rows.iter().enumerate() {
@@ -187,7 +296,7 @@ fn prepare_clip(path: &Path) -> ClipOutcome {
             clip.positions.extend_from_slice(&p.to_array());
         }
     }
-    ClipOutcome::Kept(clip)
+    clip
 }
 
 /// Minimal CSV reader for the manifests (quoted fields may hold commas).
@@ -277,6 +386,8 @@ fn split_clips(rows: &[ManifestRow], seed: u64) -> Vec<u8> {
 }
 
 const SPLIT_NAMES: [&str; 3] = ["train", "val", "test"];
+/// Appended to a walk's name for its onset-and-stop copy (`PrepOptions::onset_stop`).
+pub const ONSET_STOP_SUFFIX: &str = "#onset-stop";
 
 /// Window starts for a clip of `frames` rows: 8-s windows every 4 s; a shorter clip is one window, and a trailing
 /// piece long enough for training gets a window that ends at the clip's end.
@@ -322,7 +433,7 @@ pub fn run(options: &PrepOptions, progress: &mut (dyn FnMut(&str) + Send)) -> Re
             scope.spawn(|| loop {
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(row) = rows.get(i) else { break };
-                let outcome = prepare_clip(&options.data_dir.join(&row.source).join(&row.path));
+                let outcome = prepare_clip(&options.data_dir.join(&row.source).join(&row.path), options.onset_stop);
                 if let Ok(mut slot) = outcomes[i].lock() {
                     *slot = Some(outcome);
                 }
@@ -353,6 +464,7 @@ pub fn run(options: &PrepOptions, progress: &mut (dyn FnMut(&str) + Send)) -> Re
         minutes_per_category: BTreeMap::new(),
         minutes_per_split: BTreeMap::new(),
         dropped: Vec::new(),
+        onset_stop_clips: 0,
         rules: BTreeMap::from([
             ("fps".into(), "resampled to 30 fps (slerp/lerp)".into()),
             ("ground".into(), "lowest joint of the clip at z = 0".into()),
@@ -367,45 +479,66 @@ pub fn run(options: &PrepOptions, progress: &mut (dyn FnMut(&str) + Send)) -> Re
             ("split".into(), "80/10/10 by clip, stratified by source and category, seeded".into()),
         ]),
     };
+    if options.onset_stop {
+        manifest.rules.insert(
+            "onset_stop".into(),
+            format!(
+                "each training walk (median pelvis speed {}-{} m/s, no flight: the lowest foot always under {} m) \
+                 also set off from standing and stopped: its first and last double-support frames held \
+                 {ONSET_HOLD_FRAMES} frames, the playback rate ramped over {ONSET_RAMP_FRAMES} (name suffix \
+                 {ONSET_STOP_SUFFIX})",
+                ONSET_WALK_MPS.0, ONSET_WALK_MPS.1, ONSET_FLIGHT_M
+            ),
+        );
+    }
     for ((row, slot), &split) in rows.iter().zip(outcomes).zip(&splits) {
         let name = format!("{}/{}", row.source, row.path);
-        let summary = manifest.per_source.entry(row.source.clone()).or_default();
+        let split_name = SPLIT_NAMES[split as usize];
         match slot.into_inner().ok().flatten() {
-            Some(ClipOutcome::Kept(clip)) => {
-                let first_row = poses.len() / POSE_DIM;
-                let seconds = clip.frames as f32 / FPS;
+            Some(ClipOutcome::Kept(clip, warped)) => {
+                let summary = manifest.per_source.entry(row.source.clone()).or_default();
                 summary.kept_clips += 1;
-                summary.kept_minutes += seconds / 60.0;
-                *manifest.minutes_per_category.entry(row.category.clone()).or_default() += seconds / 60.0;
-                *manifest.minutes_per_split.entry(SPLIT_NAMES[split as usize].into()).or_default() += seconds / 60.0;
-                for (start, len) in window_starts(clip.frames) {
-                    windows.extend_from_slice(&[(first_row + start) as i64, len as i64, split as i64]);
-                    *manifest.windows.entry(SPLIT_NAMES[split as usize].into()).or_default() += 1;
+                summary.kept_minutes += clip.frames as f32 / FPS / 60.0;
+                // The onset and stop only join the training split: the held-out splits stay as recorded.
+                let warped = warped.filter(|_| split_name == "train");
+                manifest.onset_stop_clips += usize::from(warped.is_some());
+                let copies = std::iter::once((clip, name.clone()))
+                    .chain(warped.map(|w| (w, format!("{name}{ONSET_STOP_SUFFIX}"))));
+                for (clip, name) in copies {
+                    let first_row = poses.len() / POSE_DIM;
+                    let seconds = clip.frames as f32 / FPS;
+                    *manifest.minutes_per_category.entry(row.category.clone()).or_default() += seconds / 60.0;
+                    *manifest.minutes_per_split.entry(split_name.into()).or_default() += seconds / 60.0;
+                    for (start, len) in window_starts(clip.frames) {
+                        windows.extend_from_slice(&[(first_row + start) as i64, len as i64, split as i64]);
+                        *manifest.windows.entry(split_name.into()).or_default() += 1;
+                    }
+                    poses.extend_from_slice(&clip.poses);
+                    deltas.extend_from_slice(&clip.deltas);
+                    roots.extend_from_slice(&clip.roots);
+                    positions.extend_from_slice(&clip.positions);
+                    clips.push(ClipRecord {
+                        name,
+                        source: row.source.clone(),
+                        licence: licence_of(&row.source).into(),
+                        category: row.category.clone(),
+                        style: row.style.clone(),
+                        split: split_name.into(),
+                        first_row,
+                        frames: clip.frames,
+                        seconds,
+                        rig: clip.rig,
+                    });
                 }
-                poses.extend_from_slice(&clip.poses);
-                deltas.extend_from_slice(&clip.deltas);
-                roots.extend_from_slice(&clip.roots);
-                positions.extend_from_slice(&clip.positions);
-                clips.push(ClipRecord {
-                    name,
-                    source: row.source.clone(),
-                    licence: licence_of(&row.source).into(),
-                    category: row.category.clone(),
-                    style: row.style.clone(),
-                    split: SPLIT_NAMES[split as usize].into(),
-                    first_row,
-                    frames: clip.frames,
-                    seconds,
-                    rig: clip.rig,
-                });
             }
             Some(ClipOutcome::Dropped { reason, seconds }) => {
+                let summary = manifest.per_source.entry(row.source.clone()).or_default();
                 summary.dropped_clips += 1;
                 summary.dropped_minutes += seconds / 60.0;
                 manifest.dropped.push(DroppedClip { name, source: row.source.clone(), reason });
             }
             None => {
-                summary.dropped_clips += 1;
+                manifest.per_source.entry(row.source.clone()).or_default().dropped_clips += 1;
                 manifest.dropped.push(DroppedClip { name, source: row.source.clone(), reason: "worker failed".into() });
             }
         }
@@ -485,6 +618,23 @@ mod tests {
         let unnamed: Vec<_> =
             clips.iter().filter(|c| !c["name"].as_str().unwrap().contains("normal")).cloned().collect();
         assert_eq!(standing_still_row(&unnamed, &roots).map(|(row, _)| row), Some(10));
+    }
+
+    #[test]
+    fn the_onset_and_stop_hold_ramp_and_land_on_their_frames() {
+        let frames = onset_stop_frames(3, 200).expect("long enough");
+        let hold = ONSET_HOLD_FRAMES;
+        assert!(frames[..hold].iter().all(|&f| f == 3.0));
+        assert!(frames[frames.len() - hold..].iter().all(|&f| f == 200.0));
+        let steps: Vec<f32> = frames.windows(2).map(|w| w[1] - w[0]).collect();
+        // Never backwards, never faster than the recording, and from a standstill by degrees.
+        assert!(steps.iter().all(|&s| (0.0..=1.0 + 1e-4).contains(&s)), "{steps:?}");
+        assert!(steps[hold] < 0.01 && steps[hold + ONSET_RAMP_FRAMES / 2] > 0.3);
+        assert!((steps[hold + ONSET_RAMP_FRAMES + 5] - 1.0).abs() < 1e-4, "cruises at the recorded rate");
+        // The slowing ends on the stop frame itself.
+        assert_eq!(frames[frames.len() - hold - 1], 200.0);
+        // Too short for two ramps and a second of walking.
+        assert!(onset_stop_frames(0, ONSET_RAMP_FRAMES + 20).is_none());
     }
 
     #[test]

@@ -17,7 +17,8 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 /// A walking-like BVH on a plain `LeftUpLeg`-named rig (Y-up, cm): the root moves forward, the legs swing.
-fn walking_bvh(frames: usize, phase: f32) -> String {
+/// A 22-joint walk at 1.1 m/s, its straight legs swinging `swing_deg` either way.
+fn walking_bvh(frames: usize, phase: f32, swing_deg: f32) -> String {
     let joint = |name: &str, offset: &str, body: &str| {
         format!("JOINT {name}\n{{\nOFFSET {offset}\nCHANNELS 3 Zrotation Xrotation Yrotation\n{body}}}\n")
     };
@@ -67,7 +68,7 @@ fn walking_bvh(frames: usize, phase: f32) -> String {
     let channels = 6 + 3 * 4 + 3 * 8 + 3 * 8;
     for f in 0..frames {
         let t = f as f32 / 30.0;
-        let swing = 25.0 * (t * 6.0 + phase).sin();
+        let swing = swing_deg * (t * 6.0 + phase).sin();
         let mut v = vec![0.0f32; channels];
         v[1] = 89.0;
         v[2] = 110.0 * t;
@@ -163,7 +164,7 @@ fn prep_builds_a_consistent_dataset_from_written_sources() {
     for i in 0..20 {
         let frames = 90 + 20 * i;
         let name = format!("clips/walk_{i:02}.bvh");
-        std::fs::write(source.join(&name), walking_bvh(frames, i as f32)).unwrap();
+        std::fs::write(source.join(&name), walking_bvh(frames, i as f32, 25.0)).unwrap();
         manifest.push_str(&format!("{name},{frames},30,0,\"locomotion:walk, test\",neutral,S1,22,0,x\n"));
     }
     std::fs::write(source.join("clips/broken.bvh"), "HIERARCHY\nROOT Hips\n{\n").unwrap();
@@ -175,6 +176,7 @@ fn prep_builds_a_consistent_dataset_from_written_sources() {
         sources: vec!["walks".into()],
         seed: 1,
         threads: 2,
+        onset_stop: false,
     };
     let mut lines = Vec::new();
     let m = prep::run(&options, &mut |l| lines.push(l.to_string())).unwrap();
@@ -189,6 +191,64 @@ fn prep_builds_a_consistent_dataset_from_written_sources() {
 }
 
 #[test]
+fn the_onset_and_stop_copies_join_the_training_split_and_set_off_from_standing() {
+    let data = scratch("onset-data");
+    let source = data.join("walks");
+    std::fs::create_dir_all(source.join("clips")).unwrap();
+    let mut manifest = String::from("path,frames,fps,seconds,category,style,skeleton,n_joints,bytes,sha256\n");
+    for i in 0..10 {
+        let name = format!("clips/walk_{i:02}.bvh");
+        // Feet within 2 cm of the floor throughout: no flight phase, so every walk gets its copy.
+        std::fs::write(source.join(&name), walking_bvh(200, i as f32, 12.0)).unwrap();
+        manifest.push_str(&format!("{name},200,30,0,locomotion:walk,neutral,S1,22,0,x\n"));
+    }
+    std::fs::write(source.join("MANIFEST.csv"), manifest).unwrap();
+    let run = |onset_stop: bool| {
+        let out = scratch(if onset_stop { "onset-out" } else { "plain-out" });
+        let options = PrepOptions {
+            data_dir: data.clone(),
+            out_dir: out.clone(),
+            sources: vec!["walks".into()],
+            seed: 1,
+            threads: 2,
+            onset_stop,
+        };
+        let m = prep::run(&options, &mut |_| {}).unwrap();
+        check_dataset(&out);
+        let clips: Vec<Value> =
+            serde_json::from_str(&std::fs::read_to_string(out.join("clips.json")).unwrap()).unwrap();
+        (m, clips, out)
+    };
+    let (plain, plain_clips, plain_out) = run(false);
+    let (m, clips, out) = run(true);
+    let copies: Vec<&Value> =
+        clips.iter().filter(|c| c["name"].as_str().unwrap().ends_with(prep::ONSET_STOP_SUFFIX)).collect();
+    let train = plain_clips.iter().filter(|c| c["split"] == "train").count();
+    assert!(train > 0 && plain.onset_stop_clips == 0);
+    assert_eq!((copies.len(), m.onset_stop_clips), (train, train), "one copy per training walk, none held out");
+    assert!(copies.iter().all(|c| c["split"] == "train"));
+    assert_eq!(m.per_source["walks"].kept_clips, plain.per_source["walks"].kept_clips, "copies are not recorded clips");
+    assert!(m.rules.contains_key("onset_stop") && !plain.rules.contains_key("onset_stop"));
+    // A copy stands still, sets off, walks at the recorded pace and stops.
+    let roots = read_npy(&out, "roots.npy").data;
+    let speed = |row: usize| {
+        30.0 * ((roots[3 * row + 3] - roots[3 * row]).powi(2) + (roots[3 * row + 4] - roots[3 * row + 1]).powi(2))
+            .sqrt()
+    };
+    for c in &copies {
+        let (first, frames) = (c["first_row"].as_u64().unwrap() as usize, c["frames"].as_u64().unwrap() as usize);
+        let hold = prep::ONSET_HOLD_FRAMES - 2;
+        assert!((first..first + hold).all(|r| speed(r) < 1e-3), "held still at the start");
+        assert!((first + frames - hold - 1..first + frames - 1).all(|r| speed(r) < 1e-3), "and at the end");
+        let cruise = first + prep::ONSET_HOLD_FRAMES + prep::ONSET_RAMP_FRAMES + 5;
+        assert!((speed(cruise) - 1.1).abs() < 0.1, "the recorded pace in between: {}", speed(cruise));
+    }
+    for dir in [data, out, plain_out] {
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}
+
+#[test]
 fn prep_on_the_real_cmu_sources() {
     let Some(mocap) = std::env::var_os("COMET_MOCAP_DIR").map(PathBuf::from).filter(|p| p.is_dir()) else {
         eprintln!("skipping: COMET_MOCAP_DIR not set (real mocap absent)");
@@ -196,7 +256,8 @@ fn prep_on_the_real_cmu_sources() {
     };
     let out = scratch("cmu");
     let sources = vec!["cmu-przestr".to_string(), "cmu-iclone".into(), "cmu-una-dinosauria-readfile".into()];
-    let options = PrepOptions { data_dir: mocap, out_dir: out.clone(), sources, seed: 1, threads: 2 };
+    let options =
+        PrepOptions { data_dir: mocap, out_dir: out.clone(), sources, seed: 1, threads: 2, onset_stop: false };
     let m = prep::run(&options, &mut |l| eprintln!("{l}")).unwrap();
     let rows = check_dataset(&out);
     eprintln!("real CMU dataset: {rows} rows, {} clips dropped", m.dropped.len());

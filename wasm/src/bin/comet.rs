@@ -100,6 +100,10 @@ enum Command {
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// Also add each training walk set off from standing and brought to a stop (a time warp of the recorded
+        /// walk: the data's walks start and end in motion).
+        #[arg(long)]
+        onset_stop: bool,
     },
     /// Run an evaluation protocol of supplementary D and write its report (JSON, optionally Markdown).
     Eval(Box<eval_cli::EvalArgs>),
@@ -450,14 +454,15 @@ fn run(cli: Cli) -> Result<(), String> {
             write_file(&output, &text)?;
             eprintln!("wrote {} keyframes to {}", keyframes.len(), output.display());
         }
-        Command::Prep { data, out, with_hdm05, sources, seed, threads } => {
+        Command::Prep { data, out, with_hdm05, sources, seed, threads, onset_stop } => {
             let mut sources = sources.unwrap_or_else(|| prep::DEFAULT_SOURCES.iter().map(|s| s.to_string()).collect());
             if with_hdm05 {
                 sources.push(prep::HDM05_SOURCE.to_string());
             }
             let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
             let started = std::time::Instant::now();
-            let options = prep::PrepOptions { data_dir: data, out_dir: out.clone(), sources, seed, threads };
+            let options =
+                prep::PrepOptions { data_dir: data, out_dir: out.clone(), sources, seed, threads, onset_stop };
             let manifest = prep::run(&options, &mut |line| eprintln!("{line}")).map_err(|e| e.to_string())?;
             eprintln!(
                 "dataset: {} rows, windows {:?}, minutes per split {:?}, {} clips dropped, in {:.1} s -> {}",
