@@ -93,6 +93,16 @@ class Dataset:
         segments = [(c["first_row"], c["frames"]) for c in self.clips] or [(0, len(self.poses))]
         self.contacts = torch.from_numpy(contact_labels(self.positions.cpu().numpy(), segments).astype(np.float32)).to(device)
 
+    def use_stats(self, d: dict) -> bool:
+        """Standardises with `d` (a model's own stats) instead of the folder's stats.json; whether they differ."""
+        keys = ("pose_mean", "pose_std", "delta_mean", "delta_std")
+        differ = any(not np.allclose(d[k], self.stats_dict[k]) for k in keys)
+        self.stats_dict = {**self.stats_dict, **{k: d[k] for k in keys}}
+        if "delta_constant" in d:
+            self.stats_dict["delta_constant"] = d["delta_constant"]
+        self.stats = Stats(self.stats_dict, self.device)
+        return differ
+
     def rows(self, split: str) -> np.ndarray:
         """Unique rows covered by the windows of a split."""
         w = self.windows[self.windows[:, 2] == SPLITS[split]]

@@ -243,7 +243,8 @@ def main(argv=None):
     out = Path(a.out)
     export_onnx(model.decoder, out)
     data = Path(a.data)
-    stats = json.loads((data / "stats.json").read_text())
+    # The standardisation the weights were trained with: the checkpoint's, else (older checkpoints) the data's.
+    stats = {**json.loads((data / "stats.json").read_text()), **ck.get("stats", {})}
     training = training_summary(ck, data)
     (out.parent / "comet.json").write_text(json.dumps(metadata(model, stats, training), indent=1))
     print(f"wrote {out} and {out.parent / 'comet.json'}")

@@ -80,7 +80,12 @@ def checkpoint(onnx_path: Path, meta: dict, seed: int = 0, encoder: Path | None 
         "history": [],
         "from_model_file": {"onnx": onnx_path.name, "minutes": training.get("minutes")},
     }
-    return {"model": model.state_dict(), "opt": opt.state_dict(), "state": state, "cfg": model.cfg}
+    # The model file's standardisation goes with its weights (train keeps it on resume).
+    stats = {k: meta["stats"][k] for k in ("pose_mean", "pose_std", "delta_mean", "delta_std", "delta_constant") if k in meta.get("stats", {})}
+    ck = {"model": model.state_dict(), "opt": opt.state_dict(), "state": state, "cfg": model.cfg}
+    if len(stats) >= 4:
+        ck["stats"] = stats
+    return ck
 
 
 def main(argv=None):

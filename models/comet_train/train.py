@@ -1050,13 +1050,19 @@ def validate(model, ds, val, args, gen):
     return record
 
 
-def save_checkpoint(out: Path, model, opt, state, args, pool: dict | None = None):
-    """Writes OUT/last.pt and args.json (and a snapshot); under torchrun only on rank 0."""
+STATS_KEYS = ("pose_mean", "pose_std", "delta_mean", "delta_std")
+
+
+def save_checkpoint(out: Path, model, opt, state, args, pool: dict | None = None, stats: dict | None = None):
+    """Writes OUT/last.pt (with `stats`, the standardisation the weights were trained with) and args.json (and a
+    snapshot); under torchrun only on rank 0."""
     if int(os.environ.get("RANK", "0")) != 0:
         return
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / "last.pt.tmp"
     ck = {"model": model.state_dict(), "opt": opt.state_dict(), "state": state, "cfg": model.cfg}
+    if stats is not None:
+        ck["stats"] = {k: stats[k] for k in STATS_KEYS + ("delta_constant",) if k in stats}
     if pool is not None:
         ck["pool"] = pool
     torch.save(ck, tmp)
@@ -1102,9 +1108,13 @@ def train(args) -> dict:
         state = ck["state"]
         saved_pool = ck.get("pool")
         print(f"resumed at iteration {state['iter']} ({state['transitions']} transitions)", flush=True)
+        # The weights keep the standardisation they were trained with, whatever the folder's stats.json says
+        # (a folder prepared with more clips, e.g. `comet prep --onset-stop`, has its own).
+        if "stats" in ck and ds.use_stats(ck["stats"]):
+            print("standardising with the checkpoint's stats, not the data folder's", flush=True)
     ranks.agree(state["iter"], "the iteration to start from (every node must see the same OUT)")
     ranks.barrier()  # every rank has read last.pt before rank 0 rewrites it
-    save_checkpoint(out, model, opt, state, args, saved_pool)
+    save_checkpoint(out, model, opt, state, args, saved_pool, ds.stats_dict)
 
     # The shared stream draws the global batch alike on every rank; the noise and pool refreshes are per rank.
     rng = np.random.default_rng(args.seed + state["iter"])
@@ -1292,11 +1302,11 @@ def train(args) -> dict:
             if ranks.main:
                 with open(out / "log.jsonl", "a") as f:
                     f.write(json.dumps(record) + "\n")
-            save_checkpoint(out, model, opt, state, args, saved_pool_state())
+            save_checkpoint(out, model, opt, state, args, saved_pool_state(), ds.stats_dict)
             t_ckpt = ranks.now()
         elif ranks.now() - t_ckpt > args.ckpt_minutes * 60:
             state["seconds"] = ranks.now() - t_start
-            save_checkpoint(out, model, opt, state, args, saved_pool_state())
+            save_checkpoint(out, model, opt, state, args, saved_pool_state(), ds.stats_dict)
             t_ckpt = ranks.now()
         if stop:
             break

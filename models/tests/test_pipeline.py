@@ -1120,3 +1120,31 @@ def test_the_walking_loss_tells_a_step_from_a_glide_and_charges_far_walkers_only
              "--w-walking", "1", "--nearest-bank", "500", "--walking-mps", "0.3", "5.0"]  # fmt: skip
     state = train.train(train.parse_args(["--data", str(data), "--out", str(out), "--max-iters", "1", *extra, *SMALL]))
     assert state["iter"] == 1
+
+
+def test_a_resumed_run_keeps_the_standardisation_its_weights_were_trained_with(tmp_path, capsys):
+    import shutil
+
+    from comet_train import from_onnx
+
+    data = synthetic.write_dataset(tmp_path / "data", clips=6, frames=60)
+    out = tmp_path / "ckpt"
+    train.train(train.parse_args(["--data", str(data), "--out", str(out), "--epochs", "50", "--max-iters", "1", *SMALL]))
+    own = json.loads((data / "stats.json").read_text())
+    # The same clips with a different stats.json, as a folder prepared with more clips has.
+    other = tmp_path / "other"
+    shutil.copytree(data, other)
+    changed = {**own, "pose_std": [2.0 * s for s in own["pose_std"]]}
+    (other / "stats.json").write_text(json.dumps(changed))
+    train.train(train.parse_args(["--data", str(other), "--out", str(out), "--epochs", "50", "--max-iters", "2", "--resume", *SMALL]))
+    assert "standardising with the checkpoint's stats" in capsys.readouterr().out
+    ck = torch.load(out / "last.pt", weights_only=False)
+    assert ck["stats"]["pose_std"] == pytest.approx(own["pose_std"])
+    # The model file says the same, whichever folder it is exported against.
+    (tmp_path / "m").mkdir()
+    export.main(["--checkpoint", str(out / "last.pt"), "--data", str(other), "--out", str(tmp_path / "m" / "comet.onnx")])
+    meta = json.loads((tmp_path / "m" / "comet.json").read_text())
+    assert meta["stats"]["pose_std"] == pytest.approx(own["pose_std"], rel=1e-6)
+    # And a run rebuilt from the model file carries them on.
+    rebuilt = from_onnx.checkpoint(tmp_path / "m" / "comet.onnx", meta)
+    assert rebuilt["stats"]["pose_std"] == pytest.approx(own["pose_std"], rel=1e-6)
