@@ -5,6 +5,7 @@
 # validation δ MSE and at how many transitions per second.
 #
 # Usage: bench/train-to-loss.sh DATA OUT [MINUTES]   (MINUTES of training each, default 16)
+# DATA: a `comet prep --onset-stop` folder, which models/retrain.sh needs; both recipes train on it.
 set -euo pipefail
 if [ $# -lt 2 ]; then
   echo "usage: $0 DATA OUT [MINUTES]" >&2

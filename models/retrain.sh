@@ -7,6 +7,9 @@
 # schedules (teacher forcing, learning-rate decay) run on the training clock of a PLAN-minute run, so chunks of
 # any length make the same run. A resume from the compact state starts Adam afresh and the drift pool from data.
 #
+# DATA is a `comet prep --onset-stop` folder: its walks also set off from standing and stop (the data's walks start
+# and end in motion).
+#
 # Usage: models/retrain.sh DATA CKPT [CHUNK_MINUTES] [extra train arguments, e.g. --device cuda]
 # Environment: COMET_PROCS (default 2: data-parallel processes of one thread each, the faster way on two cores),
 # COMET_RETRAIN_STATE (default models/retrain: the compact state read where CKPT is new, and written at the end).
@@ -28,6 +31,10 @@ rgf="$here/rgf-walk-gmm.json"
 plan=480
 procs=${COMET_PROCS:-2}
 
+if ! "$py" -c "import json,sys; sys.exit(json.load(open(sys.argv[1])).get('onset_stop_clips', 0) == 0)" "$data/manifest.json" 2>/dev/null; then
+  echo "$0: $data holds no onset-and-stop walks: prepare it with 'comet prep --onset-stop'" >&2
+  exit 2
+fi
 mkdir -p "$out"
 if [ ! -f "$out/last.pt" ] && [ -f "$state/comet.onnx" ]; then
   "$py" -m comet_train.from_onnx --onnx "$state/comet.onnx" --encoder "$state/encoder.pt" --out "$out"
@@ -50,22 +57,23 @@ recipe=(--data "$data" --out "$out" --resume --threads 1 --log-every 5 --keep-sn
   --w-contact 3000 --w-floor 2000
   # Goals over the data's whole range; no goal means stand.
   --extreme-goal-frac 0.3 --still-frac 0.1 --stand-when-free --rest-start-frac 0.2
-  # The data's few walks that set off from standing (191 windows), drawn for 5 % of the rows.
-  --onset-frac 0.05
+  # Walks that set off from standing (the onset-and-stop copies: 18,160 windows), drawn for a fifth of the rows.
+  --onset-frac 0.2
   # The drift pool, from the end of the ramp on: goal-free and goal-carrying runs of about 10 s, a share under RGF
   # at the page's alpha, kept on the floor (the lowest foot joint within 2 cm of it) and near the data's poses,
   # each step the plain decoder's (with intention guidance the root's step outran the legs and the walk glided).
   # Half the walkers' goals are wrist goals over the single-joint protocol's range. Without a goal, or on it, they
   # stand; otherwise they walk onto it (a wrist goal: to within reach) at a pace, slowing over the last 0.3 m;
-  # within 1 m the goal joint reaches for it. The lowest foot joint pays for every millimetre it slides beyond
-  # one a frame, and the nearest-frame loss compares joint velocities as well, so that walking there means
-  # stepping (models/README.md: a pace alone is met by gliding). (With lives of 2 minutes from the start, the
-  # pool left the floor by 35-50 cm and its losses undid the walk in minutes; with the stand loss alone, walkers
-  # stopped walking.)
-  --drift-from 0.1 --drift-pool 256 --drift-steps 10 --drift-skip 10 --drift-life-s 10 --drift-perturb-m 0.15 --drift-rest-frac 0.2
+  # within 1 m the goal joint reaches for it. A walker still far from its goal pays for the last third of a second
+  # of its pelvis, feet and wrists lying far from every walk of the data, and the nearest-frame loss compares
+  # joint velocities as well, so that walking there means stepping (models/README.md: a pace alone is met by
+  # gliding; a loss on the planted foot's slide, even at 100, held a standing character still). 40 % of the
+  # restarts are clip starts, mostly standing. (With lives of 2 minutes from the start, the pool left the floor by
+  # 35-50 cm and its losses undid the walk in minutes; with the stand loss alone, walkers stopped walking.)
+  --drift-from 0.1 --drift-pool 256 --drift-steps 10 --drift-skip 10 --drift-life-s 10 --drift-perturb-m 0.15 --drift-rest-frac 0.4
   --drift-goal-frac 0.5 --drift-wrist-frac 0.5 --drift-rgf "$rgf" --drift-rgf-frac 0.3 --drift-rgf-alpha 0.1
   --w-ground 500 --drift-foot-max-m 0.02 --w-nearest 600 --nearest-velocity-s 0.2 --nearest-quantile 0.9
-  --w-stand 1 --w-progress 2 --progress-mps 1.0 --progress-arrive --w-reach 2 --w-planted 400)
+  --w-stand 1 --w-progress 2 --progress-mps 1.0 --progress-arrive --w-reach 2 --w-walking 300)
 
 if [ "$procs" -gt 1 ]; then
   .venv/bin/torchrun --standalone --nproc-per-node "$procs" -m comet_train.train "${recipe[@]}" "$@"
