@@ -1068,10 +1068,11 @@ def save_checkpoint(out: Path, model, opt, state, args, pool: dict | None = None
     torch.save(ck, tmp)
     tmp.replace(out / "last.pt")
     if getattr(args, "keep_snapshots", False):
-        # The weights alone, named by training minute, for comet_train.average.
+        # The weights alone, named by training minute (to 6 ms, so that a short run keeps its saves apart), for
+        # comet_train.average.
         snaps = out / "snapshots"
         snaps.mkdir(exist_ok=True)
-        torch.save({"model": model.state_dict(), "state": state, "cfg": model.cfg}, snaps / f"{state['seconds'] / 60:08.2f}.pt")
+        torch.save({"model": model.state_dict(), "state": state, "cfg": model.cfg}, snaps / f"{state['seconds'] / 60:010.4f}.pt")
     (out / "args.json").write_text(json.dumps(vars(args), indent=1))
 
 
