@@ -602,11 +602,16 @@ def nearest_rms(pose: torch.Tensor, bank: torch.Tensor, velocity_s: float = 0.0,
     """Per pose [B, 265]: the RMS distance over the 22 joints (m) of its `nearest_features` to the nearest row of
     `bank` (the same features of training frames). The search runs without gradients; the distance to the chosen
     row keeps them."""
-    q = nearest_features(pose, velocity_s)
+    return nearest_row_rms(nearest_features(pose, velocity_s), bank, F.JOINT_COUNT, chunk)
+
+
+def nearest_row_rms(q: torch.Tensor, bank: torch.Tensor, points: int, chunk: int = 512) -> torch.Tensor:
+    """Per row of `q` [B, D]: the RMS distance over its `points` 3-vectors (m) to the nearest row of `bank`
+    [M, D]. The search runs without gradients; the distance to the chosen row keeps them."""
     with torch.no_grad():
         b2 = bank.pow(2).sum(-1)
         idx = torch.cat([(b2 - 2.0 * c @ bank.T).argmin(-1) for c in q.detach().split(chunk)])
-    return ((q - bank[idx]).pow(2).sum(-1) / F.JOINT_COUNT).clamp_min(1e-12).sqrt()
+    return ((q - bank[idx]).pow(2).sum(-1) / points).clamp_min(1e-12).sqrt()
 
 
 def nearest_bank(
@@ -645,10 +650,7 @@ def walking_features(history: list[torch.Tensor], root: torch.Tensor) -> torch.T
 def walking_rms(features: torch.Tensor, bank: torch.Tensor, chunk: int = 512) -> torch.Tensor:
     """Per window [B, 126]: the RMS distance (m, over its joints and frames) to the nearest row of `bank`; the
     search runs without gradients, the distance to the chosen row keeps them."""
-    with torch.no_grad():
-        b2 = bank.pow(2).sum(-1)
-        idx = torch.cat([(b2 - 2.0 * c @ bank.T).argmin(-1) for c in features.detach().split(chunk)])
-    return ((features - bank[idx]).pow(2).sum(-1) / (features.shape[-1] / 3)).clamp_min(1e-12).sqrt()
+    return nearest_row_rms(features, bank, features.shape[-1] // 3, chunk)
 
 
 def walking_windows(ds, split: str, mps: tuple[float, float]) -> np.ndarray:

@@ -104,12 +104,9 @@ pub fn onset_stop_frames(start: usize, end: usize) -> Option<Vec<f32>> {
 /// The frame of `states[range]` nearest double support: where the higher of the two feet (each its lowest joint)
 /// is lowest.
 fn double_support_frame(states: &[features::PoseState], range: std::ops::Range<usize>) -> usize {
-    let side = |s: &features::PoseState, joints: [CanonicalJoint; 2]| {
-        joints.iter().map(|j| s.positions_in_world[j.index()].z).fold(f32::INFINITY, f32::min)
-    };
     let higher = |s: &features::PoseState| {
-        side(s, [CanonicalJoint::LeftAnkle, CanonicalJoint::LeftFoot])
-            .max(side(s, [CanonicalJoint::RightAnkle, CanonicalJoint::RightFoot]))
+        let foot = |f| contact::lowest_joint_of_foot(&s.positions_in_world, f).1.z;
+        foot(0).max(foot(1))
     };
     let mut best = (range.start, f32::INFINITY);
     for i in range {
