@@ -50,8 +50,10 @@ echo "training minutes $minutes -> $stop of $plan"
 recipe=(--data "$data" --out "$out" --resume --threads 1 --log-every 5 --keep-snapshots
   --epochs 1000 --max-minutes "$plan" --stop-minutes "$stop"
   --batch 512 --steps 30 --lr 4e-4 --decay-from 0.7
-  # Scheduled sampling: teacher forcing, a ramp, then a fifth of the steps stay teacher-forced.
-  --tf-until 0.01 --ramp-until 0.1 --p-ar-final 0.8
+  # Scheduled sampling: teacher forcing, a ramp, then a fifth of the steps stay teacher-forced. The rollouts grow
+  # from 10 steps to 30 over the ramp: teacher-forced steps are one-step samples, and shorter windows make three
+  # times the updates for the same work (bench/recipe-to-loss.sh).
+  --tf-until 0.01 --ramp-until 0.1 --p-ar-final 0.8 --steps-from 10
   --prior-z-frac 0.75
   # What the data asks of every rollout: planted feet stay put and on the floor, no foot under it.
   --w-contact 3000 --w-floor 2000

@@ -55,6 +55,12 @@ def parse_args(argv=None):
         "the same); when raising --batch, scale it by hand (models/README.md)",
     )
     p.add_argument("--steps", type=int, default=10, help="transitions per rollout (scheduled-sampling horizon)")
+    p.add_argument(
+        "--steps-from",
+        type=int,
+        help="rollouts this long while teacher-forced, growing linearly to --steps over the ramp (teacher-forced "
+        "steps are one-step samples of consecutive frames: short windows make more updates of the same work)",
+    )
     p.add_argument("--tf-until", type=float, default=0.2, help="fraction of the epochs trained with teacher forcing")
     p.add_argument(
         "--p-ar-final",
@@ -388,6 +394,15 @@ def ar_probability(progress: float, args) -> float:
     if progress >= args.ramp_until:
         return final
     return final * (progress - args.tf_until) / max(args.ramp_until - args.tf_until, 1e-9)
+
+
+def rollout_steps(progress: float, args) -> int:
+    """The rollout length at `progress`: --steps-from while teacher-forced, then growing with the ramp to --steps."""
+    first = getattr(args, "steps_from", None)
+    if not first or first >= args.steps or progress >= args.ramp_until:
+        return args.steps
+    f = max(0.0, progress - args.tf_until) / max(args.ramp_until - args.tf_until, 1e-9)
+    return round(first + f * (args.steps - first))
 
 
 def rollout_losses(model, ds, start, goals, goal_mask, steps, p_ar, args, gen, prior_z=False):
@@ -1186,6 +1201,7 @@ def train(args) -> dict:
         if args.max_minutes:
             progress = max(progress, (ranks.now() - t_start) / (args.max_minutes * 60))
         p_ar = ar_probability(progress, args)
+        steps = rollout_steps(progress, args)
         lr_scale = 1.0 - 0.9 * max(0.0, progress - args.decay_from) / max(1.0 - args.decay_from, 1e-9)
         for group in opt.param_groups:
             group["lr"] = args.lr * lr_scale
@@ -1209,7 +1225,7 @@ def train(args) -> dict:
             warming = not warming
             model.decoder.requires_grad_(not warming)
             print(f"encoder warm-up {'starts' if warming else 'ends'} at iteration {state['iter']}", flush=True)
-        losses = rollout_losses(model, ds, start, goals, goal_mask, args.steps, p_ar, args, gen)
+        losses = rollout_losses(model, ds, start, goals, goal_mask, steps, p_ar, args, gen)
         if pool is not None and not warming and progress >= getattr(args, "drift_from", 0.0):
             pool = refresh_pool(
                 ds,
@@ -1259,13 +1275,15 @@ def train(args) -> dict:
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         opt.step()
         state["iter"] += 1
-        state["transitions"] += args.batch * args.steps
-        n_log += args.batch * args.steps
+        epochs_before = state["transitions"] // rows_per_epoch
+        state["transitions"] += args.batch * steps
+        n_log += args.batch * steps
         for k, v in losses.items():
             acc[k] = acc.get(k, 0.0) + float(v.detach())
         acc["n"] = acc.get("n", 0) + 1
         epoch = state["transitions"] / rows_per_epoch
-        end_of_epoch = state["iter"] % iters_per_epoch == 0
+        # By rows seen, not iterations: with --steps-from an iteration moves fewer of them early on.
+        end_of_epoch = state["transitions"] // rows_per_epoch > epochs_before
         elapsed = ranks.now() - t_start
         stop = (
             (args.max_iters and state["iter"] >= args.max_iters)

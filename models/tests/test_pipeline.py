@@ -950,6 +950,19 @@ def test_scheduled_sampling_ends_at_p_ar_final():
     assert train.ar_probability(0.7, free) == 1.0
 
 
+def test_rollouts_grow_from_steps_from_to_steps_over_the_ramp(trained, tmp_path):
+    args = train.parse_args(["--data", "d", "--out", "o", "--steps", "30", "--steps-from", "10", "--tf-until", "0.1",
+                             "--ramp-until", "0.5"])  # fmt: skip
+    assert [train.rollout_steps(f, args) for f in (0.0, 0.1, 0.3, 0.5, 0.9)] == [10, 10, 20, 30, 30]
+    assert train.rollout_steps(0.0, train.parse_args(["--data", "d", "--out", "o", "--steps", "30"])) == 30
+    # A run counts the transitions its short rollouts made, and validates by rows seen.
+    data, _, _ = trained
+    out = tmp_path / "short"
+    state = train.train(train.parse_args(["--data", str(data), "--out", str(out), "--max-iters", "3", "--epochs", "50",
+                                          *SMALL, "--steps", "4", "--steps-from", "2", "--tf-until", "1"]))  # fmt: skip
+    assert state["transitions"] == 3 * 16 * 2
+
+
 def test_the_drift_pool_waits_for_drift_from(trained, tmp_path, capsys):
     data, _, _ = trained
     common = ["--data", str(data), "--max-iters", "2", "--epochs", "50", "--drift-pool", "8", "--drift-steps", "2", *SMALL]
