@@ -940,9 +940,11 @@ def drift_losses(
             nearest = nearest + torch.relu(d - bounds["nearest_m"]).pow(2).mean()
         history = history[-max(WALKING_LAGS) :] + [pos]
         if w_walking and len(history) > max(WALKING_LAGS):
-            goers = (pacers & (dist > pace_until_m + walking_from_m)).float()
-            d = walking_rms(walking_features(history, root), walking_bank)
-            walking = walking + (torch.relu(d - bounds["walking_m"]).pow(2) * goers).sum() / goers.sum().clamp_min(1.0)
+            # Only the far walkers pay, so only their windows are searched (a third of the pool or less).
+            goers = torch.nonzero(pacers & (dist > pace_until_m + walking_from_m)).squeeze(1)
+            if len(goers):
+                windows = walking_features([h[goers] for h in history], root[goers])
+                walking = walking + torch.relu(walking_rms(windows, walking_bank) - bounds["walking_m"]).pow(2).mean()
         joint_dist = torch.linalg.vector_norm(pos[rows, goal_joint] - goal_point, dim=-1).detach()
         if w_reach:
             # Through the body's posture only (the root held): the hand reaches, the legs carry the body there.
