@@ -2,7 +2,9 @@
 # Training speed at equal validation loss: the committed model's recipe (the first stage of
 # models/train-default.sh) and the one-recipe run (models/retrain.sh) from scratch, side by side on one core
 # each so that both see the same machine at the same time, then how long each took to reach the other's
-# validation δ MSE and at how many transitions per second.
+# validation δ MSE and at how many transitions per second. The two recipes validate differently (their rollout
+# lengths, their shares of z from the prior), so every snapshot of both is scored afresh on one protocol
+# (comet_train.score: 10 teacher-forced steps with z from the prior, the decoder as the runtime uses it).
 #
 # Usage: bench/train-to-loss.sh DATA OUT [MINUTES]   (MINUTES of training each, default 16)
 # DATA: a `comet prep --onset-stop` folder, which models/retrain.sh needs; both recipes train on it.
@@ -22,12 +24,15 @@ mkdir -p "$out"
 
 # The committed recipe's first stage, as train-default.sh runs it (one thread).
 (cd "$root/models" && PYTHONPATH=. "$py" -m comet_train.train --data "$data" --out "$out/train-default" \
-  --threads 1 --lr 4e-4 --log-every 5 --epochs 15 --max-minutes 55 --steps 10 --stop-minutes "$minutes") \
+  --threads 1 --lr 4e-4 --log-every 5 --epochs 15 --max-minutes 55 --steps 10 --stop-minutes "$minutes" --keep-snapshots) \
   > "$out/train-default.log" 2>&1 &
 # The one recipe, one process of one thread; its compact state goes beside the run, not into models/retrain/.
 COMET_PROCS=1 COMET_RETRAIN_STATE="$out/retrain-state" "$root/models/retrain.sh" "$data" "$out/retrain" "$minutes" \
   --threads 1 > "$out/retrain.log" 2>&1 &
 wait
+for name in train-default retrain; do
+  (cd "$root/models" && PYTHONPATH=. "$py" -m comet_train.score --data "$data" "$out/$name") > "$out/$name.score.jsonl"
+done
 
 "$py" - "$out" <<'PY'
 import json, re, statistics, sys
@@ -36,7 +41,7 @@ from pathlib import Path
 out = Path(sys.argv[1])
 runs = {}
 for name in ("train-default", "retrain"):
-    log = [json.loads(line) for line in open(out / name / "log.jsonl")]
+    log = [json.loads(line) for line in open(out / f"{name}.score.jsonl")]
     rates = [float(r) for r in re.findall(r"transitions/s (\d+)", (out / f"{name}.log").read_text())][1:]
     runs[name] = {"log": log, "transitions_per_s": statistics.median(rates)}
 
@@ -54,18 +59,21 @@ def minutes_to(log, target):
     return None
 
 
-old, new = runs["train-default"], runs["retrain"]
-target = old["log"][-1]["val_rec"]
-t_old, t_new = old["log"][-1]["minutes"], minutes_to(new["log"], target)
-print("| recipe | transitions/s (median) | validation δ MSE at the end | minutes |")
-print("|---|---|---|---|")
+print("| recipe | transitions/s (median) | δ MSE at the end (common protocol) | 10 free-running steps (cm) | minutes |")
+print("|---|---|---|---|---|")
 for name, r in runs.items():
-    print(f"| {name} | {r['transitions_per_s']:.0f} | {r['log'][-1]['val_rec']:.4f} | {r['log'][-1]['minutes']:.1f} |")
-if t_new is None:
-    print(f"retrain.sh did not reach train-default.sh's final {target:.4f} in {new['log'][-1]['minutes']:.1f} minutes")
-else:
-    print(f"train-default.sh's final δ MSE {target:.4f}: after {t_old:.1f} minutes there, {t_new:.1f} with retrain.sh "
-          f"({t_old / t_new:.2f}x faster at equal validation loss)")
-print(json.dumps({"target_val_rec": target, "minutes_train_default": t_old, "minutes_retrain": t_new,
-                  "transitions_per_s": {k: r["transitions_per_s"] for k, r in runs.items()}}))
+    last = r["log"][-1]
+    print(f"| {name} | {r['transitions_per_s']:.0f} | {last['val_rec']:.4f} | {last['val_ar_pos_cm']:.2f} | "
+          f"{last['minutes']:.1f} |")
+result = {"transitions_per_s": {k: r["transitions_per_s"] for k, r in runs.items()}}
+for me, other in (("retrain", "train-default"), ("train-default", "retrain")):
+    target, t_other = runs[other]["log"][-1]["val_rec"], runs[other]["log"][-1]["minutes"]
+    t = minutes_to(runs[me]["log"], target)
+    result[f"minutes_{me}_to_{other}_final"] = t
+    if t is None:
+        print(f"{me} did not reach {other}'s final {target:.4f} in {runs[me]['log'][-1]['minutes']:.1f} minutes")
+    else:
+        print(f"{other}'s final δ MSE {target:.4f}: {t_other:.1f} minutes there, {t:.1f} with {me} "
+              f"({t_other / t:.2f}x at equal validation loss)")
+print(json.dumps(result))
 PY

@@ -3,6 +3,7 @@
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import onnx
@@ -1161,3 +1162,25 @@ def test_a_resumed_run_keeps_the_standardisation_its_weights_were_trained_with(t
     # And a run rebuilt from the model file carries them on.
     rebuilt = from_onnx.checkpoint(tmp_path / "m" / "comet.onnx", meta)
     assert rebuilt["stats"]["pose_std"] == pytest.approx(own["pose_std"], rel=1e-6)
+
+
+def test_score_rates_every_snapshot_of_a_run_on_one_protocol(trained, tmp_path, capsys):
+    from comet_train import score
+
+    data, _, _ = trained
+    out = tmp_path / "run"
+    train.train(train.parse_args(["--data", str(data), "--out", str(out), "--max-iters", "2", "--epochs", "50",
+                                  "--keep-snapshots", *SMALL]))  # fmt: skip
+    snaps = sorted((out / "snapshots").glob("*.pt"))
+    assert len(snaps) >= 2
+    capsys.readouterr()
+    score.main(["--data", str(data), "--steps", "3", "--val-samples", "16", str(out), str(out / "last.pt")])
+    lines = [json.loads(l) for l in capsys.readouterr().out.splitlines()]
+    assert [Path(r["path"]) for r in lines] == [*snaps, out / "last.pt"]
+    assert all(math.isfinite(r["val_rec"]) and "val_kl" not in r for r in lines)
+    # The same weights score the same; the posterior protocol reports its KL.
+    assert lines[-1]["val_rec"] == pytest.approx(lines[-2]["val_rec"])
+    score.main(["--data", str(data), "--steps", "3", "--val-samples", "16", "--prior-z-frac", "0", str(out / "last.pt")])
+    assert "val_kl" in json.loads(capsys.readouterr().out)
+    with pytest.raises(SystemExit):
+        score.main(["--data", str(data), str(tmp_path / "missing")])
