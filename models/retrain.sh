@@ -55,8 +55,9 @@ recipe=(--data "$data" --out "$out" --resume --threads 1 --log-every 5 --keep-sn
   # times the updates for the same work (bench/recipe-to-loss.sh).
   --tf-until 0.01 --ramp-until 0.1 --p-ar-final 0.8 --steps-from 10
   --prior-z-frac 0.75
-  # What the data asks of every rollout: planted feet stay put and on the floor, no foot under it.
-  --w-contact 3000 --w-floor 2000
+  # What the data asks of every rollout: planted feet stay put and on the floor, no foot under it, and (here and in
+  # the pool) the lowest foot slides no more than 0.3 cm a frame (NOTES.md's foot skate as a loss).
+  --w-contact 3000 --w-floor 2000 --w-skate 30000
   # Goals over the data's whole range; no goal means stand.
   --extreme-goal-frac 0.3 --still-frac 0.1 --stand-when-free --rest-start-frac 0.2
   # Walks that set off from standing (the onset-and-stop copies: 18,160 windows), drawn for a fifth of the rows.
