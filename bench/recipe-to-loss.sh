@@ -34,9 +34,11 @@ COMET_PROCS=1 COMET_RETRAIN_STATE="$out/b-state" "$root/models/retrain.sh" "$dat
   --threads 1 "${b[@]}" > "$out/b.log" 2>&1 &
 wait
 
-"$py" - "$out" <<'PY'
+PYTHONPATH="$root/models" "$py" - "$out" <<'PY'
 import json, re, statistics, sys
 from pathlib import Path
+
+from comet_train.score import equal_loss
 
 out = Path(sys.argv[1])
 runs = {}
@@ -46,20 +48,6 @@ for name in ("a", "b"):
     rates = [float(r) for r in re.findall(r"transitions/s (\d+)", text)][1:]
     runs[name] = {"log": log, "transitions_per_s": statistics.median(rates), "iterations": log[-1]["iter"]}
 
-
-def minutes_to(log, target):
-    """Training minutes at which the validation δ MSE first reaches `target` (linear between records)."""
-    prev = None
-    for r in log:
-        if r["val_rec"] <= target:
-            if prev is None:
-                return r["minutes"]
-            f = (prev["val_rec"] - target) / (prev["val_rec"] - r["val_rec"])
-            return prev["minutes"] + f * (r["minutes"] - prev["minutes"])
-        prev = r
-    return None
-
-
 variants = (out / "variants.txt").read_text().splitlines()
 print("| variant | transitions/s (median) | iterations | validation δ MSE at the end | free-running error (cm) | minutes |")
 print("|---|---|---|---|---|---|")
@@ -67,17 +55,8 @@ for (name, r), v in zip(runs.items(), variants):
     last = r["log"][-1]
     print(f"| {v} | {r['transitions_per_s']:.0f} | {r['iterations']} | {last['val_rec']:.4f} | "
           f"{last['val_ar_pos_cm']:.2f} | {last['minutes']:.1f} |")
-result = {}
-for me, other in (("a", "b"), ("b", "a")):
-    target = runs[other]["log"][-1]["val_rec"]
-    t = minutes_to(runs[me]["log"], target)
-    result[f"minutes_{me}_to_{other}_final"] = t
-    t_other = runs[other]["log"][-1]["minutes"]
-    if t is None:
-        print(f"{me.upper()} did not reach {other.upper()}'s final {target:.4f} in {runs[me]['log'][-1]['minutes']:.1f} minutes")
-    else:
-        print(f"{other.upper()}'s final δ MSE {target:.4f}: {t_other:.1f} minutes there, {t:.1f} with {me.upper()} "
-              f"({t_other / t:.2f}x at equal validation loss)")
+lines, result = equal_loss({name.upper(): r["log"] for name, r in runs.items()})
+print("\n".join(lines))
 result["transitions_per_s"] = {k: r["transitions_per_s"] for k, r in runs.items()}
 print(json.dumps(result))
 PY

@@ -34,9 +34,11 @@ for name in train-default retrain; do
   (cd "$root/models" && PYTHONPATH=. "$py" -m comet_train.score --data "$data" "$out/$name") > "$out/$name.score.jsonl"
 done
 
-"$py" - "$out" <<'PY'
+PYTHONPATH="$root/models" "$py" - "$out" <<'PY'
 import json, re, statistics, sys
 from pathlib import Path
+
+from comet_train.score import equal_loss
 
 out = Path(sys.argv[1])
 runs = {}
@@ -45,35 +47,14 @@ for name in ("train-default", "retrain"):
     rates = [float(r) for r in re.findall(r"transitions/s (\d+)", (out / f"{name}.log").read_text())][1:]
     runs[name] = {"log": log, "transitions_per_s": statistics.median(rates)}
 
-
-def minutes_to(log, target):
-    """Training minutes at which the validation δ MSE first reaches `target` (linear between records)."""
-    prev = None
-    for r in log:
-        if r["val_rec"] <= target:
-            if prev is None:
-                return r["minutes"]
-            f = (prev["val_rec"] - target) / (prev["val_rec"] - r["val_rec"])
-            return prev["minutes"] + f * (r["minutes"] - prev["minutes"])
-        prev = r
-    return None
-
-
 print("| recipe | transitions/s (median) | δ MSE at the end (common protocol) | 10 free-running steps (cm) | minutes |")
 print("|---|---|---|---|---|")
 for name, r in runs.items():
     last = r["log"][-1]
     print(f"| {name} | {r['transitions_per_s']:.0f} | {last['val_rec']:.4f} | {last['val_ar_pos_cm']:.2f} | "
           f"{last['minutes']:.1f} |")
-result = {"transitions_per_s": {k: r["transitions_per_s"] for k, r in runs.items()}}
-for me, other in (("retrain", "train-default"), ("train-default", "retrain")):
-    target, t_other = runs[other]["log"][-1]["val_rec"], runs[other]["log"][-1]["minutes"]
-    t = minutes_to(runs[me]["log"], target)
-    result[f"minutes_{me}_to_{other}_final"] = t
-    if t is None:
-        print(f"{me} did not reach {other}'s final {target:.4f} in {runs[me]['log'][-1]['minutes']:.1f} minutes")
-    else:
-        print(f"{other}'s final δ MSE {target:.4f}: {t_other:.1f} minutes there, {t:.1f} with {me} "
-              f"({t_other / t:.2f}x at equal validation loss)")
+lines, result = equal_loss({name: r["log"] for name, r in runs.items()})
+print("\n".join(lines))
+result["transitions_per_s"] = {k: r["transitions_per_s"] for k, r in runs.items()}
 print(json.dumps(result))
 PY

@@ -73,6 +73,10 @@ def upload(a: torch.Tensor, device) -> torch.Tensor:
     return a.to(device)
 
 
+STATS_KEYS = ("pose_mean", "pose_std", "delta_mean", "delta_std")
+"""The standardisation a model's weights are trained with (`stats.json`, a checkpoint's `stats`)."""
+
+
 class Dataset:
     def __init__(self, folder, device="cpu"):
         folder = Path(folder)
@@ -95,9 +99,8 @@ class Dataset:
 
     def use_stats(self, d: dict) -> bool:
         """Standardises with `d` (a model's own stats) instead of the folder's stats.json; whether they differ."""
-        keys = ("pose_mean", "pose_std", "delta_mean", "delta_std")
-        differ = any(not np.allclose(d[k], self.stats_dict[k]) for k in keys)
-        self.stats_dict = {**self.stats_dict, **{k: d[k] for k in keys}}
+        differ = any(not np.allclose(d[k], self.stats_dict[k]) for k in STATS_KEYS)
+        self.stats_dict = {**self.stats_dict, **{k: d[k] for k in STATS_KEYS}}
         if "delta_constant" in d:
             self.stats_dict["delta_constant"] = d["delta_constant"]
         self.stats = Stats(self.stats_dict, self.device)

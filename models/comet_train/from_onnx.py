@@ -22,6 +22,7 @@ import torch
 from onnx import numpy_helper
 
 from . import encoder_file
+from .data import STATS_KEYS
 from .model import DEFAULT_CONFIG, Comet
 
 
@@ -81,10 +82,10 @@ def checkpoint(onnx_path: Path, meta: dict, seed: int = 0, encoder: Path | None 
         "from_model_file": {"onnx": onnx_path.name, "minutes": training.get("minutes")},
     }
     # The model file's standardisation goes with its weights (train keeps it on resume).
-    stats = {k: meta["stats"][k] for k in ("pose_mean", "pose_std", "delta_mean", "delta_std", "delta_constant") if k in meta.get("stats", {})}
+    stats = meta.get("stats", {})
     ck = {"model": model.state_dict(), "opt": opt.state_dict(), "state": state, "cfg": model.cfg}
-    if len(stats) >= 4:
-        ck["stats"] = stats
+    if all(k in stats for k in STATS_KEYS):
+        ck["stats"] = {k: stats[k] for k in STATS_KEYS + ("delta_constant",) if k in stats}
     return ck
 
 

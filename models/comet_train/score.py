@@ -36,6 +36,37 @@ def checkpoints(paths: list[Path]) -> list[Path]:
     return found
 
 
+def minutes_to(records: list[dict], target: float) -> float | None:
+    """Training minutes at which `records` (validation records with `minutes`, oldest first) first reach a
+    validation δ MSE of `target`, linear between records; None where they never do."""
+    prev = None
+    for r in records:
+        if r["val_rec"] <= target:
+            if prev is None:
+                return r["minutes"]
+            f = (prev["val_rec"] - target) / (prev["val_rec"] - r["val_rec"])
+            return prev["minutes"] + f * (r["minutes"] - prev["minutes"])
+        prev = r
+    return None
+
+
+def equal_loss(runs: dict[str, list[dict]]) -> tuple[list[str], dict]:
+    """Two runs' records by name: how long each took to reach the other's final δ MSE, as report lines and as
+    `minutes_{me}_to_{other}_final` (None where it never did)."""
+    (a, ra), (b, rb) = runs.items()
+    lines, result = [], {}
+    for me, other, mine, theirs in ((a, b, ra, rb), (b, a, rb, ra)):
+        target, t_other = theirs[-1]["val_rec"], theirs[-1]["minutes"]
+        t = minutes_to(mine, target)
+        result[f"minutes_{me}_to_{other}_final"] = t
+        if t is None:
+            lines.append(f"{me} did not reach {other}'s final {target:.4f} in {mine[-1]['minutes']:.1f} minutes")
+        else:
+            lines.append(f"{other}'s final δ MSE {target:.4f}: {t_other:.1f} minutes there, {t:.1f} with {me} "
+                         f"({t_other / t:.2f}x at equal validation loss)")  # fmt: skip
+    return lines, result
+
+
 def main(argv=None):
     from . import train
     from .data import Dataset

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from . import features as F
-from .data import FEET, SPLITS, Dataset, sample_goals
+from .data import FEET, SPLITS, STATS_KEYS, Dataset, sample_goals
 from .distributed import Ranks, autocast_bf16, uses_bf16
 from .foot_skate import one_step_foot_skate, walking_rows
 from .model import DEFAULT_CONFIG, Comet, parameter_count
@@ -1067,9 +1067,6 @@ def validate(model, ds, val, args, gen):
     if skate["rows"]:
         record["val_one_step_foot_skate"] = skate["prior_z"]
     return record
-
-
-STATS_KEYS = ("pose_mean", "pose_std", "delta_mean", "delta_std")
 
 
 def save_checkpoint(out: Path, model, opt, state, args, pool: dict | None = None, stats: dict | None = None):

@@ -1184,3 +1184,14 @@ def test_score_rates_every_snapshot_of_a_run_on_one_protocol(trained, tmp_path, 
     assert "val_kl" in json.loads(capsys.readouterr().out)
     with pytest.raises(SystemExit):
         score.main(["--data", str(data), str(tmp_path / "missing")])
+
+
+def test_equal_loss_interpolates_the_minutes_each_run_took_to_reach_the_others_final_loss():
+    from comet_train.score import equal_loss
+
+    fast = [{"minutes": 0.0, "val_rec": 1.0}, {"minutes": 4.0, "val_rec": 0.5}, {"minutes": 8.0, "val_rec": 0.3}]
+    slow = [{"minutes": 0.0, "val_rec": 1.0}, {"minutes": 8.0, "val_rec": 0.6}]
+    lines, result = equal_loss({"fast": fast, "slow": slow})
+    assert result["minutes_fast_to_slow_final"] == pytest.approx(3.2)
+    assert result["minutes_slow_to_fast_final"] is None
+    assert "2.50x" in lines[0] and "did not reach" in lines[1]
