@@ -98,6 +98,29 @@ def parse_args(argv=None):
     p.add_argument("--drift-steps", type=int, default=10, help="frames the drift pool advances (with gradients) per iteration")
     p.add_argument("--drift-life-s", type=float, default=20.0, help="mean life of a drift rollout before it restarts from data, seconds")
     p.add_argument(
+        "--drift-long-frac",
+        type=float,
+        default=0.0,
+        help="share of the drift pool that lives --drift-long-life-s instead: with lives of seconds no rollout sees "
+        "the states of a minute-long run, where an unguided body drifts off the floor",
+    )
+    p.add_argument(
+        "--drift-pose-frac",
+        type=float,
+        default=0.0,
+        help="share of the drift walkers' goals that are a whole pose: the six controllable joints of a training "
+        "row, set down with the pelvis 0-2 m away facing a random way (in-betweening and the multi-joint protocol "
+        "ask for these); the walker goes onto the pelvis goal and the reach loss charges the other five joints",
+    )
+    p.add_argument("--drift-long-life-s", type=float, default=120.0, help="mean life of the long-lived share, seconds")
+    p.add_argument(
+        "--drift-lost-m",
+        type=float,
+        default=0.0,
+        help="a drift rollout whose lowest foot joint is farther than this from the floor (m) restarts from data: its "
+        "ground loss would drown the rest (0: never)",
+    )
+    p.add_argument(
         "--drift-perturb-m",
         type=float,
         default=0.0,
@@ -264,14 +287,22 @@ def parse_args(argv=None):
         "floor beyond --stand-mps, squared (no goal, or arrived, means stand: the data's standing clips drift 3 cm "
         "in 10 s)",
     )
+    p.add_argument(
+        "--wrist-reach-m",
+        type=float,
+        default=0.5,
+        help="a wrist goal this close to the pelvis (horizontally) is the posture's to reach: the progress loss "
+        "walks a wrist walker until then (at 0.5 m, a hand at shoulder height is at the end of an outstretched arm)",
+    )
     p.add_argument("--stand-mps", type=float, default=0.1, help="pelvis speed the stand loss lets pass, m/s")
     p.add_argument(
         "--w-reach",
         type=float,
         default=0.0,
-        help="weight of the reach loss on the drift pool (m²): a walker whose goal is within 1 m of its pelvis "
-        "(horizontally) pays its goal joint's distance to the goal beyond 0.1 m (the success radius), squared; the "
-        "gradient moves the posture, not the root",
+        help="weight of the reach loss on the drift pool (m²): a walker whose wrist goal is within 1 m of its "
+        "pelvis (horizontally), or whose pelvis is within 0.3 m of a whole pose's pelvis goal (--drift-pose-frac), "
+        "pays its goal joints' distance to their goals beyond 0.1 m (the success radius), squared, the pelvis "
+        "aside; the gradient moves the posture, not the root",
     )
     p.add_argument(
         "--progress-rgf-only",
@@ -711,8 +742,6 @@ def outside(x: torch.Tensor, lo: float, hi: float) -> torch.Tensor:
 
 SUCCESS_RADIUS_M = 0.1
 """A goal is reached within this distance (the protocols' success radius, wasm/src/eval/metrics.rs)."""
-ARM_REACH_M = 0.5
-"""A wrist goal this close to the pelvis (horizontally) is the posture's to reach, not the legs'."""
 ARRIVAL_M = 0.3
 """The progress loss asks for less pace over this last stretch before its goal, down to none at it."""
 
@@ -771,15 +800,26 @@ def restore_pool(fresh: DriftPool, saved: dict | None, goal_frac: float, rgf_fra
     return replace(fresh, pose=saved["pose"].to(device), root=saved["root"].to(device)), "restored poses (new shares)"
 
 
-def new_goals(pool: DriftPool, rng: np.random.Generator, every_frames: float, wrist_frac: float = 0.0) -> DriftPool:
+def new_goals(
+    pool: DriftPool,
+    rng: np.random.Generator,
+    every_frames: float,
+    wrist_frac: float = 0.0,
+    pose_frac: float = 0.0,
+    draw_poses=None,
+) -> DriftPool:
     """Gives each goal-carrying rollout whose goal has run out one goal in a random direction: a pelvis goal 1-3 m
     away at its current pelvis height (as the long-run test and the app's clicks do), or with probability
-    `wrist_frac` a left- or right-wrist goal 0.5-3 m away at 0.5-1.8 m height (the single-joint protocol's range)."""
+    `wrist_frac` a left- or right-wrist goal 0.5-3 m away at 0.5-1.8 m height (the single-joint protocol's range),
+    or with probability `pose_frac` a whole pose: the six controllable joints of `draw_poses(n)` ([n, 6, 3], in
+    their heading frame) set down with the pelvis 0-2 m away, facing a random way (an in-betweening keyframe)."""
     due = pool.walkers & (pool.goal_frames_left <= 0)
     if not due.any():
         return pool
     n, device = int(due.sum()), pool.pose.device
-    wrist = rng.random(n) < wrist_frac
+    kind = rng.random(n)
+    wrist = kind < wrist_frac
+    whole = (~wrist & (kind < wrist_frac + pose_frac)) if draw_poses is not None else np.zeros(n, dtype=bool)
     angle = rng.uniform(-math.pi, math.pi, n)
     dist = np.where(wrist, rng.uniform(0.5, 3.0, n), rng.uniform(1.0, 3.0, n))
     slot = np.where(wrist, 4 + rng.integers(0, 2, n), 0)  # CONTROLLABLE_JOINTS: 4 left wrist, 5 right wrist
@@ -797,6 +837,18 @@ def new_goals(pool: DriftPool, rng: np.random.Generator, every_frames: float, wr
     goals[rows, slot_t, 1] = pool.root[due, 1] + torch.from_numpy((dist * np.sin(angle)).astype(np.float32)).to(device)
     goals[rows, slot_t, 2] = height
     mask[rows, slot_t] = 1.0
+    if whole.any():
+        picked = rows[torch.from_numpy(whole).to(device)]
+        m = len(picked)
+        local = draw_poses(m).to(device)
+        yaw = torch.from_numpy(rng.uniform(-math.pi, math.pi, m).astype(np.float32)).to(device)
+        away, towards = rng.uniform(0.0, 2.0, m), rng.uniform(-math.pi, math.pi, m)
+        offset = np.stack([away * np.cos(towards), away * np.sin(towards)], -1).astype(np.float32)
+        at = pool.root[picked, :2] + torch.from_numpy(offset).to(device)
+        placed = F.rotate_z(yaw[:, None], local)
+        placed[..., :2] += at[:, None, :]
+        goals[picked] = placed
+        mask[picked] = 1.0
     left[due] = every_frames
     active = pool.rgf_active
     if active is not None:
@@ -819,8 +871,8 @@ def drift_losses(
     --progress-arrive 0.1 m tapering over the last 0.3 m, or 0.5 m from a wrist goal: pelvis speed toward it short
     of `--progress-mps`), `stand` (the goal-free rollouts and the walkers whose goal joint is within 0.3 m of its
     goal, a pelvis 0.1 m with --progress-arrive: pelvis speed beyond `--stand-mps`), `reach` (with --w-reach:
-    walkers within 1 m of their goal, the goal joint's distance to it beyond 0.1 m, squared, through the posture
-    with the root held), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the nearest
+    walkers within 1 m of a wrist goal or 0.3 m of a whole pose's pelvis goal, the goal joints' distance to them
+    beyond 0.1 m, squared, the pelvis aside, through the posture with the root held), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the nearest
     component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), `nearest` (with --w-nearest:
     `nearest_rms` to `bank` above `bounds["nearest_m"]`, squared, m²), `skate` (with --w-skate: `lowest_foot_slide`),
     `planted` (with --w-planted: `planted_slide`), `walking` (with --w-walking: walkers more than
@@ -908,7 +960,7 @@ def drift_losses(
     # stands once the hand is within 0.3 m: the posture's reach does the rest.
     arrive = getattr(args, "progress_arrive", False)
     wrist_goal = slot >= 4
-    pace_until_m = torch.where(wrist_goal, ARM_REACH_M, SUCCESS_RADIUS_M if arrive else 1.0)
+    pace_until_m = torch.where(wrist_goal, getattr(args, "wrist_reach_m", 0.5), SUCCESS_RADIUS_M if arrive else 1.0)
     stand_within_m = torch.where(wrist_goal, 0.3, SUCCESS_RADIUS_M if arrive else 0.3)
     for _ in range(args.drift_steps):
         to_goal = goal_xy - root[:, :2].detach()
@@ -949,10 +1001,14 @@ def drift_losses(
         if w_reach:
             # Through the body's posture only (the root held): the hand reaches, the legs carry the body there.
             # Through the root as well, the cheapest way to the goal is to glide (0.1 steps/s, foot skate 100 %).
-            posture = F.world_positions(pose, root.detach())[rows, goal_joint]
-            miss = torch.linalg.vector_norm(posture - goal_point, dim=-1)
-            within = (pool.walkers & (dist <= 1.0)).float()
-            reach = reach + (torch.relu(miss - SUCCESS_RADIUS_M) ** 2 * within).sum() / within.sum().clamp_min(1.0)
+            # Every goal joint but the pelvis: with the root held, a pelvis goal's miss is its distance over the
+            # floor, which no posture changes. A wrist goal is charged within 1 m, a whole pose on its pelvis goal.
+            posture = F.world_positions(pose, root.detach())[:, F.CONTROLLABLE_JOINTS]
+            miss = torch.relu(torch.linalg.vector_norm(posture - pool.goals, dim=-1) - SUCCESS_RADIUS_M) ** 2
+            charged = pool.goal_mask * (torch.arange(len(F.CONTROLLABLE_JOINTS), device=pose.device) > 0)
+            per_walker = (miss * charged).sum(-1) / charged.sum(-1).clamp_min(1.0)
+            within = pool.walkers & torch.where(wrist_goal, dist <= 1.0, dist <= ARRIVAL_M) & (charged.sum(-1) > 0)
+            reach = reach + (per_walker * within).sum() / within.float().sum().clamp_min(1.0)
         speed = 30.0 * ((root[:, :2] - previous_xy) * to_goal).sum(-1) / dist.clamp_min(1e-6)
         progress = progress + (torch.relu(asked - speed) ** 2 * far).sum() / far.sum().clamp_min(1.0)
         ground_speed = 30.0 * torch.linalg.vector_norm(root[:, :2] - previous_xy, dim=-1)
@@ -1008,13 +1064,25 @@ def refresh_pool(
     rest_starts: np.ndarray | None = None,
     rest_frac: float = 0.0,
     wrist_frac: float = 0.0,
+    long_frac: float = 0.0,
+    long_life_frames: float = 0.0,
+    lost_m: float = 0.0,
+    pose_frac: float = 0.0,
 ) -> DriftPool:
-    """Restarts each pool rollout from a random training row with probability steps / life_frames (and any that
-    went non-finite), moved up or down by up to `perturb_m`; a share `rest_frac` of the restarts begins at one
-    of `rest_starts` instead. A restarted walker gets a new goal, as does one whose goal ran out."""
+    """Restarts each pool rollout from a random training row with probability steps / life_frames (the first
+    `long_frac` of the rows: steps / long_life_frames), and any that went non-finite or whose lowest foot joint
+    lies more than `lost_m` off the floor, moved up or down by up to `perturb_m`; a share `rest_frac` of the
+    restarts begins at one of `rest_starts` instead. A restarted walker gets a new goal, as does one whose goal ran
+    out; with `pose_frac`, a share of the new goals is the six controllable joints of a random training row."""
     pose, root, left = pool.pose, pool.root, pool.goal_frames_left
-    restart = torch.from_numpy(rng.random(pose.shape[0]) < steps / max(life_frames, 1.0)).to(pose.device)
+    n_rows = pose.shape[0]
+    life = np.full(n_rows, max(life_frames, 1.0))
+    life[: round(long_frac * n_rows)] = max(long_life_frames, 1.0)
+    restart = torch.from_numpy(rng.random(n_rows) < steps / life).to(pose.device)
     restart |= ~torch.isfinite(pose).all(-1) | ~torch.isfinite(root).all(-1)
+    if lost_m > 0:
+        lowest_m = F.world_positions(pose, root)[:, F.FOOT_JOINTS, 2].amin(-1)
+        restart |= lowest_m.abs() > lost_m
     if restart.any():
         n = int(restart.sum())
         picked = starts[rng.integers(0, len(starts), size=n)]
@@ -1028,7 +1096,14 @@ def refresh_pool(
         left[restart] = 0.0
         if pool.rgf_active is not None:
             pool = replace(pool, rgf_active=pool.rgf_active | restart)
-    return new_goals(replace(pool, pose=pose, root=root, goal_frames_left=left), rng, goal_every_frames, wrist_frac)
+
+    def draw_poses(n: int) -> torch.Tensor:
+        rows = torch.from_numpy(starts[rng.integers(0, len(starts), size=n)]).to(pose.device)
+        local = ds.poses[rows, F.POSE_POSITIONS : F.POSE_VELOCITIES].reshape(n, F.JOINT_COUNT, 3)
+        return local[:, F.CONTROLLABLE_JOINTS]
+
+    moved = replace(pool, pose=pose, root=root, goal_frames_left=left)
+    return new_goals(moved, rng, goal_every_frames, wrist_frac, pose_frac, draw_poses if pose_frac > 0 else None)
 
 
 def validation_subset(ds, args, device) -> tuple:
@@ -1238,6 +1313,10 @@ def train(args) -> dict:
                 rest_starts,
                 getattr(args, "drift_rest_frac", 0.0),
                 getattr(args, "drift_wrist_frac", 0.0),
+                getattr(args, "drift_long_frac", 0.0),
+                30 * getattr(args, "drift_long_life_s", 120.0),
+                getattr(args, "drift_lost_m", 0.0),
+                getattr(args, "drift_pose_frac", 0.0),
             )
             drift, pool = drift_losses(model, ds, pool, args, gen, bounds, feedback, bank, walk_bank)
             losses["ground"], losses["drift_floor"], losses["progress"] = drift["ground"], drift["floor"], drift["progress"]

@@ -261,6 +261,30 @@ def test_drift_pool_restarts_non_finite_rollouts(trained):
     assert not fresh.goal_mask.any(), "a goal-free pool gets no goals"
 
 
+def test_drift_pool_long_lived_share_and_lost_rollouts(trained):
+    from comet_train import features as F
+    from comet_train.data import Dataset
+
+    data, _, _ = trained
+    ds = Dataset(data)
+    starts, _ = ds.starts("train", 4)
+    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:1]).repeat(64), 0.0, np.random.default_rng(0))
+    # Moved off its data row, a row that restarts changes; a life of one step restarts every short-lived row.
+    pose = pool.pose.clone()
+    pose[:, F.POSE_HEIGHT] += 0.01
+    pool = train.replace(pool, pose=pose)
+    fresh = train.refresh_pool(ds, pool, starts, np.random.default_rng(1), 1.0, 1, long_frac=0.5, long_life_frames=1e9)
+    kept = (fresh.pose == pose).all(-1)
+    assert kept[:32].all() and not kept[32:].any(), "the first half lives long, the rest restarts"
+    # A rollout floated 0.5 m off the floor restarts when lost_m says so, and only then.
+    pose = train.shift_height(pool.pose, torch.tensor([0.5 if i == 5 else 0.0 for i in range(64)]))
+    floated = train.replace(pool, pose=pose)
+    lost = train.refresh_pool(ds, floated, starts, np.random.default_rng(1), 1e9, 1, lost_m=0.3)
+    same = (lost.pose == pose).all(-1)
+    assert not same[5] and same[torch.arange(64) != 5].all()
+    assert (train.refresh_pool(ds, floated, starts, np.random.default_rng(1), 1e9, 1).pose == pose).all()
+
+
 def test_drift_walkers_get_pelvis_goals_1_to_3_m_away_and_a_new_one_when_due(trained, tmp_path):
     from comet_train import features as F
     from comet_train.data import Dataset
@@ -1024,6 +1048,41 @@ def test_drift_walkers_get_wrist_goals_in_the_single_joint_range(trained):
     assert bool((none.goal_mask[:, 0] == 1).all()), "without --drift-wrist-frac every goal is a pelvis goal"
 
 
+def test_drift_walkers_can_get_a_whole_pose_set_down_near_them(trained):
+    from comet_train import features as F
+    from comet_train.data import Dataset
+
+    data, ckpt, _ = trained
+    ds = Dataset(data)
+    starts, _ = ds.starts("train", 4)
+    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:64]), 1.0, np.random.default_rng(0))
+    pool = train.refresh_pool(ds, pool, starts, np.random.default_rng(4), 1e9, 1, pose_frac=0.5)
+    whole = pool.goal_mask.sum(-1) == 6
+    assert 10 < int(whole.sum()) < 54 and bool(((pool.goal_mask.sum(-1) == 1) | whole).all())
+    goals = pool.goals[whole]
+    away = torch.linalg.vector_norm(goals[:, 0, :2] - pool.root[whole, :2], dim=-1)
+    assert bool((away <= 2.0 + 1e-4).all())
+    # Each is a training row's pose, moved and turned: its joints keep their heights and their distances apart.
+    bank = ds.poses[torch.from_numpy(starts), F.POSE_POSITIONS : F.POSE_VELOCITIES].reshape(-1, F.JOINT_COUNT, 3)
+    bank = bank[:, F.CONTROLLABLE_JOINTS]
+    for g in goals:
+        same = (bank[..., 2] - g[:, 2]).abs().amax(-1) < 1e-5
+        assert same.any(), "the heights are a training row's"
+        spread = torch.cdist(g[None, :, :2], g[None, :, :2])
+        assert torch.allclose(spread, torch.cdist(bank[same][:1, :, :2], bank[same][:1, :, :2]), atol=1e-4)
+    # Standing on a whole pose's pelvis goal with the hands far from theirs, the reach loss charges the walker.
+    model = _eval_model(ckpt)
+    args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "1", "--w-reach", "1", *SMALL])
+    bounds = {"foot": (0.0, 0.2), "pelvis": (0.5, 1.2)}
+    on = pool.goals.clone()
+    on[:, 0, :2] = pool.root[:, :2]
+    on[:, 4:, 2] += 1.0
+    on[~whole] = pool.goals[~whole]
+    at = train.replace(pool, goals=on, walkers=whole)
+    losses, _ = train.drift_losses(model, ds, at, args, torch.Generator().manual_seed(0), bounds)
+    assert losses["reach"] > 0
+
+
 def test_the_reach_loss_charges_walkers_near_a_goal_their_joint_misses(trained):
     from comet_train import features as F
     from comet_train.data import Dataset
@@ -1051,6 +1110,11 @@ def test_the_reach_loss_charges_walkers_near_a_goal_their_joint_misses(trained):
     idle = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 0.0, np.random.default_rng(0))
     losses, _ = train.drift_losses(model, ds, idle, args, gen(), bounds)
     assert float(losses["reach"]) == 0.0
+    # Nor are pelvis goals, however near: with the root held, no posture moves the pelvis over the floor.
+    pelvis = train.new_goals(train.replace(pool, goal_frames_left=torch.zeros(4)), np.random.default_rng(0), 30.0)
+    pelvis.goals[:, 0, :2] = pelvis.root[:, :2] + 0.5
+    losses, _ = train.drift_losses(model, ds, pelvis, args, gen(), bounds)
+    assert bool((pelvis.goal_mask[:, 0] == 1).all()) and float(losses["reach"]) == 0.0
 
 
 def test_the_progress_loss_walks_a_walker_onto_its_goal_or_within_reach(trained):
@@ -1078,6 +1142,9 @@ def test_the_progress_loss_walks_a_walker_onto_its_goal_or_within_reach(trained)
     assert at(0.0, 0.8) > 0.0 and at(1.0, 0.8) > 0.0
     assert at(1.0, 0.3) == 0.0 and at(0.0, 0.3) > 0.0
     assert at(0.0, 0.05) == 0.0
+    # --wrist-reach-m brings a wrist walker closer before the posture takes over.
+    closer = [*arrive, "--wrist-reach-m", "0.3"]
+    assert at(1.0, 0.4, closer) > 0.0 and at(1.0, 0.25, closer) == 0.0
     # The pace asked tapers over the last 0.3 m: less is asked 0.2 m out than 2 m out.
     assert at(0.0, 0.2) < at(0.0, 2.0)
     # Without --progress-arrive a pelvis walker is left alone within 1 m, a wrist walker is not.
