@@ -105,6 +105,14 @@ def parse_args(argv=None):
         "the states of a minute-long run, where an unguided body drifts off the floor",
     )
     p.add_argument(
+        "--reach-frac",
+        type=float,
+        default=0.0,
+        help="share of samples drawn from windows where a hand rises 0.3 m or more within a second after the "
+        "rollout, or falls as far to under 0.6 m, that wrist's highest or lowest point there a goal (reach_starts): the intention then says "
+        "what the hand is about to do",
+    )
+    p.add_argument(
         "--drift-pose-frac",
         type=float,
         default=0.0,
@@ -541,6 +549,48 @@ def onset_starts(
     return np.flatnonzero((pelvis_travel(ds, starts, ends, horizon) >= go_m) & (speed < still_mps))
 
 
+def reach_starts(
+    ds, starts: np.ndarray, ends: np.ndarray, steps: int, horizon: int = 30, move_m: float = 0.3, low_m: float = 0.6
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Windows where a hand reaches during the rollout: a wrist's height at a frame of the `horizon` frames after
+    the rollout's `steps` lies `move_m` or more above its height at the start, or as far below it and under
+    `low_m`. Returns the indices into
+    `starts`, each one's wrist slot (4 left, 5 right: `F.CONTROLLABLE_JOINTS`) and the row of its highest or
+    lowest point there, the goal. With goals seconds past the rollout, the data never shows the hand moving
+    because of one: a raised hand is a pose the rollout already starts in."""
+    z = ds.positions[:, 20:22, 2].cpu().numpy()  # [rows, (left, right wrist)]
+    lo = np.minimum(starts + steps, ends - 1)
+    hi = np.minimum(lo + horizon, ends)
+    window = np.minimum(lo[:, None] + np.arange(horizon)[None], (hi - 1)[:, None])  # [N, horizon] rows
+    zw = z[window]  # [N, horizon, 2]
+    rise, fall = zw.max(1) - z[starts], z[starts] - zw.min(1)  # [N, 2]
+    # A hand that comes down to the hip is the end of a reach, not one: a fall counts where it reaches low.
+    fall = np.where(zw.min(1) < low_m, fall, 0.0)
+    gain = np.maximum(rise, fall)
+    slot = gain.argmax(-1)
+    pick = np.flatnonzero((hi > lo) & (gain[np.arange(len(starts)), slot] >= move_m))
+    slot = slot[pick]
+    up = rise[pick, slot] >= fall[pick, slot]
+    col = zw[pick, :, slot]
+    at = np.where(up, col.argmax(-1), col.argmin(-1))
+    return pick, 4 + slot, window[pick, at]
+
+
+def reach_goals(ds, goals: torch.Tensor, goal_mask: torch.Tensor, chosen: np.ndarray, slot: np.ndarray, row: np.ndarray):
+    """The samples `chosen` (bool [B]) aim their reaching wrist (`slot`) at its point `row` (both [B], read where
+    chosen), on top of their other pseudo-goals."""
+    if not chosen.any():
+        return goals, goal_mask
+    goals, goal_mask = goals.clone(), goal_mask.clone()
+    b = torch.from_numpy(np.flatnonzero(chosen)).to(goals.device)
+    s = torch.from_numpy(slot[chosen]).to(goals.device)
+    r = torch.from_numpy(row[chosen]).to(ds.positions.device)
+    joints = torch.tensor(F.CONTROLLABLE_JOINTS, device=ds.positions.device)[s.to(ds.positions.device)]
+    goals[b, s] = ds.positions[r, joints].to(goals.device)
+    goal_mask[b, s] = 1.0
+    return goals, goal_mask
+
+
 def draw_share(idx: np.ndarray, frac: float, candidates: np.ndarray, rng: np.random.Generator):
     """`idx` with a `frac` share of its entries replaced by random `candidates`, and which were (none where
     `frac` is 0 or there are no candidates)."""
@@ -956,8 +1006,9 @@ def drift_losses(
     # With --progress-arrive, pace is asked until the pelvis is on a pelvis goal (the success radius), slowing over
     # the last 0.3 m so that the walker arrives rather than overshoots, and it stands from there. Without it (the
     # committed model's recipe): pace beyond 1 m, stand within 0.3 m, and walkers stop 0.2-0.3 m short (D.2 reached
-    # 14 % of its pelvis goals). A wrist walker walks until its goal is within an arm's reach of the pelvis and
-    # stands once the hand is within 0.3 m: the posture's reach does the rest.
+    # 14 % of its pelvis goals). A wrist walker walks until its goal is within reach of the pelvis (--wrist-reach-m)
+    # and stands from there, or wherever its hand is within 0.3 m: the posture's reach does the rest (a walker left
+    # free within reach walked its pelvis onto the goal's spot and kept the hand down).
     arrive = getattr(args, "progress_arrive", False)
     wrist_goal = slot >= 4
     pace_until_m = torch.where(wrist_goal, getattr(args, "wrist_reach_m", 0.5), SUCCESS_RADIUS_M if arrive else 1.0)
@@ -967,7 +1018,7 @@ def drift_losses(
         dist = torch.linalg.vector_norm(to_goal, dim=-1)
         far = (pacers & (dist > pace_until_m)).float()
         asked = torch.clamp((dist - pace_until_m) / ARRIVAL_M, max=1.0) * pace if arrive else pace
-        standers = (~pool.walkers | (joint_dist <= stand_within_m)).float()
+        standers = (~pool.walkers | (joint_dist <= stand_within_m) | (wrist_goal & (dist <= pace_until_m))).float()
         previous_xy = root[:, :2]
         pose, root, pos, active = step(pose, root, active)
         if w_skate:
@@ -1263,6 +1314,11 @@ def train(args) -> dict:
     onset_idx = onset_starts(ds, starts, ends) if getattr(args, "onset_frac", 0.0) > 0 else np.zeros(0, dtype=np.int64)
     if len(onset_idx):
         print(f"onset starts: {len(onset_idx)} of {len(starts)}", flush=True)
+    reach_frac = getattr(args, "reach_frac", 0.0)
+    empty = np.zeros(0, dtype=np.int64)
+    reach_idx, reach_slot, reach_row = reach_starts(ds, starts, ends, args.steps) if reach_frac > 0 else (empty,) * 3
+    if len(reach_idx):
+        print(f"reach starts: {len(reach_idx)} of {len(starts)}", flush=True)
     t_start = ranks.now() - state["seconds"]
     warmup_until = ranks.now() + 60 * getattr(args, "encoder_warmup_minutes", 0.0)
     warming = False
@@ -1283,6 +1339,11 @@ def train(args) -> dict:
         idx, _ = draw_share(idx, getattr(args, "rest_start_frac", 0.0), rest_idx, rng)
         idx, _ = draw_share(idx, getattr(args, "onset_frac", 0.0), onset_idx, rng)
         idx, still = draw_share(idx, getattr(args, "still_frac", 0.0), still_idx, rng)
+        reaching = np.zeros(len(idx), dtype=bool)
+        if len(reach_idx):
+            reaching = rng.random(len(idx)) < reach_frac
+            k = rng.integers(0, len(reach_idx), size=len(idx))
+            idx, still = np.where(reaching, reach_idx[k], idx), still & ~reaching
         goal_cfg = {
             "near_frac": getattr(args, "near_goal_frac", 0.0),
             "horizon_frames": round(30 * getattr(args, "goal_horizon_s", 2.0)),
@@ -1292,6 +1353,8 @@ def train(args) -> dict:
         goals, goal_mask = sample_goals(ds, starts[idx], ends[idx], args.steps, rng, goal_cfg)
         if still.any():
             goal_mask[torch.from_numpy(still).to(goal_mask.device)] = 0.0
+        if reaching.any():
+            goals, goal_mask = reach_goals(ds, goals, goal_mask, reaching, reach_slot[k], reach_row[k])
         start = torch.from_numpy(starts[idx]).to(device)
         start, goals, goal_mask = start[share], goals[share], goal_mask[share]  # this rank's slice
         if warming != (ranks.now() < warmup_until):

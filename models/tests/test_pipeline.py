@@ -1020,6 +1020,15 @@ def test_the_stand_loss_charges_goal_free_and_arrived_rollouts_that_move(trained
     walkers.goals[:, 0, :2] = walkers.root[:, :2] + 100.0
     losses, _ = train.drift_losses(model, ds, walkers, args, gen(), bounds)
     assert float(losses["stand"]) == 0.0
+    # A wrist walker stands once its goal is within reach, even with the hand far from it (1 m above).
+    wrists = train.new_goals(train.replace(walkers, goal_frames_left=torch.zeros(4)), np.random.default_rng(0), 30.0, 1.0)
+    slot = wrists.goal_mask.argmax(-1)
+    wrists.goals[torch.arange(4), slot] = torch.cat([wrists.root[:, :2] + 0.2, wrists.pose[:, :1] + 1.0], -1)
+    losses, _ = train.drift_losses(model, ds, wrists, args, gen(), bounds)
+    assert losses["stand"] > 0
+    wrists.goals[torch.arange(4), slot, :2] += 2.0
+    losses, _ = train.drift_losses(model, ds, wrists, args, gen(), bounds)
+    assert float(losses["stand"]) == 0.0
     # A pass speed above any the decoder reaches leaves everyone free.
     loose = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "2", "--stand-mps", "1000", *SMALL])
     losses, _ = train.drift_losses(model, ds, idle, loose, gen(), bounds)
@@ -1046,6 +1055,31 @@ def test_drift_walkers_get_wrist_goals_in_the_single_joint_range(trained):
     plain = train.DriftPool.start(ds, torch.from_numpy(starts[:16]), 1.0, np.random.default_rng(0))
     none = train.new_goals(plain, np.random.default_rng(2), 120.0)
     assert bool((none.goal_mask[:, 0] == 1).all()), "without --drift-wrist-frac every goal is a pelvis goal"
+
+
+def test_reach_windows_find_a_hand_that_rises_or_falls_after_the_rollout():
+    from types import SimpleNamespace
+
+    positions = torch.zeros(300, 22, 3)
+    positions[:, 21, 2] = torch.clamp(0.8 + 0.07 * (torch.arange(300.0) - 50), 0.8, 1.5)  # right hand up at 50-60
+    positions[:, 20, 2] = torch.clamp(1.2 - 0.05 * (torch.arange(300.0) - 200), 0.5, 1.2)  # left hand low from 200
+    ds = SimpleNamespace(positions=positions)
+    starts = np.arange(0, 260)
+    ends = np.full(260, 300)
+    idx, slot, row = train.reach_starts(ds, starts, ends, steps=10, horizon=30)
+    ups, downs = idx[slot == 5], idx[slot == 4]
+    # The right hand: windows that start 0.3 m or more below its top and see it 10-40 frames on; its highest point.
+    assert len(ups) and ups.min() >= 50 - 40 and ups.max() <= 55 and bool((positions[row[slot == 5], 21, 2] >= 1.1).all())
+    # The left hand: windows that see it 0.3 m lower and under 0.6 m, its lowest point.
+    assert len(downs) and downs.min() > 150 and bool((positions[row[slot == 4], 20, 2] < positions[starts[downs], 20, 2] - 0.29).all())
+    assert not set(range(60, 150)) & set(idx.tolist()), "a still hand is no reach"
+    # Down to 0.7 m only, the same fall is the end of a gesture, not a low reach.
+    positions[:, 20, 2] = torch.clamp(positions[:, 20, 2], min=0.7)
+    assert not (train.reach_starts(ds, starts, ends, steps=10, horizon=30)[1] == 4).any()
+    goals, mask = train.reach_goals(ds, torch.zeros(3, 6, 3), torch.zeros(3, 6), np.array([True, False, True]),
+                                    np.array([5, 5, 4]), np.array([60, 0, 220]))  # fmt: skip
+    assert mask.tolist() == [[0, 0, 0, 0, 0, 1], [0] * 6, [0, 0, 0, 0, 1, 0]]
+    assert float(goals[0, 5, 2]) == float(positions[60, 21, 2]) and float(goals[2, 4, 2]) == float(positions[220, 20, 2])
 
 
 def test_drift_walkers_can_get_a_whole_pose_set_down_near_them(trained):
