@@ -60,8 +60,10 @@ recipe=(--data "$data" --out "$out" --resume --threads 1 --log-every 5 --keep-sn
   --w-contact 3000 --w-floor 2000 --w-skate 30000
   # Goals over the data's whole range; no goal means stand.
   --extreme-goal-frac 0.3 --still-frac 0.1 --stand-when-free --rest-start-frac 0.2
-  # Walks that set off from standing (the onset-and-stop copies: 18,160 windows), drawn for a fifth of the rows.
-  --onset-frac 0.2
+  # Walks that set off from standing (the onset-and-stop copies: 18,160 windows), drawn for a fifth of the rows, and
+  # hands that rise within a second after the rollout with their highest point a goal (38,267 windows): with goals
+  # seconds ahead, the data never shows a hand moving because of one.
+  --onset-frac 0.2 --reach-frac 0.15
   # The drift pool, from the end of the ramp on: goal-free and goal-carrying runs of about 10 s, a share under RGF
   # at the page's alpha, kept on the floor (the lowest foot joint within 2 cm of it) and near the data's poses,
   # each step the plain decoder's (with intention guidance the root's step outran the legs and the walk glided).
@@ -74,7 +76,13 @@ recipe=(--data "$data" --out "$out" --resume --threads 1 --log-every 5 --keep-sn
   # restarts are clip starts, mostly standing. (With lives of 2 minutes from the start, the pool left the floor by
   # 35-50 cm and its losses undid the walk in minutes; with the stand loss alone, walkers stopped walking.)
   --drift-from 0.1 --drift-pool 256 --drift-steps 10 --drift-skip 10 --drift-life-s 10 --drift-perturb-m 0.15 --drift-rest-frac 0.4
-  --drift-goal-frac 0.5 --drift-wrist-frac 0.5 --drift-rgf "$rgf" --drift-rgf-frac 0.3 --drift-rgf-alpha 0.1
+  # A quarter of the walkers' goals is a whole pose (a training row's six controllable joints, 0-2 m away); a wrist
+  # walker comes within 0.3 m before the posture reaches. A quarter of the pool lives about 2 minutes (with lives of
+  # seconds only, the plain step floated off the floor after a minute of the 10-minute run), and a rollout whose
+  # feet are 0.3 m off the floor restarts.
+  --drift-goal-frac 0.5 --drift-wrist-frac 0.5 --drift-pose-frac 0.25 --wrist-reach-m 0.3
+  --drift-long-frac 0.25 --drift-long-life-s 120 --drift-lost-m 0.3
+  --drift-rgf "$rgf" --drift-rgf-frac 0.3 --drift-rgf-alpha 0.1
   --w-ground 500 --drift-foot-max-m 0.02 --w-nearest 600 --nearest-velocity-s 0.2 --nearest-quantile 0.9
   --w-stand 1 --w-progress 2 --progress-mps 1.0 --progress-arrive --w-reach 2 --w-walking 300)
 
