@@ -104,13 +104,13 @@ def parse_args(argv=None):
         help="share of the drift pool that lives --drift-long-life-s instead: with lives of seconds no rollout sees "
         "the states of a minute-long run, where an unguided body drifts off the floor",
     )
+    p.add_argument("--drift-long-life-s", type=float, default=120.0, help="mean life of the long-lived share, seconds")
     p.add_argument(
-        "--reach-frac",
+        "--drift-lost-m",
         type=float,
         default=0.0,
-        help="share of samples drawn from windows where a hand rises 0.3 m or more within a second after the "
-        "rollout, or falls as far to under 0.6 m, that wrist's highest or lowest point there a goal (reach_starts): the intention then says "
-        "what the hand is about to do",
+        help="a drift rollout whose lowest foot joint is farther than this from the floor (m) restarts from data: its "
+        "ground loss would drown the rest (0: never)",
     )
     p.add_argument(
         "--drift-pose-frac",
@@ -119,14 +119,6 @@ def parse_args(argv=None):
         help="share of the drift walkers' goals that are a whole pose: the six controllable joints of a training "
         "row, set down with the pelvis 0-2 m away facing a random way (in-betweening and the multi-joint protocol "
         "ask for these); the walker goes onto the pelvis goal and the reach loss charges the other five joints",
-    )
-    p.add_argument("--drift-long-life-s", type=float, default=120.0, help="mean life of the long-lived share, seconds")
-    p.add_argument(
-        "--drift-lost-m",
-        type=float,
-        default=0.0,
-        help="a drift rollout whose lowest foot joint is farther than this from the floor (m) restarts from data: its "
-        "ground loss would drown the rest (0: never)",
     )
     p.add_argument(
         "--drift-perturb-m",
@@ -379,6 +371,14 @@ def parse_args(argv=None):
         "3 s), with the usual pseudo-goals: the data holds few of them, so a far goal from standing gets a creep",
     )
     p.add_argument(
+        "--reach-frac",
+        type=float,
+        default=0.0,
+        help="share of samples drawn from windows where a hand rises 0.3 m or more within a second after the "
+        "rollout, or falls as far to under 0.6 m, that wrist's highest or lowest point there a goal (reach_starts): "
+        "the intention then says what the hand is about to do",
+    )
+    p.add_argument(
         "--still-frac",
         type=float,
         default=0.0,
@@ -554,10 +554,9 @@ def reach_starts(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Windows where a hand reaches during the rollout: a wrist's height at a frame of the `horizon` frames after
     the rollout's `steps` lies `move_m` or more above its height at the start, or as far below it and under
-    `low_m`. Returns the indices into
-    `starts`, each one's wrist slot (4 left, 5 right: `F.CONTROLLABLE_JOINTS`) and the row of its highest or
-    lowest point there, the goal. With goals seconds past the rollout, the data never shows the hand moving
-    because of one: a raised hand is a pose the rollout already starts in."""
+    `low_m`. Returns the indices into `starts`, each one's wrist slot (4 left, 5 right: `F.CONTROLLABLE_JOINTS`)
+    and the row of its highest or lowest point there, the goal. With goals seconds past the rollout, the data
+    never shows the hand moving because of one: a raised hand is a pose the rollout already starts in."""
     z = ds.positions[:, 20:22, 2].cpu().numpy()  # [rows, (left, right wrist)]
     lo = np.minimum(starts + steps, ends - 1)
     hi = np.minimum(lo + horizon, ends)
@@ -576,7 +575,9 @@ def reach_starts(
     return pick, 4 + slot, window[pick, at]
 
 
-def reach_goals(ds, goals: torch.Tensor, goal_mask: torch.Tensor, chosen: np.ndarray, slot: np.ndarray, row: np.ndarray):
+def reach_goals(
+    ds, goals: torch.Tensor, goal_mask: torch.Tensor, chosen: np.ndarray, slot: np.ndarray, row: np.ndarray
+) -> tuple[torch.Tensor, torch.Tensor]:
     """The samples `chosen` (bool [B]) aim their reaching wrist (`slot`) at its point `row` (both [B], read where
     chosen), on top of their other pseudo-goals."""
     if not chosen.any():
@@ -918,11 +919,12 @@ def drift_losses(
     `ground_weighted` with the per-share weights of --w-ground / --w-ground-free, `ground_free` over the
     rollouts without feedback),
     `floor` (`under_floor`), `progress` (goal-carrying rollouts farther than 1 m from a pelvis goal, with
-    --progress-arrive 0.1 m tapering over the last 0.3 m, or 0.5 m from a wrist goal: pelvis speed toward it short
-    of `--progress-mps`), `stand` (the goal-free rollouts and the walkers whose goal joint is within 0.3 m of its
-    goal, a pelvis 0.1 m with --progress-arrive: pelvis speed beyond `--stand-mps`), `reach` (with --w-reach:
-    walkers within 1 m of a wrist goal or 0.3 m of a whole pose's pelvis goal, the goal joints' distance to them
-    beyond 0.1 m, squared, the pelvis aside, through the posture with the root held), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the nearest
+    --progress-arrive 0.1 m tapering over the last 0.3 m, or --wrist-reach-m from a wrist goal: pelvis speed toward
+    it short of `--progress-mps`), `stand` (the goal-free rollouts, the walkers whose goal joint is within 0.3 m of
+    its goal, a pelvis 0.1 m with --progress-arrive, and wrist walkers within reach: pelvis speed beyond
+    `--stand-mps`), `reach` (with --w-reach: walkers within 1 m of a wrist goal or 0.3 m of a whole pose's pelvis
+    goal, the goal joints' distance to them beyond 0.1 m, squared, the pelvis aside, through the posture with the
+    root held), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the nearest
     component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), `nearest` (with --w-nearest:
     `nearest_rms` to `bank` above `bounds["nearest_m"]`, squared, m²), `skate` (with --w-skate: `lowest_foot_slide`),
     `planted` (with --w-planted: `planted_slide`), `walking` (with --w-walking: walkers more than
