@@ -1015,6 +1015,8 @@ def drift_losses(
     wrist_goal = slot >= 4
     pace_until_m = torch.where(wrist_goal, getattr(args, "wrist_reach_m", 0.5), SUCCESS_RADIUS_M if arrive else 1.0)
     stand_within_m = torch.where(wrist_goal, 0.3, SUCCESS_RADIUS_M if arrive else 0.3)
+    # The reach loss's joints: each walker's goal joints but the pelvis (slot 0).
+    charged = pool.goal_mask * (torch.arange(len(F.CONTROLLABLE_JOINTS), device=pose.device) > 0)
     for _ in range(args.drift_steps):
         to_goal = goal_xy - root[:, :2].detach()
         dist = torch.linalg.vector_norm(to_goal, dim=-1)
@@ -1058,7 +1060,6 @@ def drift_losses(
             # floor, which no posture changes. A wrist goal is charged within 1 m, a whole pose on its pelvis goal.
             posture = F.world_positions(pose, root.detach())[:, F.CONTROLLABLE_JOINTS]
             miss = torch.relu(torch.linalg.vector_norm(posture - pool.goals, dim=-1) - SUCCESS_RADIUS_M) ** 2
-            charged = pool.goal_mask * (torch.arange(len(F.CONTROLLABLE_JOINTS), device=pose.device) > 0)
             per_walker = (miss * charged).sum(-1) / charged.sum(-1).clamp_min(1.0)
             within = pool.walkers & torch.where(wrist_goal, dist <= 1.0, dist <= ARRIVAL_M) & (charged.sum(-1) > 0)
             reach = reach + (per_walker * within).sum() / within.float().sum().clamp_min(1.0)
