@@ -84,7 +84,10 @@ recipe=(--data "$data" --out "$out" --resume --threads 1 --log-every 5 --keep-sn
   --drift-long-frac 0.25 --drift-long-life-s 120 --drift-lost-m 0.3
   --drift-rgf "$rgf" --drift-rgf-frac 0.3 --drift-rgf-alpha 0.1
   --w-ground 500 --drift-foot-max-m 0.02 --w-nearest 600 --nearest-velocity-s 0.2 --nearest-quantile 0.9
-  --w-stand 1 --w-progress 2 --progress-mps 1.0 --progress-arrive --w-reach 6 --w-walking 300)
+  --w-stand 1 --w-progress 2 --progress-mps 1.0 --progress-arrive --w-reach 6 --w-walking 300
+  # A walker whose goal lies more than 30 degrees off its heading turns toward it at up to 1.5 rad/s: the pace loss
+  # gives one facing away no gradient toward turning round, and it stood (pelvis goals behind were not reached).
+  --w-turn 1 --turn-rps 1.5)
 
 if [ "$procs" -gt 1 ]; then
   .venv/bin/torchrun --standalone --nproc-per-node "$procs" -m comet_train.train "${recipe[@]}" "$@"

@@ -272,6 +272,16 @@ def parse_args(argv=None):
     )
     p.add_argument("--progress-mps", type=float, default=0.6, help="pace the progress loss asks for, m/s")
     p.add_argument(
+        "--w-turn",
+        type=float,
+        default=0.0,
+        help="weight of the turn loss on the drift pool's walkers that pay the progress loss ((rad/s)²): with the "
+        "goal more than 30° off their heading, their turn rate toward it short of --turn-rps (all of it from 90° "
+        "off; beyond 150° either way counts). The progress loss alone gives a walker facing away no gradient "
+        "toward turning round, and it stood",
+    )
+    p.add_argument("--turn-rps", type=float, default=1.5, help="turn rate the turn loss asks for, rad/s")
+    p.add_argument(
         "--progress-arrive",
         action="store_true",
         help="the progress loss walks a pelvis walker onto its goal: pace until 0.1 m (the success radius), "
@@ -908,6 +918,18 @@ def new_goals(
     return replace(pool, goals=goals, goal_mask=mask, goal_frames_left=left, rgf_active=active)
 
 
+def turn_shortfall(yaw0: torch.Tensor, yaw1: torch.Tensor, to_goal: torch.Tensor, rps: float, fps: float = 30.0):
+    """The turn loss per row ((rad/s)²): with the goal direction `to_goal` [B,2] more than 30° off the heading
+    `yaw0`, the turn rate from `yaw0` to `yaw1` toward it short of `rps`, asked in full from 90° off. Beyond 150°
+    a turn either way counts: there the two ways round are near equal, and a sign that flips with noise would
+    hold the walker still."""
+    off = F.wrap_angle(torch.atan2(to_goal[:, 1], to_goal[:, 0]) - yaw0).detach()
+    rate = fps * F.wrap_angle(yaw1 - yaw0)
+    toward = torch.where(off.abs() > math.radians(150), rate.abs(), rate * torch.sign(off))
+    asked = rps * torch.clamp((off.abs() - math.radians(30)) / math.radians(60), 0.0, 1.0)
+    return torch.relu(asked - toward) ** 2
+
+
 def drift_losses(
     model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedback | None = None, bank=None, walking_bank=None
 ):
@@ -927,7 +949,8 @@ def drift_losses(
     root held), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the nearest
     component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), `nearest` (with --w-nearest:
     `nearest_rms` to `bank` above `bounds["nearest_m"]`, squared, m²), `skate` (with --w-skate: `lowest_foot_slide`),
-    `planted` (with --w-planted: `planted_slide`), `walking` (with --w-walking: walkers more than
+    `planted` (with --w-planted: `planted_slide`), `turn` (with --w-turn: `turn_shortfall` of the progress loss's
+    walkers), `walking` (with --w-walking: walkers more than
     --walking-from-m beyond where their pace ends, `walking_rms` of their last `WALKING_LAGS` frames, the skipped
     ones included, to `walking_bank` above `bounds["walking_m"]`, squared, m²), and the detached new pool.
     These states are the model's own after seconds of free running, where the bare decoder drifts off the floor (models/README.md); the ground and
@@ -964,7 +987,8 @@ def drift_losses(
             for _ in range(skip):
                 pose, root, pos, active = step(pose, root, active)
                 history.append(pos)
-    ground = floor = progress = stand = manifold = nearest = skate = 0.0
+    ground = floor = progress = stand = manifold = nearest = skate = turn = 0.0
+    w_turn, turn_rps = getattr(args, "w_turn", 0.0), getattr(args, "turn_rps", 1.5)
     stand_mps = getattr(args, "stand_mps", 0.1)
     w_skate = getattr(args, "w_skate", 0.0)
     w_planted = getattr(args, "w_planted", 0.0)
@@ -1023,7 +1047,7 @@ def drift_losses(
         far = (pacers & (dist > pace_until_m)).float()
         asked = torch.clamp((dist - pace_until_m) / ARRIVAL_M, max=1.0) * pace if arrive else pace
         standers = (~pool.walkers | (joint_dist <= stand_within_m) | (wrist_goal & (dist <= pace_until_m))).float()
-        previous_xy = root[:, :2]
+        previous_xy, previous_yaw = root[:, :2], root[:, 2]
         pose, root, pos, active = step(pose, root, active)
         if w_skate:
             skate = skate + lowest_foot_slide(prev_pos, pos)
@@ -1065,6 +1089,8 @@ def drift_losses(
             reach = reach + (per_walker * within).sum() / within.float().sum().clamp_min(1.0)
         speed = 30.0 * ((root[:, :2] - previous_xy) * to_goal).sum(-1) / dist.clamp_min(1e-6)
         progress = progress + (torch.relu(asked - speed) ** 2 * far).sum() / far.sum().clamp_min(1.0)
+        if w_turn:
+            turn = turn + turn_shortfall(previous_yaw, root[:, 2], to_goal, turn_rps).mul(far).sum() / far.sum().clamp_min(1.0)
         ground_speed = 30.0 * torch.linalg.vector_norm(root[:, :2] - previous_xy, dim=-1)
         stand = stand + (torch.relu(ground_speed - stand_mps) ** 2 * standers).sum() / standers.sum().clamp_min(1.0)
     left = pool.goal_frames_left - skip - args.drift_steps
@@ -1089,6 +1115,8 @@ def drift_losses(
         losses["planted"] = planted / n
     if w_reach:
         losses["reach"] = reach / n
+    if w_turn:
+        losses["turn"] = turn / n
     moved = replace(pool, pose=pose.detach(), root=root.detach(), goal_frames_left=left, rgf_active=active.detach())
     return losses, moved
 
@@ -1395,6 +1423,9 @@ def train(args) -> dict:
                 losses["loss"] = losses["loss"] + args.w_progress * drift["progress"]
             if getattr(args, "w_stand", 0.0):
                 losses["loss"] = losses["loss"] + args.w_stand * drift["stand"]
+            if getattr(args, "w_turn", 0.0):
+                losses["turn"] = drift["turn"]
+                losses["loss"] = losses["loss"] + args.w_turn * drift["turn"]
             if getattr(args, "w_reach", 0.0):
                 losses["reach"] = drift["reach"]
                 losses["loss"] = losses["loss"] + args.w_reach * drift["reach"]
@@ -1450,6 +1481,7 @@ def train(args) -> dict:
                 + (f"drift_floor_cm {100 * math.sqrt(line['drift_floor']):.2f} " if "drift_floor" in line else "")
                 + (f"progress_mps {math.sqrt(line['progress']):.2f} " if "progress" in line else "")
                 + (f"stand_mps {math.sqrt(line['stand']):.2f} " if "stand" in line else "")
+                + (f"turn_rps {math.sqrt(line['turn']):.2f} " if "turn" in line else "")
                 + (f"reach_cm {100 * math.sqrt(line['reach']):.2f} " if "reach" in line else "")
                 + (f"manifold {line['manifold']:.3f} " if "manifold" in line else "")
                 + (f"nearest_cm {100 * math.sqrt(line['nearest']):.2f} " if "nearest" in line else "")

@@ -1186,6 +1186,47 @@ def test_the_progress_loss_walks_a_walker_onto_its_goal_or_within_reach(trained)
     assert at(0.0, 0.8, plain) == 0.0 and at(1.0, 0.8, plain) > 0.0
 
 
+def test_the_turn_loss_asks_a_walker_facing_away_to_turn_toward_its_goal(trained):
+    from comet_train.data import Dataset
+
+    still = torch.zeros(5)
+    # Headings 0; goals ahead, 20° left, 90° left, 120° right and straight behind.
+    angles = torch.tensor([0.0, 20.0, 90.0, -120.0, 180.0]) * math.pi / 180
+    to_goal = torch.stack([torch.cos(angles), torch.sin(angles)], -1)
+    asked = train.turn_shortfall(still, still, to_goal, 1.5)
+    assert asked[:2].tolist() == [0.0, 0.0]
+    assert asked[2:].tolist() == pytest.approx([2.25, 2.25, 2.25])
+    # Turning left 1.5 rad/s pays nothing toward the left goals and behind, and more toward the right one.
+    left = train.turn_shortfall(still, still + 0.05, to_goal, 1.5)
+    assert left[2].item() == pytest.approx(0.0, abs=1e-9) and left[4].item() == pytest.approx(0.0, abs=1e-9)
+    assert left[3].item() == pytest.approx(9.0)
+    # Behind, either way round counts.
+    assert train.turn_shortfall(still, still - 0.05, to_goal, 1.5)[4].item() == pytest.approx(0.0, abs=1e-9)
+    # In the pool, a walker with its goal behind pays, one with it ahead does not, and the loss has a gradient.
+    data, ckpt, _ = trained
+    ds = Dataset(data)
+    model = _eval_model(ckpt)
+    starts, _ = ds.starts("train", 4)
+    bounds = {"foot": (0.0, 0.2), "pelvis": (0.5, 1.2)}
+    args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "1", "--w-turn", "1", *SMALL])
+    pool = train.new_goals(
+        train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 1.0, np.random.default_rng(0)),
+        np.random.default_rng(0),
+        30.0,
+    )
+
+    def turn(heading_offset):
+        yaw = pool.root[:, 2] + heading_offset
+        goals = pool.goals.clone()
+        goals[:, 0, 0] = pool.root[:, 0] + 3.0 * torch.cos(yaw)
+        goals[:, 0, 1] = pool.root[:, 1] + 3.0 * torch.sin(yaw)
+        return train.drift_losses(model, ds, dataclasses.replace(pool, goals=goals), args, torch.Generator().manual_seed(0), bounds)[0]["turn"]
+
+    behind = turn(math.pi)
+    assert behind.requires_grad and float(behind.detach()) > 1.0
+    assert float(turn(0.0).detach()) == 0.0
+
+
 def test_the_walking_loss_tells_a_step_from_a_glide_and_charges_far_walkers_only(trained, tmp_path):
     from comet_train.data import Dataset
 
