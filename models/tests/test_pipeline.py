@@ -1220,7 +1220,8 @@ def test_the_turn_loss_asks_a_walker_facing_away_to_turn_toward_its_goal(trained
         goals = pool.goals.clone()
         goals[:, 0, 0] = pool.root[:, 0] + 3.0 * torch.cos(yaw)
         goals[:, 0, 1] = pool.root[:, 1] + 3.0 * torch.sin(yaw)
-        return train.drift_losses(model, ds, dataclasses.replace(pool, goals=goals), args, torch.Generator().manual_seed(0), bounds)[0]["turn"]
+        turned = dataclasses.replace(pool, goals=goals)
+        return train.drift_losses(model, ds, turned, args, torch.Generator().manual_seed(0), bounds)[0]["turn"]
 
     behind = turn(math.pi)
     assert behind.requires_grad and float(behind.detach()) > 1.0
@@ -1337,3 +1338,31 @@ def test_equal_loss_interpolates_the_minutes_each_run_took_to_reach_the_others_f
     assert result["minutes_fast_to_slow_final"] == pytest.approx(3.2)
     assert result["minutes_slow_to_fast_final"] is None
     assert "2.50x" in lines[0] and "did not reach" in lines[1]
+
+
+def test_the_goal_probe_places_goals_around_each_start_and_scores_them(trained, capsys):
+    from comet_train import probe
+    from comet_train.data import Dataset
+    from comet_train.export import load_model
+
+    data, ckpt, _ = trained
+    ds = Dataset(data)
+    model, _ = load_model(ckpt / "last.pt")
+    rows = probe.clip_starts(ds, "test", "walk", 4)
+    with pytest.raises(ValueError, match="category"):
+        probe.clip_starts(ds, "test", "swim", 4)
+    result = probe.probe(model, ds, rows, distances_m=(0.0, 30.0), directions_deg=(0, 90), wrist_ahead_m=(30.0,), frames=3)
+    assert result["starts"] == len(rows) == 1
+    cells = {(r["distance_m"], r["direction_deg"]): r for r in result["pelvis"]}
+    # A goal on the pelvis is reached at once; one 30 m away cannot be in 3 frames, and lies about 30 m off.
+    assert cells[(0.0, 0)]["reached"] == 1.0 and cells[(0.0, 0)]["closest_m"] < 1e-4
+    assert cells[(30.0, 90)]["reached"] == 0.0 and 29.0 < cells[(30.0, 90)]["closest_m"] < 31.0
+    assert result["right_wrist"][0]["reached"] == 0.0
+    # Directions are from the heading, left positive: the goal 30 m at 90 degrees lies to the start's left.
+    pose, root, goals, _ = probe._goal_rows(ds, rows, [(0.0, 30.0, None)], probe.PELVIS_SLOT)
+    heading_left = torch.stack([-torch.sin(root[:, 2]), torch.cos(root[:, 2])], -1)
+    assert float(((goals[:, 0, :2] - root[:, :2]) * heading_left).sum(-1)) == pytest.approx(30.0, abs=1e-3)
+    assert "pelvis goal reached" in probe.table(result)
+    probe.main(["--data", str(data), "--category", "walk", "--frames", "2", "--json", str(ckpt / "last.pt")])
+    out = capsys.readouterr().out.splitlines()
+    assert "1 starts of 'walk'" in out[0] and json.loads(out[-1])["frames"] == 2
