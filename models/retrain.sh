@@ -87,7 +87,10 @@ recipe=(--data "$data" --out "$out" --resume --threads 1 --log-every 5 --keep-sn
   --w-stand 1 --w-progress 2 --progress-mps 1.0 --progress-arrive --w-reach 6 --w-walking 300
   # A walker whose goal lies more than 30 degrees off its heading turns toward it at up to 1.5 rad/s: the pace loss
   # gives one facing away no gradient toward turning round, and it stood (pelvis goals behind were not reached).
-  --w-turn 1 --turn-rps 1.5)
+  --w-turn 1 --turn-rps 1.5
+  # A walker far from its goal carries its hands at the data's walking heights (under 1.21 m, their 99th
+  # percentile): from a raise-hands start it held them up and stood, however far its goal.
+  --w-walking-hands 4)
 
 if [ "$procs" -gt 1 ]; then
   .venv/bin/torchrun --standalone --nproc-per-node "$procs" -m comet_train.train "${recipe[@]}" "$@"

@@ -282,6 +282,15 @@ def parse_args(argv=None):
     )
     p.add_argument("--turn-rps", type=float, default=1.5, help="turn rate the turn loss asks for, rad/s")
     p.add_argument(
+        "--w-walking-hands",
+        type=float,
+        default=0.0,
+        help="weight of the walking-hands loss (m²): the walkers --w-walking charges (far from their goals) pay their "
+        "wrists' height above the data's walks (the 99th percentile of the wrists' height in the walking windows), "
+        "squared. A walker whose hands had risen (a raise-hands clip's start) held them up and stood: no walk of "
+        "the data has them there, and the pace it is asked for comes only after they are down",
+    )
+    p.add_argument(
         "--progress-arrive",
         action="store_true",
         help="the progress loss walks a pelvis walker onto its goal: pace until 0.1 m (the success radius), "
@@ -741,6 +750,7 @@ def nearest_bank(
 WALKING_JOINTS = [0, 7, 8, 10, 11, 20, 21]
 """What `walking_features` follows: the pelvis, ankles, toes and wrists."""
 WALKING_LAGS = (0, 2, 4, 6, 8, 10)
+WRIST_JOINTS = [20, 21]
 """`walking_features`' frames, back from the current one: a third of a second, about half a step."""
 
 
@@ -778,6 +788,15 @@ def data_walking_features(ds, rows: np.ndarray) -> torch.Tensor:
     r = torch.from_numpy(rows).to(ds.positions.device)
     history = [ds.positions[r - lag] for lag in range(max(WALKING_LAGS), -1, -1)]
     return walking_features(history, ds.roots[r])
+
+
+def walking_wrist_height(ds, mps=(0.8, 1.6), quantile: float = 0.99) -> float:
+    """The `quantile` of both wrists' height (m) over the training split's walking windows (`walking_windows`)."""
+    rows = walking_windows(ds, "train", mps)
+    if len(rows) == 0:
+        raise ValueError(f"--w-walking-hands: no training window ends with the pelvis at {mps[0]}-{mps[1]} m/s")
+    z = ds.positions[torch.from_numpy(rows)][:, WRIST_JOINTS, 2]
+    return float(torch.quantile(z.flatten().double()[:1_000_000], quantile))
 
 
 def walking_bank(ds, rng: np.random.Generator, windows: int, quantile: float, mps=(0.8, 1.6), queries: int = 5_000):
@@ -950,7 +969,8 @@ def drift_losses(
     component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), `nearest` (with --w-nearest:
     `nearest_rms` to `bank` above `bounds["nearest_m"]`, squared, m²), `skate` (with --w-skate: `lowest_foot_slide`),
     `planted` (with --w-planted: `planted_slide`), `turn` (with --w-turn: `turn_shortfall` of the progress loss's
-    walkers), `walking` (with --w-walking: walkers more than
+    walkers), `walking_hands` (with --w-walking-hands: the walkers --w-walking charges, their wrists' height above
+    `bounds["walking_wrist_m"]`, squared, summed over both), `walking` (with --w-walking: walkers more than
     --walking-from-m beyond where their pace ends, `walking_rms` of their last `WALKING_LAGS` frames, the skipped
     ones included, to `walking_bank` above `bounds["walking_m"]`, squared, m²), and the detached new pool.
     These states are the model's own after seconds of free running, where the bare decoder drifts off the floor (models/README.md); the ground and
@@ -987,7 +1007,10 @@ def drift_losses(
             for _ in range(skip):
                 pose, root, pos, active = step(pose, root, active)
                 history.append(pos)
-    ground = floor = progress = stand = manifold = nearest = skate = turn = 0.0
+    ground = floor = progress = stand = manifold = nearest = skate = turn = hands = 0.0
+    w_hands = getattr(args, "w_walking_hands", 0.0)
+    if w_hands and bounds.get("walking_wrist_m") is None:
+        raise ValueError("--w-walking-hands needs the data's walking wrist height (walking_wrist_height)")
     w_turn, turn_rps = getattr(args, "w_turn", 0.0), getattr(args, "turn_rps", 1.5)
     stand_mps = getattr(args, "stand_mps", 0.1)
     w_skate = getattr(args, "w_skate", 0.0)
@@ -1070,6 +1093,10 @@ def drift_losses(
             d = nearest_rms(pose, bank, getattr(args, "nearest_velocity_s", 0.0))
             nearest = nearest + torch.relu(d - bounds["nearest_m"]).pow(2).mean()
         history = history[-max(WALKING_LAGS) :] + [pos]
+        if w_hands:
+            goers = (pacers & (dist > pace_until_m + walking_from_m)).float()
+            raised = torch.relu(pos[:, WRIST_JOINTS, 2] - bounds["walking_wrist_m"]).pow(2).sum(-1)
+            hands = hands + (raised * goers).sum() / goers.sum().clamp_min(1.0)
         if w_walking and len(history) > max(WALKING_LAGS):
             # Only the far walkers pay, so only their windows are searched (a third of the pool or less).
             goers = torch.nonzero(pacers & (dist > pace_until_m + walking_from_m)).squeeze(1)
@@ -1117,6 +1144,8 @@ def drift_losses(
         losses["reach"] = reach / n
     if w_turn:
         losses["turn"] = turn / n
+    if w_hands:
+        losses["walking_hands"] = hands / n
     moved = replace(pool, pose=pose.detach(), root=root.detach(), goal_frames_left=left, rgf_active=active.detach())
     return losses, moved
 
@@ -1332,6 +1361,8 @@ def train(args) -> dict:
             walk_bank, bounds["walking_m"] = walking_bank(
                 ds, np.random.default_rng(8), args.nearest_bank, args.nearest_quantile, tuple(args.walking_mps)
             )
+        if getattr(args, "w_walking_hands", 0.0):
+            bounds["walking_wrist_m"] = walking_wrist_height(ds, tuple(args.walking_mps))
         print(f"drift pool: {args.drift_pool} rollouts ({how}); ground bounds {json.dumps(bounds)}", flush=True)
 
     def saved_pool_state():
@@ -1426,6 +1457,9 @@ def train(args) -> dict:
             if getattr(args, "w_turn", 0.0):
                 losses["turn"] = drift["turn"]
                 losses["loss"] = losses["loss"] + args.w_turn * drift["turn"]
+            if getattr(args, "w_walking_hands", 0.0):
+                losses["walking_hands"] = drift["walking_hands"]
+                losses["loss"] = losses["loss"] + args.w_walking_hands * drift["walking_hands"]
             if getattr(args, "w_reach", 0.0):
                 losses["reach"] = drift["reach"]
                 losses["loss"] = losses["loss"] + args.w_reach * drift["reach"]
@@ -1486,6 +1520,7 @@ def train(args) -> dict:
                 + (f"manifold {line['manifold']:.3f} " if "manifold" in line else "")
                 + (f"nearest_cm {100 * math.sqrt(line['nearest']):.2f} " if "nearest" in line else "")
                 + (f"walking_cm {100 * math.sqrt(line['walking']):.2f} " if "walking" in line else "")
+                + (f"hands_cm {100 * math.sqrt(line['walking_hands']):.2f} " if "walking_hands" in line else "")
                 + f"transitions/s {n_log / max(dt, 1e-9):.0f}",
                 flush=True,
             )

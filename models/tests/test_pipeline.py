@@ -1228,6 +1228,41 @@ def test_the_turn_loss_asks_a_walker_facing_away_to_turn_toward_its_goal(trained
     assert float(turn(0.0).detach()) == 0.0
 
 
+def test_the_walking_hands_loss_charges_far_walkers_whose_wrists_are_above_the_data_walks(trained):
+    from comet_train.data import Dataset
+
+    data, ckpt, _ = trained
+    ds = Dataset(data)
+    z = ds.positions[torch.from_numpy(train.walking_windows(ds, "train", (0.0, 50.0)))][:, train.WRIST_JOINTS, 2]
+    assert train.walking_wrist_height(ds, (0.0, 50.0), 1.0) == pytest.approx(float(z.max()))
+    with pytest.raises(ValueError, match="walking-hands"):
+        train.walking_wrist_height(ds, (50.0, 60.0))
+    model = _eval_model(ckpt)
+    starts, _ = ds.starts("train", 4)
+    args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "2", "--w-walking-hands", "1",
+                             *SMALL])  # fmt: skip
+    pool = train.new_goals(
+        train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 1.0, np.random.default_rng(0)),
+        np.random.default_rng(0),
+        30.0,
+    )
+
+    def hands(goal_m, limit_m):
+        goals = pool.goals.clone()
+        goals[:, 0, :2] = pool.root[:, :2] + torch.tensor([goal_m, 0.0])
+        bounds = {"foot": (-10.0, 10.0), "pelvis": (-10.0, 10.0), "walking_wrist_m": limit_m}
+        p = dataclasses.replace(pool, goals=goals)
+        return train.drift_losses(model, ds, p, args, torch.Generator().manual_seed(0), bounds)[0]["walking_hands"]
+
+    # With every wrist above the limit, a walker 50 m from its goal pays, one 0.5 m from it does not; nor does one
+    # whose wrists are under it.
+    far = hands(50.0, -10.0)
+    assert far.requires_grad and float(far.detach()) > 0.0
+    assert float(hands(0.5, -10.0).detach()) == 0.0 and float(hands(50.0, 10.0).detach()) == 0.0
+    with pytest.raises(ValueError, match="walking-hands"):
+        train.drift_losses(model, ds, pool, args, torch.Generator().manual_seed(0), {"foot": (0, 1), "pelvis": (0, 1)})
+
+
 def test_the_walking_loss_tells_a_step_from_a_glide_and_charges_far_walkers_only(trained, tmp_path):
     from comet_train.data import Dataset
 
