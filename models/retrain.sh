@@ -85,9 +85,10 @@ recipe=(--data "$data" --out "$out" --resume --threads 1 --log-every 5 --keep-sn
   --drift-rgf "$rgf" --drift-rgf-frac 0.3 --drift-rgf-alpha 0.1
   --w-ground 500 --drift-foot-max-m 0.02 --w-nearest 600 --nearest-velocity-s 0.2 --nearest-quantile 0.9
   --w-stand 1 --w-progress 2 --progress-mps 1.0 --progress-arrive --w-reach 6 --w-walking 300
-  # A walker whose goal lies more than 30 degrees off its heading turns toward it at up to 1.5 rad/s: the pace loss
-  # gives one facing away no gradient toward turning round, and it stood (pelvis goals behind were not reached).
-  --w-turn 1 --turn-rps 1.5
+  # A walker whose goal lies more than 30 degrees off its heading, and 0.5 m or more beyond where its pace ends,
+  # turns toward it at up to 1.5 rad/s: the pace loss gives one facing away no gradient toward turning round, and
+  # it stood (pelvis goals behind were not reached).
+  --w-turn 1 --turn-rps 1.5 --turn-from-m 0.5
   # A walker far from its goal carries its hands at the data's walking heights (under 1.21 m, their 99th
   # percentile): from a raise-hands start it held them up and stood, however far its goal.
   --w-walking-hands 4)

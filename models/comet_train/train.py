@@ -282,6 +282,13 @@ def parse_args(argv=None):
     )
     p.add_argument("--turn-rps", type=float, default=1.5, help="turn rate the turn loss asks for, rad/s")
     p.add_argument(
+        "--turn-from-m",
+        type=float,
+        default=0.5,
+        help="the turn loss charges walkers this far (m) or more beyond where their pace ends: nearer, a goal is "
+        "a step away, and a whole pose's facing is its own",
+    )
+    p.add_argument(
         "--w-walking-hands",
         type=float,
         default=0.0,
@@ -969,7 +976,7 @@ def drift_losses(
     component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), `nearest` (with --w-nearest:
     `nearest_rms` to `bank` above `bounds["nearest_m"]`, squared, m²), `skate` (with --w-skate: `lowest_foot_slide`),
     `planted` (with --w-planted: `planted_slide`), `turn` (with --w-turn: `turn_shortfall` of the progress loss's
-    walkers), `walking_hands` (with --w-walking-hands: the walkers --w-walking charges, their wrists' height above
+    walkers --turn-from-m or more beyond where their pace ends), `walking_hands` (with --w-walking-hands: the walkers --w-walking charges, their wrists' height above
     `bounds["walking_wrist_m"]`, squared, summed over both), `walking` (with --w-walking: walkers more than
     --walking-from-m beyond where their pace ends, `walking_rms` of their last `WALKING_LAGS` frames, the skipped
     ones included, to `walking_bank` above `bounds["walking_m"]`, squared, m²), and the detached new pool.
@@ -1012,6 +1019,7 @@ def drift_losses(
     if w_hands and bounds.get("walking_wrist_m") is None:
         raise ValueError("--w-walking-hands needs the data's walking wrist height (walking_wrist_height)")
     w_turn, turn_rps = getattr(args, "w_turn", 0.0), getattr(args, "turn_rps", 1.5)
+    turn_from_m = getattr(args, "turn_from_m", 0.5)
     stand_mps = getattr(args, "stand_mps", 0.1)
     w_skate = getattr(args, "w_skate", 0.0)
     w_planted = getattr(args, "w_planted", 0.0)
@@ -1117,7 +1125,9 @@ def drift_losses(
         speed = 30.0 * ((root[:, :2] - previous_xy) * to_goal).sum(-1) / dist.clamp_min(1e-6)
         progress = progress + (torch.relu(asked - speed) ** 2 * far).sum() / far.sum().clamp_min(1.0)
         if w_turn:
-            turn = turn + turn_shortfall(previous_yaw, root[:, 2], to_goal, turn_rps).mul(far).sum() / far.sum().clamp_min(1.0)
+            turners = (pacers & (dist > pace_until_m + turn_from_m)).float()
+            shortfall = turn_shortfall(previous_yaw, root[:, 2], to_goal, turn_rps)
+            turn = turn + (shortfall * turners).sum() / turners.sum().clamp_min(1.0)
         ground_speed = 30.0 * torch.linalg.vector_norm(root[:, :2] - previous_xy, dim=-1)
         stand = stand + (torch.relu(ground_speed - stand_mps) ** 2 * standers).sum() / standers.sum().clamp_min(1.0)
     left = pool.goal_frames_left - skip - args.drift_steps

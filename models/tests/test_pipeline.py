@@ -1215,17 +1215,19 @@ def test_the_turn_loss_asks_a_walker_facing_away_to_turn_toward_its_goal(trained
         30.0,
     )
 
-    def turn(heading_offset):
+    def turn(heading_offset, metres=3.0):
         yaw = pool.root[:, 2] + heading_offset
         goals = pool.goals.clone()
-        goals[:, 0, 0] = pool.root[:, 0] + 3.0 * torch.cos(yaw)
-        goals[:, 0, 1] = pool.root[:, 1] + 3.0 * torch.sin(yaw)
+        goals[:, 0, 0] = pool.root[:, 0] + metres * torch.cos(yaw)
+        goals[:, 0, 1] = pool.root[:, 1] + metres * torch.sin(yaw)
         turned = dataclasses.replace(pool, goals=goals)
         return train.drift_losses(model, ds, turned, args, torch.Generator().manual_seed(0), bounds)[0]["turn"]
 
     behind = turn(math.pi)
     assert behind.requires_grad and float(behind.detach()) > 1.0
     assert float(turn(0.0).detach()) == 0.0
+    # A goal behind but a step away (within --turn-from-m beyond where the pace ends) is not charged.
+    assert float(turn(math.pi, 0.4).detach()) == 0.0
 
 
 def test_the_walking_hands_loss_charges_far_walkers_whose_wrists_are_above_the_data_walks(trained):
