@@ -80,7 +80,9 @@ recipe=(--data "$data" --out "$out" --resume --threads 1 --log-every 5 --keep-sn
   # walker comes within 0.3 m before the posture reaches. A quarter of the pool lives about 2 minutes (with lives of
   # seconds only, the plain step floated off the floor after a minute of the 10-minute run), and a rollout whose
   # feet are 0.3 m off the floor restarts.
-  --drift-goal-frac 0.5 --drift-wrist-frac 0.5 --drift-pose-frac 0.25 --wrist-reach-m 0.3
+  # Half the whole poses are a reach's top or bottom (--reach-frac's goal frames): most training rows hold the hands
+  # down, and from the page's start (its clip waves the right hand) a left-hand-up keyframe raised the right hand.
+  --drift-goal-frac 0.5 --drift-wrist-frac 0.5 --drift-pose-frac 0.25 --drift-pose-reach-frac 0.5 --wrist-reach-m 0.3
   --drift-long-frac 0.25 --drift-long-life-s 120 --drift-lost-m 0.3
   --drift-rgf "$rgf" --drift-rgf-frac 0.3 --drift-rgf-alpha 0.1
   --w-ground 500 --drift-foot-max-m 0.02 --w-nearest 600 --nearest-velocity-s 0.2 --nearest-quantile 0.9

@@ -121,6 +121,14 @@ def parse_args(argv=None):
         "ask for these); the walker goes onto the pelvis goal and the reach loss charges the other five joints",
     )
     p.add_argument(
+        "--drift-pose-reach-frac",
+        type=float,
+        default=0.0,
+        help="share of the whole-pose goals taken from the reach windows' goal frames (a hand at the top or bottom "
+        "of a reach, see --reach-frac) instead of any training row, most of which hold the hands down; from the "
+        "page's start, whose clip waves the right hand, a left-hand-up keyframe raised the right hand",
+    )
+    p.add_argument(
         "--drift-perturb-m",
         type=float,
         default=0.0,
@@ -1189,12 +1197,15 @@ def refresh_pool(
     long_life_frames: float = 0.0,
     lost_m: float = 0.0,
     pose_frac: float = 0.0,
+    pose_rows: np.ndarray | None = None,
+    pose_rows_frac: float = 0.0,
 ) -> DriftPool:
     """Restarts each pool rollout from a random training row with probability steps / life_frames (the first
     `long_frac` of the rows: steps / long_life_frames), and any that went non-finite or whose lowest foot joint
     lies more than `lost_m` off the floor, moved up or down by up to `perturb_m`; a share `rest_frac` of the
     restarts begins at one of `rest_starts` instead. A restarted walker gets a new goal, as does one whose goal ran
-    out; with `pose_frac`, a share of the new goals is the six controllable joints of a random training row."""
+    out; with `pose_frac`, a share of the new goals is the six controllable joints of a random training row (with
+    `pose_rows_frac`, of one of `pose_rows` instead)."""
     pose, root, left = pool.pose, pool.root, pool.goal_frames_left
     n_rows = pose.shape[0]
     life = np.full(n_rows, max(life_frames, 1.0))
@@ -1219,7 +1230,11 @@ def refresh_pool(
             pool = replace(pool, rgf_active=pool.rgf_active | restart)
 
     def draw_poses(n: int) -> torch.Tensor:
-        rows = torch.from_numpy(starts[rng.integers(0, len(starts), size=n)]).to(pose.device)
+        picked = starts[rng.integers(0, len(starts), size=n)]
+        if pose_rows is not None and len(pose_rows) and pose_rows_frac > 0:
+            chosen = rng.random(n) < pose_rows_frac
+            picked = np.where(chosen, pose_rows[rng.integers(0, len(pose_rows), size=n)], picked)
+        rows = torch.from_numpy(picked).to(pose.device)
         local = ds.poses[rows, F.POSE_POSITIONS : F.POSE_VELOCITIES].reshape(n, F.JOINT_COUNT, 3)
         return local[:, F.CONTROLLABLE_JOINTS]
 
@@ -1388,7 +1403,8 @@ def train(args) -> dict:
         print(f"onset starts: {len(onset_idx)} of {len(starts)}", flush=True)
     reach_frac = getattr(args, "reach_frac", 0.0)
     empty = np.zeros(0, dtype=np.int64)
-    reach_idx, reach_slot, reach_row = reach_starts(ds, starts, ends, args.steps) if reach_frac > 0 else (empty,) * 3
+    wants_reach = reach_frac > 0 or getattr(args, "drift_pose_reach_frac", 0.0) > 0
+    reach_idx, reach_slot, reach_row = reach_starts(ds, starts, ends, args.steps) if wants_reach else (empty,) * 3
     if len(reach_idx):
         print(f"reach starts: {len(reach_idx)} of {len(starts)}", flush=True)
     t_start = ranks.now() - state["seconds"]
@@ -1452,6 +1468,8 @@ def train(args) -> dict:
                 30 * getattr(args, "drift_long_life_s", 120.0),
                 getattr(args, "drift_lost_m", 0.0),
                 getattr(args, "drift_pose_frac", 0.0),
+                reach_row,
+                getattr(args, "drift_pose_reach_frac", 0.0),
             )
             drift, pool = drift_losses(model, ds, pool, args, gen, bounds, feedback, bank, walk_bank)
             losses["ground"], losses["drift_floor"], losses["progress"] = drift["ground"], drift["floor"], drift["progress"]

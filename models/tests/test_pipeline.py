@@ -1104,6 +1104,14 @@ def test_drift_walkers_can_get_a_whole_pose_set_down_near_them(trained):
         assert same.any(), "the heights are a training row's"
         spread = torch.cdist(g[None, :, :2], g[None, :, :2])
         assert torch.allclose(spread, torch.cdist(bank[same][:1, :, :2], bank[same][:1, :, :2]), atol=1e-4)
+    # With pose_rows_frac 1 every whole pose is one of pose_rows: here one row, so each has its heights.
+    row = starts[7]
+    drawn = train.DriftPool.start(ds, torch.from_numpy(starts[:64]), 1.0, np.random.default_rng(0))
+    drawn = train.refresh_pool(ds, drawn, starts, np.random.default_rng(4), 1e9, 1, pose_frac=1.0,
+                               pose_rows=np.array([row]), pose_rows_frac=1.0)  # fmt: skip
+    heights = ds.poses[row, F.POSE_POSITIONS : F.POSE_VELOCITIES].reshape(F.JOINT_COUNT, 3)[F.CONTROLLABLE_JOINTS, 2]
+    assert bool((drawn.goal_mask.sum(-1) == 6).all())
+    assert torch.allclose(drawn.goals[..., 2], heights.expand(64, -1), atol=1e-5)
     # Standing on a whole pose's pelvis goal with the hands far from theirs, the reach loss charges the walker.
     model = _eval_model(ckpt)
     args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "1", "--w-reach", "1", *SMALL])
