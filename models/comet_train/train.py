@@ -765,8 +765,9 @@ def nearest_bank(
 WALKING_JOINTS = [0, 7, 8, 10, 11, 20, 21]
 """What `walking_features` follows: the pelvis, ankles, toes and wrists."""
 WALKING_LAGS = (0, 2, 4, 6, 8, 10)
-WRIST_JOINTS = [20, 21]
 """`walking_features`' frames, back from the current one: a third of a second, about half a step."""
+WRIST_JOINTS = [20, 21]
+"""The left and right wrist (`F.JOINT_NAMES`), whose height --w-walking-hands charges."""
 
 
 def walking_features(history: list[torch.Tensor], root: torch.Tensor) -> torch.Tensor:
@@ -810,8 +811,8 @@ def walking_wrist_height(ds, mps=(0.8, 1.6), quantile: float = 0.99) -> float:
     rows = walking_windows(ds, "train", mps)
     if len(rows) == 0:
         raise ValueError(f"--w-walking-hands: no training window ends with the pelvis at {mps[0]}-{mps[1]} m/s")
-    z = ds.positions[torch.from_numpy(rows)][:, WRIST_JOINTS, 2]
-    return float(torch.quantile(z.flatten().double()[:1_000_000], quantile))
+    z = ds.positions[torch.from_numpy(rows)][:, WRIST_JOINTS, 2].flatten().double()
+    return float(np.quantile(z.cpu().numpy(), quantile))
 
 
 def walking_bank(ds, rng: np.random.Generator, windows: int, quantile: float, mps=(0.8, 1.6), queries: int = 5_000):
@@ -984,8 +985,9 @@ def drift_losses(
     component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), `nearest` (with --w-nearest:
     `nearest_rms` to `bank` above `bounds["nearest_m"]`, squared, m²), `skate` (with --w-skate: `lowest_foot_slide`),
     `planted` (with --w-planted: `planted_slide`), `turn` (with --w-turn: `turn_shortfall` of the progress loss's
-    walkers --turn-from-m or more beyond where their pace ends), `walking_hands` (with --w-walking-hands: the walkers --w-walking charges, their wrists' height above
-    `bounds["walking_wrist_m"]`, squared, summed over both), `walking` (with --w-walking: walkers more than
+    walkers --turn-from-m or more beyond where their pace ends), `walking_hands` (with --w-walking-hands: the
+    walkers --w-walking charges, their wrists' height above `bounds["walking_wrist_m"]`, squared, summed over
+    both), `walking` (with --w-walking: walkers more than
     --walking-from-m beyond where their pace ends, `walking_rms` of their last `WALKING_LAGS` frames, the skipped
     ones included, to `walking_bank` above `bounds["walking_m"]`, squared, m²), and the detached new pool.
     These states are the model's own after seconds of free running, where the bare decoder drifts off the floor (models/README.md); the ground and
