@@ -92,8 +92,9 @@ recipe=(--data "$data" --out "$out" --resume --threads 1 --log-every 5 --keep-sn
   # it stood (pelvis goals behind were not reached).
   --w-turn 1 --turn-rps 1.5 --turn-from-m 0.5
   # A walker far from its goal carries its hands at the data's walking heights (under 1.21 m, their 99th
-  # percentile): from a raise-hands start it held them up and stood, however far its goal.
-  --w-walking-hands 4)
+  # percentile): hands once up stayed up and the walker stood, however far its goal (from raise-hands starts, and
+  # in the 10-minute run without RGF after 30-100 s; at weight 4 still there).
+  --w-walking-hands 20)
 
 if [ "$procs" -gt 1 ]; then
   .venv/bin/torchrun --standalone --nproc-per-node "$procs" -m comet_train.train "${recipe[@]}" "$@"
