@@ -25,8 +25,8 @@ from . import features as F
 from .data import Dataset
 from .export import load_model
 from .rollout import rollout
+from .train import SUCCESS_RADIUS_M
 
-SUCCESS_RADIUS_M = 0.1
 PELVIS_SLOT, RIGHT_WRIST_SLOT = 0, 5  # CONTROLLABLE_JOINTS order
 
 

@@ -1111,13 +1111,14 @@ def drift_losses(
             d = nearest_rms(pose, bank, getattr(args, "nearest_velocity_s", 0.0))
             nearest = nearest + torch.relu(d - bounds["nearest_m"]).pow(2).mean()
         history = history[-max(WALKING_LAGS) :] + [pos]
+        # The far walkers: the walking and walking-hands losses charge them.
+        going = pacers & (dist > pace_until_m + walking_from_m)
         if w_hands:
-            goers = (pacers & (dist > pace_until_m + walking_from_m)).float()
             raised = torch.relu(pos[:, WRIST_JOINTS, 2] - bounds["walking_wrist_m"]).pow(2).sum(-1)
-            hands = hands + (raised * goers).sum() / goers.sum().clamp_min(1.0)
+            hands = hands + (raised * going).sum() / going.sum().clamp_min(1)
         if w_walking and len(history) > max(WALKING_LAGS):
             # Only the far walkers pay, so only their windows are searched (a third of the pool or less).
-            goers = torch.nonzero(pacers & (dist > pace_until_m + walking_from_m)).squeeze(1)
+            goers = torch.nonzero(going).squeeze(1)
             if len(goers):
                 windows = walking_features([h[goers] for h in history], root[goers])
                 walking = walking + torch.relu(walking_rms(windows, walking_bank) - bounds["walking_m"]).pow(2).mean()
