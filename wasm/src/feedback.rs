@@ -1,6 +1,7 @@
 //! Reference-Guided Feedback (supplementary C, Algorithm 1 lines 6–13): after each step, pull the RGF features
 //! toward the nearest GMM component mean, `f ← f + α(μ_k* − f)`, until the pelvis is within d_goal of the mean
-//! goal XY. A style GMM, or a fixed keyframe for in-betweening (α = 0.05, C.2), can be swapped in; a style
+//! goal XY. A style GMM, or a fixed keyframe for in-betweening (α = 0.05, C.2: it pulls to the last frame, goals
+//! near or not, "to ensure precise convergence to the final keyframe"), can be swapped in; a style
 //! adapted from the walk mixture leaves the legs to the walk's pull ([`Reference::Style`]).
 //! [`FeedbackConfig::hold_near_goals`] keeps the pull on within d_goal and while standing, so a captured style
 //! holds everywhere; off (the default) is Algorithm 1 as the paper's protocols run it.
@@ -205,7 +206,9 @@ impl Feedback {
         } else {
             self.rejected_frames += 1;
         }
-        if let Some(goal) = mean_goal_xy.filter(|_| !self.config.hold_near_goals) {
+        // A keyframe is the pose to end in, not a prior on the way there: it pulls to the last frame.
+        let keyframe = matches!(self.reference, Some(Reference::Keyframe(_)));
+        if let Some(goal) = mean_goal_xy.filter(|_| !self.config.hold_near_goals && !keyframe) {
             if state.root.pelvis_xy_in_world.distance(goal) < self.config.stop_distance_m {
                 self.active = false;
             }
@@ -351,6 +354,23 @@ mod tests {
         let mut s = state_at(0.0, 1.0);
         fb.apply(&mut s, None, 30.0);
         assert!((s.pose[0] - (1.0 - 0.05 * 0.5)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_keyframe_keeps_pulling_with_its_goals_near() {
+        // In-betweening on the spot: the keyframe's goals lie within d_goal from the first frame, where a mixture
+        // stops (Algorithm 1); the keyframe is where the motion has to end, so it pulls on.
+        let target = state_at(0.0, 0.5);
+        let key = Box::new(target.pose[..RGF_DIM].try_into().unwrap());
+        let config = FeedbackConfig { alpha: INBETWEEN_ALPHA, ..FeedbackConfig::default() };
+        let mut fb = Feedback::new(config, Some(Reference::Keyframe(key))).unwrap();
+        let mut s = state_at(0.0, 1.0);
+        for _ in 0..30 {
+            assert!(fb.apply(&mut s, Some(Vec2::new(0.1, 0.0)), 30.0).active);
+        }
+        assert!(fb.is_active());
+        let expected = 0.5 + 0.5 * (1.0 - INBETWEEN_ALPHA).powi(30);
+        assert!((s.pose[0] - expected).abs() < 1e-4, "{} against {expected}", s.pose[0]);
     }
 
     /// One component at `state`'s features.
