@@ -129,6 +129,14 @@ def parse_args(argv=None):
         "page's start, whose clip waves the right hand, a left-hand-up keyframe raised the right hand",
     )
     p.add_argument(
+        "--drift-reach-start-frac",
+        type=float,
+        default=0.0,
+        help="share of the drift pool's restarts from a reach (--reach-frac's windows: a hand about to rise, or at "
+        "its top): from the raise-hands clips' starts the plain step raised the hands and stood, whatever the "
+        "pelvis goal; restarted there, a walker pays the walking-hands loss until it lowers them and goes",
+    )
+    p.add_argument(
         "--drift-perturb-m",
         type=float,
         default=0.0,
@@ -1202,11 +1210,13 @@ def refresh_pool(
     pose_frac: float = 0.0,
     pose_rows: np.ndarray | None = None,
     pose_rows_frac: float = 0.0,
+    reach_starts: np.ndarray | None = None,
+    reach_frac: float = 0.0,
 ) -> DriftPool:
     """Restarts each pool rollout from a random training row with probability steps / life_frames (the first
     `long_frac` of the rows: steps / long_life_frames), and any that went non-finite or whose lowest foot joint
     lies more than `lost_m` off the floor, moved up or down by up to `perturb_m`; a share `rest_frac` of the
-    restarts begins at one of `rest_starts` instead. A restarted walker gets a new goal, as does one whose goal ran
+    restarts begins at one of `rest_starts` instead, and a share `reach_frac` at one of `reach_starts`. A restarted walker gets a new goal, as does one whose goal ran
     out; with `pose_frac`, a share of the new goals is the six controllable joints of a random training row (with
     `pose_rows_frac`, of one of `pose_rows` instead)."""
     pose, root, left = pool.pose, pool.root, pool.goal_frames_left
@@ -1224,6 +1234,9 @@ def refresh_pool(
         if rest_starts is not None and len(rest_starts) and rest_frac > 0:
             at_rest = rng.random(n) < rest_frac
             picked = np.where(at_rest, rest_starts[rng.integers(0, len(rest_starts), size=n)], picked)
+        if reach_starts is not None and len(reach_starts) and reach_frac > 0:
+            at_reach = rng.random(n) < reach_frac
+            picked = np.where(at_reach, reach_starts[rng.integers(0, len(reach_starts), size=n)], picked)
         rows = torch.from_numpy(picked).to(pose.device)
         pose, root, left = pose.clone(), root.clone(), left.clone()
         dz = torch.from_numpy(rng.uniform(-perturb_m, perturb_m, size=len(rows)).astype(np.float32)).to(pose.device)
@@ -1406,10 +1419,14 @@ def train(args) -> dict:
         print(f"onset starts: {len(onset_idx)} of {len(starts)}", flush=True)
     reach_frac = getattr(args, "reach_frac", 0.0)
     empty = np.zeros(0, dtype=np.int64)
-    wants_reach = reach_frac > 0 or getattr(args, "drift_pose_reach_frac", 0.0) > 0
+    wants_reach = reach_frac > 0 or any(
+        getattr(args, a, 0.0) > 0 for a in ("drift_pose_reach_frac", "drift_reach_start_frac")
+    )
     reach_idx, reach_slot, reach_row = reach_starts(ds, starts, ends, args.steps) if wants_reach else (empty,) * 3
     if len(reach_idx):
         print(f"reach starts: {len(reach_idx)} of {len(starts)}", flush=True)
+    # The pool's reach restarts: a hand about to rise (the window's start) or at its top or bottom (its goal frame).
+    pool_reach_rows = np.concatenate([starts[reach_idx], reach_row]) if len(reach_idx) else empty
     t_start = ranks.now() - state["seconds"]
     warmup_until = ranks.now() + 60 * getattr(args, "encoder_warmup_minutes", 0.0)
     warming = False
@@ -1473,6 +1490,8 @@ def train(args) -> dict:
                 getattr(args, "drift_pose_frac", 0.0),
                 reach_row,
                 getattr(args, "drift_pose_reach_frac", 0.0),
+                pool_reach_rows,
+                getattr(args, "drift_reach_start_frac", 0.0),
             )
             drift, pool = drift_losses(model, ds, pool, args, gen, bounds, feedback, bank, walk_bank)
             losses["ground"], losses["drift_floor"], losses["progress"] = drift["ground"], drift["floor"], drift["progress"]

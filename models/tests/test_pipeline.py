@@ -331,6 +331,28 @@ def test_drift_restarts_can_begin_at_clip_starts(trained):
         assert (rest_poses == pose).all(-1).any(), "every restart is a clip's first frame"
 
 
+def test_drift_restarts_can_begin_at_a_reach(trained, tmp_path):
+    from comet_train.data import Dataset
+
+    data, _, _ = trained
+    ds = Dataset(data)
+    starts, _ = ds.starts("train", 4)
+    reach = starts[5:9]
+    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:32] + 1), 0.0, np.random.default_rng(0))
+    fresh = train.refresh_pool(ds, pool, starts, np.random.default_rng(1), 1.0, 1, reach_starts=reach, reach_frac=1.0)
+    reach_poses = ds.poses[torch.from_numpy(reach)]
+    for pose in fresh.pose:
+        assert (reach_poses == pose).all(-1).any(), "every restart is one of the reach rows"
+    none = train.refresh_pool(ds, pool, starts, np.random.default_rng(1), 1.0, 1, reach_starts=reach, reach_frac=0.0)
+    assert not all((reach_poses == pose).all(-1).any() for pose in none.pose)
+    # The training loop hands the reach windows' rows to the pool.
+    args = train.parse_args(
+        ["--data", str(data), "--out", str(tmp_path / "reach"), "--max-iters", "2", "--drift-pool", "8",
+         "--drift-steps", "2", "--drift-goal-frac", "0.5", "--drift-reach-start-frac", "1.0", *SMALL]
+    )
+    assert train.train(args)["iter"] == 2
+
+
 def test_a_height_shift_moves_every_joint_and_keeps_velocities(trained):
     from comet_train import features as F
     from comet_train.data import Dataset
