@@ -562,7 +562,7 @@ pub fn body_goals(user: &GoalSet, pose: &Pose) -> GoalSet {
     let pelvis = p[J::Pelvis.index()];
     if user.is_empty() {
         return GoalSet::default()
-            .with_goal(J::Pelvis, Goal { position_in_world: pelvis.truncate().extend(0.0), deadline_frame: None });
+            .with_goal(J::Pelvis, Goal { position_in_world: pelvis, deadline_frame: None });
     }
     let mut goals = *user;
     if goals.goals[0].is_some() {

@@ -684,6 +684,9 @@ pub fn generate(
     let mut frames: Vec<[Vec3; JOINT_COUNT]> = Vec::new();
     let seed_of = |scenario: u64, trial: usize| settings.seed.wrapping_mul(1_000_003) ^ (scenario << 32) ^ trial as u64;
 
+    // Pelvis goals at the standing pelvis height, as the page's clicks and the long run set them.
+    let pelvis_height_m = start.standing.pelvis_in_world().z;
+
     // Goal-driven walk: pelvis goals `walk_goal_distance_m` away in random directions, as a user clicks them.
     let mut walk = Samples::default();
     for trial in 0..settings.trials {
@@ -699,7 +702,7 @@ pub fn generate(
             if goal_age >= frames_of(8.0) || here.distance(goal_xy) < ARRIVED_M {
                 let angle = rng.uniform_f32() * std::f32::consts::TAU;
                 goal_xy = here + Vec2::from_angle(angle) * settings.walk_goal_distance_m;
-                engine.set_goals(goal(J::Pelvis, goal_xy.extend(0.0)));
+                engine.set_goals(goal(J::Pelvis, goal_xy.extend(pelvis_height_m)));
                 goal_age = 0;
             }
             goal_age += 1;
@@ -725,7 +728,7 @@ pub fn generate(
     for trial in 0..settings.trials {
         engine.reset(&start.standing, seed_of(3, trial));
         let target = pelvis_xy(&start.standing.positions_in_world) + Vec2::new(settings.arrival_distance_m, 0.0);
-        engine.set_goals(goal(J::Pelvis, target.extend(0.0)));
+        engine.set_goals(goal(J::Pelvis, target.extend(pelvis_height_m)));
         let mut arrived = false;
         for _ in 0..frames_of(10.0) {
             if pelvis_xy(&engine.step()).distance(target) < ARRIVED_M {

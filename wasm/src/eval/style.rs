@@ -50,9 +50,9 @@ pub struct Settings {
     /// Seeds per style (the same seeds for every style and for the baseline).
     pub seeds: usize,
     pub seed: u64,
-    /// The feedback with a style (the page's: α = 0.1, held near goals).
+    /// The feedback with a style (the page's: its α, held near goals).
     pub style_feedback: FeedbackConfig,
-    /// The feedback of the baseline walk (the page's walking reference: α = 0.1, Algorithm 1's d_goal rule).
+    /// The feedback of the baseline walk (the page's walking reference at its α, Algorithm 1's d_goal rule).
     pub walk_feedback: FeedbackConfig,
     pub fit: StyleOptions,
     /// The style's offsets on the shown pose ([`Restyle`]) beside the feedback's pull.
@@ -266,12 +266,14 @@ fn walks(engine: &mut Engine, start: &PoseState, settings: &Settings) -> Vec<[Ve
         let mut goal_xy = Vec2::ZERO;
         let mut age = usize::MAX;
         let mut here = start.positions_in_world[J::Pelvis.index()].truncate();
+        // Pelvis goals at the standing pelvis height, as the page's clicks set them.
+        let height_m = start.pelvis_in_world().z;
         for _ in 0..frames {
             if age >= renew || here.distance(goal_xy) < ARRIVED_M {
                 let angle = rng.uniform_f32() * std::f32::consts::TAU;
                 goal_xy = here + Vec2::from_angle(angle) * settings.goal_distance_m;
                 goals = GoalSet::default()
-                    .with_goal(J::Pelvis, Goal { position_in_world: goal_xy.extend(0.0), deadline_frame: None });
+                    .with_goal(J::Pelvis, Goal { position_in_world: goal_xy.extend(height_m), deadline_frame: None });
                 engine.set_goals(goals);
                 age = 0;
             }
