@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Training speed at equal validation loss between two variants of the one recipe (models/retrain.sh), from
+# Training speed at equal validation loss between two variants of the one recipe (models/train-default.sh), from
 # scratch, side by side on one core each so that both see the same machine at the same time: how long each took
 # to reach the other's final validation δ MSE (the same validation subset and protocol for both), and at how
 # many transitions per second.
@@ -27,10 +27,10 @@ if [ -e "$out/a" ] || [ -e "$out/b" ]; then
 fi
 mkdir -p "$out"
 printf '%s\n' "A: ${a[*]:-(the recipe)}" "B: ${b[*]:-(the recipe)}" > "$out/variants.txt"
-# One process of one thread each; their compact states go beside the runs, not into models/retrain/.
-COMET_PROCS=1 COMET_RETRAIN_STATE="$out/a-state" "$root/models/retrain.sh" "$data" "$out/a" "$minutes" \
+# One process of one thread each; their compact states go beside the runs, not into models/train-state/.
+COMET_PROCS=1 COMET_TRAIN_STATE="$out/a-state" "$root/models/train-default.sh" "$data" "$out/a" "$minutes" \
   --threads 1 "${a[@]}" > "$out/a.log" 2>&1 &
-COMET_PROCS=1 COMET_RETRAIN_STATE="$out/b-state" "$root/models/retrain.sh" "$data" "$out/b" "$minutes" \
+COMET_PROCS=1 COMET_TRAIN_STATE="$out/b-state" "$root/models/train-default.sh" "$data" "$out/b" "$minutes" \
   --threads 1 "${b[@]}" > "$out/b.log" 2>&1 &
 wait
 

@@ -1,13 +1,15 @@
 """Trainer throughput on this machine: transitions per second of whole training iterations (rollout, drift pool,
-backward, Adam), run through `comet_train.train` itself on a real dataset, for the committed recipe's stages.
+backward, Adam), run through `comet_train.train` itself on a real dataset, for the recipe of
+`models/train-default.sh`.
 
     models/.venv/bin/python bench/train-iteration.py --data DATA [--recipe rollout|pool] [--iters 6] [--threads 1] [--batch 512]
     models/.venv/bin/torchrun --nproc-per-node 2 bench/train-iteration.py --data DATA --out DIR [...]  # 2 processes
 
-`rollout` is a stage without the drift pool (batch 512, 20-step free-running rollouts, 75 % prior z, contact and
-floor losses); `pool` is the last stage of `models/train-default.sh` (the same rollouts plus a 256-rollout pool that
-moves 170 frames without gradients and 10 with them, a third under RGF, the nearest-frame loss). The first
-iteration (warm-up) is left out; the last line printed is one JSON object.
+`rollout` is the recipe's rollouts past its ramp, all free running (30 steps, 75 % prior z, the contact, floor
+and skate losses, rest, onset, still and reach starts); `pool` adds the recipe's drift pool from the first
+iteration (256 rollouts that move 10 frames without gradients and 10 with them, 30 % under RGF, with the ground,
+nearest-frame, walking, walking-hands, progress, stand, turn and reach losses). The first iteration (warm-up) is
+left out; the last line printed is one JSON object.
 """
 
 import argparse
@@ -28,12 +30,25 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "models"))
 from comet_train import train as trainer  # noqa: E402
 
-ROLLOUT = ["--batch", "512", "--steps", "20", "--tf-until", "0", "--ramp-until", "0", "--prior-z-frac", "0.75",
-           "--w-floor", "2000", "--rest-start-frac", "0.2", "--w-contact", "1000"]  # fmt: skip
-POOL = ["--drift-pool", "256", "--drift-steps", "10", "--drift-skip", "170", "--drift-life-s", "600",
-        "--drift-perturb-m", "0.15", "--drift-goal-frac", "0.5", "--drift-guidance", "7", "0.5", "--w-ground", "60",
-        "--drift-rgf", str(ROOT / "models" / "rgf-walk-gmm.json"), "--drift-rgf-frac", "0.3", "--w-progress", "2",
-        "--progress-mps", "0.6", "--progress-rgf-only", "--w-nearest", "100"]  # fmt: skip
+# models/train-default.sh's recipe, less what this script sets itself (data, output, threads, batch, logging,
+# length) and its schedules: free running from the first iteration, the drift pool too.
+ROLLOUT = ["--steps", "30", "--tf-until", "0", "--ramp-until", "0", "--prior-z-frac", "0.75",
+           "--w-contact", "3000", "--w-floor", "2000", "--w-skate", "30000",
+           "--extreme-goal-frac", "0.3", "--still-frac", "0.1", "--stand-when-free", "--rest-start-frac", "0.2",
+           "--onset-frac", "0.2", "--reach-frac", "0.15"]  # fmt: skip
+POOL = ["--drift-from", "0", "--drift-pool", "256", "--drift-steps", "10", "--drift-skip", "10", "--drift-life-s", "10",
+        "--drift-perturb-m", "0.15", "--drift-rest-frac", "0.4",
+        "--drift-goal-frac", "0.5", "--drift-wrist-frac", "0.5", "--drift-pose-frac", "0.25",
+        "--drift-pose-reach-frac", "0.5", "--wrist-reach-m", "0.3",
+        "--drift-long-frac", "0.25", "--drift-long-life-s", "120", "--drift-lost-m", "0.3",
+        "--drift-rgf", str(ROOT / "models" / "rgf-walk-gmm.json"), "--drift-rgf-frac", "0.3",
+        "--drift-rgf-alpha", "0.1",
+        "--w-ground", "500", "--drift-foot-max-m", "0.02", "--w-nearest", "600", "--nearest-velocity-s", "0.2",
+        "--nearest-quantile", "0.9",
+        "--w-stand", "1", "--w-progress", "2", "--progress-mps", "1.0", "--progress-arrive", "--w-reach", "6",
+        "--w-walking", "300",
+        "--w-turn", "1", "--turn-rps", "1.5", "--turn-from-m", "0.5",
+        "--w-walking-hands", "20"]  # fmt: skip
 
 
 def main():

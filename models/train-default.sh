@@ -1,66 +1,153 @@
 #!/usr/bin/env bash
-# Trains the default model in the eleven stages the committed one went through (models/README.md, "Training"):
-# each stage resumes from OUT/last.pt (stage 11: OUT/stage11/last.pt) with new rollout settings. Budgets are in
-# training minutes (the checkpoint's clock, cumulative); on a GPU pass --device cuda and the budgets are far more
-# than needed.
-# Usage: models/train-default.sh DATA OUT [extra train arguments, e.g. --device cuda]
+# Trains the default model from scratch with its one recipe (models/README.md, "The recipe"), in chunks that
+# survive a new machine.
+#
+# Phase 1 (0-480 training minutes): the recipe below, its schedules (teacher forcing, the ramp, the learning rate's
+# decay from 4e-4) on the clock of a 480-minute plan, so that chunks of any length make the same run. Its saves from
+# 445 to 480 minutes are averaged (stochastic weight averaging) into CKPT/phase1.pt, where phase 2 starts.
+# Phase 2 (480-540, in CKPT/phase2): the same recipe with half the drift pool's restarts at a reach
+# (--drift-reach-start-frac 0.5), the learning rate back at 2e-4 and decaying to 2e-5 at 540. Its saves from
+# 510 to 540 minutes are averaged into CKPT/final.pt: the checkpoint to export (models/README.md, "Rebuilding
+# the model").
+#
+# Each call continues the run (CKPT/last.pt or CKPT/phase2/last.pt) or, on a machine without it, rebuilds it from
+# the compact state (the decoder as a model file, comet.json, the encoder in float16, the validation log; Adam
+# starts afresh and the drift pool from data), trains CHUNK more training minutes, and writes the compact state
+# back. An averaging window's saves must lie on one machine: a chunk that ends a phase covers its window.
+#
+# DATA is a `comet prep --onset-stop` folder: its walks also set off from standing and stop (the data's walks start
+# and end in motion).
+#
+# Usage: models/train-default.sh DATA CKPT [CHUNK_MINUTES] [extra train arguments, e.g. --device cuda]
+# Environment: COMET_PROCS (default 2: data-parallel processes of one thread each, the faster way on two cores),
+# COMET_TRAIN_STATE (default models/train-state: the compact state read where CKPT is new, and written after each
+# chunk).
 set -euo pipefail
 if [ $# -lt 2 ]; then
-  echo "usage: $0 DATA OUT [train arguments...]" >&2
+  echo "usage: $0 DATA CKPT [CHUNK_MINUTES] [train arguments...]" >&2
   exit 2
 fi
 data=$(realpath "$1") out=$(realpath -m "$2")
 shift 2
+chunk=110
+if [ $# -gt 0 ] && [[ "$1" =~ ^[0-9]+([.][0-9]+)?$ ]]; then chunk=$1; shift; fi
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 cd "$here"
 py=.venv/bin/python
 export PYTHONPATH=.
-train() { "$py" -m comet_train.train --data "$data" --out "$out" --threads 1 --lr 4e-4 --log-every 5 "$@"; }
-# 1. 10-step rollouts: teacher forcing, a ramp, then free running.
-train --epochs 15 --max-minutes 55 --steps 10 "$@"
-# 2-3. 20-step free-running rollouts.
-train --resume --epochs 60 --max-minutes 79 --steps 20 --tf-until 0 --ramp-until 0 "$@"
-# 4. Half the samples decode with z ~ N(0, I), as at run time, so the intention must steer.
-train --resume --epochs 60 --max-minutes 87 --steps 20 --tf-until 0 --ramp-until 0 --prior-z-frac 0.5 "$@"
-# 5. 30-step rollouts, three quarters with the prior z; the learning rate decays over the last 20 %.
-train --resume --epochs 80 --max-minutes 175 --steps 30 --tf-until 0 --ramp-until 0 --prior-z-frac 0.75 "$@"
-# 6. Drift pool: 256 goal-free free-running rollouts kept across iterations (started up to 15 cm above or below
-#    their data height) get the ground loss, so the decoder learns to come back to the floor. The committed run
-#    resumed stage 6 from stage 5's checkpoint at 166.6 minutes (stage 5 stopped there).
-train --resume --epochs 80 --max-minutes 227 --steps 20 --tf-until 0 --ramp-until 0 --prior-z-frac 0.75 --lr 1e-4 \
-  --decay-from 0.9 --drift-pool 256 --drift-steps 10 --drift-life-s 10 --drift-perturb-m 0.15 --w-ground 20 "$@"
-# 7-9. Drift pool 2: rollouts also start at clips' first frames, every foot joint pays for going under the
-#    floor, the pool lives 2 minutes (20 frames a step without gradients, 10 with) and half of it walks to pelvis
-#    goals with the runtime's guidance. Stage 7 was planned to 288 minutes and stopped at 259.7; stage 8 runs half
-#    the pool with RGF (the committed reference, models/rgf-walk-gmm.json) and asks walkers for pace, stopped at
-#    287.5; stage 9 asks only the RGF share for pace and weighs the ground loss higher.
+state=${COMET_TRAIN_STATE:-$here/train-state}
 rgf="$here/rgf-walk-gmm.json"
+phase1_end=480 phase2_end=540
+procs=${COMET_PROCS:-2}
+
+if ! "$py" -c "import json,sys; sys.exit(json.load(open(sys.argv[1])).get('onset_stop_clips', 0) == 0)" "$data/manifest.json" 2>/dev/null; then
+  echo "$0: $data holds no onset-and-stop walks: prepare it with 'comet prep --onset-stop'" >&2
+  exit 2
+fi
 [ -f "$rgf" ] || { echo "$0: $rgf is missing (fit it: python -m comet_train.gmm, models/README.md)" >&2; exit 1; }
-pool2=(--steps 20 --tf-until 0 --ramp-until 0 --prior-z-frac 0.75 --lr 5e-5 --w-floor 2000 --rest-start-frac 0.2
-  --drift-pool 256 --drift-steps 10 --drift-skip 20 --drift-life-s 120 --drift-perturb-m 0.15 --drift-goal-frac 0.5
-  --drift-guidance 7 0.5)
-train --resume --epochs 80 --max-minutes 288 --stop-minutes 259.7 --decay-from 0.85 "${pool2[@]}" --w-ground 40 "$@"
-train --resume --epochs 80 --max-minutes 305 --stop-minutes 287.5 --decay-from 0.95 "${pool2[@]}" --w-ground 40 \
-  --drift-rgf "$rgf" --drift-rgf-frac 0.5 --w-progress 2 --progress-mps 0.6 "$@"
-train --resume --epochs 80 --max-minutes 313 --decay-from 0.95 "${pool2[@]}" --w-ground 60 \
-  --drift-rgf "$rgf" --drift-rgf-frac 0.5 --w-progress 2 --progress-mps 0.6 --progress-rgf-only "$@"
-# 10. The nearest-frame loss on the pool (every joint's distance to the closest of 60,000 training frames), with
-#     snapshots kept; the shipped weights are the mean of the snapshots from 354 to 382 training minutes (the
-#     committed run, on two threads, was stopped at 392): CKPT/stage10.pt, which stage 11 starts from.
-train --resume --epochs 80 --max-minutes 430 --stop-minutes 392 --decay-from 0.9 "${pool2[@]}" --w-ground 60 \
-  --drift-rgf "$rgf" --drift-rgf-frac 0.5 --w-progress 2 --progress-mps 0.6 --progress-rgf-only --w-nearest 30 --threads 2 \
-  --keep-snapshots "$@"
-"$py" -m comet_train.average --run "$out" --from-minutes 354 --to-minutes 382 --out "$out/stage10.pt" --data "$data"
-# 11. From the stage-10 model file (comet_train.from_onnx: the decoder as exported, a fresh encoder trained alone
-#     for the first 10 minutes): a pool that lives 10 minutes of motion and moves 6 s of it an iteration
-#     (--drift-skip 170), the nearest-frame loss at 100 and 30 % of the pool under RGF. The shipped weights are the
-#     mean of the snapshots from 439 to 456 training minutes (the committed run was stopped at 463.8):
-#     CKPT/stage11.pt, the checkpoint to export.
-"$py" -m comet_train.export --checkpoint "$out/stage10.pt" --data "$data" --out "$out/stage10/comet.onnx"
-[ -f "$out/stage11/last.pt" ] || "$py" -m comet_train.from_onnx --onnx "$out/stage10/comet.onnx" --out "$out/stage11"
-# (An argument given twice counts once, the later: this --out replaces the helper's.)
-train --out "$out/stage11" --resume --threads 2 --lr 5e-5 --epochs 200 --max-minutes 492 --stop-minutes 463.8 \
-  --decay-from 0.99 "${pool2[@]}" --w-ground 60 \
-  --drift-skip 170 --drift-life-s 600 --drift-rgf "$rgf" --drift-rgf-frac 0.3 --w-progress 2 --progress-mps 0.6 \
-  --progress-rgf-only --w-nearest 100 --keep-snapshots --encoder-warmup-minutes 10 "$@"
-"$py" -m comet_train.average --run "$out/stage11" --from-minutes 439 --to-minutes 456 --out "$out/stage11.pt" --data "$data"
+minutes_of() { "$py" -c "import torch,sys; print(torch.load(sys.argv[1], map_location='cpu', weights_only=False)['state']['seconds'] / 60)" "$1"; }
+state_minutes() { "$py" -c "import json,sys; print((json.load(open(sys.argv[1])).get('training') or {}).get('minutes') or 0)" "$state/comet.json"; }
+before() { "$py" -c "import sys; sys.exit(not float(sys.argv[1]) < float(sys.argv[2]))" "$1" "$2"; }
+# Writes the compact state of a checkpoint.
+keep_state() {
+  mkdir -p "$state"
+  "$py" -m comet_train.export --checkpoint "$1" --data "$data" --out "$state/comet.onnx"
+  "$py" -m comet_train.encoder_file --checkpoint "$1" --out "$state/encoder.pt"
+  cp "$2/log.jsonl" "$state/log.jsonl"
+  echo "compact state in $state"
+}
+
+recipe=(--data "$data" --resume --threads 1 --log-every 5 --keep-snapshots --epochs 1000
+  --batch 512 --steps 30
+  # Scheduled sampling: teacher forcing, a ramp, then a fifth of the steps stay teacher-forced. The rollouts grow
+  # from 10 steps to 30 over the ramp: teacher-forced steps are one-step samples, and shorter windows make three
+  # times the updates for the same work (bench/recipe-to-loss.sh).
+  --tf-until 0.01 --ramp-until 0.1 --p-ar-final 0.8 --steps-from 10
+  --prior-z-frac 0.75
+  # What the data asks of every rollout: planted feet stay put and on the floor, no foot under it, and (here and in
+  # the pool) the lowest foot slides no more than 0.3 cm a frame (NOTES.md's foot skate as a loss).
+  --w-contact 3000 --w-floor 2000 --w-skate 30000
+  # Goals over the data's whole range; no goal means stand.
+  --extreme-goal-frac 0.3 --still-frac 0.1 --stand-when-free --rest-start-frac 0.2
+  # Walks that set off from standing (the onset-and-stop copies: 18,160 windows), drawn for a fifth of the rows, and
+  # hands that rise within a second after the rollout with their highest point a goal (38,267 windows): with goals
+  # seconds ahead, the data never shows a hand moving because of one.
+  --onset-frac 0.2 --reach-frac 0.15
+  # The drift pool, from the end of the ramp on: goal-free and goal-carrying runs of about 10 s, a share under RGF
+  # at the page's alpha, kept on the floor (the lowest foot joint within 2 cm of it) and near the data's poses,
+  # each step the plain decoder's (with intention guidance the root's step outran the legs and the walk glided).
+  # Half the walkers' goals are wrist goals over the single-joint protocol's range. Without a goal, or on it, they
+  # stand; otherwise they walk onto it (a wrist goal: to within reach) at a pace, slowing over the last 0.3 m;
+  # within 1 m the goal joint reaches for it. A walker still far from its goal pays for the last third of a second
+  # of its pelvis, feet and wrists lying far from every walk of the data, and the nearest-frame loss compares
+  # joint velocities as well, so that walking there means stepping (models/README.md: a pace alone is met by
+  # gliding; a loss on the planted foot's slide, even at 100, held a standing character still). 40 % of the
+  # restarts are clip starts, mostly standing. (With lives of 2 minutes from the start, the pool left the floor by
+  # 35-50 cm and its losses undid the walk in minutes; with the stand loss alone, walkers stopped walking.)
+  --drift-from 0.1 --drift-pool 256 --drift-steps 10 --drift-skip 10 --drift-life-s 10 --drift-perturb-m 0.15 --drift-rest-frac 0.4
+  # A quarter of the walkers' goals is a whole pose (a training row's six controllable joints, 0-2 m away); a wrist
+  # walker comes within 0.3 m before the posture reaches. A quarter of the pool lives about 2 minutes (with lives of
+  # seconds only, the plain step floated off the floor after a minute of the 10-minute run), and a rollout whose
+  # feet are 0.3 m off the floor restarts.
+  # Half the whole poses are a reach's top or bottom (--reach-frac's goal frames): most training rows hold the hands
+  # down, and from the page's start (its clip waves the right hand) a left-hand-up keyframe raised the right hand.
+  --drift-goal-frac 0.5 --drift-wrist-frac 0.5 --drift-pose-frac 0.25 --drift-pose-reach-frac 0.5 --wrist-reach-m 0.3
+  --drift-long-frac 0.25 --drift-long-life-s 120 --drift-lost-m 0.3
+  --drift-rgf "$rgf" --drift-rgf-frac 0.3 --drift-rgf-alpha 0.1
+  --w-ground 500 --drift-foot-max-m 0.02 --w-nearest 600 --nearest-velocity-s 0.2 --nearest-quantile 0.9
+  --w-stand 1 --w-progress 2 --progress-mps 1.0 --progress-arrive --w-reach 6 --w-walking 300
+  # A walker whose goal lies more than 30 degrees off its heading, and 0.5 m or more beyond where its pace ends,
+  # turns toward it at up to 1.5 rad/s: the pace loss gives one facing away no gradient toward turning round, and
+  # it stood (pelvis goals behind were not reached).
+  --w-turn 1 --turn-rps 1.5 --turn-from-m 0.5
+  # A walker far from its goal carries its hands at the data's walking heights (under 1.21 m, their 99th
+  # percentile): hands once up stayed up and the walker stood, however far its goal (from raise-hands starts, and
+  # in the 10-minute run without RGF after 30-100 s; at weight 4 still there).
+  --w-walking-hands 20)
+
+train() {
+  if [ "$procs" -gt 1 ]; then
+    .venv/bin/torchrun --standalone --nproc-per-node "$procs" -m comet_train.train "${recipe[@]}" "$@"
+  else
+    "$py" -m comet_train.train "${recipe[@]}" --threads 2 "$@"
+  fi
+}
+
+# Where the run stands: its checkpoints on this machine, else the compact state.
+phase=1 run="$out"
+if [ -f "$out/phase2/last.pt" ] || [ -f "$out/phase1.pt" ] ||
+  { [ ! -f "$out/last.pt" ] && [ -f "$state/comet.json" ] && ! before "$(state_minutes)" "$phase1_end"; }; then
+  phase=2 run="$out/phase2"
+fi
+mkdir -p "$run"
+if [ ! -f "$run/last.pt" ] && [ -f "$state/comet.onnx" ]; then
+  "$py" -m comet_train.from_onnx --onnx "$state/comet.onnx" --encoder "$state/encoder.pt" --out "$run"
+  [ -f "$state/log.jsonl" ] && cp "$state/log.jsonl" "$run/log.jsonl"
+fi
+minutes=0
+[ -f "$run/last.pt" ] && minutes=$(minutes_of "$run/last.pt")
+
+if [ "$phase" = 1 ]; then
+  stop=$("$py" -c "import sys; print(min(float(sys.argv[1]) + float(sys.argv[2]), float(sys.argv[3])))" "$minutes" "$chunk" "$phase1_end")
+  echo "phase 1: training minutes $minutes -> $stop of $phase1_end"
+  train --out "$out" --max-minutes "$phase1_end" --stop-minutes "$stop" --lr 4e-4 --decay-from 0.7 "$@"
+  if before "$(minutes_of "$out/last.pt")" "$phase1_end"; then
+    keep_state "$out/last.pt" "$out"
+    exit 0
+  fi
+  "$py" -m comet_train.average --run "$out" --from-minutes 445 --to-minutes "$phase1_end.5" --out "$out/phase1.pt" --data "$data"
+  keep_state "$out/phase1.pt" "$out"
+  echo "phase 1 done: its mean is CKPT/phase1.pt; the next call starts phase 2 from it"
+  exit 0
+fi
+
+# Phase 2, on the clock of a 540-minute plan: the learning rate decays from 480 minutes on (0.889 of the plan);
+# every other schedule ended within the first tenth of phase 1.
+stop=$("$py" -c "import sys; print(min(float(sys.argv[1]) + float(sys.argv[2]), float(sys.argv[3])))" "$minutes" "$chunk" "$phase2_end")
+echo "phase 2: training minutes $minutes -> $stop of $phase2_end"
+train --out "$run" --max-minutes "$phase2_end" --stop-minutes "$stop" --lr 2e-4 --decay-from 0.889 --drift-reach-start-frac 0.5 "$@"
+keep_state "$run/last.pt" "$run"
+if ! before "$(minutes_of "$run/last.pt")" "$phase2_end"; then
+  "$py" -m comet_train.average --run "$run" --from-minutes 510 --to-minutes "$phase2_end.5" --out "$out/final.pt" --data "$data"
+  echo "done: CKPT/final.pt is the model (export it: models/README.md)"
+fi

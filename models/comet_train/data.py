@@ -135,12 +135,6 @@ def sample_goals(ds: Dataset, start: np.ndarray, end: np.ndarray, steps: int, rn
     b = len(start)
     lo = start + steps
     span = np.maximum(end - lo, 1)
-    # A share of the samples looks at most `horizon_frames` past the rollout: near goals say more about the
-    # next frames, so the intention has to be used.
-    horizon = cfg.get("horizon_frames", 0)
-    if horizon > 0:
-        near = rng.random(b) < cfg.get("near_frac", 0.0)
-        span = np.where(near, np.minimum(span, horizon), span)
     tries = cfg.get("goal_tries", 4)
     js = lo[:, None] + (rng.random((b, tries)) * span[:, None]).astype(np.int64)
     js = np.minimum(js, end[:, None] - 1)

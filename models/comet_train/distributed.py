@@ -3,7 +3,7 @@
 `--batch` is the global batch: every rank draws the same global sample from the shared seed and trains on its
 slice of it, so the recipe (lr, schedules, epochs) does not depend on the number of processes. Gradients are
 averaged with one all-reduce after backward rather than by a DistributedDataParallel wrapper, because an
-iteration calls the encoder and the decoder many times (rollout steps, guidance, the drift pool) outside any
+iteration calls the encoder and the decoder many times (rollout steps, the drift pool) outside any
 single forward. Decisions that read the clock (time budgets, warm-up, checkpoints) use rank 0's clock, so every
 rank takes them at the same iteration. Without torchrun (or with one process) none of this runs a collective.
 """

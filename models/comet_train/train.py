@@ -24,7 +24,7 @@ from .data import FEET, SPLITS, STATS_KEYS, Dataset, sample_goals
 from .distributed import Ranks, autocast_bf16, uses_bf16
 from .foot_skate import one_step_foot_skate, walking_rows
 from .model import DEFAULT_CONFIG, Comet, parameter_count
-from .rollout import Feedback, guided
+from .rollout import Feedback
 
 
 def parse_args(argv=None):
@@ -79,8 +79,6 @@ def parse_args(argv=None):
         help="share of samples whose decoder gets z ~ N(0, I) instead of the posterior sample, so the intention, "
         "not z, must carry where the motion goes (as at run time)",
     )
-    p.add_argument("--near-goal-frac", type=float, default=0.0, help="share of samples whose pseudo-goal frame is near")
-    p.add_argument("--goal-horizon-s", type=float, default=2.0, help="how far past the rollout a near goal may be, seconds")
     p.add_argument(
         "--drift-pool",
         type=int,
@@ -165,36 +163,7 @@ def parse_args(argv=None):
         help="share of drift restarts from a clip's first frame (most clips start at rest, as the app and the "
         "evaluation do), so the first steps out of a standing pose get the ground loss too",
     )
-    p.add_argument(
-        "--drift-guidance",
-        type=float,
-        nargs=2,
-        default=(0.0, 0.0),
-        metavar=("W_PATH", "W_POSE"),
-        help="intention guidance of the drift pool's goal-carrying rollouts (rollout.guided; the runtime's default "
-        "is 7 0.5), so the ground loss sees the states the guided step reaches",
-    )
     p.add_argument("--w-ground", type=float, default=100.0, help="weight of the ground loss on the drift pool (m²)")
-    p.add_argument(
-        "--ground-every-joint",
-        action="store_true",
-        help="the ground loss also counts every joint's height outside the data's range, so a pose with one foot "
-        "down and the other leg raised above the pelvis pays as a floating one does",
-    )
-    p.add_argument(
-        "--joint-quantile",
-        type=float,
-        default=0.001,
-        help="--ground-every-joint's range of each joint's height: from this quantile of the data to 1 minus it "
-        "(0.01 also counts the crouched, hunched walk that the data's extremes still allow)",
-    )
-    p.add_argument(
-        "--w-ground-free",
-        type=float,
-        default=None,
-        help="weight of the ground loss on the drift pool's rollouts run without feedback (default --w-ground): "
-        "RGF pulls its share back to the pose manifold, the bare decoder must learn to stay on the floor alone",
-    )
     p.add_argument(
         "--drift-skip",
         type=int,
@@ -216,20 +185,6 @@ def parse_args(argv=None):
         type=float,
         default=0.01,
         help="--drift-rgf's alpha (the paper's 0.01; the page runs 0.1)",
-    )
-    p.add_argument(
-        "--w-manifold",
-        type=float,
-        default=0.0,
-        help="weight of the manifold loss on the drift pool (needs --drift-rgf): per frame, how far the log of the "
-        "squared Mahalanobis distance to the nearest component of that GMM lies above the log of the data's "
-        "--manifold-quantile of it, squared; a pose with one leg raised above the pelvis is grounded but far off",
-    )
-    p.add_argument(
-        "--manifold-quantile",
-        type=float,
-        default=0.99,
-        help="--w-manifold's threshold: this quantile of the training frames' squared distance to the nearest component",
     )
     p.add_argument(
         "--w-nearest",
@@ -347,12 +302,6 @@ def parse_args(argv=None):
         "aside; the gradient moves the posture, not the root",
     )
     p.add_argument(
-        "--progress-rgf-only",
-        action="store_true",
-        help="the progress loss only for the pool's --drift-rgf share (where feedback slows the walk down); the "
-        "rest get the ground losses alone",
-    )
-    p.add_argument(
         "--w-floor",
         type=float,
         default=0.0,
@@ -379,13 +328,6 @@ def parse_args(argv=None):
         default=0.0,
         help="foot-skate loss (m²) in the rollouts and the drift pool: the lowest foot joint's slide per frame beyond "
         "0.3 cm, at most 1.5 cm, squared (NOTES.md's FS as a loss, on the model's own motion, no labels needed)",
-    )
-    p.add_argument(
-        "--w-planted",
-        type=float,
-        default=0.0,
-        help="planted-foot loss (m) in the drift pool: the lowest foot joint's slide per frame beyond 0.1 cm, linear "
-        "and uncapped (planted_slide), so that walkers meet the pace by stepping rather than gliding",
     )
     p.add_argument(
         "--extreme-goal-frac",
@@ -664,40 +606,13 @@ def lowest_foot_slide(prev_pos: torch.Tensor, pos: torch.Tensor, soft_m: float =
     return (weight * excess**2).sum(-1).mean()
 
 
-PLANTED_TOLERANCE_M = 0.001
-"""`planted_slide`'s free slide per frame: the data's planted foot rolls about a millimetre a frame (at 0.3 cm,
-walkers glided at 0.15-0.2 m/s just inside it)."""
-PLANTED_SMOOTH_M = 0.0005
-"""…beyond which the loss is linear in the slide, and squared below (a Huber loss), so its gradient is smooth at
-the tolerance."""
-
-
-def planted_slide(prev_pos: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
-    """NOTES.md's foot skate as a linear loss, m: the horizontal step of the lowest foot joint (the planted one,
-    by `pos`'s heights) from `prev_pos` to `pos` ([B,22,3], world) beyond `PLANTED_TOLERANCE_M` (Huber, smooth
-    over `PLANTED_SMOOTH_M`), mean over the batch. Held-out data at 0.1-1.4 m/s pays 0.05-0.09 cm a frame, the
-    same poses carried along by the pelvis step (a glide) 1.8-3.7 cm. Linear, a glide pays in proportion to its
-    pace, so with a weight above the pace loss's steepest gradient (60 × `--w-progress` × `--progress-mps` per
-    metre a frame) a glide costs more than it gains; squared, slow glides were nearly free. The lowest joint
-    pays at any height, so lifting both feet is no way out of it."""
-    feet = pos[:, F.FOOT_JOINTS]
-    lowest = feet[..., 2].detach().argmin(-1, keepdim=True)
-    step = (feet[..., :2] - prev_pos[:, F.FOOT_JOINTS, :2]).gather(1, lowest[..., None].expand(-1, -1, 2))[:, 0]
-    excess = torch.relu(torch.sqrt((step**2).sum(-1) + 1e-12) - PLANTED_TOLERANCE_M)
-    q = PLANTED_SMOOTH_M
-    return torch.where(excess < q, excess**2 / (2.0 * q), excess - q / 2.0).mean()
-
-
 def under_floor(pos: torch.Tensor) -> torch.Tensor:
     """Squared depth of the foot joints under the floor, summed over them, mean over the batch (m²)."""
     return torch.relu(-pos[:, F.FOOT_JOINTS, 2]).pow(2).sum(-1).mean()
 
 
-def ground_bounds(
-    ds, rng: np.random.Generator, samples: int = 50_000, joint_quantile: float = 0.001, foot_max_m: float | None = None
-) -> dict:
-    """The training split's range (0.1–99.9 %, m) of the lowest foot joint's height and of the pelvis height, and
-    of every joint's height (`joints`, [22][lo, hi], between the `joint_quantile` and 1 − `joint_quantile`).
+def ground_bounds(ds, rng: np.random.Generator, samples: int = 50_000, foot_max_m: float | None = None) -> dict:
+    """The training split's range (0.1–99.9 %, m) of the lowest foot joint's height and of the pelvis height.
     `foot_max_m` lowers the lowest foot's upper bound (the data's 99.9 % is set by its jumps: 12 cm)."""
     rows = ds.rows("train")
     pick = torch.from_numpy(rng.choice(rows, size=min(samples, len(rows)), replace=False)).to(ds.poses.device)
@@ -705,21 +620,9 @@ def ground_bounds(
     height = ds.poses[pick, F.POSE_HEIGHT]
     q = torch.tensor([0.001, 0.999], device=lowest.device)
     (f_lo, f_hi), (h_lo, h_hi) = torch.quantile(lowest, q).tolist(), torch.quantile(height, q).tolist()
-    qj = torch.tensor([joint_quantile, 1.0 - joint_quantile], device=lowest.device)
-    joints = torch.quantile(ds.positions[pick][:, :, 2], qj, dim=0).T.tolist()
     if foot_max_m is not None:
         f_hi = min(f_hi, foot_max_m)
-    return {"foot": (f_lo, f_hi), "pelvis": (h_lo, h_hi), "joints": joints}
-
-
-def manifold_threshold(ds, feedback: Feedback, rng: np.random.Generator, quantile: float, samples: int = 20_000) -> float:
-    """The `quantile` of the training frames' squared Mahalanobis distance to the nearest component of `feedback`'s
-    GMM (the floor under which --w-manifold charges nothing)."""
-    rows = ds.rows("train")
-    pick = torch.from_numpy(rng.choice(rows, size=min(samples, len(rows)), replace=False)).to(ds.poses.device)
-    with torch.no_grad():
-        d2 = torch.cat([feedback.distances2(ds.poses[c]).amin(-1) for c in pick.split(2048)])
-    return float(torch.quantile(d2.double(), quantile))
+    return {"foot": (f_lo, f_hi), "pelvis": (h_lo, h_hi)}
 
 
 JOINT_POSITIONS = slice(F.POSE_POSITIONS, F.POSE_VELOCITIES)
@@ -977,22 +880,18 @@ def drift_losses(
     model, ds, pool: DriftPool, args, gen, bounds, feedback: Feedback | None = None, bank=None, walking_bank=None
 ):
     """Advances the drift pool by `--drift-skip` frames without gradients, then `--drift-steps` with them, free
-    running with z ~ N(0, I) (the goal-carrying share toward its goals, with `--drift-guidance`; the `pool.rgf`
+    running with z ~ N(0, I) and the plain decoder step (the goal-carrying share toward its goals; the `pool.rgf`
     share with `feedback` applied, as rollout.rollout does). Returns a dict of the graded frames' losses, m²
-    or (m/s)², each a mean per frame: `ground` (lowest foot joint and pelvis height outside the data's range, with
-    --ground-every-joint every joint's height too;
-    `ground_weighted` with the per-share weights of --w-ground / --w-ground-free, `ground_free` over the
-    rollouts without feedback),
+    or (m/s)², each a mean per frame: `ground` (lowest foot joint and pelvis height outside the data's range;
+    `ground_weighted` times --w-ground, `ground_free` over the rollouts without feedback),
     `floor` (`under_floor`), `progress` (goal-carrying rollouts farther than 1 m from a pelvis goal, with
     --progress-arrive 0.1 m tapering over the last 0.3 m, or --wrist-reach-m from a wrist goal: pelvis speed toward
     it short of `--progress-mps`), `stand` (the goal-free rollouts, the walkers whose goal joint is within 0.3 m of
     its goal, a pelvis 0.1 m with --progress-arrive, and wrist walkers within reach: pelvis speed beyond
     `--stand-mps`), `reach` (with --w-reach: walkers within 1 m of a wrist goal or 0.3 m of a whole pose's pelvis
     goal, the goal joints' distance to them beyond 0.1 m, squared, the pelvis aside, through the posture with the
-    root held), `manifold` (with --w-manifold: the log squared Mahalanobis distance to the nearest
-    component of `feedback`'s GMM above `bounds["manifold_d2"]`, squared), `nearest` (with --w-nearest:
-    `nearest_rms` to `bank` above `bounds["nearest_m"]`, squared, m²), `skate` (with --w-skate: `lowest_foot_slide`),
-    `planted` (with --w-planted: `planted_slide`), `turn` (with --w-turn: `turn_shortfall` of the progress loss's
+    root held), `nearest` (with --w-nearest: `nearest_rms` to `bank` above `bounds["nearest_m"]`, squared, m²),
+    `skate` (with --w-skate: `lowest_foot_slide`), `turn` (with --w-turn: `turn_shortfall` of the progress loss's
     walkers --turn-from-m or more beyond where their pace ends), `walking_hands` (with --w-walking-hands: the
     walkers --w-walking charges, their wrists' height above `bounds["walking_wrist_m"]`, squared, summed over
     both), `walking` (with --w-walking: walkers more than
@@ -1002,7 +901,6 @@ def drift_losses(
     floor losses are zero wherever the data's range holds."""
     st = ds.stats
     p = pool.pose.shape[0]
-    guidance = tuple(getattr(args, "drift_guidance", (0.0, 0.0)))
     skip = getattr(args, "drift_skip", 0)
     pace = getattr(args, "progress_mps", 0.6)
     rgf_rows = None
@@ -1011,9 +909,9 @@ def drift_losses(
 
     def step(pose, root, active):
         z = torch.randn(p, model.cfg["latent_dim"], generator=gen, device=pose.device)
-        # Goal-free rows (mask 0) get inactive tokens and the plain step.
+        # Goal-free rows (mask 0) get inactive tokens.
         tokens, mask = F.intention(F.world_positions(pose, root), root, pool.goals, pool.goal_mask)
-        delta = st.delta_raw(guided(model.decoder, st.pose(pose), tokens, mask, z, guidance))
+        delta = st.delta_raw(model.decoder(st.pose(pose), tokens, mask, z))
         next_pose, next_root, pos = F.apply_delta(pose, root, delta)
         if rgf_rows is not None:
             r = rgf_rows
@@ -1032,7 +930,7 @@ def drift_losses(
             for _ in range(skip):
                 pose, root, pos, active = step(pose, root, active)
                 history.append(pos)
-    ground = floor = progress = stand = manifold = nearest = skate = turn = hands = 0.0
+    ground = floor = progress = stand = nearest = skate = turn = hands = 0.0
     w_hands = getattr(args, "w_walking_hands", 0.0)
     if w_hands and bounds.get("walking_wrist_m") is None:
         raise ValueError("--w-walking-hands needs the data's walking wrist height (walking_wrist_height)")
@@ -1040,9 +938,7 @@ def drift_losses(
     turn_from_m = getattr(args, "turn_from_m", 0.5)
     stand_mps = getattr(args, "stand_mps", 0.1)
     w_skate = getattr(args, "w_skate", 0.0)
-    w_planted = getattr(args, "w_planted", 0.0)
-    prev_pos = F.world_positions(pose, root) if w_skate or w_planted else None
-    planted = 0.0
+    prev_pos = F.world_positions(pose, root) if w_skate else None
     w_nearest = getattr(args, "w_nearest", 0.0)
     if w_nearest and (bank is None or bounds.get("nearest_m") is None):
         raise ValueError("--w-nearest needs the bank of training frames (nearest_bank)")
@@ -1053,18 +949,10 @@ def drift_losses(
     # frames have no window and pay nothing.
     walking = torch.zeros((), device=pool.pose.device)
     walking_from_m = getattr(args, "walking_from_m", 1.0)
-    w_manifold = getattr(args, "w_manifold", 0.0)
-    if w_manifold and (feedback is None or bounds.get("manifold_d2") is None):
-        raise ValueError("--w-manifold needs --drift-rgf (the GMM it measures against)")
-    # Per-rollout ground weights: the share run without feedback may weigh more (--w-ground-free).
-    w_ground = torch.full((p,), float(getattr(args, "w_ground", 100.0)), device=pose.device)
+    w_ground = float(getattr(args, "w_ground", 100.0))
+    # The rollouts without feedback, whose ground loss is also reported alone.
     free = ~pool.rgf if rgf_rows is not None else torch.ones(p, dtype=torch.bool, device=pose.device)
-    if getattr(args, "w_ground_free", None) is not None:
-        w_ground = torch.where(free, torch.full_like(w_ground, float(args.w_ground_free)), w_ground)
     ground_weighted = ground_free = 0.0
-    joint_lo = joint_hi = None
-    if getattr(args, "ground_every_joint", False):
-        joint_lo, joint_hi = torch.tensor(bounds["joints"], dtype=pose.dtype, device=pose.device).unbind(-1)
     # Each walker has one goal (new_goals): its joint's slot and point; goal-free rows get slot 0, unused.
     slot = pool.goal_mask.argmax(-1)
     rows = torch.arange(p, device=pose.device)
@@ -1074,10 +962,6 @@ def drift_losses(
     w_reach = getattr(args, "w_reach", 0.0)
     reach = 0.0
     joint_dist = torch.linalg.vector_norm(F.world_positions(pose, root)[rows, goal_joint] - goal_point, dim=-1).detach()
-    # Who pays the progress loss: the walkers, or with --progress-rgf-only those of them run with feedback.
-    pacers = pool.walkers
-    if getattr(args, "progress_rgf_only", False):
-        pacers = pacers & pool.rgf if rgf_rows is not None else torch.zeros_like(pacers)
     # With --progress-arrive, pace is asked until the pelvis is on a pelvis goal (the success radius), slowing over
     # the last 0.3 m so that the walker arrives rather than overshoots, and it stands from there. Without it (the
     # committed model's recipe): pace beyond 1 m, stand within 0.3 m, and walkers stop 0.2-0.3 m short (D.2 reached
@@ -1093,34 +977,26 @@ def drift_losses(
     for _ in range(args.drift_steps):
         to_goal = goal_xy - root[:, :2].detach()
         dist = torch.linalg.vector_norm(to_goal, dim=-1)
-        far = (pacers & (dist > pace_until_m)).float()
+        far = (pool.walkers & (dist > pace_until_m)).float()
         asked = torch.clamp((dist - pace_until_m) / ARRIVAL_M, max=1.0) * pace if arrive else pace
         standers = (~pool.walkers | (joint_dist <= stand_within_m) | (wrist_goal & (dist <= pace_until_m))).float()
         previous_xy, previous_yaw = root[:, :2], root[:, 2]
         pose, root, pos, active = step(pose, root, active)
         if w_skate:
             skate = skate + lowest_foot_slide(prev_pos, pos)
-        if w_planted:
-            planted = planted + planted_slide(prev_pos, pos)
-        if w_skate or w_planted:
             prev_pos = pos
         lowest = pos[:, F.FOOT_JOINTS, 2].amin(-1)
         off_ground = outside(lowest, *bounds["foot"]) + outside(pose[:, F.POSE_HEIGHT], *bounds["pelvis"])
-        if joint_lo is not None:
-            off_ground = off_ground + outside(pos[..., 2], joint_lo, joint_hi).sum(-1)
         ground = ground + off_ground.mean()
         ground_weighted = ground_weighted + (w_ground * off_ground).mean()
         ground_free = ground_free + (off_ground * free).sum() / free.sum().clamp_min(1)
         floor = floor + under_floor(pos)
-        if w_manifold:
-            d2 = feedback.distances2(pose).amin(-1).clamp_min(1e-12)
-            manifold = manifold + torch.relu(torch.log(d2) - math.log(bounds["manifold_d2"])).pow(2).mean()
         if w_nearest:
             d = nearest_rms(pose, bank, getattr(args, "nearest_velocity_s", 0.0))
             nearest = nearest + torch.relu(d - bounds["nearest_m"]).pow(2).mean()
         history = history[-max(WALKING_LAGS) :] + [pos]
         # The far walkers: the walking and walking-hands losses charge them.
-        going = pacers & (dist > pace_until_m + walking_from_m)
+        going = pool.walkers & (dist > pace_until_m + walking_from_m)
         if w_hands:
             raised = torch.relu(pos[:, WRIST_JOINTS, 2] - bounds["walking_wrist_m"]).pow(2).sum(-1)
             hands = hands + (raised * going).sum() / going.sum().clamp_min(1)
@@ -1144,7 +1020,7 @@ def drift_losses(
         speed = 30.0 * ((root[:, :2] - previous_xy) * to_goal).sum(-1) / dist.clamp_min(1e-6)
         progress = progress + (torch.relu(asked - speed) ** 2 * far).sum() / far.sum().clamp_min(1.0)
         if w_turn:
-            turners = (pacers & (dist > pace_until_m + turn_from_m)).float()
+            turners = (pool.walkers & (dist > pace_until_m + turn_from_m)).float()
             shortfall = turn_shortfall(previous_yaw, root[:, 2], to_goal, turn_rps)
             turn = turn + (shortfall * turners).sum() / turners.sum().clamp_min(1.0)
         ground_speed = 30.0 * torch.linalg.vector_norm(root[:, :2] - previous_xy, dim=-1)
@@ -1159,16 +1035,12 @@ def drift_losses(
         "progress": progress / n,
         "stand": stand / n,
     }
-    if w_manifold:
-        losses["manifold"] = manifold / n
     if w_nearest:
         losses["nearest"] = nearest / n
     if w_walking:
         losses["walking"] = walking / n
     if w_skate:
         losses["skate"] = skate / n
-    if w_planted:
-        losses["planted"] = planted / n
     if w_reach:
         losses["reach"] = reach / n
     if w_turn:
@@ -1373,12 +1245,7 @@ def train(args) -> dict:
     )
     pool = bounds = rest_starts = feedback = bank = walk_bank = None
     if getattr(args, "drift_pool", 0) > 0:
-        bounds = ground_bounds(
-            ds,
-            np.random.default_rng(7),
-            joint_quantile=getattr(args, "joint_quantile", 0.001),
-            foot_max_m=getattr(args, "drift_foot_max_m", None),
-        )
+        bounds = ground_bounds(ds, np.random.default_rng(7), foot_max_m=getattr(args, "drift_foot_max_m", None))
         rows = torch.from_numpy(starts[rng.integers(0, len(starts), size=args.drift_pool)]).to(device)
         rgf_path = getattr(args, "drift_rgf", None)
         feedback = (
@@ -1392,8 +1259,6 @@ def train(args) -> dict:
         pool = ranks.split(pool)  # the whole pool is drawn and restored alike everywhere; each rank runs its share
         # Clip starts that leave room for a drift step inside the clip.
         rest_starts = np.intersect1d(clip_first_rows(ds), starts)
-        if getattr(args, "w_manifold", 0.0) and feedback is not None:
-            bounds["manifold_d2"] = manifold_threshold(ds, feedback, np.random.default_rng(7), args.manifold_quantile)
         if getattr(args, "w_nearest", 0.0):
             bank, bounds["nearest_m"] = nearest_bank(
                 ds, np.random.default_rng(7), args.nearest_bank, args.nearest_quantile, velocity_s=args.nearest_velocity_s
@@ -1453,8 +1318,6 @@ def train(args) -> dict:
             k = rng.integers(0, len(reach_idx), size=len(idx))
             idx, still = np.where(reaching, reach_idx[k], idx), still & ~reaching
         goal_cfg = {
-            "near_frac": getattr(args, "near_goal_frac", 0.0),
-            "horizon_frames": round(30 * getattr(args, "goal_horizon_s", 2.0)),
             "extreme_frac": getattr(args, "extreme_goal_frac", 0.0),
             "stand_when_free": getattr(args, "stand_when_free", False),
         }
@@ -1513,9 +1376,6 @@ def train(args) -> dict:
             if getattr(args, "w_reach", 0.0):
                 losses["reach"] = drift["reach"]
                 losses["loss"] = losses["loss"] + args.w_reach * drift["reach"]
-            if getattr(args, "w_manifold", 0.0):
-                losses["manifold"] = drift["manifold"]
-                losses["loss"] = losses["loss"] + args.w_manifold * drift["manifold"]
             if getattr(args, "w_nearest", 0.0):
                 losses["nearest"] = drift["nearest"]
                 losses["loss"] = losses["loss"] + args.w_nearest * drift["nearest"]
@@ -1525,9 +1385,6 @@ def train(args) -> dict:
             if getattr(args, "w_skate", 0.0):
                 losses["drift_skate"] = drift["skate"]
                 losses["loss"] = losses["loss"] + args.w_skate * drift["skate"]
-            if getattr(args, "w_planted", 0.0):
-                losses["planted"] = drift["planted"]
-                losses["loss"] = losses["loss"] + args.w_planted * drift["planted"]
         opt.zero_grad(set_to_none=True)
         losses["loss"].backward()
         ranks.average_gradients(model.parameters())
@@ -1561,13 +1418,11 @@ def train(args) -> dict:
                 + (f"contact_cm {100 * math.sqrt(line['contact']):.2f} " if "contact" in line else "")
                 + (f"skate_cm {100 * math.sqrt(line['skate']):.2f} " if "skate" in line else "")
                 + (f"drift_skate_cm {100 * math.sqrt(line['drift_skate']):.2f} " if "drift_skate" in line else "")
-                + (f"planted_cm {100 * line['planted']:.3f} " if "planted" in line else "")
                 + (f"drift_floor_cm {100 * math.sqrt(line['drift_floor']):.2f} " if "drift_floor" in line else "")
                 + (f"progress_mps {math.sqrt(line['progress']):.2f} " if "progress" in line else "")
                 + (f"stand_mps {math.sqrt(line['stand']):.2f} " if "stand" in line else "")
                 + (f"turn_rps {math.sqrt(line['turn']):.2f} " if "turn" in line else "")
                 + (f"reach_cm {100 * math.sqrt(line['reach']):.2f} " if "reach" in line else "")
-                + (f"manifold {line['manifold']:.3f} " if "manifold" in line else "")
                 + (f"nearest_cm {100 * math.sqrt(line['nearest']):.2f} " if "nearest" in line else "")
                 + (f"walking_cm {100 * math.sqrt(line['walking']):.2f} " if "walking" in line else "")
                 + (f"hands_cm {100 * math.sqrt(line['walking_hands']):.2f} " if "walking_hands" in line else "")

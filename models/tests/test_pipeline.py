@@ -158,21 +158,6 @@ def test_prior_z_training_step_runs(trained, tmp_path):
     assert state["iter"] == 1 and (out / "last.pt").exists()
 
 
-def test_near_goals_stay_within_their_horizon(trained):
-    """With near_frac = 1 every pseudo-goal comes from the first `horizon_frames` frames after the rollout."""
-    from comet_train import features as F
-    from comet_train.data import Dataset
-
-    data, _, _ = trained
-    ds = Dataset(data)
-    starts, ends, idx, goals, mask = goal_batch(ds, 3, {"near_frac": 1.0, "horizon_frames": 3, "no_goal_p": 0.0})
-    controlled = ds.positions[:, F.CONTROLLABLE_JOINTS]
-    for b in range(len(idx)):
-        lo = int(starts[idx][b]) + 4
-        window = controlled[lo : min(lo + 3, int(ends[idx][b]))]
-        assert any(torch.allclose(goals[b], w) for w in window), f"sample {b}: goal from outside the horizon"
-
-
 def test_guidance_extrapolates_from_the_goal_free_step():
     """rollout.guided is the runtime's Model::predict_guided: δ(I) + w·(δ(I) − δ(∅)), w per channel group, and
     the plain step for rows without an active token."""
@@ -307,11 +292,11 @@ def test_drift_walkers_get_pelvis_goals_1_to_3_m_away_and_a_new_one_when_due(tra
     due = train.replace(pool, goal_frames_left=torch.zeros(16))
     moved = train.refresh_pool(ds, due, starts, rng, 1e9, 1, goal_every_frames=30.0)
     assert not torch.equal(moved.goals[walkers], pool.goals[walkers])
-    # A guided training step with walkers runs end to end.
+    # A training step with walkers runs end to end.
     out = tmp_path / "walk"
     args = train.parse_args(
         ["--data", str(data), "--out", str(out), "--max-iters", "2", "--drift-pool", "8", "--drift-steps", "2",
-         "--drift-goal-frac", "0.5", "--drift-guidance", "7", "0.5", *SMALL]
+         "--drift-goal-frac", "0.5", *SMALL]
     )
     assert train.train(args)["iter"] == 2
 
@@ -442,10 +427,6 @@ def test_the_progress_loss_asks_walkers_far_from_their_goal_for_pace(trained, tm
     idle = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 0.0, np.random.default_rng(0))
     losses, _ = train.drift_losses(model, ds, idle, args, torch.Generator().manual_seed(0), bounds)
     assert float(losses["progress"]) == 0.0
-    # --progress-rgf-only: rollouts without feedback are free.
-    only = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "2", "--progress-rgf-only", *SMALL])
-    losses, _ = train.drift_losses(model, ds, far, only, torch.Generator().manual_seed(0), bounds)
-    assert float(losses["progress"]) == 0.0
     near = replace_goals_at_pelvis(far)
     losses, _ = train.drift_losses(model, ds, near, args, torch.Generator().manual_seed(0), bounds)
     assert float(losses["progress"]) == 0.0
@@ -485,7 +466,7 @@ def test_the_drift_pool_runs_its_rgf_share_with_feedback(trained, tmp_path):
     assert state["iter"] == 2
 
 
-def test_the_ground_loss_weighs_the_share_without_feedback_by_w_ground_free(trained, tmp_path):
+def test_the_ground_loss_is_weighted_by_w_ground_and_reported_for_the_share_without_feedback(trained, tmp_path):
     from comet_train.data import Dataset
     from comet_train.rollout import Feedback
 
@@ -501,86 +482,29 @@ def test_the_ground_loss_weighs_the_share_without_feedback_by_w_ground_free(trai
     pool = train.new_goals(pool, np.random.default_rng(1), 120.0)
     free = ~pool.rgf
     assert 0 < int(free.sum()) < 6
-
-    def losses(*weights):
-        args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "2", *weights, *SMALL])
-        return train.drift_losses(model, ds, pool, args, torch.Generator().manual_seed(0), bounds, fb)[0]
-
-    same = losses("--w-ground", "3")
-    assert float(same["ground"]) > 0
-    assert torch.isclose(same["ground_weighted"], 3 * same["ground"])
-    rgf_only = losses("--w-ground", "1", "--w-ground-free", "0")
-    free_only = losses("--w-ground", "0", "--w-ground-free", "1")
-    assert float(rgf_only["ground_weighted"]) > 0 and float(free_only["ground_weighted"]) > 0
-    assert torch.isclose(rgf_only["ground_weighted"] + free_only["ground_weighted"], same["ground"])
+    args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "1", "--w-ground", "3", *SMALL])
+    losses, moved = train.drift_losses(model, ds, pool, args, torch.Generator().manual_seed(0), bounds, fb)
+    assert float(losses["ground"]) > 0
+    assert torch.isclose(losses["ground_weighted"], 3 * losses["ground"])
     # ground_free is the mean over the share without feedback alone.
-    assert torch.isclose(free_only["ground_weighted"] * 6 / int(free.sum()), free_only["ground_free"])
+    lowest = train.F.world_positions(moved.pose, moved.root)[:, train.F.FOOT_JOINTS, 2].amin(-1)
+    height = moved.pose[:, train.F.POSE_HEIGHT]
+    per_row = train.outside(lowest, *bounds["foot"]) + train.outside(height, *bounds["pelvis"])
+    assert torch.isclose(losses["ground"], per_row.mean())
+    assert torch.isclose(losses["ground_free"], per_row[free].mean())
 
 
-def test_ground_every_joint_counts_each_joint_height_outside_the_data_range(trained):
+def test_ground_bounds_hold_the_data_and_the_foot_ceiling_can_be_lowered(trained):
     from comet_train.data import Dataset
 
-    data, ckpt, _ = trained
+    data, _, _ = trained
     ds = Dataset(data)
-    model = _eval_model(ckpt)
-    starts, _ = ds.starts("train", 4)
-    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 0.0, np.random.default_rng(0))
-    # The lowest foot and the pelvis are in range; every joint's range is far above the fixture's poses.
-    bounds = {"foot": (-10.0, 10.0), "pelvis": (-10.0, 10.0), "joints": [[5.0, 6.0]] * 22}
-
-    def ground(*flags):
-        args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "1", *flags, *SMALL])
-        return train.drift_losses(model, ds, pool, args, torch.Generator().manual_seed(0), bounds)
-
-    assert float(ground()[0]["ground"]) == 0.0
-    losses, moved = ground("--ground-every-joint")
-    z = train.F.world_positions(moved.pose, moved.root)[..., 2]
-    assert torch.isclose(losses["ground"], (torch.relu(5.0 - z) ** 2).sum(-1).mean())
-    # The bounds the trainer computes hold the data's own poses.
     b = train.ground_bounds(ds, np.random.default_rng(0))
-    assert len(b["joints"]) == 22 and all(lo <= hi for lo, hi in b["joints"])
-    narrow = train.ground_bounds(ds, np.random.default_rng(0), joint_quantile=0.1)
-    assert all(w[0] >= b_[0] and w[1] <= b_[1] for w, b_ in zip(narrow["joints"], b["joints"]))
+    assert set(b) == {"foot", "pelvis"} and all(lo <= hi for lo, hi in b.values())
     # --drift-foot-max-m lowers the lowest foot's ceiling and leaves the rest.
     low = train.ground_bounds(ds, np.random.default_rng(0), foot_max_m=b["foot"][0] + 0.01)
     assert low["foot"] == (b["foot"][0], b["foot"][0] + 0.01) and low["pelvis"] == b["pelvis"]
     assert train.parse_args(["--data", "d", "--out", "o", "--drift-foot-max-m", "0.02"]).drift_foot_max_m == 0.02
-
-
-def test_the_manifold_loss_charges_the_log_mahalanobis_distance_above_the_data_threshold(trained, tmp_path):
-    from comet_train.data import Dataset
-    from comet_train.rollout import Feedback
-
-    data, ckpt, _ = trained
-    ds = Dataset(data)
-    model = _eval_model(ckpt)
-    starts, _ = ds.starts("train", 4)
-    path = _gmm_json(tmp_path, ds)
-    fb = Feedback(json.loads(path.read_text()), dtype=torch.float32)
-    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:4]), 0.0, np.random.default_rng(0))
-    args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "1", "--w-manifold", "1", *SMALL])
-
-    def manifold(threshold):
-        bounds = {"foot": (-10.0, 10.0), "pelvis": (-10.0, 10.0), "manifold_d2": threshold}
-        return train.drift_losses(model, ds, pool, args, torch.Generator().manual_seed(0), bounds, fb)
-
-    losses, moved = manifold(1e-3)
-    d2 = fb.distances2(moved.pose).amin(-1)
-    assert torch.isclose(losses["manifold"], (torch.log(d2) - math.log(1e-3)).pow(2).mean())
-    assert float(manifold(float(d2.max()) * 2)[0]["manifold"]) == 0.0
-    # Without the GMM there is nothing to measure against.
-    with pytest.raises(ValueError, match="--drift-rgf"):
-        train.drift_losses(model, ds, pool, args, torch.Generator().manual_seed(0), {"foot": (0, 1), "pelvis": (0, 1)})
-    # The threshold is the data's own quantile: most training frames lie under the 0.99 one.
-    t = train.manifold_threshold(ds, fb, np.random.default_rng(0), 0.99)
-    rows = torch.from_numpy(ds.rows("train"))
-    share = float((fb.distances2(ds.poses[rows]).amin(-1) <= t).double().mean())
-    assert 0.9 < share <= 1.0
-    # And through the trainer's options.
-    out = tmp_path / "manifold"
-    extra = ["--drift-pool", "4", "--drift-steps", "1", "--drift-rgf", str(path), "--w-manifold", "1"]
-    state = train.train(train.parse_args(["--data", str(data), "--out", str(out), "--max-iters", "1", *extra, *SMALL]))
-    assert state["iter"] == 1
 
 
 def test_the_nearest_frame_loss_with_velocities_tells_a_glide_from_a_stand(trained, tmp_path):
@@ -880,43 +804,15 @@ def test_onset_starts_are_the_still_rows_a_walk_sets_off_from():
     assert train.onset_starts(SimpleNamespace(positions=positions), starts, ends, horizon=50).tolist() == [1, 2]
 
 
-def test_the_planted_loss_charges_a_glide_in_full_and_not_a_step():
-    prev = torch.zeros(4, 22, 3)
-    prev[:, :, 2] = 0.5
-    prev[:, [7, 8], 2] = 0.08  # ankles
-    prev[:, [10, 11], 2] = torch.tensor([0.0, 0.02])  # left toes planted, right toes just off the floor
-    pos = prev.clone()
-    pos[:, :, 0] += 0.04  # the body moves 4 cm a frame (1.2 m/s)...
-    pos[0, 10, 0] = 0.0  # ...sample 0 steps: its planted toes stay (the swinging right foot moves on)
-    # Sample 1 glides: every joint moves with the body. Sample 2 glides with both feet 10 cm up: no way out.
-    pos[2, [7, 8, 10, 11], 2] += 0.1
-    pos[3, 10, 0] = 0.0  # sample 3 steps and puts its right toes down, now the lowest: they slid 4 cm.
-    pos[3, 11, 2] = -0.001
-    per = [float(train.planted_slide(prev[i : i + 1], pos[i : i + 1])) for i in range(4)]
-    glide = 0.04 - train.PLANTED_TOLERANCE_M - train.PLANTED_SMOOTH_M / 2  # linear: no cap
-    assert per[0] == 0.0
-    assert per[1] == pytest.approx(glide, rel=1e-4) and per[2] == pytest.approx(glide, rel=1e-4)
-    assert per[3] == pytest.approx(glide, rel=1e-4)
-    # Twice the pace pays twice the slide: the cost has no cap, unlike the skate loss's.
-    fast = prev[1:2].clone()
-    fast[..., 0] += 0.08
-    assert float(train.planted_slide(prev[1:2], fast)) == pytest.approx(glide + 0.04, rel=1e-4)
-    # The gradient moves the gliding foot back, not up.
-    moved = pos[1:2].clone().requires_grad_(True)
-    train.planted_slide(prev[1:2], moved).backward()
-    assert moved.grad[0, 10, 0] > 0 and moved.grad[0, 10, 2] == 0
-
-
-def test_the_planted_loss_trains_in_the_drift_pool_beside_onset_starts_and_a_lower_foot_ceiling(tmp_path, capsys):
+def test_the_drift_pool_trains_beside_onset_starts_and_a_lower_foot_ceiling(tmp_path, capsys):
     data = synthetic.write_dataset(tmp_path / "data", clips=6, frames=60)
     out = tmp_path / "ckpt"
     args = train.parse_args([
         "--data", str(data), "--out", str(out), "--epochs", "50", "--max-iters", "2", *SMALL,
-        "--w-planted", "400", "--drift-pool", "4", "--drift-steps", "2", "--drift-foot-max-m", "0.02",
-        "--onset-frac", "0.5",
+        "--drift-pool", "4", "--drift-steps", "2", "--drift-foot-max-m", "0.02", "--onset-frac", "0.5",
     ])  # fmt: skip
     train.train(args)
-    assert " planted_cm " in capsys.readouterr().out
+    assert " ground_cm " in capsys.readouterr().out
     ck = torch.load(out / "last.pt", weights_only=False)
     assert all(torch.isfinite(v).all() for v in ck["model"].values())
 
