@@ -127,6 +127,20 @@ class Dataset:
         return np.concatenate(starts), np.concatenate(ends)
 
 
+# A wrist this much above its start height within a window has risen (--hands-when-asked).
+RAISE_M = 0.3
+
+
+def rising_wrists(ds: Dataset, start: np.ndarray, end: np.ndarray, raise_m: float = RAISE_M) -> np.ndarray:
+    """[B, 2] (left, right wrist): whether the wrist rises `raise_m` or more above its height at `start` before
+    `end`."""
+    z = ds.positions[:, 20:22, 2]
+    out = np.zeros((len(start), 2), dtype=bool)
+    for i in np.flatnonzero(end > start):
+        out[i] = (z[start[i] : end[i]].amax(0) - z[start[i]]).cpu().numpy() >= raise_m
+    return out
+
+
 def sample_goals(ds: Dataset, start: np.ndarray, end: np.ndarray, steps: int, rng: np.random.Generator, cfg: dict):
     """Pseudo-goals (supplementary A.1): for each sample a random future frame j of its window and a random
     subset of the controllable joints whose positions at j are the goals. A pelvis goal prefers a frame whose
@@ -168,5 +182,10 @@ def sample_goals(ds: Dataset, start: np.ndarray, end: np.ndarray, steps: int, rn
                 path = ds.positions[start[i] : end[i], 0, :2].cpu().numpy()
                 moves[n] = np.linalg.norm(path - pel0[n], axis=-1).max() > cfg.get("still_m", 0.25)
             mask[free[moves], 0] = True
+    if cfg.get("hands_when_asked", False):
+        # Hands rise when asked: a sample whose wrist rises within the window has that wrist's goal, so that a
+        # hand never rises in training without one (from a raise-hands clip's start, a pelvis goal alone raised
+        # the hands and the walker stood).
+        mask[:, 4:6] |= rising_wrists(ds, start, end, cfg.get("raise_m", RAISE_M))
     goals = ds.positions[torch.from_numpy(j)][:, F.CONTROLLABLE_JOINTS]
     return goals, torch.from_numpy(mask.astype(np.float32)).to(goals.device)

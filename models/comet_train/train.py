@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from . import features as F
-from .data import FEET, SPLITS, STATS_KEYS, Dataset, sample_goals
+from .data import FEET, SPLITS, STATS_KEYS, Dataset, rising_wrists, sample_goals
 from .distributed import Ranks, autocast_bf16, uses_bf16
 from .foot_skate import one_step_foot_skate, walking_rows
 from .model import DEFAULT_CONFIG, Comet, parameter_count
@@ -127,12 +127,18 @@ def parse_args(argv=None):
         "page's start, whose clip waves the right hand, a left-hand-up keyframe raised the right hand",
     )
     p.add_argument(
+        "--hands-when-asked",
+        action="store_true",
+        help="a sample whose wrist rises 0.3 m or more within its window has that wrist's goal (at the goal frame): "
+        "a hand never rises without one, so a pelvis goal alone does not raise the hands",
+    )
+    p.add_argument(
         "--drift-reach-start-frac",
         type=float,
         default=0.0,
         help="share of the drift pool's restarts from a reach (--reach-frac's windows: a hand about to rise, or at "
-        "its top): from the raise-hands clips' starts the plain step raised the hands and stood, whatever the "
-        "pelvis goal; restarted there, a walker pays the walking-hands loss until it lowers them and goes",
+        "its top), a walker among them with a pelvis goal: from the raise-hands clips' starts the plain step raised "
+        "the hands and stood, whatever the pelvis goal",
     )
     p.add_argument(
         "--drift-perturb-m",
@@ -814,17 +820,21 @@ def new_goals(
     wrist_frac: float = 0.0,
     pose_frac: float = 0.0,
     draw_poses=None,
+    pelvis_only: torch.Tensor | None = None,
 ) -> DriftPool:
     """Gives each goal-carrying rollout whose goal has run out one goal in a random direction: a pelvis goal 1-3 m
     away at its current pelvis height (as the long-run test and the app's clicks do), or with probability
     `wrist_frac` a left- or right-wrist goal 0.5-3 m away at 0.5-1.8 m height (the single-joint protocol's range),
     or with probability `pose_frac` a whole pose: the six controllable joints of `draw_poses(n)` ([n, 6, 3], in
-    their heading frame) set down with the pelvis 0-2 m away, facing a random way (an in-betweening keyframe)."""
+    their heading frame) set down with the pelvis 0-2 m away, facing a random way (an in-betweening keyframe).
+    Rows flagged in `pelvis_only` [P] get a pelvis goal."""
     due = pool.walkers & (pool.goal_frames_left <= 0)
     if not due.any():
         return pool
     n, device = int(due.sum()), pool.pose.device
     kind = rng.random(n)
+    if pelvis_only is not None:
+        kind = np.where(pelvis_only[due].cpu().numpy(), 1.0, kind)
     wrist = kind < wrist_frac
     whole = (~wrist & (kind < wrist_frac + pose_frac)) if draw_poses is not None else np.zeros(n, dtype=bool)
     angle = rng.uniform(-math.pi, math.pi, n)
@@ -1093,6 +1103,7 @@ def refresh_pool(
     `pose_rows_frac`, of one of `pose_rows` instead)."""
     pose, root, left = pool.pose, pool.root, pool.goal_frames_left
     n_rows = pose.shape[0]
+    reach_walker = None
     life = np.full(n_rows, max(life_frames, 1.0))
     life[: round(long_frac * n_rows)] = max(long_life_frames, 1.0)
     restart = torch.from_numpy(rng.random(n_rows) < steps / life).to(pose.device)
@@ -1109,6 +1120,9 @@ def refresh_pool(
         if reach_starts is not None and len(reach_starts) and reach_frac > 0:
             at_reach = rng.random(n) < reach_frac
             picked = np.where(at_reach, reach_starts[rng.integers(0, len(reach_starts), size=n)], picked)
+            # A walker restarted at a reach walks to a pelvis goal: the case where its hands held it (D.2).
+            reach_walker = torch.zeros_like(restart)
+            reach_walker[restart] = torch.from_numpy(at_reach).to(pose.device)
         rows = torch.from_numpy(picked).to(pose.device)
         pose, root, left = pose.clone(), root.clone(), left.clone()
         dz = torch.from_numpy(rng.uniform(-perturb_m, perturb_m, size=len(rows)).astype(np.float32)).to(pose.device)
@@ -1127,7 +1141,9 @@ def refresh_pool(
         return local[:, F.CONTROLLABLE_JOINTS]
 
     moved = replace(pool, pose=pose, root=root, goal_frames_left=left)
-    return new_goals(moved, rng, goal_every_frames, wrist_frac, pose_frac, draw_poses if pose_frac > 0 else None)
+    return new_goals(
+        moved, rng, goal_every_frames, wrist_frac, pose_frac, draw_poses if pose_frac > 0 else None, reach_walker
+    )
 
 
 def validation_subset(ds, args, device) -> tuple:
@@ -1320,10 +1336,15 @@ def train(args) -> dict:
         goal_cfg = {
             "extreme_frac": getattr(args, "extreme_goal_frac", 0.0),
             "stand_when_free": getattr(args, "stand_when_free", False),
+            "hands_when_asked": getattr(args, "hands_when_asked", False),
         }
         goals, goal_mask = sample_goals(ds, starts[idx], ends[idx], args.steps, rng, goal_cfg)
         if still.any():
             goal_mask[torch.from_numpy(still).to(goal_mask.device)] = 0.0
+            if goal_cfg["hands_when_asked"]:
+                rows = np.flatnonzero(still)
+                rising = torch.from_numpy(rising_wrists(ds, starts[idx[rows]], ends[idx[rows]]).astype(np.float32))
+                goal_mask[torch.from_numpy(rows).to(goal_mask.device), 4:6] = rising.to(goal_mask.device)
         if reaching.any():
             goals, goal_mask = reach_goals(ds, goals, goal_mask, reaching, reach_slot[k], reach_row[k])
         start = torch.from_numpy(starts[idx]).to(device)

@@ -330,6 +330,15 @@ def test_drift_restarts_can_begin_at_a_reach(trained, tmp_path):
         assert (reach_poses == pose).all(-1).any(), "every restart is one of the reach rows"
     none = train.refresh_pool(ds, pool, starts, np.random.default_rng(1), 1.0, 1, reach_starts=reach, reach_frac=0.0)
     assert not all((reach_poses == pose).all(-1).any() for pose in none.pose)
+    # Its walkers walk to pelvis goals, whatever share of wrist and whole-pose goals the pool asks for.
+    walking = train.DriftPool.start(ds, torch.from_numpy(starts[:32] + 1), 1.0, np.random.default_rng(0))
+    goals = lambda frac: train.refresh_pool(  # noqa: E731
+        ds, walking, starts, np.random.default_rng(2), 1.0, 1, wrist_frac=0.5, pose_frac=0.5, reach_starts=reach,
+        reach_frac=frac,
+    ).goal_mask
+    assert walking.walkers.all()
+    assert (goals(1.0)[:, 0] == 1).all() and (goals(1.0)[:, 1:] == 0).all()
+    assert (goals(0.0)[:, 1:] > 0).any()
     # The training loop hands the reach windows' rows to the pool.
     args = train.parse_args(
         ["--data", str(data), "--out", str(tmp_path / "reach"), "--max-iters", "2", "--drift-pool", "8",
@@ -840,6 +849,31 @@ def test_wrist_goals_at_the_window_extremes_and_no_goal_only_when_standing(tmp_p
     _, free = sample_goals(ds, starts[idx], ends[idx], 4, rng, {"no_goal_p": 1.0, "stand_when_free": True})
     moving = [np.linalg.norm(ds.positions[starts[i] : ends[i], 0, :2].numpy() - ds.positions[starts[i], 0, :2].numpy(), axis=-1).max() > 0.25 for i in idx]
     assert (free[:, 0].numpy() > 0).tolist() == moving
+
+
+def test_a_hand_that_rises_in_the_window_has_its_goal_with_hands_when_asked(tmp_path):
+    from comet_train.data import Dataset, rising_wrists, sample_goals
+
+    data = synthetic.write_dataset(tmp_path / "data", clips=6, frames=60)
+    ds = Dataset(data)
+    starts, ends = ds.starts("train", 4)
+    rng = np.random.default_rng(5)
+    idx = rng.integers(0, len(starts), size=64)
+    rising = rising_wrists(ds, starts[idx], ends[idx], raise_m=0.05)
+    for i in range(len(idx)):
+        z = ds.positions[starts[idx[i]] : ends[idx[i]], 20:22, 2]
+        assert rising[i].tolist() == ((z.amax(0) - z[0]) >= 0.05).tolist()
+    assert rising.any() and not rising.all(), "the synthetic walks raise some hands and not others"
+    cfg = {"no_goal_p": 1.0, "hands_when_asked": True, "raise_m": 0.05}
+    _, mask = sample_goals(ds, starts[idx], ends[idx], 4, rng, cfg)
+    # Every other goal dropped: exactly the rising wrists are asked for.
+    assert (mask[:, 4:6].numpy() > 0).tolist() == rising.tolist() and not mask[:, :4].any()
+    # The training loop asks for them in its still rows too.
+    args = train.parse_args(
+        ["--data", str(data), "--out", str(tmp_path / "run"), "--max-iters", "2", "--still-frac", "0.5",
+         "--hands-when-asked", *SMALL]
+    )
+    assert train.train(args)["iter"] == 2
 
 
 def test_one_step_foot_skate_is_the_datas_for_an_exact_decoder_and_counts_a_sliding_one(trained):
