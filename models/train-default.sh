@@ -2,18 +2,15 @@
 # Trains the default model from scratch with its one recipe (models/README.md, "The recipe"), in chunks that
 # survive a new machine.
 #
-# Phase 1 (0-480 training minutes): the recipe below, its schedules (teacher forcing, the ramp, the learning rate's
-# decay from 4e-4) on the clock of a 480-minute plan, so that chunks of any length make the same run. Its saves from
-# 445 to 480 minutes are averaged (stochastic weight averaging) into CKPT/phase1.pt, where phase 2 starts.
-# Phase 2 (480-540, in CKPT/phase2): the same recipe with half the drift pool's restarts at a reach
-# (--drift-reach-start-frac 0.5), the learning rate back at 2e-4 and decaying to 2e-5 at 540. Its saves from
-# 510 to 540 minutes are averaged into CKPT/final.pt: the checkpoint to export (models/README.md, "Rebuilding
-# the model").
+# The run's schedules (teacher forcing, the ramp, the learning rate's decay from 4e-4) run on the clock of a
+# 480-minute plan, so that chunks of any length make the same run. At its end the saves from 445 to 480 minutes
+# are averaged (stochastic weight averaging: single saves swing from one to the next) into CKPT/final.pt, and the
+# compact state becomes that mean: the model to export (models/README.md, "Rebuilding the model").
 #
-# Each call continues the run (CKPT/last.pt or CKPT/phase2/last.pt) or, on a machine without it, rebuilds it from
-# the compact state (the decoder as a model file, comet.json, the encoder in float16, the validation log; Adam
-# starts afresh and the drift pool from data), trains CHUNK more training minutes, and writes the compact state
-# back. An averaging window's saves must lie on one machine: a chunk that ends a phase covers its window.
+# Each call continues the run (CKPT/last.pt) or, on a machine without it, rebuilds it from the compact state (the
+# decoder as a model file, comet.json, the encoder in float16, the validation log; Adam starts afresh and the
+# drift pool from data), trains CHUNK more training minutes, and writes the compact state back. The averaged
+# saves must lie on one machine: the last chunk covers the 35 minutes from 445 on.
 #
 # DATA is a `comet prep --onset-stop` folder: its walks also set off from standing and stop (the data's walks start
 # and end in motion).
@@ -37,7 +34,7 @@ py=.venv/bin/python
 export PYTHONPATH=.
 state=${COMET_TRAIN_STATE:-$here/train-state}
 rgf="$here/rgf-walk-gmm.json"
-phase1_end=480 phase2_end=540
+plan=480
 procs=${COMET_PROCS:-2}
 
 if ! "$py" -c "import json,sys; sys.exit(json.load(open(sys.argv[1])).get('onset_stop_clips', 0) == 0)" "$data/manifest.json" 2>/dev/null; then
@@ -46,7 +43,6 @@ if ! "$py" -c "import json,sys; sys.exit(json.load(open(sys.argv[1])).get('onset
 fi
 [ -f "$rgf" ] || { echo "$0: $rgf is missing (fit it: python -m comet_train.gmm, models/README.md)" >&2; exit 1; }
 minutes_of() { "$py" -c "import torch,sys; print(torch.load(sys.argv[1], map_location='cpu', weights_only=False)['state']['seconds'] / 60)" "$1"; }
-state_minutes() { "$py" -c "import json,sys; print((json.load(open(sys.argv[1])).get('training') or {}).get('minutes') or 0)" "$state/comet.json"; }
 before() { "$py" -c "import sys; sys.exit(not float(sys.argv[1]) < float(sys.argv[2]))" "$1" "$2"; }
 # Writes the compact state of a checkpoint.
 keep_state() {
@@ -113,41 +109,30 @@ train() {
   fi
 }
 
-# Where the run stands: its checkpoints on this machine, else the compact state.
-phase=1 run="$out"
-if [ -f "$out/phase2/last.pt" ] || [ -f "$out/phase1.pt" ] ||
-  { [ ! -f "$out/last.pt" ] && [ -f "$state/comet.json" ] && ! before "$(state_minutes)" "$phase1_end"; }; then
-  phase=2 run="$out/phase2"
-fi
-mkdir -p "$run"
-if [ ! -f "$run/last.pt" ] && [ -f "$state/comet.onnx" ]; then
-  "$py" -m comet_train.from_onnx --onnx "$state/comet.onnx" --encoder "$state/encoder.pt" --out "$run"
-  [ -f "$state/log.jsonl" ] && cp "$state/log.jsonl" "$run/log.jsonl"
-fi
-minutes=0
-[ -f "$run/last.pt" ] && minutes=$(minutes_of "$run/last.pt")
-
-if [ "$phase" = 1 ]; then
-  stop=$("$py" -c "import sys; print(min(float(sys.argv[1]) + float(sys.argv[2]), float(sys.argv[3])))" "$minutes" "$chunk" "$phase1_end")
-  echo "phase 1: training minutes $minutes -> $stop of $phase1_end"
-  train --out "$out" --max-minutes "$phase1_end" --stop-minutes "$stop" --lr 4e-4 --decay-from 0.7 "$@"
-  if before "$(minutes_of "$out/last.pt")" "$phase1_end"; then
-    keep_state "$out/last.pt" "$out"
-    exit 0
-  fi
-  "$py" -m comet_train.average --run "$out" --from-minutes 445 --to-minutes "$phase1_end.5" --out "$out/phase1.pt" --data "$data"
-  keep_state "$out/phase1.pt" "$out"
-  echo "phase 1 done: its mean is CKPT/phase1.pt; the next call starts phase 2 from it"
+mkdir -p "$out"
+if [ -f "$out/final.pt" ]; then
+  echo "done: CKPT/final.pt is the model (export it: models/README.md)"
   exit 0
 fi
-
-# Phase 2, on the clock of a 540-minute plan: the learning rate decays from 480 minutes on (0.889 of the plan);
-# every other schedule ended within the first tenth of phase 1.
-stop=$("$py" -c "import sys; print(min(float(sys.argv[1]) + float(sys.argv[2]), float(sys.argv[3])))" "$minutes" "$chunk" "$phase2_end")
-echo "phase 2: training minutes $minutes -> $stop of $phase2_end"
-train --out "$run" --max-minutes "$phase2_end" --stop-minutes "$stop" --lr 2e-4 --decay-from 0.889 --drift-reach-start-frac 0.5 "$@"
-keep_state "$run/last.pt" "$run"
-if ! before "$(minutes_of "$run/last.pt")" "$phase2_end"; then
-  "$py" -m comet_train.average --run "$run" --from-minutes 510 --to-minutes "$phase2_end.5" --out "$out/final.pt" --data "$data"
-  echo "done: CKPT/final.pt is the model (export it: models/README.md)"
+if [ ! -f "$out/last.pt" ] && [ -f "$state/comet.onnx" ]; then
+  "$py" -m comet_train.from_onnx --onnx "$state/comet.onnx" --encoder "$state/encoder.pt" --out "$out"
+  [ -f "$state/log.jsonl" ] && cp "$state/log.jsonl" "$out/log.jsonl"
 fi
+minutes=0
+[ -f "$out/last.pt" ] && minutes=$(minutes_of "$out/last.pt")
+if ! before "$minutes" "$plan" && ! ls "$out"/snapshots/*.pt > /dev/null 2>&1; then
+  # Rebuilt from a finished run's compact state, which is already the mean.
+  cp "$out/last.pt" "$out/final.pt"
+  echo "done: CKPT/final.pt is the model (export it: models/README.md)"
+  exit 0
+fi
+stop=$("$py" -c "import sys; print(min(float(sys.argv[1]) + float(sys.argv[2]), float(sys.argv[3])))" "$minutes" "$chunk" "$plan")
+echo "training minutes $minutes -> $stop of $plan"
+train --out "$out" --max-minutes "$plan" --stop-minutes "$stop" --lr 4e-4 --decay-from 0.7 "$@"
+if before "$(minutes_of "$out/last.pt")" "$plan"; then
+  keep_state "$out/last.pt" "$out"
+  exit 0
+fi
+"$py" -m comet_train.average --run "$out" --from-minutes 445 --to-minutes "$plan.5" --out "$out/final.pt" --data "$data"
+keep_state "$out/final.pt" "$out"
+echo "done: CKPT/final.pt is the model (export it: models/README.md)"

@@ -1,9 +1,12 @@
 #!/usr/bin/env bash
-# Runs every evaluation protocol of supplementary D at full size, then the RGF K ablation (Table 2), and
-# writes each report as JSON and Markdown into docs/ (docs/eval/*.json, docs/results-*.md).
+# Runs every evaluation protocol of supplementary D at full size, then the RGF K ablation (Table 2), the
+# protocols through the finishing pass (1 trial), the naturalness report and its variants, and the style report
+# and its variants, and writes each report as JSON and Markdown into docs/ (docs/eval/, docs/results-*.md).
 #
 # Needs the trained model (models/comet.onnx + models/comet.json) and the prepared dataset
-# (COMET_DATA_DIR, or --data DIR as the first two arguments). Extra arguments go to every `comet eval`.
+# (COMET_DATA_DIR, or --data DIR as the first two arguments); the style reports need the unpacked mocap
+# (COMET_MOCAP_DIR or scripts/mocap-dir.sh) and are skipped without it. Extra arguments go to every protocol's
+# `comet eval`.
 # Environment: THREADS (default: all cores), SKIP_ABLATION=1 to skip the K sweep,
 # GMM_CACHE (folder for fitted GMMs, default: the system's temporary folder).
 set -euo pipefail
@@ -39,5 +42,47 @@ if [ "${SKIP_ABLATION:-0}" != "1" ]; then
     reports+=("docs/eval/single-joint-k$k.json")
   done
   "$comet" eval --render "${reports[@]}" --markdown docs/results-k-ablation.md
+fi
+
+mkdir -p docs/eval/finished
+for protocol in single-joint multi-joint sequential inbetween; do
+  echo "== $protocol, with the finishing pass" >&2
+  "$comet" eval --protocol "$protocol" --model models/comet.onnx --finish --trials 1 "${threads[@]}" "${cache[@]}" "$@" \
+    -o "docs/eval/finished/$protocol.json" --markdown "docs/eval/finished/$protocol.md"
+done
+# The single-joint protocol at the page's α (web/index.html), as a visitor sees it.
+"$comet" eval --protocol single-joint --model models/comet.onnx --finish --trials 1 --alpha 0.1 "${threads[@]}" \
+  "${cache[@]}" "$@" -o docs/eval/finished/single-joint-page.json --markdown docs/eval/finished/single-joint-page.md
+
+# The naturalness report at the page's settings, then the model in other settings (the model alone).
+mkdir -p docs/eval/naturalness
+natural() { "$comet" eval --protocol naturalness --data "$COMET_DATA_DIR" --trials 10 "${threads[@]}" "$@"; }
+echo "== naturalness" >&2
+natural -o docs/eval/naturalness.json --markdown docs/eval/naturalness.md
+natural --no-finish --rgf off -o docs/eval/naturalness/rgf-off.json
+natural --no-finish --alpha 0.01 -o docs/eval/naturalness/paper-alpha.json
+natural --no-finish --guidance 0 --pose-guidance 0 -o docs/eval/naturalness/plain.json
+natural --no-finish --guidance 0 --pose-guidance 0 --rgf off -o docs/eval/naturalness/plain-rgf-off.json
+natural --no-finish --latent-scale 0 -o docs/eval/naturalness/z0.json
+natural --feed-finished-back -o docs/eval/naturalness/finished-fed-back.json --markdown docs/eval/naturalness/finished-fed-back.md
+
+mocap=${COMET_MOCAP_DIR:-$(scripts/mocap-dir.sh)}
+styles="$mocap/styles/bandai-namco-1/dataset/Bandai-Namco-Research-Motiondataset-1"
+if [ -d "$styles" ]; then
+  style() { name=$1; shift; "$comet" eval --protocol style --data "$styles" "${threads[@]}" "$@" \
+    -o "docs/eval/$name.json" --markdown "docs/eval/$name.md"; }
+  echo "== style" >&2
+  style style --trials 8
+  style style-seed-2 --trials 8 --seed 2
+  style style-no-cadence --trials 8 --style-cadence off
+  style style-legs-from-style --trials 8 --style-walk-legs off
+  style style-pull-only --trials 8 --style-offsets off --style-cadence off --style-walk-legs off
+  style style-no-finish --trials 8 --no-finish
+  style style-all-channels --trials 8 --adapt-assign all
+  style style-diagonal --trials 4 --style-fit diagonal
+  style style-short-clip --trials 4 --style-fit short-clip
+  style style-d-goal --trials 4 --style-everywhere off
+else
+  echo "eval-all: no Bandai-Namco dataset-1 styles under $mocap: style reports skipped" >&2
 fi
 echo "eval-all: reports in docs/eval/, Markdown in docs/results-*.md" >&2
