@@ -2,7 +2,7 @@
 backward, Adam), run through `comet_train.train` itself on a real dataset, for the recipe of
 `models/train-default.sh`.
 
-    models/.venv/bin/python bench/train-iteration.py --data DATA [--recipe rollout|pool] [--iters 6] [--threads 1] [--batch 512]
+    models/.venv/bin/python bench/train-iteration.py --data DATA [--recipe rollout|pool] [--iters 6] [--threads 1] [--batch 512] [--precision bf16]
     models/.venv/bin/torchrun --nproc-per-node 2 bench/train-iteration.py --data DATA --out DIR [...]  # 2 processes
 
 `rollout` is the recipe's rollouts past its ramp, all free running (30 steps, 75 % prior z, the contact, floor
@@ -59,12 +59,13 @@ def main():
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--batch", type=int, default=512, help="rollouts per iteration (the recipe's 512)")
     p.add_argument("--out", help="checkpoint folder (default: a temporary one; under torchrun, one folder for all)")
+    p.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto", help="the trainer's --precision")
     a = p.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         out = a.out or tmp
         argv = ["--data", a.data, "--out", out, "--threads", str(a.threads), "--max-iters", str(a.iters + 1),
                 "--log-every", "1", "--epochs", "1000", *ROLLOUT, *(POOL if a.recipe == "pool" else []),
-                "--batch", str(a.batch)]  # fmt: skip
+                "--batch", str(a.batch), "--precision", a.precision]  # fmt: skip
         log = io.StringIO()
         with contextlib.redirect_stdout(log):
             trainer.train(trainer.parse_args(argv))
@@ -73,6 +74,7 @@ def main():
         "recipe": a.recipe,
         "threads": a.threads,
         "batch": a.batch,
+        "precision": a.precision,
         "processes": int(os.environ.get("WORLD_SIZE", "1")),
         "iterations": len(rates),
         "transitions_per_s_median": statistics.median(rates) if rates else None,
