@@ -844,11 +844,14 @@ mod tests {
     }
 
     #[test]
-    fn without_a_goal_the_body_goal_is_under_the_pelvis() {
+    fn without_a_goal_the_body_goal_is_the_pelvis_where_it_stands() {
         let base = glided(&standing(), 2.0, 0);
         let goals = body_goals(&GoalSet::default(), &base);
         let (token, goal) = goals.active(0).next().expect("one goal");
         assert_eq!(token, 0);
         assert!((goal.position_in_world.truncate() - Vec2::new(2.0, 0.0)).length() < 1e-5);
+        // At the pelvis's height, as a click sets it: a goal on the floor asks the model to crouch.
+        let pelvis = base.positions_in_world[J::Pelvis.index()];
+        assert!(pelvis.z > 0.5 && (goal.position_in_world.z - pelvis.z).abs() < 1e-5, "{}", goal.position_in_world);
     }
 }
