@@ -134,11 +134,12 @@ RAISE_M = 0.3
 def rising_wrists(ds: Dataset, start: np.ndarray, end: np.ndarray, raise_m: float = RAISE_M) -> np.ndarray:
     """[B, 2] (left, right wrist): whether the wrist rises `raise_m` or more above its height at `start` before
     `end`."""
-    z = ds.positions[:, 20:22, 2]
-    out = np.zeros((len(start), 2), dtype=bool)
-    for i in np.flatnonzero(end > start):
-        out[i] = (z[start[i] : end[i]].amax(0) - z[start[i]]).cpu().numpy() >= raise_m
-    return out
+    # Each window's rows, its last repeated up to the longest window (a repeat leaves the maximum as it is).
+    length = max(int((end - start).max(initial=0)), 1)
+    rows = np.minimum(start[:, None] + np.arange(length)[None], np.maximum(end, start + 1)[:, None] - 1)
+    z = ds.positions[torch.from_numpy(rows), 20:22, 2]  # [B, length, 2]
+    rise = (z.amax(1) - z[:, 0]).cpu().numpy()
+    return (rise >= raise_m) & (end > start)[:, None]
 
 
 def sample_goals(ds: Dataset, start: np.ndarray, end: np.ndarray, steps: int, rng: np.random.Generator, cfg: dict):
@@ -182,6 +183,9 @@ def sample_goals(ds: Dataset, start: np.ndarray, end: np.ndarray, steps: int, rn
                 path = ds.positions[start[i] : end[i], 0, :2].cpu().numpy()
                 moves[n] = np.linalg.norm(path - pel0[n], axis=-1).max() > cfg.get("still_m", 0.25)
             mask[free[moves], 0] = True
+    if cfg.get("free_rows") is not None:
+        # Rows that stand still get no goal (--still-frac), whatever was drawn for them.
+        mask[cfg["free_rows"]] = False
     if cfg.get("hands_when_asked", False):
         # Hands rise when asked: a sample whose wrist rises within the window has that wrist's goal, so that a
         # hand never rises in training without one (from a raise-hands clip's start, a pelvis goal alone raised

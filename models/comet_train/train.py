@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from . import features as F
-from .data import FEET, SPLITS, STATS_KEYS, Dataset, rising_wrists, sample_goals
+from .data import FEET, SPLITS, STATS_KEYS, Dataset, sample_goals
 from .distributed import Ranks, autocast_bf16, uses_bf16
 from .foot_skate import one_step_foot_skate, walking_rows
 from .model import DEFAULT_CONFIG, Comet, parameter_count
@@ -1098,7 +1098,8 @@ def refresh_pool(
     """Restarts each pool rollout from a random training row with probability steps / life_frames (the first
     `long_frac` of the rows: steps / long_life_frames), and any that went non-finite or whose lowest foot joint
     lies more than `lost_m` off the floor, moved up or down by up to `perturb_m`; a share `rest_frac` of the
-    restarts begins at one of `rest_starts` instead, and a share `reach_frac` at one of `reach_starts`. A restarted walker gets a new goal, as does one whose goal ran
+    restarts begins at one of `rest_starts` instead, and a share `reach_frac` at one of `reach_starts` (a walker
+    there with a pelvis goal). A restarted walker gets a new goal, as does one whose goal ran
     out; with `pose_frac`, a share of the new goals is the six controllable joints of a random training row (with
     `pose_rows_frac`, of one of `pose_rows` instead)."""
     pose, root, left = pool.pose, pool.root, pool.goal_frames_left
@@ -1337,14 +1338,9 @@ def train(args) -> dict:
             "extreme_frac": getattr(args, "extreme_goal_frac", 0.0),
             "stand_when_free": getattr(args, "stand_when_free", False),
             "hands_when_asked": getattr(args, "hands_when_asked", False),
+            "free_rows": still,
         }
         goals, goal_mask = sample_goals(ds, starts[idx], ends[idx], args.steps, rng, goal_cfg)
-        if still.any():
-            goal_mask[torch.from_numpy(still).to(goal_mask.device)] = 0.0
-            if goal_cfg["hands_when_asked"]:
-                rows = np.flatnonzero(still)
-                rising = torch.from_numpy(rising_wrists(ds, starts[idx[rows]], ends[idx[rows]]).astype(np.float32))
-                goal_mask[torch.from_numpy(rows).to(goal_mask.device), 4:6] = rising.to(goal_mask.device)
         if reaching.any():
             goals, goal_mask = reach_goals(ds, goals, goal_mask, reaching, reach_slot[k], reach_row[k])
         start = torch.from_numpy(starts[idx]).to(device)

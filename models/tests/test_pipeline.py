@@ -826,14 +826,21 @@ def test_the_drift_pool_trains_beside_onset_starts_and_a_lower_foot_ceiling(tmp_
     assert all(torch.isfinite(v).all() for v in ck["model"].values())
 
 
-def test_wrist_goals_at_the_window_extremes_and_no_goal_only_when_standing(tmp_path):
-    from comet_train.data import Dataset, sample_goals
+def goal_windows(tmp_path, seed: int):
+    """A small synthetic dataset and 64 random 4-step windows of its training split, for the goal sampler."""
+    from comet_train.data import Dataset
 
     data = synthetic.write_dataset(tmp_path / "data", clips=6, frames=60)
     ds = Dataset(data)
     starts, ends = ds.starts("train", 4)
-    rng = np.random.default_rng(3)
-    idx = rng.integers(0, len(starts), size=64)
+    rng = np.random.default_rng(seed)
+    return data, ds, starts, ends, rng, rng.integers(0, len(starts), size=64)
+
+
+def test_wrist_goals_at_the_window_extremes_and_no_goal_only_when_standing(tmp_path):
+    from comet_train.data import sample_goals
+
+    _, ds, starts, ends, rng, idx = goal_windows(tmp_path, 3)
     goals, mask = sample_goals(ds, starts[idx], ends[idx], 4, rng, {"extreme_frac": 1.0, "no_goal_p": 0.0})
     # Every sample aims a wrist, at the highest or lowest wrist height of its window.
     assert (mask[:, 4:].sum(1) > 0).all()
@@ -852,13 +859,9 @@ def test_wrist_goals_at_the_window_extremes_and_no_goal_only_when_standing(tmp_p
 
 
 def test_a_hand_that_rises_in_the_window_has_its_goal_with_hands_when_asked(tmp_path):
-    from comet_train.data import Dataset, rising_wrists, sample_goals
+    from comet_train.data import rising_wrists, sample_goals
 
-    data = synthetic.write_dataset(tmp_path / "data", clips=6, frames=60)
-    ds = Dataset(data)
-    starts, ends = ds.starts("train", 4)
-    rng = np.random.default_rng(5)
-    idx = rng.integers(0, len(starts), size=64)
+    data, ds, starts, ends, rng, idx = goal_windows(tmp_path, 5)
     rising = rising_wrists(ds, starts[idx], ends[idx], raise_m=0.05)
     for i in range(len(idx)):
         z = ds.positions[starts[idx[i]] : ends[idx[i]], 20:22, 2]
