@@ -66,13 +66,13 @@ class Attention(nn.Module):
         k = self.k(x_kv).reshape(b, nk, h, hd).transpose(1, 2)
         v = self.v(x_kv).reshape(b, nk, h, hd).transpose(1, 2)
         scores = (q @ k.transpose(-1, -2)) * (1.0 / math.sqrt(hd)) + key_bias[:, None, None, :]
-        if self.training:
+        if torch.onnx.is_in_onnx_export():
+            a = torch.softmax(scores, dim=-1)
+        else:
             # Same softmax, written out: torch's kernel is ~10x slower on CPU for rows of 9. The clamp keeps the
             # masked keys' −1e9 off exp's slow path (7x slower there); e^−80 is zero beside the row's e^0.
             e = torch.exp((scores - scores.amax(-1, keepdim=True).detach()).clamp_min(-80.0))
             a = e / e.sum(-1, keepdim=True)
-        else:
-            a = torch.softmax(scores, dim=-1)
         return self.out((a @ v).transpose(1, 2).reshape(b, nq, d))
 
 

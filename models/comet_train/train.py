@@ -646,19 +646,21 @@ def nearest_features(pose: torch.Tensor, velocity_s: float = 0.0) -> torch.Tenso
     return torch.cat([pose[:, JOINT_POSITIONS], velocity_s * pose[:, JOINT_VELOCITIES]], -1)
 
 
-def nearest_rms(pose: torch.Tensor, bank: torch.Tensor, velocity_s: float = 0.0, chunk: int = 512) -> torch.Tensor:
+def nearest_rms(pose: torch.Tensor, bank: torch.Tensor, velocity_s: float = 0.0, chunk: int = 128) -> torch.Tensor:
     """Per pose [B, 265]: the RMS distance over the 22 joints (m) of its `nearest_features` to the nearest row of
     `bank` (the same features of training frames). The search runs without gradients; the distance to the chosen
     row keeps them."""
     return nearest_row_rms(nearest_features(pose, velocity_s), bank, F.JOINT_COUNT, chunk)
 
 
-def nearest_row_rms(q: torch.Tensor, bank: torch.Tensor, points: int, chunk: int = 512) -> torch.Tensor:
+def nearest_row_rms(q: torch.Tensor, bank: torch.Tensor, points: int, chunk: int = 128) -> torch.Tensor:
     """Per row of `q` [B, D]: the RMS distance over its `points` 3-vectors (m) to the nearest row of `bank`
     [M, D]. The search runs without gradients; the distance to the chosen row keeps them."""
     with torch.no_grad():
-        b2 = bank.pow(2).sum(-1)
-        idx = torch.cat([(b2 - 2.0 * c @ bank.T).argmin(-1) for c in q.detach().split(chunk)])
+        # |b|² - 2 q·b in one fused product, over chunks of 128 queries (a [128, M] block): 1.8x faster on the
+        # CPU than a separate subtraction over blocks of 512, and the same rows (bench/nearest-search.py).
+        b2, bank_t = bank.pow(2).sum(-1), bank.T
+        idx = torch.cat([torch.addmm(b2, c, bank_t, alpha=-2.0).argmin(-1) for c in q.detach().split(chunk)])
     return ((q - bank[idx]).pow(2).sum(-1) / points).clamp_min(1e-12).sqrt()
 
 
@@ -697,7 +699,7 @@ def walking_features(history: list[torch.Tensor], root: torch.Tensor) -> torch.T
     return local.reshape(local.shape[0], -1)
 
 
-def walking_rms(features: torch.Tensor, bank: torch.Tensor, chunk: int = 512) -> torch.Tensor:
+def walking_rms(features: torch.Tensor, bank: torch.Tensor, chunk: int = 128) -> torch.Tensor:
     """Per window [B, 126]: the RMS distance (m, over its joints and frames) to the nearest row of `bank`; the
     search runs without gradients, the distance to the chosen row keeps them."""
     return nearest_row_rms(features, bank, features.shape[-1] // 3, chunk)
