@@ -11,6 +11,7 @@ use crate::feedback::{Feedback, FeedbackConfig, FeedbackReport, Reference, INBET
 use crate::gmm::GmmError;
 use crate::intention::{self, GoalSequence, GoalSet, InbetweenTarget, Intention, JOINT_TOKENS};
 use crate::model::{Guidance, Model, LATENT_DIM};
+use crate::onset::{Onset, OnsetConfig};
 use crate::restyle::Restyle;
 use crate::rng::Rng;
 use crate::skeleton::{CONTROLLABLE_JOINTS, JOINT_COUNT};
@@ -32,6 +33,8 @@ pub struct Diagnostics {
     pub goal_distances_m: [f32; JOINT_TOKENS],
     /// Index of the current waypoint of a goal sequence.
     pub waypoint: usize,
+    /// The share (0…1) of the onset guidance in the last step ([`Onset::weight`]).
+    pub onset_weight: f32,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -42,15 +45,26 @@ pub struct EngineConfig {
     pub latent_scale: f32,
     /// Intention guidance ([`Model::predict_guided`]); [`Guidance::OFF`] is Algorithm 1's plain decoder step.
     pub guidance: Guidance,
+    /// Guidance added for the first moments after new goals ([`Onset`]).
+    pub onset: OnsetConfig,
 }
 
 /// The default guidance: our model, trained for 59 epochs where the paper trained 1,800, steers weakly on its
 /// own; this makes it reach most goals (`models/README.md`, "Intention guidance").
 pub const DEFAULT_GUIDANCE: Guidance = Guidance { trajectory: 7.0, pose: 0.5 };
 
+/// The default onset guidance ([`Onset`]): none.
+pub const DEFAULT_ONSET: OnsetConfig = OnsetConfig::OFF;
+
 impl Default for EngineConfig {
     fn default() -> Self {
-        EngineConfig { seed: 1, feedback: FeedbackConfig::default(), latent_scale: 1.0, guidance: DEFAULT_GUIDANCE }
+        EngineConfig {
+            seed: 1,
+            feedback: FeedbackConfig::default(),
+            latent_scale: 1.0,
+            guidance: DEFAULT_GUIDANCE,
+            onset: DEFAULT_ONSET,
+        }
     }
 }
 
@@ -84,6 +98,7 @@ pub struct Engine {
     lag_frames: f32,
     shown_before: Pose,
     shown_latest: Pose,
+    onset: Onset,
     /// Steps whose result was non-finite and were replaced by the previous pose (should stay 0).
     pub recovered_steps: u64,
 }
@@ -95,6 +110,7 @@ impl Engine {
         config: EngineConfig,
         reference: Option<Reference>,
     ) -> Result<Engine, GmmError> {
+        let config = EngineConfig { onset: config.onset.sanitised(), ..config };
         let feedback = Feedback::new(config.feedback, reference)?;
         let pose = Pose {
             frame: 0,
@@ -124,8 +140,10 @@ impl Engine {
                 feedback: FeedbackReport { active: false, component: None, mahalanobis: f32::NAN },
                 goal_distances_m: [f32::NAN; JOINT_TOKENS],
                 waypoint: 0,
+                onset_weight: 0.0,
             },
             saved_reference: None,
+            onset: Onset::default(),
             recovered_steps: 0,
         })
     }
@@ -138,6 +156,7 @@ impl Engine {
         self.previous_state = initial.clone();
         self.state = initial;
         self.feedback.reset();
+        self.onset.reset();
         if let Some(cadence) = self.cadence.as_mut() {
             cadence.reset();
         }
@@ -168,6 +187,11 @@ impl Engine {
     /// Intention guidance weights, each clamped to 0…[`Guidance::MAX`] (non-finite counts as 0).
     pub fn set_guidance(&mut self, guidance: Guidance) {
         self.config.guidance = guidance.sanitised();
+    }
+
+    /// The guidance added for the first moments after new goals ([`OnsetConfig::OFF`]: none).
+    pub fn set_onset(&mut self, onset: OnsetConfig) {
+        self.config.onset = onset.sanitised();
     }
 
     /// Swaps the feedback reference (a style GMM, a keyframe or none).
@@ -314,13 +338,10 @@ impl Engine {
         for v in self.z.iter_mut() {
             *v *= scale;
         }
-        self.model.predict_guided(
-            &mut self.delta,
-            &self.state.pose,
-            &self.diagnostics.intention,
-            &self.z,
-            self.config.guidance,
-        );
+        self.onset.observe(&goals, self.frame, 1.0 / fps, &self.config.onset);
+        self.diagnostics.onset_weight = self.onset.weight();
+        let guidance = self.onset.guidance(self.config.guidance, &self.config.onset);
+        self.model.predict_guided(&mut self.delta, &self.state.pose, &self.diagnostics.intention, &self.z, guidance);
         self.previous_state.clone_from(&self.state);
         self.state.apply_delta(&self.delta, fps);
         self.diagnostics.feedback = self.feedback.apply(&mut self.state, goals.mean_goal_xy(self.frame), fps);
@@ -476,6 +497,40 @@ mod tests {
 
     fn rollout(e: &mut Engine, frames: usize) -> Vec<[Vec3; JOINT_COUNT]> {
         (0..frames).map(|_| e.step().positions_in_world).collect()
+    }
+
+    #[test]
+    fn onset_guidance_steers_the_first_frames_after_new_goals_only() {
+        let goals = GoalSet::default().with_goal(
+            CanonicalJoint::Pelvis,
+            Goal { position_in_world: Vec3::new(3.0, 0.0, 0.9), deadline_frame: None },
+        );
+        let onset = OnsetConfig { guidance: Guidance { trajectory: 3.0, pose: 0.5 }, ..OnsetConfig::OFF };
+        let (mut plain, mut guided) = (engine(5), engine(5));
+        guided.set_onset(onset);
+        plain.set_goals(goals);
+        guided.set_goals(goals);
+        let mut weights = Vec::new();
+        let mut first_differs = false;
+        for frame in 0..40 {
+            let a = plain.step().positions_in_world;
+            let b = guided.step().positions_in_world;
+            weights.push(guided.diagnostics().onset_weight);
+            if frame == 0 {
+                first_differs = a != b;
+            }
+            assert_eq!(plain.diagnostics().onset_weight, 0.0);
+        }
+        assert!(first_differs, "the guided first step is the plain one");
+        assert_eq!(weights[0], 1.0);
+        assert!(weights[25..].iter().all(|&w| w == 0.0), "{weights:?}");
+        // New goals start it again.
+        guided.set_goals(GoalSet::default().with_goal(
+            CanonicalJoint::Pelvis,
+            Goal { position_in_world: Vec3::new(-3.0, 2.0, 0.9), deadline_frame: None },
+        ));
+        guided.step();
+        assert_eq!(guided.diagnostics().onset_weight, 1.0);
     }
 
     #[test]

@@ -24,6 +24,7 @@ pub mod motion;
 pub mod nn;
 pub mod npy;
 pub mod onnx;
+pub mod onset;
 pub mod prep;
 pub mod render;
 pub mod restyle;

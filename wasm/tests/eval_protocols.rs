@@ -34,6 +34,7 @@ fn request<'a>(settings: Settings, model: &'a ModelSource, shard: Shard, threads
             feedback: FeedbackConfig { enabled: false, ..FeedbackConfig::default() },
             latent_scale: 1.0,
             guidance: comet::engine::DEFAULT_GUIDANCE,
+            onset: comet::engine::DEFAULT_ONSET,
         },
         threads,
         shard,

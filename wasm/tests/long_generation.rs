@@ -11,12 +11,13 @@
 
 use std::path::PathBuf;
 
-use comet::engine::{Engine, EngineConfig, DEFAULT_GUIDANCE};
+use comet::engine::{Engine, EngineConfig, DEFAULT_GUIDANCE, DEFAULT_ONSET};
 use comet::features::{PoseState, Root, POSE_DIM};
 use comet::feedback::{FeedbackConfig, Reference, DEFAULT_ALPHA};
 use comet::gmm::Gmm;
 use comet::intention::{Goal, GoalSet};
 use comet::model::{Guidance, Model};
+use comet::onset::OnsetConfig;
 use comet::rng::Rng;
 use comet::skeleton::CanonicalJoint;
 use glam::{Vec2, Vec3};
@@ -109,7 +110,16 @@ fn run(model: Model, initial: &PoseState, reference: Option<Reference>, alpha: f
             Some(Guidance { trajectory: t.trim().parse().ok()?, pose: p.trim().parse().ok()? })
         })
         .unwrap_or(DEFAULT_GUIDANCE);
-    let config = EngineConfig { seed, feedback, guidance, ..EngineConfig::default() };
+    // COMET_LONG_ONSET=trajectory,pose sets the onset guidance likewise.
+    let onset = std::env::var("COMET_LONG_ONSET")
+        .ok()
+        .and_then(|g| {
+            let (t, p) = g.split_once(',')?;
+            let guidance = Guidance { trajectory: t.trim().parse().ok()?, pose: p.trim().parse().ok()? };
+            Some(OnsetConfig { guidance, ..OnsetConfig::OFF })
+        })
+        .unwrap_or(DEFAULT_ONSET);
+    let config = EngineConfig { seed, feedback, guidance, onset, ..EngineConfig::default() };
     let mut engine = Engine::new(model, initial.clone(), config, reference).expect("engine");
     let mut rng = Rng::new(seed ^ 0x9e37_79b9);
     let height = initial.pose[0];

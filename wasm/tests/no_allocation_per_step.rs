@@ -109,14 +109,18 @@ fn goals() -> GoalSet {
     GoalSet::default().with_goal(CanonicalJoint::Pelvis, far).with_goal(CanonicalJoint::RightWrist, wrist)
 }
 
-/// Steps an engine with feedback and guidance on, first toward a goal set, then along a goal sequence, and
-/// asserts that no counted step allocated.
+/// Steps an engine with feedback, guidance and onset guidance on, first toward a goal set, then along a goal
+/// sequence, and asserts that no counted step allocated.
 fn assert_steps_allocate_nothing(what: &str, model: Model, initial: PoseState, reference: Gmm) {
     let config = EngineConfig {
         seed: 9,
         feedback: FeedbackConfig { enabled: true, ..FeedbackConfig::default() },
         latent_scale: 1.0,
         guidance: DEFAULT_GUIDANCE,
+        onset: comet::onset::OnsetConfig {
+            guidance: comet::model::Guidance { trajectory: 3.0, pose: 0.5 },
+            ..comet::onset::OnsetConfig::OFF
+        },
     };
     // A style as the page installs it: its pull beside a second mixture standing in for the walk one (which
     // pulls the legs), its offsets against that mixture, and a cadence.

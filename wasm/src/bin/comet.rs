@@ -152,12 +152,31 @@ pub(crate) struct GuidanceArgs {
     /// Intention guidance weight on the pose (pelvis height and joint rotations).
     #[arg(long, default_value_t = comet::engine::DEFAULT_GUIDANCE.pose)]
     pose_guidance: f32,
+    /// Trajectory guidance added for the first moments after new goals (onset guidance; 0 = none).
+    #[arg(long, default_value_t = comet::engine::DEFAULT_ONSET.guidance.trajectory)]
+    onset_guidance: f32,
+    /// Pose guidance added for the first moments after new goals.
+    #[arg(long, default_value_t = comet::engine::DEFAULT_ONSET.guidance.pose)]
+    onset_pose_guidance: f32,
+    /// Seconds of the onset guidance in full after new goals.
+    #[arg(long, default_value_t = comet::engine::DEFAULT_ONSET.full_secs)]
+    onset_full_secs: f32,
+    /// Seconds the onset guidance then takes to fade out.
+    #[arg(long, default_value_t = comet::engine::DEFAULT_ONSET.fade_secs)]
+    onset_fade_secs: f32,
 }
 
 impl GuidanceArgs {
     /// The weights as the engine uses them (clamped, non-finite as 0), so reports show what ran.
     pub(crate) fn weights(self) -> comet::model::Guidance {
         comet::model::Guidance { trajectory: self.guidance, pose: self.pose_guidance }.sanitised()
+    }
+
+    /// The onset guidance as the engine uses it.
+    pub(crate) fn onset(self) -> comet::onset::OnsetConfig {
+        let guidance = comet::model::Guidance { trajectory: self.onset_guidance, pose: self.onset_pose_guidance };
+        comet::onset::OnsetConfig { guidance, full_secs: self.onset_full_secs, fade_secs: self.onset_fade_secs }
+            .sanitised()
     }
 }
 
@@ -373,6 +392,7 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
         },
         latent_scale: 1.0,
         guidance: a.guidance.weights(),
+        onset: a.guidance.onset(),
     };
     let mut engine =
         Engine::new(model, initial_state(model_dir, &a.init)?, config, reference).map_err(|e| e.to_string())?;

@@ -56,6 +56,7 @@ pub fn evaluate(request: &Request, setup: &Setup, progress: &mut dyn FnMut(Progr
         feedback: request.engine.feedback,
         latent_scale: request.engine.latent_scale,
         guidance: request.engine.guidance,
+        onset: request.engine.onset,
         finishing: request.finishing,
         settings: request.settings.clone(),
         commit: request.commit.clone(),

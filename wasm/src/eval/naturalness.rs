@@ -483,6 +483,9 @@ pub struct NaturalnessReport {
     pub rgf: RgfInfo,
     pub feedback: crate::feedback::FeedbackConfig,
     pub guidance: crate::model::Guidance,
+    /// Onset guidance; reports written before it existed ran without.
+    #[serde(default)]
+    pub onset: crate::onset::OnsetConfig,
     pub latent_scale: f32,
     pub settings: Settings,
     pub commit: String,
@@ -1038,6 +1041,7 @@ pub fn evaluate(
         rgf: labels.rgf,
         feedback: config.feedback,
         guidance: config.guidance,
+        onset: config.onset,
         latent_scale: config.latent_scale,
         settings: settings.clone(),
         commit: labels.commit,
@@ -1068,7 +1072,7 @@ pub fn markdown(r: &NaturalnessReport) -> String {
         s.push_str(&format!("**{w}**\n\n"));
     }
     s.push_str(&format!(
-        "Model `{}` (sha256 {}), RGF {} (K = {}, α = {}, d_goal {} m{}), guidance {} / {}, latent scale {}; {} trials \
+        "Model `{}` (sha256 {}), RGF {} (K = {}, α = {}, d_goal {} m{}), guidance {} / {}, onset guidance {}, latent scale {}; {} trials \
          per scenario, seed {}; commit {}; {} cores ({}), {:.1} s. Data: {} held-out clips, through the same code.\n\n",
         r.model.path.as_deref().unwrap_or("untrained"),
         r.model.sha256.as_deref().map_or("–", |h| &h[..h.len().min(12)]),
@@ -1079,6 +1083,7 @@ pub fn markdown(r: &NaturalnessReport) -> String {
         if r.feedback.keep_planted_foot { ", keeping the planted foot" } else { "" },
         r.guidance.trajectory,
         r.guidance.pose,
+        r.onset.label(),
         r.latent_scale,
         r.settings.trials,
         r.settings.seed,

@@ -78,6 +78,9 @@ pub struct Report {
     /// Intention guidance; reports written before it existed ran without.
     #[serde(default)]
     pub guidance: crate::model::Guidance,
+    /// Onset guidance; reports written before it existed ran without.
+    #[serde(default)]
+    pub onset: crate::onset::OnsetConfig,
     /// The finishing pass after the model; None (and in reports written before it existed): the model alone.
     #[serde(default)]
     pub finishing: Option<crate::finishing::FinishingConfig>,
@@ -431,7 +434,7 @@ fn provenance(out: &mut String, r: &Report) {
     };
     let _ = writeln!(
         out,
-        "Model {model}; RGF K = {} ({}), α = {}, d_goal = {} m, latent scale {}, guidance w = {} (trajectory) / {} (pose); {}; commit `{}`; {} cases of {} (shard {}); \
+        "Model {model}; RGF K = {} ({}), α = {}, d_goal = {} m, latent scale {}, guidance w = {} (trajectory) / {} (pose), onset guidance {}; {}; commit `{}`; {} cases of {} (shard {}); \
          seed {}; {} threads on {} cores ({} {}); wall time {:.1} s.{}\n",
         r.rgf.k,
         r.rgf.source,
@@ -440,6 +443,7 @@ fn provenance(out: &mut String, r: &Report) {
         r.latent_scale,
         r.guidance.trajectory,
         r.guidance.pose,
+        r.onset.label(),
         if r.finishing.is_some_and(|f| f.enabled) {
             "**with the finishing pass** (foot locking, body placement and reach IK, standing at an arrived goal)"
         } else {

@@ -415,6 +415,7 @@ pub fn run(args: EvalArgs) -> Result<(), String> {
             feedback,
             latent_scale: args.latent_scale,
             guidance: args.guidance.weights(),
+            onset: args.guidance.onset(),
         },
         threads,
         shard,
@@ -490,8 +491,13 @@ fn run_naturalness(args: &EvalArgs) -> Result<(), String> {
     let keyframes_path = args.model.with_file_name("keyframes.json");
     let start = naturalness::Start::from_keyframes(&read_keyframes(&keyframes_path)?)
         .map_err(|e| format!("{}: {e}", keyframes_path.display()))?;
-    let engine_config =
-        EngineConfig { seed: args.seed, feedback, latent_scale: args.latent_scale, guidance: args.guidance.weights() };
+    let engine_config = EngineConfig {
+        seed: args.seed,
+        feedback,
+        latent_scale: args.latent_scale,
+        guidance: args.guidance.weights(),
+        onset: args.guidance.onset(),
+    };
     let mut engine = comet::engine::Engine::new(
         model.build().map_err(|e| e.to_string())?,
         start.standing.clone(),
@@ -632,6 +638,7 @@ fn run_style(args: &EvalArgs) -> Result<(), String> {
         feedback: settings.walk_feedback,
         latent_scale: args.latent_scale,
         guidance: args.guidance.weights(),
+        onset: args.guidance.onset(),
     };
     let mut engine = comet::engine::Engine::new(
         model.build().map_err(|e| e.to_string())?,
