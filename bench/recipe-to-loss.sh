@@ -27,7 +27,7 @@ if [ -e "$out/a" ] || [ -e "$out/b" ]; then
 fi
 mkdir -p "$out"
 printf '%s\n' "A: ${a[*]:-(the recipe)}" "B: ${b[*]:-(the recipe)}" > "$out/variants.txt"
-# One process of one thread each; their compact states go beside the runs, not into models/train-state/.
+# One process of one thread each; their compact states go beside the runs, not into models/train-run/.
 COMET_PROCS=1 COMET_TRAIN_STATE="$out/a-state" "$root/models/train-default.sh" "$data" "$out/a" "$minutes" \
   --threads 1 "${a[@]}" > "$out/a.log" 2>&1 &
 COMET_PROCS=1 COMET_TRAIN_STATE="$out/b-state" "$root/models/train-default.sh" "$data" "$out/b" "$minutes" \

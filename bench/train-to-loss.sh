@@ -26,7 +26,7 @@ mkdir -p "$out"
 (cd "$root/models" && PYTHONPATH=. "$py" -m comet_train.train --data "$data" --out "$out/baseline" \
   --threads 1 --lr 4e-4 --log-every 5 --epochs 15 --max-minutes 55 --steps 10 --stop-minutes "$minutes" --keep-snapshots) \
   > "$out/baseline.log" 2>&1 &
-# The recipe, one process of one thread; its compact state goes beside the run, not into models/train-state/.
+# The recipe, one process of one thread; its compact state goes beside the run, not into models/train-run/.
 COMET_PROCS=1 COMET_TRAIN_STATE="$out/recipe-state" "$root/models/train-default.sh" "$data" "$out/recipe" "$minutes" \
   --threads 1 > "$out/recipe.log" 2>&1 &
 wait

@@ -17,8 +17,8 @@
 #
 # Usage: models/train-default.sh DATA CKPT [CHUNK_MINUTES] [extra train arguments, e.g. --device cuda]
 # Environment: COMET_PROCS (default 2: data-parallel processes of one thread each, the faster way on two cores),
-# COMET_TRAIN_STATE (default models/train-state: the compact state read where CKPT is new, and written after each
-# chunk).
+# COMET_TRAIN_STATE (default models/train-run: the compact state read where CKPT is new, and written after each
+# chunk; models/train-state holds the last finished run).
 set -euo pipefail
 if [ $# -lt 2 ]; then
   echo "usage: $0 DATA CKPT [CHUNK_MINUTES] [train arguments...]" >&2
@@ -32,7 +32,7 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 cd "$here"
 py=.venv/bin/python
 export PYTHONPATH=.
-state=${COMET_TRAIN_STATE:-$here/train-state}
+state=${COMET_TRAIN_STATE:-$here/train-run}
 rgf="$here/rgf-walk-gmm.json"
 plan=480
 procs=${COMET_PROCS:-2}
@@ -69,6 +69,10 @@ recipe=(--data "$data" --resume --threads 1 --log-every 5 --keep-snapshots --epo
   # hands that rise within a second after the rollout with their highest point a goal (38,267 windows): with goals
   # seconds ahead, the data never shows a hand moving because of one.
   --onset-frac 0.2 --reach-frac 0.15
+  # A hand that rises 0.3 m in its window always has its goal, so that no hand rises unasked: the raise-hands clips
+  # start from a common standing pose, and after their starts alone the plain step raised both hands whatever the
+  # goal, and stood.
+  --hands-when-asked
   # The drift pool, from the end of the ramp on: goal-free and goal-carrying runs of about 10 s, a share under RGF
   # at the page's alpha, kept on the floor (the lowest foot joint within 2 cm of it) and near the data's poses,
   # each step the plain decoder's (with intention guidance the root's step outran the legs and the walk glided).
@@ -87,7 +91,10 @@ recipe=(--data "$data" --resume --threads 1 --log-every 5 --keep-snapshots --epo
   # feet are 0.3 m off the floor restarts.
   # Half the whole poses are a reach's top or bottom (--reach-frac's goal frames): most training rows hold the hands
   # down, and from the page's start (its clip waves the right hand) a left-hand-up keyframe raised the right hand.
+  # A fifth of the restarts are at a reach (a hand about to rise, or at its top), a walker among them with a
+  # pelvis goal, so that the walking losses meet the raise-hands starts too.
   --drift-goal-frac 0.5 --drift-wrist-frac 0.5 --drift-pose-frac 0.25 --drift-pose-reach-frac 0.5 --wrist-reach-m 0.3
+  --drift-reach-start-frac 0.2
   --drift-long-frac 0.25 --drift-long-life-s 120 --drift-lost-m 0.3
   --drift-rgf "$rgf" --drift-rgf-frac 0.3 --drift-rgf-alpha 0.1
   --w-ground 500 --drift-foot-max-m 0.02 --w-nearest 600 --nearest-velocity-s 0.2 --nearest-quantile 0.9
