@@ -99,6 +99,9 @@ recipe=(--data "$data" --resume --threads 1 --log-every 5 --keep-snapshots --epo
   --drift-rgf "$rgf" --drift-rgf-frac 0.3 --drift-rgf-alpha 0.1
   --w-ground 500 --drift-foot-max-m 0.02 --w-nearest 600 --nearest-velocity-s 0.2 --nearest-quantile 0.9
   --w-stand 1 --w-progress 2 --progress-mps 1.0 --progress-arrive --w-reach 6 --w-walking 300
+  # "On a goal" is within 5 cm, half the protocols' success radius: asked for 10 cm, the walkers stopped at its
+  # edge, and with 2-6 joints controlled D.2 counted most of them 10-16 cm out.
+  --reach-within-m 0.05
   # A walker whose goal lies more than 30 degrees off its heading, and 0.5 m or more beyond where its pace ends,
   # turns toward it at up to 1.5 rad/s: the pace loss gives one facing away no gradient toward turning round, and
   # it stood (pelvis goals behind were not reached).

@@ -297,6 +297,15 @@ def parse_args(argv=None):
         help="a wrist goal this close to the pelvis (horizontally) is the posture's to reach: the progress loss "
         "walks a wrist walker until then (at 0.5 m, a hand at shoulder height is at the end of an outstretched arm)",
     )
+    p.add_argument(
+        "--reach-within-m",
+        type=float,
+        default=0.1,
+        help="how near the pool's walkers are asked to come (m): with --progress-arrive a pelvis goal's pace runs "
+        "until the pelvis is this near and the walker stands from there, and the reach loss charges goal joints' "
+        "misses beyond it. The protocols count 0.1 m a success; asked for exactly that, walkers stopped at its edge "
+        "(D.2's median miss 10-16 cm with 2-6 joints controlled)",
+    )
     p.add_argument("--stand-mps", type=float, default=0.1, help="pelvis speed the stand loss lets pass, m/s")
     p.add_argument(
         "--w-reach",
@@ -982,8 +991,9 @@ def drift_losses(
     # free within reach walked its pelvis onto the goal's spot and kept the hand down).
     arrive = getattr(args, "progress_arrive", False)
     wrist_goal = slot >= 4
-    pace_until_m = torch.where(wrist_goal, getattr(args, "wrist_reach_m", 0.5), SUCCESS_RADIUS_M if arrive else 1.0)
-    stand_within_m = torch.where(wrist_goal, 0.3, SUCCESS_RADIUS_M if arrive else 0.3)
+    within_m = getattr(args, "reach_within_m", SUCCESS_RADIUS_M)
+    pace_until_m = torch.where(wrist_goal, getattr(args, "wrist_reach_m", 0.5), within_m if arrive else 1.0)
+    stand_within_m = torch.where(wrist_goal, 0.3, within_m if arrive else 0.3)
     # The reach loss's joints: each walker's goal joints but the pelvis (slot 0).
     charged = pool.goal_mask * (torch.arange(len(F.CONTROLLABLE_JOINTS), device=pose.device) > 0)
     for _ in range(args.drift_steps):
@@ -1025,7 +1035,7 @@ def drift_losses(
             # Every goal joint but the pelvis: with the root held, a pelvis goal's miss is its distance over the
             # floor, which no posture changes. A wrist goal is charged within 1 m, a whole pose on its pelvis goal.
             posture = F.world_positions(pose, root.detach())[:, F.CONTROLLABLE_JOINTS]
-            miss = torch.relu(torch.linalg.vector_norm(posture - pool.goals, dim=-1) - SUCCESS_RADIUS_M) ** 2
+            miss = torch.relu(torch.linalg.vector_norm(posture - pool.goals, dim=-1) - within_m) ** 2
             per_walker = (miss * charged).sum(-1) / charged.sum(-1).clamp_min(1.0)
             within = pool.walkers & torch.where(wrist_goal, dist <= 1.0, dist <= ARRIVAL_M) & (charged.sum(-1) > 0)
             reach = reach + (per_walker * within).sum() / within.float().sum().clamp_min(1.0)

@@ -1139,6 +1139,9 @@ def test_the_progress_loss_walks_a_walker_onto_its_goal_or_within_reach(trained)
     assert at(0.0, 0.8) > 0.0 and at(1.0, 0.8) > 0.0
     assert at(1.0, 0.3) == 0.0 and at(0.0, 0.3) > 0.0
     assert at(0.0, 0.05) == 0.0
+    # --reach-within-m asks a pelvis walker to come nearer than the protocols' 0.1 m.
+    assert at(0.0, 0.05, [*arrive, "--reach-within-m", "0.03"]) > 0.0
+    assert at(0.0, 0.02, [*arrive, "--reach-within-m", "0.03"]) == 0.0
     # --wrist-reach-m brings a wrist walker closer before the posture takes over.
     closer = [*arrive, "--wrist-reach-m", "0.3"]
     assert at(1.0, 0.4, closer) > 0.0 and at(1.0, 0.25, closer) == 0.0
