@@ -35,18 +35,18 @@ from comet_train import train as trainer  # noqa: E402
 ROLLOUT = ["--steps", "30", "--tf-until", "0", "--ramp-until", "0", "--prior-z-frac", "0.75",
            "--w-contact", "3000", "--w-floor", "2000", "--w-skate", "30000",
            "--extreme-goal-frac", "0.3", "--still-frac", "0.1", "--stand-when-free", "--rest-start-frac", "0.2",
-           "--onset-frac", "0.2", "--reach-frac", "0.15"]  # fmt: skip
+           "--onset-frac", "0.2", "--reach-frac", "0.15", "--hands-when-asked"]  # fmt: skip
 POOL = ["--drift-from", "0", "--drift-pool", "256", "--drift-steps", "10", "--drift-skip", "10", "--drift-life-s", "10",
         "--drift-perturb-m", "0.15", "--drift-rest-frac", "0.4",
         "--drift-goal-frac", "0.5", "--drift-wrist-frac", "0.5", "--drift-pose-frac", "0.25",
-        "--drift-pose-reach-frac", "0.5", "--wrist-reach-m", "0.3",
+        "--drift-pose-reach-frac", "0.5", "--wrist-reach-m", "0.3", "--drift-reach-start-frac", "0.2",
         "--drift-long-frac", "0.25", "--drift-long-life-s", "120", "--drift-lost-m", "0.3",
         "--drift-rgf", str(ROOT / "models" / "rgf-walk-gmm.json"), "--drift-rgf-frac", "0.3",
         "--drift-rgf-alpha", "0.1",
         "--w-ground", "500", "--drift-foot-max-m", "0.02", "--w-nearest", "600", "--nearest-velocity-s", "0.2",
         "--nearest-quantile", "0.9",
         "--w-stand", "1", "--w-progress", "2", "--progress-mps", "1.0", "--progress-arrive", "--w-reach", "6",
-        "--w-walking", "300",
+        "--w-walking", "300", "--reach-within-m", "0.05",
         "--w-turn", "1", "--turn-rps", "1.5", "--turn-from-m", "0.5",
         "--w-walking-hands", "20"]  # fmt: skip
 
