@@ -561,8 +561,7 @@ pub fn body_goals(user: &GoalSet, pose: &Pose) -> GoalSet {
     let p = &pose.positions_in_world;
     let pelvis = p[J::Pelvis.index()];
     if user.is_empty() {
-        return GoalSet::default()
-            .with_goal(J::Pelvis, Goal { position_in_world: pelvis, deadline_frame: None });
+        return GoalSet::default().with_goal(J::Pelvis, Goal { position_in_world: pelvis, deadline_frame: None });
     }
     let mut goals = *user;
     if goals.goals[0].is_some() {
