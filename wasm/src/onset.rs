@@ -24,7 +24,7 @@ pub struct OnsetConfig {
 impl OnsetConfig {
     pub const OFF: OnsetConfig = OnsetConfig { guidance: Guidance::OFF, full_secs: 1.0 / 3.0, fade_secs: 1.0 / 3.0 };
 
-    /// Weights clamped as [`Guidance::sanitised`] does; times finite, 0…10 s.
+    /// No guidance, or none for any time.
     pub fn is_off(&self) -> bool {
         self.guidance.is_off() || self.full_secs + self.fade_secs <= 0.0
     }
@@ -40,6 +40,7 @@ impl OnsetConfig {
         )
     }
 
+    /// Weights clamped as [`Guidance::sanitised`] does; times finite, 0…10 s.
     pub fn sanitised(self) -> OnsetConfig {
         let secs = |s: f32, default: f32| if s.is_finite() { s.clamp(0.0, 10.0) } else { default };
         OnsetConfig {

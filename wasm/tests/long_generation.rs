@@ -49,6 +49,13 @@ const GROUNDED_FLOOR_RGF_OFF: f64 = 0.90;
 const APP_ALPHA: f32 = 0.1;
 const OFF_BODY_MAX: f64 = 0.10;
 
+/// Guidance weights from `name` as "trajectory,pose".
+fn guidance_from_env(name: &str) -> Option<Guidance> {
+    let g = std::env::var(name).ok()?;
+    let (t, p) = g.split_once(',')?;
+    Some(Guidance { trajectory: t.trim().parse().ok()?, pose: p.trim().parse().ok()? })
+}
+
 fn model_dir() -> PathBuf {
     std::env::var_os("COMET_MODEL_DIR")
         .map(PathBuf::from)
@@ -102,22 +109,11 @@ fn run(model: Model, initial: &PoseState, reference: Option<Reference>, alpha: f
     // COMET_LONG_KEEP_FOOT=1 runs the feedback that keeps the planted foot.
     let keep_planted_foot = std::env::var("COMET_LONG_KEEP_FOOT").is_ok_and(|v| v == "1");
     let feedback = FeedbackConfig { enabled: rgf, alpha, keep_planted_foot, ..Default::default() };
-    // COMET_LONG_GUIDANCE=trajectory,pose overrides the intention guidance likewise.
-    let guidance = std::env::var("COMET_LONG_GUIDANCE")
-        .ok()
-        .and_then(|g| {
-            let (t, p) = g.split_once(',')?;
-            Some(Guidance { trajectory: t.trim().parse().ok()?, pose: p.trim().parse().ok()? })
-        })
-        .unwrap_or(DEFAULT_GUIDANCE);
-    // COMET_LONG_ONSET=trajectory,pose sets the onset guidance likewise.
-    let onset = std::env::var("COMET_LONG_ONSET")
-        .ok()
-        .and_then(|g| {
-            let (t, p) = g.split_once(',')?;
-            let guidance = Guidance { trajectory: t.trim().parse().ok()?, pose: p.trim().parse().ok()? };
-            Some(OnsetConfig { guidance, ..OnsetConfig::OFF })
-        })
+    // COMET_LONG_GUIDANCE=trajectory,pose overrides the intention guidance likewise, COMET_LONG_ONSET the onset
+    // guidance.
+    let guidance = guidance_from_env("COMET_LONG_GUIDANCE").unwrap_or(DEFAULT_GUIDANCE);
+    let onset = guidance_from_env("COMET_LONG_ONSET")
+        .map(|guidance| OnsetConfig { guidance, ..OnsetConfig::OFF })
         .unwrap_or(DEFAULT_ONSET);
     let config = EngineConfig { seed, feedback, guidance, onset, ..EngineConfig::default() };
     let mut engine = Engine::new(model, initial.clone(), config, reference).expect("engine");
