@@ -1,6 +1,6 @@
 //! The finishing pass, after the model and RGF and before the `Pose` is shown: foot locking (a planted foot
 //! stays where it landed, on the floor, through a two-bone leg solve; the pelvis drops when a leg cannot
-//! reach) and reach (a wrist or ankle goal within the limb's reach is met exactly by the limb's two-bone solve),
+//! reach, and a body standing at its goal steps such a foot under itself instead) and reach (a wrist or ankle goal within the limb's reach is met exactly by the limb's two-bone solve),
 //! each blended in and out over frames so that nothing pops — the kinematic pass games run on a motion model's
 //! output (Holden's Motion-Matching foot locking, Unreal's foot placement). It never changes bone lengths and
 //! never feeds back into the model: the next step starts from the model's own state (ARCHITECTURE.md).
@@ -103,6 +103,12 @@ const LAST_FOOT_LIFT_M: f32 = 0.15;
 /// Standing at an arrived goal, a planted foot stays planted while the hip is within the leg's length plus this
 /// of it (the pelvis drops for the rest).
 const STANDING_REACH_M: f32 = 0.1;
+/// Standing at an arrived goal, a planted foot that the pelvis would have to drop more than this to keep is
+/// stepped under the body instead (the other foot stays planted): a model that takes its last small steps at
+/// walking height has them held as planted, and the body settled 10 cm lower, on stretched legs.
+const STANDING_STEP_DROP_M: f32 = 0.03;
+/// A stepping foot lands (may lock again) once it is this close to the model's foot.
+const STEP_LANDED_M: f32 = 0.02;
 /// A swinging foot's lowest joint stays this far above the floor while the other foot is planted.
 const SWING_CLEARANCE_M: f32 = 0.01;
 /// Where the upper body bends: the first spine joint, whose subtree (spine, neck, head, arms) turns rigidly.
@@ -117,6 +123,8 @@ struct FootLock {
     /// Correction applied to the model's ankle; it follows the lock while locked and decays after.
     offset: Vec3,
     weight: f32,
+    /// Released to step under a standing body ([`STANDING_STEP_DROP_M`]) and not yet landed.
+    stepping: bool,
 }
 
 /// The finishing state of one character: locks, blends and the finished pose (no allocation per frame).
@@ -152,6 +160,24 @@ fn rate(blend_frames: f32) -> f32 {
         1.0 / blend_frames
     } else {
         1.0
+    }
+}
+
+/// How far the pelvis must drop for `leg` (hip, knee, ankle) to put its ankle on `target`: 0 when it already
+/// reaches, infinite when no drop would (the target is beyond the leg's length horizontally).
+fn drop_to_reach(p: &[Vec3; JOINT_COUNT], leg: [J; 3], target: Vec3) -> f32 {
+    let [hip, knee, ankle] = leg.map(J::index);
+    let leg_m = (p[knee] - p[hip]).length() + (p[ankle] - p[knee]).length() - SLACK_M;
+    let d = target - p[hip];
+    // The drop h that brings the hip within leg length: |(d.xy, d.z + h)| = leg.
+    let horizontal = d.truncate().length();
+    if horizontal >= leg_m {
+        f32::INFINITY
+    } else if d.length() > leg_m {
+        let reach_z = (leg_m * leg_m - horizontal * horizontal).sqrt();
+        (-d.z - reach_z).max(0.0)
+    } else {
+        0.0
     }
 }
 
@@ -277,7 +303,10 @@ impl Finisher {
             let [_, _, ankle] = LEGS[foot].map(J::index);
             let lockable = self.config.foot_locking && reach_target[ankle_token(foot)].is_none();
             let ankle_now = base[ankle];
-            if lockable && contacts[foot] && !lock.locked {
+            if lock.stepping && lock.offset.length() < STEP_LANDED_M {
+                lock.stepping = false;
+            }
+            if lockable && contacts[foot] && !lock.locked && !lock.stepping {
                 // Lock where the foot is shown (a foot that let go may still be catching up with the model's),
                 // its lowest joint put on the floor.
                 let shown = lock.offset.truncate().extend(0.0);
@@ -299,9 +328,14 @@ impl Finisher {
             // up): the model's gait has frames with both feet in the air, people's does not.
             let lifted = contact::lowest_joint_of_foot(&base, foot).1.z > LAST_FOOT_LIFT_M;
             let lifted_off = !contacts[foot] && (other_planted || lifted);
-            let release = if standing_reach { !lockable } else { !lockable || lifted_off || strayed };
+            let step_under = holding
+                && lock.locked
+                && other_planted
+                && drop_to_reach(&base, LEGS[foot], lock.ankle_in_world) > STANDING_STEP_DROP_M;
+            let release = if standing_reach { !lockable || step_under } else { !lockable || lifted_off || strayed };
             if lock.locked && release {
                 lock.locked = false;
+                lock.stepping = step_under;
             }
             let desired = if lock.locked { lock.ankle_in_world - ankle_now } else { Vec3::ZERO };
             lock.weight += ((if lock.locked { 1.0 } else { 0.0 }) - lock.weight) * step;
@@ -311,21 +345,17 @@ impl Finisher {
         }
 
         // The pelvis drops when a locked leg cannot reach its ankle target.
+        // A foot stepping under a standing body is not held back, so it asks for no drop.
         let mut drop_m: f32 = 0.0;
         for foot in 0..2 {
-            let [hip, knee, ankle] = LEGS[foot].map(J::index);
             let offset = self.feet[foot].offset;
-            if offset.length_squared() < 1e-10 {
+            if offset.length_squared() < 1e-10 || self.feet[foot].stepping {
                 continue;
             }
-            let leg_m = (base[knee] - base[hip]).length() + (base[ankle] - base[knee]).length() - SLACK_M;
-            let target = base[ankle] + offset;
-            let d = target - base[hip];
-            // The drop h that brings the hip within leg length: |(d.xy, d.z + h)| = leg.
-            let horizontal = d.truncate().length();
-            if horizontal < leg_m && d.length() > leg_m {
-                let reach_z = (leg_m * leg_m - horizontal * horizontal).sqrt();
-                drop_m = drop_m.max((-d.z - reach_z).max(0.0));
+            // A target no drop brings within reach is left to the leg's solve (it stretches toward it).
+            let drop = drop_to_reach(&base, LEGS[foot], base[LEGS[foot][2].index()] + offset);
+            if drop.is_finite() {
+                drop_m = drop_m.max(drop);
             }
         }
         // A crouch lowers the body; a rise (negative) lifts it, the planted legs straightening and the heels
@@ -769,6 +799,39 @@ mod tests {
             pelvis = f.finish(&raw, &goals, 1.0 / 30.0).positions_in_world[J::Pelvis.index()];
         }
         assert!((pelvis - goal).truncate().length() < 0.01, "settled {} m from the goal", (pelvis - goal).length());
+    }
+
+    #[test]
+    fn an_arrived_body_steps_its_feet_under_it_instead_of_crouching() {
+        // The body settles 0.28 m onto its goal while the model stands: the feet locked where it stood would need
+        // the pelvis about 5 cm lower, so each foot in turn steps under the body (one always planted).
+        let base = standing();
+        let mut f = Finisher::new(FinishingConfig::default(), &base);
+        let start = base.positions_in_world[J::Pelvis.index()];
+        let goal = start + Vec3::new(0.28, 0.0, 0.0);
+        let goals = GoalSet::default().with_goal(J::Pelvis, Goal { position_in_world: goal, deadline_frame: None });
+        let (mut lowest_pelvis_m, mut least_planted) = (f32::INFINITY, f32::INFINITY);
+        for t in 0..90u64 {
+            let mut raw = base.clone();
+            raw.frame = t;
+            let out = f.finish(&raw, &goals, 1.0 / 30.0);
+            lowest_pelvis_m = lowest_pelvis_m.min(out.positions_in_world[J::Pelvis.index()].z);
+            if t >= 5 {
+                let [l, r] = f.report().lock_weight;
+                least_planted = least_planted.min(l.max(r));
+            }
+        }
+        let out = f.pose().positions_in_world;
+        assert!((out[J::Pelvis.index()] - goal).truncate().length() < 0.01, "stands on its goal");
+        let settled_drop_m = start.z - out[J::Pelvis.index()].z;
+        assert!(settled_drop_m < 0.01, "stands {settled_drop_m} m lower");
+        assert!(start.z - lowest_pelvis_m < 0.06, "dipped {} m while stepping", start.z - lowest_pelvis_m);
+        for [hip, _, ankle] in LEGS {
+            let under = (out[ankle.index()] - out[hip.index()]).truncate()
+                - (base.positions_in_world[ankle.index()] - base.positions_in_world[hip.index()]).truncate();
+            assert!(under.length() < 0.03, "{ankle:?} {} m from under its hip", under.length());
+        }
+        assert!(least_planted > 0.5, "a foot stays planted: {least_planted}");
     }
 
     #[test]

@@ -111,6 +111,7 @@ fn every_scenario_runs_on_the_committed_model_and_summarises_to_finite_numbers()
     assert!(report.reach.iter().all(|r| r.trials == settings.trials && (0.0..=1.0).contains(&r.reached_fraction)));
     assert_eq!(report.idle.trials, settings.trials);
     assert!(report.idle.median_m.is_finite() && report.arrival.median_m.is_finite());
+    assert!((0.5..2.5).contains(&report.idle.head_height_m), "standing head height: {:?}", report.idle);
     // A trial that never arrives counts as the goal's whole distance, and the report says how many arrived.
     assert!(report.arrived <= report.arrival.trials);
     if report.arrived == 0 {
@@ -162,5 +163,6 @@ fn real_walks_and_stands_measure_as_people_move() {
     let data = DataClips { standing: vec![true; stands.len()], clips: stands, fps: 30.0 };
     let (raising, idle) = naturalness::data_side(&data);
     assert!(idle.max_m < 0.3, "people raising a hand stay where they are: {idle:?}");
+    assert!((1.0..1.9).contains(&idle.head_height_m), "people stand upright: {idle:?}");
     assert!(raising.summary().wrist_height_m_max > 1.4, "a raised hand goes above the shoulder");
 }

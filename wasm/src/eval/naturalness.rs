@@ -456,6 +456,9 @@ pub struct Drift {
     #[serde(deserialize_with = "super::metrics::nan_from_null")]
     pub within_fraction: f64,
     pub bound_m: f32,
+    /// Mean head height over the measured frames (m): a body that stands on bent legs stands lower.
+    #[serde(default = "nan", deserialize_with = "super::metrics::nan_from_null")]
+    pub head_height_m: f64,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -580,13 +583,26 @@ fn pelvis_xy(f: &[Vec3; JOINT_COUNT]) -> Vec2 {
     f[J::Pelvis.index()].truncate()
 }
 
-fn drift(values: &[f32], bound_m: f32) -> Drift {
+/// `values`: each trial's largest distance; `head_heights_m`: each trial's mean head height.
+fn drift(values: &[f32], head_heights_m: &[f32], bound_m: f32) -> Drift {
+    let finite: Vec<f64> = head_heights_m.iter().filter(|h| h.is_finite()).map(|&h| f64::from(h)).collect();
     Drift {
+        head_height_m: if finite.is_empty() { f64::NAN } else { finite.iter().sum::<f64>() / finite.len() as f64 },
         trials: values.len(),
         median_m: quantile(values, 0.5),
         max_m: values.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64,
         within_fraction: ratio(values.iter().filter(|&&d| d < bound_m).count(), values.len()),
         bound_m,
+    }
+}
+
+fn mean_head_height(frames: &[[Vec3; JOINT_COUNT]]) -> f32 {
+    let heights = frames.iter().map(|f| f[J::Head.index()].z).filter(|z| z.is_finite());
+    let (sum, n) = heights.fold((0.0f32, 0usize), |(s, n), z| (s + z, n + 1));
+    if n == 0 {
+        f32::NAN
+    } else {
+        sum / n as f32
     }
 }
 
@@ -715,7 +731,7 @@ pub fn generate(
     }
 
     // No goal at all, right after load: people stand.
-    let mut idle = Vec::new();
+    let (mut idle, mut idle_heads) = (Vec::new(), Vec::new());
     for trial in 0..settings.trials {
         engine.reset(&start.standing, seed_of(2, trial));
         engine.set_goals(GoalSet::default());
@@ -724,10 +740,11 @@ pub fn generate(
             frames.push(engine.step());
         }
         idle.push(max_distance_from(&frames, pelvis_xy(&start.standing.positions_in_world)));
+        idle_heads.push(mean_head_height(&frames));
     }
 
     // A pelvis goal ahead; once within 0.3 m, how far the pelvis strays while the goal stays.
-    let (mut arrival, mut arrived_trials) = (Vec::new(), 0);
+    let (mut arrival, mut arrival_heads, mut arrived_trials) = (Vec::new(), Vec::new(), 0);
     for trial in 0..settings.trials {
         engine.reset(&start.standing, seed_of(3, trial));
         let target = pelvis_xy(&start.standing.positions_in_world) + Vec2::new(settings.arrival_distance_m, 0.0);
@@ -748,6 +765,9 @@ pub fn generate(
         // How far from the goal the pelvis is after a second to settle; never arriving counts as the distance.
         let settled = frames.get(frames_of(ARRIVAL_SETTLE_SECS).min(frames.len())..).unwrap_or(&[]);
         arrival.push(if arrived { max_distance_from(settled, target) } else { settings.arrival_distance_m });
+        if arrived {
+            arrival_heads.push(mean_head_height(settled));
+        }
         arrived_trials += usize::from(arrived);
     }
 
@@ -868,8 +888,8 @@ pub fn generate(
         walk,
         reach,
         touch,
-        idle: drift(&idle, IDLE_BOUND_M),
-        arrival: drift(&arrival, IDLE_BOUND_M),
+        idle: drift(&idle, &idle_heads, IDLE_BOUND_M),
+        arrival: drift(&arrival, &arrival_heads, IDLE_BOUND_M),
         arrived: arrived_trials,
         keyframes,
         recovered_steps: engine.engine.recovered_steps - recovered_before,
@@ -879,16 +899,17 @@ pub fn generate(
 /// The data baseline: the same statistics on held-out clips, and the standing clips' drift over 10 s.
 pub fn data_side(data: &DataClips) -> (Samples, Drift) {
     let mut samples = Samples::default();
-    let mut standing_drift = Vec::new();
+    let (mut standing_drift, mut standing_heads) = (Vec::new(), Vec::new());
     let ten_secs = (10.0 * data.fps).round() as usize;
     for (clip, &standing) in data.clips.iter().zip(&data.standing) {
         samples.add(clip, data.fps);
         if standing && !clip.is_empty() {
             let end = clip.len().min(ten_secs);
             standing_drift.push(max_distance_from(&clip[..end], pelvis_xy(&clip[0])));
+            standing_heads.push(mean_head_height(&clip[..end]));
         }
     }
-    (samples, drift(&standing_drift, IDLE_BOUND_M))
+    (samples, drift(&standing_drift, &standing_heads, IDLE_BOUND_M))
 }
 
 /// The issue's targets for the model alone (page settings), against the data where they are relative.
@@ -935,8 +956,8 @@ pub fn targets(generated: &Generated, walk: &Stats, data: Option<&Stats>) -> Vec
     out
 }
 
-/// Issue targets for the motion with the finishing pass.
-pub fn finishing_targets(g: &Generated, walk: &Stats, data: Option<&Stats>) -> Vec<Target> {
+/// Issue targets for the motion with the finishing pass; `model_arrival` is the model alone's arrival.
+pub fn finishing_targets(g: &Generated, walk: &Stats, data: Option<&Stats>, model_arrival: &Drift) -> Vec<Target> {
     let mut out = Vec::new();
     let mut push = |name: &str, value: f64, target: &str, met: bool| {
         out.push(Target { name: name.to_string(), value, target: target.to_string(), met: value.is_finite() && met })
@@ -949,6 +970,9 @@ pub fn finishing_targets(g: &Generated, walk: &Stats, data: Option<&Stats>) -> V
     push("planted-foot height, median (cm)", h, "≤ 1", h.abs() <= 1.0);
     push("idle drift in 10 s, max (m)", g.idle.max_m, "< 0.05", g.idle.max_m < 0.05);
     push("drift after arriving, max (m)", g.arrival.max_m, "< 0.10", g.arrival.max_m < 0.10);
+    // The pass holds planted feet; it must not do so by lowering the body the model stood up straight.
+    let lowered_cm = 100.0 * (model_arrival.head_height_m - g.arrival.head_height_m);
+    push("head lowered while standing after arriving, against the model's (cm)", lowered_cm, "≤ 3", lowered_cm <= 3.0);
     for r in g.reach.iter().filter(|r| (0.9..=1.6).contains(&r.height_m)) {
         push(
             &format!("right wrist 0.5 m ahead at {} m: reached", r.height_m),
@@ -1022,7 +1046,7 @@ pub fn evaluate(
         let walk = g.walk.summary();
         Finished {
             config,
-            targets: finishing_targets(&g, &walk, data_stats.as_ref()),
+            targets: finishing_targets(&g, &walk, data_stats.as_ref(), &generated.arrival),
             walk,
             reach: g.reach,
             touch: g.touch,
@@ -1214,7 +1238,8 @@ pub fn markdown(r: &NaturalnessReport) -> String {
         "\n**Idle.** No goal, {} s from the standing start: pelvis drift median {} m, max {} m ({} of {} trials under {} m). \
          Data, standing clips over their first 10 s: median {} m, max {} m. After arriving at a pelvis goal {} m ahead \
          (within {ARRIVED_M} m; {} of {} trials arrived within 10 s, one that never arrives counts as the goal's {} m), \
-         over {} s after a second to settle: median {} m, max {} m from the goal.\n",
+         over {} s after a second to settle: median {} m, max {} m from the goal. Head height standing: {} m idle, {} m \
+         after arriving; the data's standing clips {} m.\n",
         r.settings.idle_secs,
         cell(r.idle.median_m, 2),
         cell(r.idle.max_m, 2),
@@ -1230,6 +1255,9 @@ pub fn markdown(r: &NaturalnessReport) -> String {
         r.settings.arrival_hold_secs,
         cell(r.arrival.median_m, 2),
         cell(r.arrival.max_m, 2),
+        cell(r.idle.head_height_m, 2),
+        cell(r.arrival.head_height_m, 2),
+        r.data_idle.as_ref().map_or("–".into(), |x| cell(x.head_height_m, 2)),
     ));
     if !r.keyframes.is_empty() {
         s.push_str(&format!(
@@ -1241,13 +1269,16 @@ pub fn markdown(r: &NaturalnessReport) -> String {
     if let Some(f) = fin {
         s.push_str(&format!(
             "\n**With finishing** (foot locking with the toes held, reach IK, and a body that stands at an arrived goal or, without a goal, where it is; `finishing.rs`): \
-             idle drift median {} m, max {} m; after arriving ({} of {} trials arrived; a second to settle) median {} m, max {} m from the goal; in-betweening wrist error {}.\n",
+             idle drift median {} m, max {} m; after arriving ({} of {} trials arrived; a second to settle) median {} m, max {} m from the goal; \
+             head height standing {} m idle, {} m after arriving; in-betweening wrist error {}.\n",
             cell(f.idle.median_m, 3),
             cell(f.idle.max_m, 3),
             f.arrived,
             f.arrival.trials,
             cell(f.arrival.median_m, 3),
             cell(f.arrival.max_m, 3),
+            cell(f.idle.head_height_m, 2),
+            cell(f.arrival.head_height_m, 2),
             f.keyframes.iter().map(|k| format!("\"{}\" {} cm", k.name, cell(k.wrist_error_cm_mean, 1))).collect::<Vec<_>>().join(", ")
         ));
     }
