@@ -9,6 +9,7 @@ import { execFileSync } from 'node:child_process';
 import { join } from 'node:path';
 import { chromium } from 'playwright-core';
 import { mixamoBvh } from './bvh-fixture.mjs';
+import { DIAG } from '../web/src/diagnostics-layout.js';
 import { BACKENDS, artifacts, buildSite, chromiumPath, openApp as openAt, root } from './static-site.mjs';
 
 let site;
@@ -97,6 +98,25 @@ for (const backend of BACKENDS) {
       t.stepBenchmark = await page.evaluate(() => window.__comet.benchmark(300));
       await page.screenshot({ path: join(artifacts, `${backend.name}-after-goal.png`) });
       assert.ok(reachedAt > 0, `the pelvis came no closer than ${closest.toFixed(2)} m to a target ${away.toFixed(2)} m away in 300 frames`);
+    });
+
+    test('the onset guidance sliders steer the first frames after a click, and only those', async () => {
+      await page.evaluate(() => window.__comet.reset());
+      const setSlider = (id, value) => page.locator(id).evaluate((h, v) => { h.value = v; h.dispatchEvent(new Event('input')); }, value);
+      assert.deepEqual(await page.evaluate(() => window.__comet.onsetGuidance()), [0, 0], 'off by default');
+      await setSlider('#onset-path', '3');
+      await setSlider('#onset-pose', '0.5');
+      assert.deepEqual(await page.evaluate(() => window.__comet.onsetGuidance()), [3, 0.5]);
+      assert.equal(await page.textContent('#onset-path-v'), '3.0');
+      const box = await page.locator('#stage canvas[aria-label]:not([hidden])').boundingBox();
+      await page.mouse.click(box.x + box.width * 0.3, box.y + box.height * 0.75);
+      assert.ok(await page.evaluate(() => window.__comet.lastTarget()), 'the click hit the floor');
+      const onsetShare = async (frames) => (await page.evaluate((n) => { window.__comet.stepFrames(n); return window.__comet.diagnostics(); }, frames))[DIAG.onsetWeight];
+      assert.equal(await onsetShare(1), 1, 'in full just after the click');
+      assert.equal(await onsetShare(30), 0, 'gone a second later');
+      await setSlider('#onset-path', '0');
+      await setSlider('#onset-pose', '0');
+      assert.deepEqual(await page.evaluate(() => window.__comet.onsetGuidance()), [0, 0]);
     });
 
     // The finishing pass (on by default) walks the body up beside a wrist goal and puts the hand on it.

@@ -23,6 +23,7 @@ const RUST_SOURCES = [
   ['d.goal_distances_m', 'goalDistances'],
   ['d.waypoint', 'waypoint'],
   ['recovered_steps', 'recovered'],
+  ['d.onset_weight', 'onsetWeight'],
 ];
 
 /** The body of `fn name` in `source` (to the first line that closes it at the same indent). */
@@ -145,6 +146,25 @@ test('on the build, each diagnostics field holds what its name says', (t) => {
   assert.ok(Number.isNaN(d[DIAG.mahalanobis]), `Mahalanobis ${d[DIAG.mahalanobis]}`);
   assert.equal(d[DIAG.waypoint], 0);
   assert.equal(d[DIAG.recovered], 0);
+  // No onset guidance by default.
+  assert.deepEqual(Array.from(s.onsetGuidance()), [0, 0]);
+  assert.equal(d[DIAG.onsetWeight], 0);
+});
+
+test('on the build, onset guidance is in full just after new goals and gone a second later', (t) => {
+  if (!haveModel) return t.skip(SKIP);
+  const s = studio();
+  s.setOnsetGuidance(3, 0.5);
+  assert.deepEqual(Array.from(s.onsetGuidance()), [3, 0.5]);
+  const p = s.positions().slice();
+  s.setClickGoals(p[0] + 3, p[1], new Uint8Array([1, 0, 0, 0, 0, 0]), new Float32Array([p[2], 0, 0, 0, 0, 0]));
+  s.step(1);
+  assert.equal(s.diagnostics()[DIAG.onsetWeight], 1);
+  s.step(30);
+  assert.equal(s.diagnostics()[DIAG.onsetWeight], 0);
+  // Bad weights are clamped, not taken.
+  s.setOnsetGuidance(Number.NaN, 99);
+  assert.deepEqual(Array.from(s.onsetGuidance()), [0, 8]);
 });
 
 test('on the build, the feedback fields follow the default reference', (t) => {

@@ -176,8 +176,9 @@ pub fn joint_names() -> Vec<String> {
 
 /// Diagnostics layout of [`Studio::diagnostics`] (floats): intention tokens 7×3, mask 7, feedback active (0/1),
 /// chosen component (−1 for none), Mahalanobis distance (NaN when not computed), distance of each of the six
-/// controllable joints to its goal (NaN without one), current waypoint, recovered steps.
-pub const DIAGNOSTICS_LEN: usize = 21 + 7 + 3 + 6 + 2;
+/// controllable joints to its goal (NaN without one), current waypoint, recovered steps, the share (0–1) of the
+/// onset guidance in the step.
+pub const DIAGNOSTICS_LEN: usize = 21 + 7 + 3 + 6 + 3;
 
 /// The live character: the engine (model + intention + RGF), its history and the default RGF reference.
 #[wasm_bindgen]
@@ -457,6 +458,22 @@ impl Studio {
     /// The guidance weights in use, [trajectory, pose].
     pub fn guidance(&self) -> Vec<f32> {
         let g = self.engine.config().guidance;
+        vec![g.trajectory, g.pose]
+    }
+
+    /// Onset guidance (`onset.rs`): weights added to the guidance for the first third of a second after new
+    /// goals, fading out over the next third (0, 0 = none).
+    #[wasm_bindgen(js_name = setOnsetGuidance)]
+    pub fn set_onset_guidance(&mut self, trajectory: f32, pose: f32) {
+        let onset = self.engine.config().onset;
+        self.engine
+            .set_onset(crate::onset::OnsetConfig { guidance: crate::model::Guidance { trajectory, pose }, ..onset });
+    }
+
+    /// The onset guidance weights in use, [trajectory, pose].
+    #[wasm_bindgen(js_name = onsetGuidance)]
+    pub fn onset_guidance(&self) -> Vec<f32> {
+        let g = self.engine.config().onset.guidance;
         vec![g.trajectory, g.pose]
     }
 
@@ -845,6 +862,7 @@ impl Studio {
         out[31..37].copy_from_slice(&d.goal_distances_m);
         out[37] = d.waypoint as f32;
         out[38] = self.engine.recovered_steps as f32;
+        out[39] = d.onset_weight;
     }
 }
 

@@ -27,6 +27,8 @@ export const DIAGNOSTICS_FIELDS = Object.freeze({
   waypoint: 1,
   /** Steps whose result was non-finite and were replaced by the previous pose (should stay 0). */
   recovered: 1,
+  /** The share (0–1) of the onset guidance in the step: 1 just after new goals, fading to 0. */
+  onsetWeight: 1,
 });
 
 /** @typedef {keyof typeof DIAGNOSTICS_FIELDS} DiagnosticsField */

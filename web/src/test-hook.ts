@@ -88,6 +88,8 @@ export function installTestHook(page: HookedPage, readyMs: number, startup: Reco
     lastTarget: () => session.lastTarget,
     hasCharacter: () => view.gpu?.hasCharacter ?? null,
     diagnostics: () => Array.from(studio.diagnostics()),
+    /** The onset guidance weights in use, [path, pose] (`Studio.onsetGuidance`). */
+    onsetGuidance: () => Array.from(studio.onsetGuidance()),
     styles: () => Array.from(document.querySelectorAll('#styles li')).map((li) => (li as HTMLElement).dataset.name),
     activeStyle: () => session.activeStyle,
     /** Model frames per shown frame: 1, or with a style the rate that plays the walk at its clip's cadence. */

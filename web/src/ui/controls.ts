@@ -1,4 +1,4 @@
-// The settings panel: the feedback (RGF) sliders, intention guidance, latent scale, seed, the style fit's K,
+// The settings panel: the feedback (RGF) sliders, intention and onset guidance, latent scale, seed, the style fit's K,
 // the click mode and in-betweening toward a keyframe. Each slider shows its value beside it.
 import { framesToSecs } from '../app/clock';
 import type { Session } from '../app/session';
@@ -32,6 +32,12 @@ export class Controls {
     setSlider('guide-pose', poseWeight, 2);
     bindSlider('guide-path', 1, applyGuidance);
     bindSlider('guide-pose', 2, applyGuidance);
+    const applyOnset = () => studio.setOnsetGuidance(inputNumber('onset-path'), inputNumber('onset-pose'));
+    const [onsetPath, onsetPose] = Array.from(studio.onsetGuidance());
+    setSlider('onset-path', onsetPath, 1);
+    setSlider('onset-pose', onsetPose, 2);
+    bindSlider('onset-path', 1, applyOnset);
+    bindSlider('onset-pose', 2, applyOnset);
     bindSlider('seed', 0, () => {});
     bindSlider('ib-frames', 0, () => {});
     byId('fb-on').addEventListener('change', () => this.applyFeedback());

@@ -30,6 +30,13 @@ const TOKEN_WIDTH = 7;
 const SLOW_MOTION_RATIO = 0.9;
 
 /** A time in ms to three decimals under 1 ms and three significant figures above (0.042, 4.20, 42.0, 420). */
+/** Onset guidance for the readout: "off", or its share in the step and the weights in full. */
+function onsetLine(weights: Float32Array, share: number): string {
+  const [path, pose] = weights;
+  if (!(path > 0 || pose > 0)) return 'off';
+  return `${Number.isFinite(share) ? share.toFixed(2) : '–'} of ${path.toFixed(1)} (path) / ${pose.toFixed(2)} (pose)`;
+}
+
 function formatMs(ms: number): string {
   if (!Number.isFinite(ms)) return '–';
   return ms >= 100 ? ms.toFixed(0) : ms >= 10 ? ms.toFixed(1) : ms >= 1 ? ms.toFixed(2) : ms.toFixed(3);
@@ -102,6 +109,7 @@ export class Readouts {
       `chosen component k*: ${comp >= 0 ? comp : '–'}`,
       `Mahalanobis: ${Number.isFinite(d[DIAG.mahalanobis]) ? d[DIAG.mahalanobis].toFixed(2) : '–'}`,
       `waypoint: ${d[DIAG.waypoint]}   recovered steps: ${d[DIAG.recovered]}`,
+      `onset guidance: ${onsetLine(studio.onsetGuidance(), d[DIAG.onsetWeight])}`,
       // A style plays the model's walk at its clip's steps per second (cadence.rs).
       `pace: ${studio.playbackRate.toFixed(2)} model frames a frame${session.activeStyle ? ' (the style\'s cadence)' : ''}`,
     ].join('\n');
