@@ -1,9 +1,10 @@
 //! The finishing pass, after the model and RGF and before the `Pose` is shown: foot locking (a planted foot
 //! stays where it landed, on the floor, through a two-bone leg solve; the pelvis drops when a leg cannot
-//! reach, and a body standing at its goal steps such a foot under itself instead) and reach (a wrist or ankle goal within the limb's reach is met exactly by the limb's two-bone solve),
-//! each blended in and out over frames so that nothing pops — the kinematic pass games run on a motion model's
-//! output (Holden's Motion-Matching foot locking, Unreal's foot placement). It never changes bone lengths and
-//! never feeds back into the model: the next step starts from the model's own state (ARCHITECTURE.md).
+//! reach, and a body standing at its goal steps such a foot under itself instead) and reach (a wrist or ankle
+//! goal within the limb's reach is met exactly by the limb's two-bone solve), each blended in and out over
+//! frames so that nothing pops — the kinematic pass games run on a motion model's output (Holden's
+//! Motion-Matching foot locking, Unreal's foot placement). It never changes bone lengths and never feeds back
+//! into the model: the next step starts from the model's own state (ARCHITECTURE.md).
 
 use glam::{Vec2, Vec3};
 
