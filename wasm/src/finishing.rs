@@ -319,7 +319,8 @@ impl Finisher {
             let strayed =
                 (ankle_now.truncate() - lock.ankle_in_world.truncate()).length() > self.config.unlock_radius_m;
             // Standing at an arrived goal the body stands still: a planted foot stays planted while the leg
-            // reaches it, whatever the model's legs do (it keeps stepping on the spot).
+            // reaches it, whatever the model's legs do (it keeps stepping on the spot), unless keeping it would
+            // lower the pelvis (`step_under` below).
             let standing_reach = holding && {
                 let [hip, knee, _] = LEGS[foot].map(J::index);
                 let leg_m = base[knee].distance(base[hip]) + ankle_now.distance(base[knee]);
