@@ -585,9 +585,8 @@ fn pelvis_xy(f: &[Vec3; JOINT_COUNT]) -> Vec2 {
 
 /// `values`: each trial's largest distance; `head_heights_m`: each trial's mean head height.
 fn drift(values: &[f32], head_heights_m: &[f32], bound_m: f32) -> Drift {
-    let finite: Vec<f64> = head_heights_m.iter().filter(|h| h.is_finite()).map(|&h| f64::from(h)).collect();
     Drift {
-        head_height_m: if finite.is_empty() { f64::NAN } else { finite.iter().sum::<f64>() / finite.len() as f64 },
+        head_height_m: mean_of_finite(head_heights_m.iter().copied()),
         trials: values.len(),
         median_m: quantile(values, 0.5),
         max_m: values.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64,
@@ -596,14 +595,19 @@ fn drift(values: &[f32], head_heights_m: &[f32], bound_m: f32) -> Drift {
     }
 }
 
-fn mean_head_height(frames: &[[Vec3; JOINT_COUNT]]) -> f32 {
-    let heights = frames.iter().map(|f| f[J::Head.index()].z).filter(|z| z.is_finite());
-    let (sum, n) = heights.fold((0.0f32, 0usize), |(s, n), z| (s + z, n + 1));
+/// The mean of the finite values, NaN without any.
+fn mean_of_finite(values: impl IntoIterator<Item = f32>) -> f64 {
+    let finite = values.into_iter().filter(|v| v.is_finite());
+    let (sum, n) = finite.fold((0.0f64, 0usize), |(sum, n), v| (sum + f64::from(v), n + 1));
     if n == 0 {
-        f32::NAN
+        f64::NAN
     } else {
-        sum / n as f32
+        sum / n as f64
     }
+}
+
+fn mean_head_height(frames: &[[Vec3; JOINT_COUNT]]) -> f32 {
+    mean_of_finite(frames.iter().map(|f| f[J::Head.index()].z)) as f32
 }
 
 fn max_distance_from(frames: &[[Vec3; JOINT_COUNT]], origin: Vec2) -> f32 {

@@ -1,5 +1,5 @@
-// The settings panel: the feedback (RGF) sliders, intention and onset guidance, latent scale, seed, the style fit's K,
-// the click mode and in-betweening toward a keyframe. Each slider shows its value beside it.
+// The settings panel: the feedback (RGF) sliders, intention and onset guidance, latent scale, seed, the style
+// fit's K, the click mode and in-betweening toward a keyframe. Each slider shows its value beside it.
 import { framesToSecs } from '../app/clock';
 import type { Session } from '../app/session';
 import { byId, errorMessage, inputNumber, setStatus } from './dom';
@@ -18,6 +18,18 @@ function setSlider(id: string, value: number, digits: number) {
   byId(`${id}-v`).textContent = value.toFixed(digits);
 }
 
+/** A pair of guidance sliders (path, pose) set to `initial` and sending both weights on each change. */
+function bindWeights(
+  pathId: string, poseId: string, initial: Float32Array, apply: (path: number, pose: number) => void,
+) {
+  const [path, pose] = initial;
+  setSlider(pathId, path, 1);
+  setSlider(poseId, pose, 2);
+  const send = () => apply(inputNumber(pathId), inputNumber(poseId));
+  bindSlider(pathId, 1, send);
+  bindSlider(poseId, 2, send);
+}
+
 export class Controls {
   constructor(private readonly session: Session) {
     const { studio } = session;
@@ -25,19 +37,10 @@ export class Controls {
     bindSlider('dgoal', 1, () => this.applyFeedback());
     bindSlider('k', 0, () => {});
     bindSlider('zscale', 2, () => studio.setLatentScale(inputNumber('zscale')));
-    const applyGuidance = () => studio.setGuidance(inputNumber('guide-path'), inputNumber('guide-pose'));
     // The guidance sliders start at the engine's defaults.
-    const [pathWeight, poseWeight] = Array.from(studio.guidance());
-    setSlider('guide-path', pathWeight, 1);
-    setSlider('guide-pose', poseWeight, 2);
-    bindSlider('guide-path', 1, applyGuidance);
-    bindSlider('guide-pose', 2, applyGuidance);
-    const applyOnset = () => studio.setOnsetGuidance(inputNumber('onset-path'), inputNumber('onset-pose'));
-    const [onsetPath, onsetPose] = Array.from(studio.onsetGuidance());
-    setSlider('onset-path', onsetPath, 1);
-    setSlider('onset-pose', onsetPose, 2);
-    bindSlider('onset-path', 1, applyOnset);
-    bindSlider('onset-pose', 2, applyOnset);
+    bindWeights('guide-path', 'guide-pose', studio.guidance(), (path, pose) => studio.setGuidance(path, pose));
+    bindWeights('onset-path', 'onset-pose', studio.onsetGuidance(),
+      (path, pose) => studio.setOnsetGuidance(path, pose));
     bindSlider('seed', 0, () => {});
     bindSlider('ib-frames', 0, () => {});
     byId('fb-on').addEventListener('change', () => this.applyFeedback());

@@ -29,7 +29,6 @@ const TOKEN_WIDTH = 7;
 /** Below this real-time ratio the page says that the character moves in slow motion. */
 const SLOW_MOTION_RATIO = 0.9;
 
-/** A time in ms to three decimals under 1 ms and three significant figures above (0.042, 4.20, 42.0, 420). */
 /** Onset guidance for the readout: "off", or its share in the step and the weights in full. */
 function onsetLine(weights: Float32Array, share: number): string {
   const [path, pose] = weights;
@@ -37,6 +36,7 @@ function onsetLine(weights: Float32Array, share: number): string {
   return `${Number.isFinite(share) ? share.toFixed(2) : '–'} of ${path.toFixed(1)} (path) / ${pose.toFixed(2)} (pose)`;
 }
 
+/** A time in ms to three decimals under 1 ms and three significant figures above (0.042, 4.20, 42.0, 420). */
 function formatMs(ms: number): string {
   if (!Number.isFinite(ms)) return '–';
   return ms >= 100 ? ms.toFixed(0) : ms >= 10 ? ms.toFixed(1) : ms >= 1 ? ms.toFixed(2) : ms.toFixed(3);
