@@ -8,7 +8,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::path::PathBuf;
 
-use comet::engine::{Engine, EngineConfig, DEFAULT_GUIDANCE};
+use comet::engine::{Engine, EngineConfig};
 use comet::features::{PoseState, RGF_DIM};
 use comet::feedback::{FeedbackConfig, Reference};
 use comet::finishing::{Finisher, FinishingConfig};
@@ -116,7 +116,8 @@ fn assert_steps_allocate_nothing(what: &str, model: Model, initial: PoseState, r
         seed: 9,
         feedback: FeedbackConfig { enabled: true, ..FeedbackConfig::default() },
         latent_scale: 1.0,
-        guidance: DEFAULT_GUIDANCE,
+        // Guided, so that the guided step's second pass is counted too, whatever the engine's default.
+        guidance: comet::model::Guidance { trajectory: 7.0, pose: 0.5 },
         onset: comet::onset::OnsetConfig {
             guidance: comet::model::Guidance { trajectory: 3.0, pose: 0.5 },
             ..comet::onset::OnsetConfig::OFF

@@ -589,7 +589,8 @@ fn bench_step(model_dir: &Path, frames: usize) -> Result<(), String> {
                 .collect(),
         )
     };
-    engine.set_guidance(comet::engine::DEFAULT_GUIDANCE);
+    // Guided (two decoder passes sharing the pose MLP), whatever the engine's default.
+    engine.set_guidance(comet::model::Guidance { trajectory: 7.0, pose: 0.5 });
     let guided_ms = time_steps(&mut engine);
     // A style as the page installs one, the walk mixture standing in for it (an adapted style keeps at most the
     // walk's 50 components): its pull beside the walk's on the legs, and its offsets on the shown pose. Per model
