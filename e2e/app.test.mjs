@@ -119,6 +119,18 @@ for (const backend of BACKENDS) {
       assert.deepEqual(await page.evaluate(() => window.__comet.onsetGuidance()), [0, 0]);
     });
 
+    test('the intention gain slider sets the gain the decoder sees, and the readout says so', async () => {
+      const setSlider = (id, value) => page.locator(id).evaluate((h, v) => { h.value = v; h.dispatchEvent(new Event('input')); }, value);
+      const initial = await page.evaluate(() => window.__comet.intentionGain());
+      assert.equal(Number(await page.inputValue('#intention-gain')), initial, 'the slider starts at the engine\'s gain');
+      await setSlider('#intention-gain', '3');
+      assert.equal(await page.evaluate(() => window.__comet.intentionGain()), 3);
+      assert.equal(await page.textContent('#intention-gain-v'), '3.0');
+      await page.waitForFunction(() => document.querySelector('#intention').textContent.includes('offsets ×3.0'), null, { timeout: 5_000 });
+      await setSlider('#intention-gain', String(initial));
+      assert.equal(await page.evaluate(() => window.__comet.intentionGain()), initial);
+    });
+
     // The finishing pass (on by default) walks the body up beside a wrist goal and puts the hand on it.
     test('a click-to-touch right-wrist goal is reached and held within 5 cm for 3 simulated seconds', async () => {
       await page.evaluate(() => window.__comet.reset());

@@ -167,6 +167,30 @@ test('on the build, onset guidance is in full just after new goals and gone a se
   assert.deepEqual(Array.from(s.onsetGuidance()), [0, 8]);
 });
 
+test('on the build, the intention gain magnifies a near goal in the tokens, leaves a far one, and is clamped', (t) => {
+  if (!haveModel) return t.skip(SKIP);
+  // The pelvis token after one step toward a pelvis goal `ahead` metres along x, at `gain`.
+  const token = (ahead, gain) => {
+    const s = studio();
+    s.setIntentionGain(gain);
+    const p = s.positions().slice();
+    s.setClickGoals(p[0] + ahead, p[1], new Uint8Array([1, 0, 0, 0, 0, 0]), new Float32Array([p[2], 0, 0, 0, 0, 0]));
+    s.step(1);
+    return Math.hypot(...field(s.diagnostics(), 'intention').slice(0, TOKEN_DIMS));
+  };
+  // 5 cm reads as 15 cm at gain 3 (WANDR's feature 1 − e^(−d)); 4 m reads within 2 % of the paper's.
+  const near = token(0.05, 3) / token(0.05, 1);
+  assert.ok(Math.abs(near - (1 - Math.exp(-0.15)) / (1 - Math.exp(-0.05))) < 0.01, `near ratio ${near}`);
+  const far = token(4, 3) / token(4, 1);
+  assert.ok(far > 1 && far < 1.02, `far ratio ${far}`);
+  const s = studio();
+  assert.equal(s.intentionGain(), 1, "the paper's by default");
+  s.setIntentionGain(Number.NaN);
+  assert.equal(s.intentionGain(), 1);
+  s.setIntentionGain(99);
+  assert.equal(s.intentionGain(), 10);
+});
+
 test('on the build, the feedback fields follow the default reference', (t) => {
   if (!haveModel || !existsSync(referencePath)) return t.skip('no model or no rgf-walk-gmm.json in models/');
   const s = studio();

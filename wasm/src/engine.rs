@@ -47,6 +47,9 @@ pub struct EngineConfig {
     pub guidance: Guidance,
     /// Guidance added for the first moments after new goals ([`Onset`]).
     pub onset: OnsetConfig,
+    /// Scale of each joint's offset to its goal in the intention ([`intention::compute`]):
+    /// [`intention::PAPER_GAIN`] is the paper's; larger, the decoder closes the last centimetres to a goal.
+    pub intention_gain: f32,
 }
 
 /// The default guidance: our model, trained for 59 epochs where the paper trained 1,800, steers weakly on its
@@ -56,6 +59,9 @@ pub const DEFAULT_GUIDANCE: Guidance = Guidance { trajectory: 7.0, pose: 0.5 };
 /// The default onset guidance ([`Onset`]): none.
 pub const DEFAULT_ONSET: OnsetConfig = OnsetConfig::OFF;
 
+/// The default intention gain: the paper's.
+pub const DEFAULT_INTENTION_GAIN: f32 = intention::PAPER_GAIN;
+
 impl Default for EngineConfig {
     fn default() -> Self {
         EngineConfig {
@@ -64,6 +70,7 @@ impl Default for EngineConfig {
             latent_scale: 1.0,
             guidance: DEFAULT_GUIDANCE,
             onset: DEFAULT_ONSET,
+            intention_gain: DEFAULT_INTENTION_GAIN,
         }
     }
 }
@@ -110,7 +117,11 @@ impl Engine {
         config: EngineConfig,
         reference: Option<Reference>,
     ) -> Result<Engine, GmmError> {
-        let config = EngineConfig { onset: config.onset.sanitised(), ..config };
+        let config = EngineConfig {
+            onset: config.onset.sanitised(),
+            intention_gain: intention::sanitised_gain(config.intention_gain),
+            ..config
+        };
         let feedback = Feedback::new(config.feedback, reference)?;
         let pose = Pose {
             frame: 0,
@@ -192,6 +203,12 @@ impl Engine {
     /// The guidance added for the first moments after new goals ([`OnsetConfig::OFF`]: none).
     pub fn set_onset(&mut self, onset: OnsetConfig) {
         self.config.onset = onset.sanitised();
+    }
+
+    /// The intention gain ([`EngineConfig::intention_gain`]), clamped to the paper's 1…[`intention::MAX_GAIN`]
+    /// (non-finite counts as 1).
+    pub fn set_intention_gain(&mut self, gain: f32) {
+        self.config.intention_gain = intention::sanitised_gain(gain);
     }
 
     /// Swaps the feedback reference (a style GMM, a keyframe or none).
@@ -332,7 +349,13 @@ impl Engine {
     fn advance(&mut self) {
         let fps = self.model.meta.fps;
         let goals = self.current_goals();
-        intention::compute(&mut self.diagnostics.intention, &self.state, &goals, self.frame);
+        intention::compute(
+            &mut self.diagnostics.intention,
+            &self.state,
+            &goals,
+            self.frame,
+            self.config.intention_gain,
+        );
         self.rng.fill_normal(&mut self.z);
         let scale = self.config.latent_scale;
         for v in self.z.iter_mut() {

@@ -92,13 +92,32 @@ fn goal_feature(v: Vec3) -> Option<[f32; 3]> {
     Some((v / d * (1.0 - (-d).exp())).to_array())
 }
 
+/// The paper's intention gain: each joint's offset to its goal as it is.
+pub const PAPER_GAIN: f32 = 1.0;
+/// The largest intention gain [`sanitised_gain`] lets through.
+pub const MAX_GAIN: f32 = 10.0;
+
+/// An intention gain clamped to [`PAPER_GAIN`]…[`MAX_GAIN`]; non-finite is the paper's.
+pub fn sanitised_gain(gain: f32) -> f32 {
+    if gain.is_finite() {
+        gain.clamp(PAPER_GAIN, MAX_GAIN)
+    } else {
+        PAPER_GAIN
+    }
+}
+
 /// Computes the intention of `state` toward `goals` at `frame`, into `out` (no allocation).
-pub fn compute(out: &mut Intention, state: &PoseState, goals: &GoalSet, frame: u64) {
+///
+/// `gain` scales each joint's offset to its goal before the saturating feature: at [`PAPER_GAIN`] this is the
+/// paper's intention; above it the last centimetres read as `gain` times as far, so that the decoder closes
+/// them, while goals a metre or more away read nearly as before (the feature saturates), and so does the walk
+/// toward them.
+pub fn compute(out: &mut Intention, state: &PoseState, goals: &GoalSet, frame: u64, gain: f32) {
     *out = Intention::default();
     let heading_from_world = Quat::from_rotation_z(-state.root.yaw);
     for (t, goal) in goals.active(frame) {
         let joint = CONTROLLABLE_JOINTS[t].index();
-        let v = heading_from_world * (goal.position_in_world - state.positions_in_world[joint]);
+        let v = heading_from_world * (goal.position_in_world - state.positions_in_world[joint]) * gain;
         if let Some(feature) = goal_feature(v) {
             out.tokens[t] = feature;
             out.mask[t] = 1.0;
@@ -212,7 +231,7 @@ mod tests {
             Goal { position_in_world: Vec3::new(1.0, 5.0, 0.9), deadline_frame: None },
         );
         let mut i = Intention::default();
-        compute(&mut i, &state, &goals, 0);
+        compute(&mut i, &state, &goals, 0, PAPER_GAIN);
         assert_eq!(i.mask, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
         let expected = 1.0 - (-3.0f32).exp();
         assert!((i.tokens[0][0] - expected).abs() < 1e-5 && i.tokens[0][1].abs() < 1e-5);
@@ -228,9 +247,33 @@ mod tests {
             Goal { position_in_world: Vec3::new(-4.0, 0.0, 1.0), deadline_frame: None },
         );
         let mut i = Intention::default();
-        compute(&mut i, &state, &goals, 0);
+        compute(&mut i, &state, &goals, 0, PAPER_GAIN);
         assert_eq!(i.mask[5], 1.0);
         assert!((i.tokens[ORIENTATION_TOKEN][0] + 2.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn a_gain_magnifies_near_goals_and_leaves_far_ones_saturated() {
+        let state = standing(0.0, Vec3::new(0.0, 0.0, 0.9));
+        let pelvis_at = |x: f32| {
+            GoalSet::default().with_goal(
+                CanonicalJoint::Pelvis,
+                Goal { position_in_world: Vec3::new(x, 0.0, 0.9), deadline_frame: None },
+            )
+        };
+        let forward = |x: f32, gain: f32| {
+            let mut i = Intention::default();
+            compute(&mut i, &state, &pelvis_at(x), 0, gain);
+            i.tokens[0][0]
+        };
+        // 5 cm short reads as 15 cm at gain 3…
+        assert!((forward(0.05, 3.0) - (1.0 - (-0.15f32).exp())).abs() < 1e-5);
+        assert!(forward(0.05, 3.0) > 2.5 * forward(0.05, PAPER_GAIN));
+        // …while 4 m away reads within 2 % of the paper's feature.
+        assert!((forward(4.0, 3.0) - forward(4.0, PAPER_GAIN)).abs() < 0.02);
+        assert_eq!(sanitised_gain(f32::NAN), PAPER_GAIN);
+        assert_eq!(sanitised_gain(0.2), PAPER_GAIN);
+        assert_eq!(sanitised_gain(1e9), MAX_GAIN);
     }
 
     #[test]
@@ -246,10 +289,10 @@ mod tests {
                 Goal { position_in_world: Vec3::splat(f32::NAN), deadline_frame: None },
             );
         let mut i = Intention::default();
-        compute(&mut i, &state, &goals, 11);
+        compute(&mut i, &state, &goals, 11, PAPER_GAIN);
         assert_eq!(i.mask[3], 0.0);
         assert_eq!(i.mask[4], 0.0);
-        compute(&mut i, &state, &goals, 10);
+        compute(&mut i, &state, &goals, 10, PAPER_GAIN);
         assert_eq!(i.mask[3], 1.0);
     }
 

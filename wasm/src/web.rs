@@ -477,6 +477,20 @@ impl Studio {
         vec![g.trajectory, g.pose]
     }
 
+    /// The intention gain (`intention.rs`): each joint's offset to its goal is scaled by it before the intention's
+    /// saturating feature; 1 is the paper's, larger closes the last centimetres to a goal. Clamped to 1…10,
+    /// non-finite counts as 1.
+    #[wasm_bindgen(js_name = setIntentionGain)]
+    pub fn set_intention_gain(&mut self, gain: f32) {
+        self.engine.set_intention_gain(gain);
+    }
+
+    /// The intention gain in use.
+    #[wasm_bindgen(js_name = intentionGain)]
+    pub fn intention_gain(&self) -> f32 {
+        self.engine.config().intention_gain
+    }
+
     /// Fits a style on frames `[start, end)` of a clip on this thread (the walk mixture MAP-adapted; K is for a
     /// fit from scratch, see `style.rs`) and uses it as the feedback reference. Returns the report as JSON with
     /// its explainer line. The page fits in its worker instead ([`StyleFitter`], [`Studio::use_style_mixture`]).

@@ -35,6 +35,7 @@ fn request<'a>(settings: Settings, model: &'a ModelSource, shard: Shard, threads
             latent_scale: 1.0,
             guidance: comet::engine::DEFAULT_GUIDANCE,
             onset: comet::engine::DEFAULT_ONSET,
+            intention_gain: comet::engine::DEFAULT_INTENTION_GAIN,
         },
         threads,
         shard,

@@ -122,6 +122,7 @@ fn assert_steps_allocate_nothing(what: &str, model: Model, initial: PoseState, r
             guidance: comet::model::Guidance { trajectory: 3.0, pose: 0.5 },
             ..comet::onset::OnsetConfig::OFF
         },
+        intention_gain: 3.0,
     };
     // A style as the page installs it: its pull beside a second mixture standing in for the walk one (which
     // pulls the legs), its offsets against that mixture, and a cadence.

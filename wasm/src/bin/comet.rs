@@ -164,6 +164,10 @@ pub(crate) struct GuidanceArgs {
     /// Seconds the onset guidance then takes to fade out.
     #[arg(long, default_value_t = comet::engine::DEFAULT_ONSET.fade_secs)]
     onset_fade_secs: f32,
+    /// Scale of each joint's offset to its goal in the intention (1 = the paper's; larger closes the last
+    /// centimetres to a goal).
+    #[arg(long, default_value_t = comet::engine::DEFAULT_INTENTION_GAIN)]
+    intention_gain: f32,
 }
 
 impl GuidanceArgs {
@@ -177,6 +181,11 @@ impl GuidanceArgs {
         let guidance = comet::model::Guidance { trajectory: self.onset_guidance, pose: self.onset_pose_guidance };
         comet::onset::OnsetConfig { guidance, full_secs: self.onset_full_secs, fade_secs: self.onset_fade_secs }
             .sanitised()
+    }
+
+    /// The intention gain as the engine uses it.
+    pub(crate) fn intention_gain(self) -> f32 {
+        comet::intention::sanitised_gain(self.intention_gain)
     }
 }
 
@@ -393,6 +402,7 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
         latent_scale: 1.0,
         guidance: a.guidance.weights(),
         onset: a.guidance.onset(),
+        intention_gain: a.guidance.intention_gain(),
     };
     let mut engine =
         Engine::new(model, initial_state(model_dir, &a.init)?, config, reference).map_err(|e| e.to_string())?;

@@ -57,6 +57,7 @@ pub fn evaluate(request: &Request, setup: &Setup, progress: &mut dyn FnMut(Progr
         latent_scale: request.engine.latent_scale,
         guidance: request.engine.guidance,
         onset: request.engine.onset,
+        intention_gain: request.engine.intention_gain,
         finishing: request.finishing,
         settings: request.settings.clone(),
         commit: request.commit.clone(),

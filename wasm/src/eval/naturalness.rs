@@ -489,6 +489,9 @@ pub struct NaturalnessReport {
     /// Onset guidance; reports written before it existed ran without.
     #[serde(default)]
     pub onset: crate::onset::OnsetConfig,
+    /// The intention gain; reports written before it existed ran at the paper's.
+    #[serde(default = "super::report::paper_intention_gain")]
+    pub intention_gain: f32,
     pub latent_scale: f32,
     pub settings: Settings,
     pub commit: String,
@@ -1070,6 +1073,7 @@ pub fn evaluate(
         feedback: config.feedback,
         guidance: config.guidance,
         onset: config.onset,
+        intention_gain: config.intention_gain,
         latent_scale: config.latent_scale,
         settings: settings.clone(),
         commit: labels.commit,
@@ -1100,7 +1104,7 @@ pub fn markdown(r: &NaturalnessReport) -> String {
         s.push_str(&format!("**{w}**\n\n"));
     }
     s.push_str(&format!(
-        "Model `{}` (sha256 {}), RGF {} (K = {}, α = {}, d_goal {} m{}), guidance {} / {}, onset guidance {}, latent scale {}; {} trials \
+        "Model `{}` (sha256 {}), RGF {} (K = {}, α = {}, d_goal {} m{}), guidance {} / {}, onset guidance {}, intention gain {}, latent scale {}; {} trials \
          per scenario, seed {}; commit {}; {} cores ({}), {:.1} s. Data: {} held-out clips, through the same code.\n\n",
         r.model.path.as_deref().unwrap_or("untrained"),
         r.model.sha256.as_deref().map_or("–", |h| &h[..h.len().min(12)]),
@@ -1112,6 +1116,7 @@ pub fn markdown(r: &NaturalnessReport) -> String {
         r.guidance.trajectory,
         r.guidance.pose,
         r.onset.label(),
+        r.intention_gain,
         r.latent_scale,
         r.settings.trials,
         r.settings.seed,

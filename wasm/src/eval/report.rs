@@ -66,6 +66,11 @@ impl Machine {
     }
 }
 
+/// The intention gain of reports written before it was recorded.
+pub(crate) fn paper_intention_gain() -> f32 {
+    crate::intention::PAPER_GAIN
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Report {
     pub protocol: Protocol,
@@ -81,6 +86,9 @@ pub struct Report {
     /// Onset guidance; reports written before it existed ran without.
     #[serde(default)]
     pub onset: crate::onset::OnsetConfig,
+    /// The intention gain ([`crate::intention::compute`]); reports written before it existed ran at the paper's.
+    #[serde(default = "paper_intention_gain")]
+    pub intention_gain: f32,
     /// The finishing pass after the model; None (and in reports written before it existed): the model alone.
     #[serde(default)]
     pub finishing: Option<crate::finishing::FinishingConfig>,
@@ -434,7 +442,7 @@ fn provenance(out: &mut String, r: &Report) {
     };
     let _ = writeln!(
         out,
-        "Model {model}; RGF K = {} ({}), α = {}, d_goal = {} m, latent scale {}, guidance w = {} (trajectory) / {} (pose), onset guidance {}; {}; commit `{}`; {} cases of {} (shard {}); \
+        "Model {model}; RGF K = {} ({}), α = {}, d_goal = {} m, latent scale {}, guidance w = {} (trajectory) / {} (pose), onset guidance {}, intention gain {}; {}; commit `{}`; {} cases of {} (shard {}); \
          seed {}; {} threads on {} cores ({} {}); wall time {:.1} s.{}\n",
         r.rgf.k,
         r.rgf.source,
@@ -444,6 +452,7 @@ fn provenance(out: &mut String, r: &Report) {
         r.guidance.trajectory,
         r.guidance.pose,
         r.onset.label(),
+        r.intention_gain,
         if r.finishing.is_some_and(|f| f.enabled) {
             "**with the finishing pass** (foot locking, body placement and reach IK, standing at an arrived goal)"
         } else {

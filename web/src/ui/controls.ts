@@ -1,5 +1,5 @@
-// The settings panel: the feedback (RGF) sliders, intention and onset guidance, latent scale, seed, the style
-// fit's K, the click mode and in-betweening toward a keyframe. Each slider shows its value beside it.
+// The settings panel: the feedback (RGF) sliders, intention and onset guidance, the intention gain, latent scale,
+// seed, the style fit's K, the click mode and in-betweening toward a keyframe. Each slider shows its value beside it.
 import { framesToSecs } from '../app/clock';
 import type { Session } from '../app/session';
 import { byId, errorMessage, inputNumber, setStatus } from './dom';
@@ -41,6 +41,8 @@ export class Controls {
     bindWeights('guide-path', 'guide-pose', studio.guidance(), (path, pose) => studio.setGuidance(path, pose));
     bindWeights('onset-path', 'onset-pose', studio.onsetGuidance(),
       (path, pose) => studio.setOnsetGuidance(path, pose));
+    setSlider('intention-gain', studio.intentionGain(), 1);
+    bindSlider('intention-gain', 1, () => studio.setIntentionGain(inputNumber('intention-gain')));
     bindSlider('seed', 0, () => {});
     bindSlider('ib-frames', 0, () => {});
     byId('fb-on').addEventListener('change', () => this.applyFeedback());

@@ -91,7 +91,8 @@ export class Readouts {
         `${MAX_FRAME_DT_SECS * 1000} ms; the rest of the time is skipped, so the character moves slower than it would.`;
     }
     const d = studio.diagnostics();
-    const lines = ['intention token (heading frame)   mask   dist m'];
+    const gain = studio.intentionGain();
+    const lines = [`intention token (heading frame)   mask   dist m${gain > 1 ? `   (offsets ×${gain.toFixed(1)})` : ''}`];
     for (let t = 0; t < INTENTION_TOKENS; t++) {
       const v = d.subarray(DIAG.intention + t * TOKEN_DIMS, DIAG.intention + (t + 1) * TOKEN_DIMS);
       const dist = t < GOAL_SLOTS ? d[DIAG.goalDistances + t] : NaN;

@@ -416,6 +416,7 @@ pub fn run(args: EvalArgs) -> Result<(), String> {
             latent_scale: args.latent_scale,
             guidance: args.guidance.weights(),
             onset: args.guidance.onset(),
+            intention_gain: args.guidance.intention_gain(),
         },
         threads,
         shard,
@@ -497,6 +498,7 @@ fn run_naturalness(args: &EvalArgs) -> Result<(), String> {
         latent_scale: args.latent_scale,
         guidance: args.guidance.weights(),
         onset: args.guidance.onset(),
+        intention_gain: args.guidance.intention_gain(),
     };
     let mut engine = comet::engine::Engine::new(
         model.build().map_err(|e| e.to_string())?,
@@ -639,6 +641,7 @@ fn run_style(args: &EvalArgs) -> Result<(), String> {
         latent_scale: args.latent_scale,
         guidance: args.guidance.weights(),
         onset: args.guidance.onset(),
+        intention_gain: args.guidance.intention_gain(),
     };
     let mut engine = comet::engine::Engine::new(
         model.build().map_err(|e| e.to_string())?,
