@@ -1,6 +1,7 @@
 //! Intention I_i: where each controlled joint must go, as the decoder's seven intention tokens (Algorithm 1,
 //! line 3; the features are WANDR's, `models/FORMAT.md` "Intention tokens"), plus goal sequences (waypoints
-//! with optional deadlines) and in-betweening targets (a full pose at a frame).
+//! with optional deadlines) and in-betweening targets (a full pose at a frame). The intention gain (ours, not
+//! the paper's) scales each offset to its goal before the feature.
 
 use glam::{Quat, Vec2, Vec3};
 
