@@ -217,6 +217,12 @@ mod tests {
     use super::*;
     use crate::skeleton::JOINT_COUNT;
 
+    /// A pelvis goal `x` metres along world x, at standing pelvis height.
+    fn pelvis_goal(x: f32) -> GoalSet {
+        GoalSet::default()
+            .with_goal(CanonicalJoint::Pelvis, Goal { position_in_world: Vec3::new(x, 0.0, 0.9), deadline_frame: None })
+    }
+
     fn standing(yaw: f32, at: Vec3) -> PoseState {
         let mut local = [Quat::IDENTITY; JOINT_COUNT];
         local[0] = Quat::from_rotation_z(yaw);
@@ -256,15 +262,9 @@ mod tests {
     #[test]
     fn a_gain_magnifies_near_goals_and_leaves_far_ones_saturated() {
         let state = standing(0.0, Vec3::new(0.0, 0.0, 0.9));
-        let pelvis_at = |x: f32| {
-            GoalSet::default().with_goal(
-                CanonicalJoint::Pelvis,
-                Goal { position_in_world: Vec3::new(x, 0.0, 0.9), deadline_frame: None },
-            )
-        };
         let forward = |x: f32, gain: f32| {
             let mut i = Intention::default();
-            compute(&mut i, &state, &pelvis_at(x), 0, gain);
+            compute(&mut i, &state, &pelvis_goal(x), 0, gain);
             i.tokens[0][0]
         };
         // 5 cm short reads as 15 cm at gain 3…
@@ -300,12 +300,6 @@ mod tests {
     #[test]
     fn a_sequence_advances_when_a_waypoint_is_reached() {
         let state = standing(0.0, Vec3::new(0.0, 0.0, 0.9));
-        let pelvis_goal = |x: f32| {
-            GoalSet::default().with_goal(
-                CanonicalJoint::Pelvis,
-                Goal { position_in_world: Vec3::new(x, 0.0, 0.9), deadline_frame: None },
-            )
-        };
         let mut seq = GoalSequence::new(vec![
             Waypoint { goals: pelvis_goal(0.05), radius_m: 0.2 },
             Waypoint { goals: pelvis_goal(5.0), radius_m: 0.2 },
