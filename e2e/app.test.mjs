@@ -70,7 +70,7 @@ for (const backend of BACKENDS) {
       await page.screenshot({ path: join(artifacts, `${backend.name}-loaded.png`) });
     });
 
-    // With the engine's default intention guidance (models/README.md): the bare decoder steers too weakly.
+    // The page's defaults: the paper's plain decoder step, no guidance.
     test('a floor click brings the pelvis within 20 cm of the target in under 10 simulated seconds', async () => {
       const box = await page.locator('#stage canvas[aria-label]:not([hidden])').boundingBox();
       // The default reference arrives after the first frame; start once it is in (or known missing).

@@ -50,9 +50,15 @@ for protocol in single-joint multi-joint sequential inbetween; do
   "$comet" eval --protocol "$protocol" --model models/comet.onnx --finish --trials 1 "${threads[@]}" "${cache[@]}" "$@" \
     -o "docs/eval/finished/$protocol.json" --markdown "docs/eval/finished/$protocol.md"
 done
-# The single-joint protocol at the page's α (web/index.html), as a visitor sees it.
-"$comet" eval --protocol single-joint --model models/comet.onnx --finish --trials 1 --alpha 0.1 "${threads[@]}" \
-  "${cache[@]}" "$@" -o docs/eval/finished/single-joint-page.json --markdown docs/eval/finished/single-joint-page.md
+
+# The protocols with intention guidance at 7 / 0.5 (models/README.md, "Intention guidance"), 1 trial: a subset of
+# the full runs' cases (case seeds depend only on the case).
+mkdir -p docs/eval/guided
+for protocol in single-joint multi-joint sequential inbetween; do
+  echo "== $protocol, guided" >&2
+  "$comet" eval --protocol "$protocol" --model models/comet.onnx --guidance 7 --pose-guidance 0.5 --trials 1 \
+    "${threads[@]}" "${cache[@]}" "$@" -o "docs/eval/guided/$protocol.json"
+done
 
 # The naturalness report at the page's settings, then the model in other settings (the model alone).
 mkdir -p docs/eval/naturalness
@@ -60,9 +66,10 @@ natural() { "$comet" eval --protocol naturalness --data "$COMET_DATA_DIR" --tria
 echo "== naturalness" >&2
 natural -o docs/eval/naturalness.json --markdown docs/eval/naturalness.md
 natural --no-finish --rgf off -o docs/eval/naturalness/rgf-off.json
-natural --no-finish --alpha 0.01 -o docs/eval/naturalness/paper-alpha.json
-natural --no-finish --guidance 0 --pose-guidance 0 -o docs/eval/naturalness/plain.json
-natural --no-finish --guidance 0 --pose-guidance 0 --rgf off -o docs/eval/naturalness/plain-rgf-off.json
+natural --no-finish --alpha 0.1 -o docs/eval/naturalness/alpha-0.1.json
+natural --no-finish --guidance 7 --pose-guidance 0.5 -o docs/eval/naturalness/guided.json
+natural --no-finish --onset-guidance 3 --onset-pose-guidance 0.5 -o docs/eval/naturalness/onset.json
+natural --no-finish --intention-gain 1 -o docs/eval/naturalness/paper-gain.json
 natural --no-finish --latent-scale 0 -o docs/eval/naturalness/z0.json
 natural --feed-finished-back -o docs/eval/naturalness/finished-fed-back.json --markdown docs/eval/naturalness/finished-fed-back.md
 

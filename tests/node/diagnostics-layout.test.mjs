@@ -184,9 +184,9 @@ test('on the build, the intention gain magnifies a near goal in the tokens, leav
   const far = token(4, 3) / token(4, 1);
   assert.ok(far > 1 && far < 1.02, `far ratio ${far}`);
   const s = studio();
-  assert.equal(s.intentionGain(), 1, "the paper's by default");
+  assert.equal(s.intentionGain(), 2, "the engine's default (engine.rs DEFAULT_INTENTION_GAIN)");
   s.setIntentionGain(Number.NaN);
-  assert.equal(s.intentionGain(), 1);
+  assert.equal(s.intentionGain(), 1, "non-finite is the paper's");
   s.setIntentionGain(99);
   assert.equal(s.intentionGain(), 10);
 });

@@ -1,6 +1,6 @@
 //! Long-run stability of the engine (Algorithm 1 run for minutes): a 10-minute generation with a new pelvis
-//! goal every few seconds, with Reference-Guided Feedback on and off, must stay finite; the grounded share is
-//! measured against its target (see [`GROUNDED_FLOOR_RGF_ON`]).
+//! goal every few seconds, with Reference-Guided Feedback on and off, must stay finite, grounded and upright (see
+//! [`GROUNDED_FLOOR`] and [`OFF_BODY_MAX`]).
 //!
 //! Grounded, per frame: the lowest of the four foot joints (ankles, toes) lies between [`SINK_M`] below and
 //! [`FLOAT_M`] above the floor; walking always keeps one foot down, so a frame outside that band is a sunk or
@@ -35,18 +35,15 @@ const HEAD_MIN_M: f32 = 1.0;
 const ANKLE_MAX_M: f32 = 0.7;
 /// Share of frames that must be grounded (the target)…
 const GROUNDED_SHARE: f64 = 0.95;
-/// …which the committed model reaches with RGF on and off (six seeds: 100.0 % at both α with RGF, 97.8–99.6 %
-/// without); the test holds each run to 90 % (float paths differ between CPUs, and long rollouts amplify them),
-/// so a return to the floating of earlier models (stage 9 without RGF: 48 %) still fails. Stage 10's crouch
-/// without RGF (80–98 % grounded, head at 0.77 m) shows in the reported head height and off-body share.
-const GROUNDED_FLOOR_RGF_ON: f64 = 0.90;
-/// Without RGF the committed model walks slightly hunched (head at 0.99–1.03 m, 31–54 % of the frames off-body,
-/// six seeds; models/README.md "Limitations"), so its off-body share is reported, not asserted.
-const GROUNDED_FLOOR_RGF_OFF: f64 = 0.90;
-/// The demo page's α (web/index.html). With the paper's 0.01 the committed decoder walks upright with RGF
-/// (head 1.26 m, 0.0 % off-body over six seeds); with 0.1 it stands straighter still (head 1.31–1.32 m, 0.0 %).
-/// Both RGF-on runs are held to the grounded target's floor and to [`OFF_BODY_MAX`].
-const APP_ALPHA: f32 = 0.1;
+/// …which the committed model reaches on every frame with RGF on and off (six seeds, 100.0 % in each run); the
+/// test holds each run to 90 % (float paths differ between CPUs, and long rollouts amplify them), so a return to
+/// the floating of earlier models (48 % without RGF) still fails.
+const GROUNDED_FLOOR: f64 = 0.90;
+/// A pull ten times the paper's α (the page's slider goes to 0.2). The committed model stays grounded and upright
+/// under it too (six seeds: head 1.31 m median, 0.0 % off-body), but reaches fewer goals (120–134 of 150, against
+/// 146–150 at the paper's α): the pull toward the walk mixture's poses slows the walk.
+const STRONG_ALPHA: f32 = 0.1;
+/// Every run is held to this off-body share (the committed model: 0.0 % in all eighteen runs, head 1.29–1.32 m).
 const OFF_BODY_MAX: f64 = 0.10;
 
 /// Guidance weights from `name` as "trajectory,pose".
@@ -194,16 +191,15 @@ fn ten_minutes_with_goals_stay_finite_and_grounded() {
     let mut failures = Vec::new();
     // COMET_LONG_ALPHA overrides the paper's α for experiments.
     let alpha = std::env::var("COMET_LONG_ALPHA").ok().and_then(|a| a.parse().ok()).unwrap_or(DEFAULT_ALPHA);
-    // Each run with the grounded share it is held to and, where asserted, its off-body limit.
-    let mut configs = vec![("off", None, alpha, GROUNDED_FLOOR_RGF_OFF, None)];
+    let mut configs = vec![("off", None, alpha)];
     match gmm {
         Some(g) => {
-            configs.push(("on", Some(Reference::Mixture(g.clone())), alpha, GROUNDED_FLOOR_RGF_ON, Some(OFF_BODY_MAX)));
-            configs.push(("on, app alpha", Some(Reference::Mixture(g)), APP_ALPHA, GROUNDED_SHARE, Some(OFF_BODY_MAX)));
+            configs.push(("on", Some(Reference::Mixture(g.clone())), alpha));
+            configs.push(("on, strong alpha", Some(Reference::Mixture(g)), STRONG_ALPHA));
         }
         None => eprintln!("no rgf-walk-gmm.json: RGF-on runs skipped"),
     }
-    for (name, reference, alpha, floor, off_body_max) in configs {
+    for (name, reference, alpha) in configs {
         let model = Model::load(&onnx, &meta).expect("model");
         // COMET_LONG_SEED overrides the seed (engine and goals) for experiments.
         let seed = std::env::var("COMET_LONG_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(7);
@@ -230,16 +226,12 @@ fn ten_minutes_with_goals_stay_finite_and_grounded() {
         if r.recovered_steps > 0 {
             failures.push(format!("RGF {name}: {} steps recovered from a non-finite update", r.recovered_steps));
         }
-        if r.off_body_share > off_body_max.unwrap_or(OFF_BODY_MAX) {
-            let message = format!(
+        if r.off_body_share > OFF_BODY_MAX {
+            failures.push(format!(
                 "RGF {name}: the body is off in {:.1}% of frames (head {:.2} m median)",
                 100.0 * r.off_body_share,
                 r.head_median_m
-            );
-            match off_body_max {
-                Some(_) => failures.push(message),
-                None => eprintln!("open gap: {message}"),
-            }
+            ));
         }
         if r.grounded_share < GROUNDED_SHARE {
             eprintln!(
@@ -248,7 +240,7 @@ fn ten_minutes_with_goals_stay_finite_and_grounded() {
                 100.0 * GROUNDED_SHARE
             );
         }
-        if r.grounded_share < floor {
+        if r.grounded_share < GROUNDED_FLOOR {
             failures.push(format!(
                 "RGF {name}: grounded on {:.1}% of frames (floating {:.1}%, sunk {:.1}%)",
                 100.0 * r.grounded_share,

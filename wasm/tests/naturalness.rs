@@ -37,7 +37,7 @@ fn start() -> Start {
     Start::from_keyframes(&keyframes).expect("standing keyframe")
 }
 
-/// The committed model at the page's settings (α = 0.1, default guidance), or None without model files.
+/// The committed model at the page's settings (the paper's α 0.01, the engine's defaults), or None without model files.
 fn engine(start: &Start) -> Option<Engine> {
     let dir = models_dir();
     let onnx = std::fs::read(dir.join("comet.onnx")).ok()?;

@@ -17,7 +17,7 @@ use super::metrics::{FOOT_SKATE_M_PER_FRAME_AT_30FPS, SUCCESS_RADIUS_M};
 use super::report::{cell, Machine, ModelInfo, RgfInfo};
 
 /// The demo page's default feedback scale (`web/index.html`): the report measures what a visitor sees.
-pub const PAGE_ALPHA: f32 = 0.1;
+pub const PAGE_ALPHA: f32 = 0.01;
 
 /// Pelvis-speed bins (m/s) for foot skate: standing, slow, walking (the 0.9–1.4 m/s), fast.
 pub const SPEED_BINS_M_PER_S: [(f32, f32); 4] = [(0.0, 0.1), (0.1, 0.9), (0.9, 1.4), (1.4, f32::INFINITY)];

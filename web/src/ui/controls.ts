@@ -47,8 +47,7 @@ export class Controls {
     bindSlider('ib-frames', 0, () => {});
     byId('fb-on').addEventListener('change', () => this.applyFeedback());
     byId('finish-on').addEventListener('change', () => this.session.studio.setFinishing(byId<HTMLInputElement>('finish-on').checked));
-    // The page starts at its own α (0.1, index.html), not the engine's paper default (0.01): with 0.01 the
-    // shipped decoder walks stooped a little, its head 11 cm lower (models/README.md).
+    // The engine takes the page's feedback settings (index.html: the paper's α 0.01) from the start.
     this.applyFeedback();
 
     const select = byId<HTMLSelectElement>('keyframe');
