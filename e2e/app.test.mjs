@@ -131,6 +131,17 @@ for (const backend of BACKENDS) {
       assert.equal(await page.evaluate(() => window.__comet.intentionGain()), initial);
     });
 
+    test('the style alpha slider starts at the engine\'s and sets the pull toward a style', async () => {
+      const setSlider = (id, value) => page.locator(id).evaluate((h, v) => { h.value = v; h.dispatchEvent(new Event('input')); }, value);
+      const initial = await page.evaluate(() => window.__comet.styleAlpha());
+      assert.ok(Math.abs(initial - 0.05) < 1e-6, `default ${initial}`);
+      assert.ok(Math.abs(Number(await page.inputValue('#style-alpha')) - initial) < 1e-6, 'the slider starts at the engine\'s');
+      await setSlider('#style-alpha', '0.1');
+      assert.ok(Math.abs(await page.evaluate(() => window.__comet.styleAlpha()) - 0.1) < 1e-6);
+      assert.equal(await page.textContent('#style-alpha-v'), '0.100');
+      await setSlider('#style-alpha', String(initial));
+    });
+
     // The finishing pass (on by default) walks the body up beside a wrist goal and puts the hand on it.
     test('a click-to-touch right-wrist goal is reached and held within 5 cm for 3 simulated seconds', async () => {
       await page.evaluate(() => window.__comet.reset());

@@ -191,6 +191,18 @@ test('on the build, the intention gain magnifies a near goal in the tokens, leav
   assert.equal(s.intentionGain(), 10);
 });
 
+test('on the build, the pull toward a captured style has its own alpha, clamped, kept by setFeedback', (t) => {
+  if (!haveModel) return t.skip(SKIP);
+  const s = studio();
+  assert.ok(Math.abs(s.styleAlpha() - 0.05) < 1e-6, `style alpha ${s.styleAlpha()}`);
+  s.setStyleAlpha(2);
+  assert.equal(s.styleAlpha(), 1);
+  s.setStyleAlpha(Number.NaN);
+  assert.ok(Math.abs(s.styleAlpha() - 0.05) < 1e-6);
+  s.setFeedback(true, 0.02, 1);
+  assert.ok(Math.abs(s.styleAlpha() - 0.05) < 1e-6, 'setFeedback keeps the style alpha');
+});
+
 test('on the build, the feedback fields follow the default reference', (t) => {
   if (!haveModel || !existsSync(referencePath)) return t.skip('no model or no rgf-walk-gmm.json in models/');
   const s = studio();

@@ -16,13 +16,24 @@ use crate::style::GAIT_CHANNELS;
 /// C.2: α = 0.01 for control, 0.05 for in-betweening toward a fixed keyframe.
 pub const DEFAULT_ALPHA: f32 = 0.01;
 pub const INBETWEEN_ALPHA: f32 = 0.05;
+/// A captured style's pull ([`Reference::Style`]; ours, the paper's in-betweening value): at the control's 0.01 a
+/// style moves the walk less (docs/results.md, "Style capture": 86 % of the style pairs at 0.01, 93 % at 0.05).
+pub const STYLE_ALPHA: f32 = 0.05;
+
+fn style_alpha_default() -> f32 {
+    STYLE_ALPHA
+}
 /// C.3: feedback stops within 1 m of the mean goal.
 pub const DEFAULT_STOP_DISTANCE_M: f32 = 1.0;
 
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FeedbackConfig {
     pub enabled: bool,
+    /// The pull toward a mixture or a keyframe.
     pub alpha: f32,
+    /// The pull toward a captured style (its legs toward the walk's) in place of `alpha`.
+    #[serde(default = "style_alpha_default")]
+    pub style_alpha: f32,
     pub stop_distance_m: f32,
     /// Keep pulling within `stop_distance_m` of the goal and while standing (style everywhere); off is
     /// Algorithm 1's rule.
@@ -40,6 +51,7 @@ impl Default for FeedbackConfig {
         FeedbackConfig {
             enabled: true,
             alpha: DEFAULT_ALPHA,
+            style_alpha: STYLE_ALPHA,
             stop_distance_m: DEFAULT_STOP_DISTANCE_M,
             hold_near_goals: false,
             keep_planted_foot: false,
@@ -152,7 +164,11 @@ impl Feedback {
         {
             return FeedbackReport::OFF;
         }
-        let alpha = self.config.alpha.clamp(0.0, 1.0);
+        let alpha = match self.reference {
+            Some(Reference::Style { .. }) => self.config.style_alpha,
+            _ => self.config.alpha,
+        };
+        let alpha = if alpha.is_finite() { alpha.clamp(0.0, 1.0) } else { 0.0 };
         self.features.copy_from_slice(&state.pose[..RGF_DIM]);
         let (component, mahalanobis) = match &self.reference {
             Some(Reference::Mixture(gmm)) => match gmm.nearest(&self.features, &mut self.scratch) {
@@ -267,6 +283,20 @@ mod tests {
         assert!(report.active && report.component == Some(0));
         assert!((report.mahalanobis - 2.0).abs() < 1e-3, "{}", report.mahalanobis); // 0.2 m over σ = 0.1 m
         assert!((s.pose[0] - (0.8 + 0.01 * 0.2)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_style_pulls_by_its_own_alpha() {
+        let config = FeedbackConfig { alpha: 0.01, style_alpha: 0.5, ..FeedbackConfig::default() };
+        let style = Reference::Style { style: one_component_prior(1.0), walk: one_component_prior(1.0) };
+        let mut fb = Feedback::new(config, Some(style)).unwrap();
+        let mut s = state_at(5.0, 0.8);
+        assert!(fb.apply(&mut s, Some(Vec2::new(10.0, 0.0)), 30.0).active);
+        assert!((s.pose[0] - (0.8 + 0.5 * 0.2)).abs() < 1e-5, "{}", s.pose[0]);
+        let mut fb = Feedback::new(config, Some(Reference::Mixture(one_component_prior(1.0)))).unwrap();
+        let mut s = state_at(5.0, 0.8);
+        fb.apply(&mut s, Some(Vec2::new(10.0, 0.0)), 30.0);
+        assert!((s.pose[0] - (0.8 + 0.01 * 0.2)).abs() < 1e-6, "the mixture keeps alpha: {}", s.pose[0]);
     }
 
     #[test]
@@ -392,7 +422,7 @@ mod tests {
         };
         // The style stands 20 cm higher with its knee bent; the walk stands where the pose does, knee straight.
         let (style, walk) = (prior_at(&with_knee(1.0, 0.6)), prior_at(&with_knee(0.8, 0.0)));
-        let config = FeedbackConfig { alpha: 0.5, ..FeedbackConfig::default() };
+        let config = FeedbackConfig { style_alpha: 0.5, ..FeedbackConfig::default() };
         let mut fb = Feedback::new(config, Some(Reference::Style { style, walk: walk.clone() })).unwrap();
         let before = with_knee(0.8, 0.3);
         let mut s = before.clone();

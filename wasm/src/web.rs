@@ -438,10 +438,25 @@ impl Studio {
             enabled,
             alpha: if alpha.is_finite() { alpha.clamp(0.0, 1.0) } else { crate::feedback::DEFAULT_ALPHA },
             stop_distance_m: if stop_distance_m.is_finite() { stop_distance_m.max(0.0) } else { 1.0 },
+            style_alpha: self.engine.config().feedback.style_alpha,
             hold_near_goals: self.style_everywhere && self.style_active,
             ..crate::feedback::FeedbackConfig::default()
         };
         self.engine.set_feedback_config(config);
+    }
+
+    /// The feedback's α toward a captured style (its legs toward the walk's), in place of α while a style is the
+    /// reference; non-finite is the default (`feedback::STYLE_ALPHA`).
+    #[wasm_bindgen(js_name = setStyleAlpha)]
+    pub fn set_style_alpha(&mut self, alpha: f32) {
+        let mut config = self.engine.config().feedback;
+        config.style_alpha = if alpha.is_finite() { alpha.clamp(0.0, 1.0) } else { crate::feedback::STYLE_ALPHA };
+        self.engine.set_feedback_config(config);
+    }
+
+    #[wasm_bindgen(js_name = styleAlpha)]
+    pub fn style_alpha(&self) -> f32 {
+        self.engine.config().feedback.style_alpha
     }
 
     #[wasm_bindgen(js_name = setLatentScale)]

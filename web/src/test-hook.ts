@@ -92,6 +92,8 @@ export function installTestHook(page: HookedPage, readyMs: number, startup: Reco
     onsetGuidance: () => Array.from(studio.onsetGuidance()),
     /** The intention gain in use (`Studio.intentionGain`). */
     intentionGain: () => studio.intentionGain(),
+    /** The feedback's α toward a captured style (`Studio.styleAlpha`). */
+    styleAlpha: () => studio.styleAlpha(),
     styles: () => Array.from(document.querySelectorAll('#styles li')).map((li) => (li as HTMLElement).dataset.name),
     activeStyle: () => session.activeStyle,
     /** Model frames per shown frame: 1, or with a style the rate that plays the walk at its clip's cadence. */

@@ -213,6 +213,9 @@ struct GenerateArgs {
     /// Feedback scale α.
     #[arg(long, default_value_t = comet::feedback::DEFAULT_ALPHA)]
     alpha: f32,
+    /// Feedback scale toward a `--style` clip (its legs toward the walk's), in place of α.
+    #[arg(long, default_value_t = comet::feedback::STYLE_ALPHA)]
+    style_alpha: f32,
     /// Feedback stop distance d_goal, metres.
     #[arg(long, default_value_t = comet::feedback::DEFAULT_STOP_DISTANCE_M)]
     d_goal: f32,
@@ -273,6 +276,7 @@ fn validate_generate_flags(a: &GenerateArgs) -> Result<(), String> {
         return Err(format!("--duration: expected a finite number of seconds in (0, {max_secs}], got {}", a.duration));
     }
     in_range("--alpha", a.alpha, 0.0, 1.0)?;
+    in_range("--style-alpha", a.style_alpha, 0.0, 1.0)?;
     in_range("--d-goal", a.d_goal, 0.0, comet::limits::MAX_WORLD_M)?;
     in_range("--guidance", a.guidance.guidance, 0.0, comet::model::Guidance::MAX)?;
     in_range("--pose-guidance", a.guidance.pose_guidance, 0.0, comet::model::Guidance::MAX)?;
@@ -395,6 +399,7 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
         feedback: FeedbackConfig {
             enabled: !a.no_rgf,
             alpha: a.alpha,
+            style_alpha: a.style_alpha,
             stop_distance_m: a.d_goal,
             hold_near_goals: a.style_everywhere,
             keep_planted_foot: a.keep_planted_foot,

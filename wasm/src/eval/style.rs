@@ -385,7 +385,10 @@ pub fn evaluate(
             Reference::Mixture(gmm)
         };
         engine.set_reference(Some(reference))?;
-        engine.set_feedback_config(settings.style_feedback);
+        // Pulled as a plain mixture, the style still pulls at the style's α.
+        let feedback = settings.style_feedback;
+        let feedback = if settings.walk_legs { feedback } else { FeedbackConfig { alpha: feedback.style_alpha, ..feedback } };
+        engine.set_feedback_config(feedback);
         let styled = walk_features(&walks(engine, start, settings), settings.seeds, fps);
         progress(&format!("{}: {} (fit {fit_ms:.1} ms)", clip.name, fit.explainer()));
         rows.push(StyleRow {
@@ -438,7 +441,7 @@ pub fn evaluate(
         machine: Machine::this(),
         fit_method: settings.fit.method.name().to_string(),
         relevance_factor: settings.fit.adapt.relevance_factor,
-        style_alpha: settings.style_feedback.alpha,
+        style_alpha: settings.style_feedback.style_alpha,
         style_held_near_goals: settings.style_feedback.hold_near_goals,
         style_offsets: settings.restyle,
         style_cadence: settings.cadence,

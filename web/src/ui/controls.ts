@@ -1,4 +1,4 @@
-// The settings panel: the feedback (RGF) sliders, intention and onset guidance, the intention gain, latent scale,
+// The settings panel: the feedback (RGF) sliders (α, and α toward a captured style), intention and onset guidance, the intention gain, latent scale,
 // seed, the style fit's K, the click mode and in-betweening toward a keyframe. Each slider shows its value beside it.
 import { framesToSecs } from '../app/clock';
 import type { Session } from '../app/session';
@@ -34,6 +34,8 @@ export class Controls {
   constructor(private readonly session: Session) {
     const { studio } = session;
     bindSlider('alpha', 3, () => this.applyFeedback());
+    setSlider('style-alpha', studio.styleAlpha(), 3);
+    bindSlider('style-alpha', 3, () => studio.setStyleAlpha(inputNumber('style-alpha')));
     bindSlider('dgoal', 1, () => this.applyFeedback());
     bindSlider('k', 0, () => {});
     bindSlider('zscale', 2, () => studio.setLatentScale(inputNumber('zscale')));

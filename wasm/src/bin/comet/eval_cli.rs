@@ -99,6 +99,10 @@ pub struct EvalArgs {
     /// Feedback scale α (C.2).
     #[arg(long)]
     alpha: Option<f32>,
+    /// Feedback scale toward a captured style (the style protocol), in place of α (default
+    /// `feedback::STYLE_ALPHA`).
+    #[arg(long)]
+    style_alpha: Option<f32>,
     /// Feedback stopping distance d_goal, metres (C.3).
     #[arg(long)]
     d_goal: Option<f32>,
@@ -293,6 +297,9 @@ fn walking_reference(
 /// the feedback altogether (the in-betweening keyframe pull too).
 fn feedback_config(args: &EvalArgs, default_alpha: f32) -> FeedbackConfig {
     let mut feedback = FeedbackConfig { alpha: args.alpha.unwrap_or(default_alpha), ..FeedbackConfig::default() };
+    if let Some(alpha) = args.style_alpha {
+        feedback.style_alpha = alpha;
+    }
     if let Some(d) = args.d_goal {
         feedback.stop_distance_m = d;
     }
@@ -625,6 +632,9 @@ fn run_style(args: &EvalArgs) -> Result<(), String> {
     if let Some(alpha) = args.alpha {
         settings.style_feedback.alpha = alpha;
         settings.walk_feedback.alpha = alpha;
+    }
+    if let Some(alpha) = args.style_alpha {
+        settings.style_feedback.style_alpha = alpha;
     }
     if let Some(d) = args.d_goal {
         settings.style_feedback.stop_distance_m = d;
