@@ -18,7 +18,7 @@
 # Usage: models/train-default.sh DATA CKPT [CHUNK_MINUTES] [extra train arguments, e.g. --device cuda]
 # Environment: COMET_PROCS (default 2: data-parallel processes of one thread each, the faster way on two cores),
 # COMET_TRAIN_STATE (default models/train-run: the compact state read where CKPT is new, and written after each
-# chunk; models/train-state holds the last finished run).
+# chunk; it holds the shipped model's finished run, so a new run names a new folder).
 set -euo pipefail
 if [ $# -lt 2 ]; then
   echo "usage: $0 DATA CKPT [CHUNK_MINUTES] [train arguments...]" >&2
@@ -74,7 +74,7 @@ recipe=(--data "$data" --resume --threads 1 --log-every 5 --keep-snapshots --epo
   # goal, and stood.
   --hands-when-asked
   # The drift pool, from the end of the ramp on: goal-free and goal-carrying runs of about 10 s, a share under RGF
-  # at the page's alpha, kept on the floor (the lowest foot joint within 2 cm of it) and near the data's poses,
+  # (alpha 0.1), kept on the floor (the lowest foot joint within 2 cm of it) and near the data's poses,
   # each step the plain decoder's (with intention guidance the root's step outran the legs and the walk glided).
   # Half the walkers' goals are wrist goals over the single-joint protocol's range. Without a goal, or on it, they
   # stand; otherwise they walk onto it (a wrist goal: to within reach) at a pace, slowing over the last 0.3 m;

@@ -89,6 +89,7 @@ if [ -d "$styles" ]; then
   style style-diagonal --trials 4 --style-fit diagonal
   style style-short-clip --trials 4 --style-fit short-clip
   style style-d-goal --trials 4 --style-everywhere off
+  style style-paper-alpha --trials 8 --style-alpha 0.01
 else
   echo "eval-all: no Bandai-Namco dataset-1 styles under $mocap: style reports skipped" >&2
 fi
