@@ -51,8 +51,8 @@ for protocol in single-joint multi-joint sequential inbetween; do
     -o "docs/eval/finished/$protocol.json" --markdown "docs/eval/finished/$protocol.md"
 done
 
-# The protocols with intention guidance at 7 / 0.5 (models/README.md, "Intention guidance"), 1 trial: a subset of
-# the full runs' cases (case seeds depend only on the case).
+# The protocols with intention guidance at 7 / 0.5 (models/README.md, "Intention guidance and intention gain"),
+# 1 trial: a subset of the full runs' cases (case seeds depend only on the case).
 mkdir -p docs/eval/guided
 for protocol in single-joint multi-joint sequential inbetween; do
   echo "== $protocol, guided" >&2

@@ -53,15 +53,16 @@ pub struct EngineConfig {
 }
 
 /// The default guidance: none, Algorithm 1's plain step. The model walks to its goals on its own, and guidance
-/// makes the pelvis outrun the legs, so the feet slide (`models/README.md`, "Intention guidance").
+/// makes the pelvis outrun the legs, so the feet slide (`models/README.md`, "Intention guidance and intention
+/// gain").
 pub const DEFAULT_GUIDANCE: Guidance = Guidance::OFF;
 
 /// The default onset guidance ([`Onset`]): none.
 pub const DEFAULT_ONSET: OnsetConfig = OnsetConfig::OFF;
 
 /// The default intention gain: twice the paper's. Far goals read as before, and the model closes the last
-/// centimetres to its goals (`models/README.md`, "Intention gain": the single-joint protocol's right wrist
-/// 55 → 75 %, the multi-joint protocol's mean with one joint 87 → 93 %).
+/// centimetres to its goals (`models/README.md`, "Intention guidance and intention gain": the single-joint
+/// protocol's right wrist 55 → 75 %, the multi-joint protocol's mean with one joint 87 → 93 %).
 pub const DEFAULT_INTENTION_GAIN: f32 = 2.0;
 
 impl Default for EngineConfig {

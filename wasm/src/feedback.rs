@@ -19,12 +19,12 @@ pub const INBETWEEN_ALPHA: f32 = 0.05;
 /// A captured style's pull ([`Reference::Style`]; ours, the paper's in-betweening value): at the control's 0.01 a
 /// style moves the walk less (docs/results.md, "Style capture": 86 % of the style pairs at 0.01, 93 % at 0.05).
 pub const STYLE_ALPHA: f32 = 0.05;
+/// C.3: feedback stops within 1 m of the mean goal.
+pub const DEFAULT_STOP_DISTANCE_M: f32 = 1.0;
 
 fn style_alpha_default() -> f32 {
     STYLE_ALPHA
 }
-/// C.3: feedback stops within 1 m of the mean goal.
-pub const DEFAULT_STOP_DISTANCE_M: f32 = 1.0;
 
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FeedbackConfig {
@@ -40,7 +40,7 @@ pub struct FeedbackConfig {
     #[serde(default)]
     pub hold_near_goals: bool,
     /// Shift the pelvis so the pull leaves the planted foot where the step put it: the pull changes the leg
-    /// rotations about a fixed pelvis, which slides a foot on the floor (models/README.md, "Naturalness"). Off
+    /// rotations about a fixed pelvis, which slides a foot on the floor (models/README.md, "Findings"). Off
     /// is Algorithm 1 as published.
     #[serde(default)]
     pub keep_planted_foot: bool,
@@ -152,7 +152,7 @@ impl Feedback {
 
     /// Lines 6–13 of Algorithm 1 on the freshly updated `state`. `mean_goal_xy` is G_avg. Without goals a
     /// mixture does not pull (there is no way to a goal to keep natural, and a walking prior only walks the
-    /// character off: models/README.md, "Naturalness"), unless `hold_near_goals` keeps a style on; a keyframe
+    /// character off: models/README.md, "Findings"), unless `hold_near_goals` keeps a style on; a keyframe
     /// always pulls. Allocates nothing.
     pub fn apply(&mut self, state: &mut PoseState, mean_goal_xy: Option<Vec2>, fps: f32) -> FeedbackReport {
         if !self.is_active() {

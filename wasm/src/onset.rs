@@ -3,7 +3,7 @@
 //! Always-on guidance makes the root's step outrun the legs (the feet slide). The plain step walks with planted
 //! feet, but its first frames choose what the body does: from the start pose of the data's raise-hands clips it
 //! raised both hands within ten frames and stood, whatever the goal, and no later guidance brought it out of that
-//! (`models/README.md`, "Intention guidance").
+//! (`models/README.md`, "Intention guidance and intention gain").
 
 use glam::Vec3;
 

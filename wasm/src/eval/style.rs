@@ -387,7 +387,8 @@ pub fn evaluate(
         engine.set_reference(Some(reference))?;
         // Pulled as a plain mixture, the style still pulls at the style's α.
         let feedback = settings.style_feedback;
-        let feedback = if settings.walk_legs { feedback } else { FeedbackConfig { alpha: feedback.style_alpha, ..feedback } };
+        let feedback =
+            if settings.walk_legs { feedback } else { FeedbackConfig { alpha: feedback.style_alpha, ..feedback } };
         engine.set_feedback_config(feedback);
         let styled = walk_features(&walks(engine, start, settings), settings.seeds, fps);
         progress(&format!("{}: {} (fit {fit_ms:.1} ms)", clip.name, fit.explainer()));
