@@ -87,3 +87,26 @@ test('a walk clip adapts the walk mixture by gait phase, and the page installs t
   fitter.free();
   s.free();
 });
+
+test('with a style, a restart records the start as shown: the export does not jump at its first frame', (t) => {
+  if (!haveModel) return t.skip(SKIP);
+  const s = studio();
+  const clip = walkedClip(s, 240);
+  const fitter = new core.StyleFitter(readFileSync(walkPath, 'utf8'));
+  s.useStyleMixture(fitter.fit(clip, 0, clip.frameCount, 50, 1n));
+  const keyframes = JSON.parse(readFileSync(join(root, 'models', 'keyframes.json'), 'utf8')).keyframes;
+  const standing = keyframes.find((k) => k.name === 'standing');
+  s.restart(new Float32Array(standing.pose), new Float32Array(standing.root), 1n);
+  const start = Array.from(s.positions());
+  s.step(30);
+  const recorded = s.recentClip(s.historyLength);
+  assert.equal(recorded.frameCount, 31);
+  const first = Array.from(recorded.positions().subarray(0, start.length));
+  const worst = Math.max(...first.map((x, i) => Math.abs(x - start[i])));
+  assert.ok(worst < 1e-3, `the recording's first frame is the shown start pose (off by ${worst} m)`);
+  // Opened again, no frame is taken for a calibration pose.
+  const back = core.MotionClip.fromBvh(new TextEncoder().encode(recorded.toBvh()));
+  assert.equal(back.frameCount, 31);
+  recorded.free();
+  back.free();
+});

@@ -871,7 +871,9 @@ impl Studio {
         self.finisher.reset(self.engine.pose());
         self.apply_goals();
         self.history.clear();
-        self.history.push(self.engine.state());
+        // The start as shown (a style's offsets on it), as every later frame is: the model's own state would
+        // make the recording jump at its first frame.
+        self.history.push_pose(self.finisher.pose());
         self.publish();
     }
 
