@@ -133,7 +133,8 @@ minutes=0
 if ! before "$minutes" "$plan" && ! ls "$out"/snapshots/*.pt > /dev/null 2>&1; then
   # Rebuilt from a finished run's compact state, which is already the mean.
   cp "$out/last.pt" "$out/final.pt"
-  echo "done: CKPT/final.pt is the model (export it: models/README.md)"
+  echo "done: CKPT/final.pt is the finished run of $state (export it: models/README.md);"
+  echo "to train from scratch, point COMET_TRAIN_STATE at a new folder"
   exit 0
 fi
 stop=$("$py" -c "import sys; print(min(float(sys.argv[1]) + float(sys.argv[2]), float(sys.argv[3])))" "$minutes" "$chunk" "$plan")
