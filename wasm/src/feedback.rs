@@ -64,11 +64,12 @@ impl Default for FeedbackConfig {
 pub enum Reference {
     /// A pose prior: the nearest component (by Mahalanobis distance) each frame.
     Mixture(Gmm),
-    /// A captured style beside the walk mixture: the style's nearest component pulls every channel but the
-    /// legs' ([`GAIT_CHANNELS`]), which the walk's nearest component pulls. A short clip's leg poses, pulled
-    /// on, damp the model's steps (it glides: docs/results.md, "Style capture"); the style's legs are shown
-    /// by its offsets instead (`restyle.rs`).
-    Style { style: Gmm, walk: Gmm },
+    /// A captured style, pulled at [`FeedbackConfig::style_alpha`]: the style's nearest component pulls every
+    /// channel but the legs' ([`GAIT_CHANNELS`]), which the walk mixture's nearest component pulls (without a
+    /// walk mixture, the style pulls them too). A short clip's leg poses, pulled on, damp the model's steps (it
+    /// glides: docs/results.md, "Style capture"); the style's legs are shown by its offsets instead
+    /// (`restyle.rs`).
+    Style { style: Gmm, walk: Option<Gmm> },
     /// A single target pose's features (in-betweening).
     Keyframe(Box<[f32; RGF_DIM]>),
 }
@@ -110,7 +111,9 @@ impl Feedback {
         };
         let (scratch, walk_scratch) = match &reference {
             Some(Reference::Mixture(gmm)) => (check(gmm)?, GmmScratch::default()),
-            Some(Reference::Style { style, walk }) => (check(style)?, check(walk)?),
+            Some(Reference::Style { style, walk }) => {
+                (check(style)?, walk.as_ref().map(check).transpose()?.unwrap_or_default())
+            }
             _ => (GmmScratch::default(), GmmScratch::default()),
         };
         Ok(Feedback {
@@ -185,22 +188,30 @@ impl Feedback {
                 }
             },
             Some(Reference::Style { style, walk }) => {
-                let (Ok((k, distance)), Ok((k_walk, _))) = (
-                    style.nearest(&self.features, &mut self.scratch),
-                    walk.nearest(&self.features, &mut self.walk_scratch),
-                ) else {
+                let Ok((k, distance)) = style.nearest(&self.features, &mut self.scratch) else {
                     self.rejected_frames += 1;
                     return FeedbackReport::OFF;
                 };
-                let (Some(mean), Some(walk_mean)) = (style.mean(k), walk.mean(k_walk)) else {
-                    return FeedbackReport::OFF;
+                let Some(mean) = style.mean(k) else { return FeedbackReport::OFF };
+                let walk_mean = match walk {
+                    Some(walk) => {
+                        let Ok((k_walk, _)) = walk.nearest(&self.features, &mut self.walk_scratch) else {
+                            self.rejected_frames += 1;
+                            return FeedbackReport::OFF;
+                        };
+                        let Some(walk_mean) = walk.mean(k_walk) else { return FeedbackReport::OFF };
+                        Some(walk_mean)
+                    }
+                    None => None,
                 };
                 for (f, &m) in self.features.iter_mut().zip(mean) {
                     *f += alpha * (m - *f);
                 }
-                for &c in GAIT_CHANNELS.iter() {
-                    let own = state.pose[c];
-                    self.features[c] = own + alpha * (walk_mean[c] - own);
+                if let Some(walk_mean) = walk_mean {
+                    for &c in GAIT_CHANNELS.iter() {
+                        let own = state.pose[c];
+                        self.features[c] = own + alpha * (walk_mean[c] - own);
+                    }
                 }
                 (Some(k), distance)
             }
@@ -288,7 +299,7 @@ mod tests {
     #[test]
     fn a_style_pulls_by_its_own_alpha() {
         let config = FeedbackConfig { alpha: 0.01, style_alpha: 0.5, ..FeedbackConfig::default() };
-        let style = Reference::Style { style: one_component_prior(1.0), walk: one_component_prior(1.0) };
+        let style = Reference::Style { style: one_component_prior(1.0), walk: Some(one_component_prior(1.0)) };
         let mut fb = Feedback::new(config, Some(style)).unwrap();
         let mut s = state_at(5.0, 0.8);
         assert!(fb.apply(&mut s, Some(Vec2::new(10.0, 0.0)), 30.0).active);
@@ -423,7 +434,7 @@ mod tests {
         // The style stands 20 cm higher with its knee bent; the walk stands where the pose does, knee straight.
         let (style, walk) = (prior_at(&with_knee(1.0, 0.6)), prior_at(&with_knee(0.8, 0.0)));
         let config = FeedbackConfig { style_alpha: 0.5, ..FeedbackConfig::default() };
-        let mut fb = Feedback::new(config, Some(Reference::Style { style, walk: walk.clone() })).unwrap();
+        let mut fb = Feedback::new(config, Some(Reference::Style { style, walk: Some(walk.clone()) })).unwrap();
         let before = with_knee(0.8, 0.3);
         let mut s = before.clone();
         assert!(fb.apply(&mut s, Some(Vec2::new(10.0, 0.0)), 30.0).active);
@@ -435,7 +446,7 @@ mod tests {
             assert!((s.pose[c] - expected).abs() < 0.05, "channel {c}: {} against {expected}", s.pose[c]);
         }
         // Either mixture of the wrong width is refused.
-        let reference = Reference::Style { style: prior_at(&before), walk: two_dimensional() };
+        let reference = Reference::Style { style: prior_at(&before), walk: Some(two_dimensional()) };
         assert!(Feedback::new(FeedbackConfig::default(), Some(reference)).is_err());
     }
 

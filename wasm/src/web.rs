@@ -833,13 +833,11 @@ impl Studio {
     fn install_style(&mut self, gmm: crate::gmm::Gmm, steps_per_s: Option<f32>) -> Result<(), JsError> {
         // The style's offsets and the walk's pull on the legs need the walk mixture; until it has loaded, the
         // style's pull alone carries the style.
-        let (restyle, reference) = match &self.default_reference {
-            Some(walk) => (
-                Some(crate::restyle::Restyle::new(&gmm, walk).map_err(js)?),
-                crate::feedback::Reference::Style { style: gmm.clone(), walk: walk.clone() },
-            ),
-            None => (None, crate::feedback::Reference::Mixture(gmm.clone())),
+        let restyle = match &self.default_reference {
+            Some(walk) => Some(crate::restyle::Restyle::new(&gmm, walk).map_err(js)?),
+            None => None,
         };
+        let reference = crate::feedback::Reference::Style { style: gmm.clone(), walk: self.default_reference.clone() };
         self.engine.set_reference(Some(reference)).map_err(js)?;
         self.engine.set_restyle(restyle);
         self.engine.set_cadence(steps_per_s.and_then(crate::cadence::Cadence::new));

@@ -128,7 +128,7 @@ fn assert_steps_allocate_nothing(what: &str, model: Model, initial: PoseState, r
     // pulls the legs), its offsets against that mixture, and a cadence.
     let walk = mixture_around(&initial, 7);
     let restyle = Restyle::new(&reference, &walk).expect("restyle");
-    let style = Reference::Style { style: reference, walk };
+    let style = Reference::Style { style: reference, walk: Some(walk) };
     let mut engine = Engine::new(model, initial, config, Some(style)).expect("engine");
     engine.set_restyle(Some(restyle));
     engine.set_cadence(comet::cadence::Cadence::new(1.3));

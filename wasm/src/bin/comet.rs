@@ -387,10 +387,7 @@ fn generate(a: &GenerateArgs) -> Result<(comet::motion::Motion, comet::generate:
             restyle = Some(comet::restyle::Restyle::new(&gmm, w).map_err(|e| e.to_string())?);
         }
         cadence = report.steps_per_s.and_then(|r| comet::cadence::Cadence::new(r as f32));
-        Some(match walk {
-            Some(walk) => Reference::Style { style: gmm, walk },
-            None => Reference::Mixture(gmm),
-        })
+        Some(Reference::Style { style: gmm, walk })
     } else {
         walk.map(Reference::Mixture)
     };
@@ -613,7 +610,10 @@ fn bench_step(model_dir: &Path, frames: usize) -> Result<(), String> {
     let styled_ms = match &gmm_only {
         Some(walk) => {
             engine
-                .set_reference(Some(comet::feedback::Reference::Style { style: walk.clone(), walk: walk.clone() }))
+                .set_reference(Some(comet::feedback::Reference::Style {
+                    style: walk.clone(),
+                    walk: Some(walk.clone()),
+                }))
                 .map_err(|e| e.to_string())?;
             engine.set_restyle(Some(comet::restyle::Restyle::new(walk, walk).map_err(|e| e.to_string())?));
             Some(time_steps(&mut engine))

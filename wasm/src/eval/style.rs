@@ -379,17 +379,9 @@ pub fn evaluate(
         let clip_steps_per_s = crate::cadence::steps_per_s(&clip_positions, clip.motion.fps());
         fit.steps_per_s = clip_steps_per_s.map(f64::from);
         engine.set_cadence(clip_steps_per_s.filter(|_| settings.cadence).and_then(Cadence::new));
-        let reference = if settings.walk_legs {
-            Reference::Style { style: gmm, walk: walk.clone() }
-        } else {
-            Reference::Mixture(gmm)
-        };
+        let reference = Reference::Style { style: gmm, walk: settings.walk_legs.then(|| walk.clone()) };
         engine.set_reference(Some(reference))?;
-        // Pulled as a plain mixture, the style still pulls at the style's α.
-        let feedback = settings.style_feedback;
-        let feedback =
-            if settings.walk_legs { feedback } else { FeedbackConfig { alpha: feedback.style_alpha, ..feedback } };
-        engine.set_feedback_config(feedback);
+        engine.set_feedback_config(settings.style_feedback);
         let styled = walk_features(&walks(engine, start, settings), settings.seeds, fps);
         progress(&format!("{}: {} (fit {fit_ms:.1} ms)", clip.name, fit.explainer()));
         rows.push(StyleRow {
