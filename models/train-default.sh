@@ -15,6 +15,10 @@
 # DATA is a `comet prep --onset-stop` folder: its walks also set off from standing and stop (the data's walks start
 # and end in motion).
 #
+# The networks run under bf16 autocast on CUDA and on a CPU with bf16 matrix hardware (the trainer's
+# --precision auto), in float32 elsewhere; both validate alike at equal transitions (models/README.md,
+# "Training throughput").
+#
 # Usage: models/train-default.sh DATA CKPT [CHUNK_MINUTES] [extra train arguments, e.g. --device cuda]
 # Environment: COMET_PROCS (default 2: data-parallel processes of one thread each, the faster way on two cores),
 # COMET_TRAIN_STATE (default models/train-run: the compact state read where CKPT is new, and written after each

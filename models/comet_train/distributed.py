@@ -140,9 +140,18 @@ class Ranks:
         return replace(rows, **whole)
 
 
+def native_bf16_cpu() -> bool:
+    """Whether this CPU multiplies bf16 matrices in hardware (AVX512_BF16 or AMX). Elsewhere bf16 products are
+    emulated and 5-7x slower than float32 (docs/benchmarks.md, "Training step")."""
+    probes = ("_is_avx512_bf16_supported", "_is_amx_tile_supported")
+    return any(getattr(torch.cpu, name, lambda: False)() for name in probes)
+
+
 def uses_bf16(precision: str, device: torch.device) -> bool:
-    """`--precision auto` is bf16 autocast on CUDA and float32 elsewhere."""
-    return precision == "bf16" or (precision == "auto" and device.type == "cuda")
+    """`--precision auto` is bf16 autocast on CUDA and on a CPU with bf16 matrix hardware, float32 elsewhere."""
+    if precision != "auto":
+        return precision == "bf16"
+    return device.type == "cuda" or (device.type == "cpu" and native_bf16_cpu())
 
 
 def autocast_bf16(module: torch.nn.Module, device: torch.device):

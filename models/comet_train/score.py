@@ -5,10 +5,11 @@ recipes' logs do not measure the same thing. This scores every given checkpoint 
 subset of the held-out split with the same settings: `--steps` teacher-forced and free-running steps, the
 teacher-forced pass with z from the prior on `--prior-z-frac` of the rows (1: the decoder as the runtime uses it).
 
-    python -m comet_train.score --data DATA [--steps 10] [--prior-z-frac 1] CKPT_OR_RUN...
+    python -m comet_train.score --data DATA [--steps 10] [--prior-z-frac 1] [--precision bf16] CKPT_OR_RUN...
 
 A run folder stands for its snapshots (`train --keep-snapshots`). Prints one JSON line per checkpoint: its path,
-its training minute and the trainer's validation record (`train.validate`).
+its training minute and the trainer's validation record (`train.validate`). `--precision bf16` runs the networks
+under the trainer's bf16 autocast, to measure what that arithmetic alone changes in a model's scores.
 """
 
 from __future__ import annotations
@@ -70,6 +71,7 @@ def equal_loss(runs: dict[str, list[dict]]) -> tuple[list[str], dict]:
 def main(argv=None):
     from . import train
     from .data import Dataset
+    from .distributed import autocast_bf16
     from .model import Comet
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -78,6 +80,7 @@ def main(argv=None):
     p.add_argument("--prior-z-frac", type=float, default=1.0, help="share of teacher-forced rows with z ~ N(0, I)")
     p.add_argument("--val-samples", type=int, default=1024, help="validation windows")
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--precision", choices=("fp32", "bf16"), default="fp32", help="the networks' arithmetic")
     p.add_argument("paths", nargs="+", type=Path, help="checkpoints, snapshots or run folders")
     a = p.parse_args(argv)
     torch.set_num_threads(a.threads)
@@ -93,11 +96,15 @@ def main(argv=None):
         ds.use_stats(ck.get("stats", folder_stats))
         model = Comet(ck["cfg"])
         model.load_state_dict(ck["model"])
+        if a.precision == "bf16":
+            autocast_bf16(model.encoder, torch.device("cpu"))
+            autocast_bf16(model.decoder, torch.device("cpu"))
         gen = torch.Generator().manual_seed(args.seed)
         record = train.validate(model, ds, val, args, gen)
         if a.prior_z_frac >= 1.0:
             del record["val_kl"]  # no row draws from the posterior: the KL term is its free-bits floor
-        print(json.dumps({"path": str(path), "minutes": ck["state"]["seconds"] / 60, **record}), flush=True)
+        head = {"path": str(path), "minutes": ck["state"]["seconds"] / 60, "precision": a.precision}
+        print(json.dumps({**head, **record}), flush=True)
 
 
 if __name__ == "__main__":

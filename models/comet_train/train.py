@@ -395,8 +395,8 @@ def parse_args(argv=None):
         "--precision",
         choices=("auto", "fp32", "bf16"),
         default="auto",
-        help="the networks' arithmetic: auto is bf16 autocast on CUDA and float32 on the CPU; the pose update and "
-        "the losses stay float32",
+        help="the networks' arithmetic: auto is bf16 autocast on CUDA and on a CPU with bf16 matrix hardware "
+        "(AVX512_BF16 or AMX), float32 elsewhere; the pose update and the losses stay float32",
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--val-samples", type=int, default=1024)
@@ -1239,9 +1239,12 @@ def train(args) -> dict:
     # Every rank starts from the same weights; dropout and the posterior noise then differ per rank.
     if not ranks.main:
         torch.manual_seed(ranks.seed(args.seed))
-    if uses_bf16(args.precision, device):
+    bf16 = uses_bf16(args.precision, device)
+    if bf16:
         autocast_bf16(model.encoder, device)
         autocast_bf16(model.decoder, device)
+    if ranks.main:
+        print(f"networks in {'bf16 autocast' if bf16 else 'float32'} on {device.type}", flush=True)
     # One fused kernel for the whole step (11 ms against the for-each version's 51–80 on two CPU cores).
     opt = torch.optim.Adam(model.parameters(), lr=args.lr, fused=True)
     state = {"iter": 0, "transitions": 0, "seconds": 0.0, "history": []}

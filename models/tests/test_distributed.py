@@ -100,3 +100,35 @@ def test_a_batch_that_does_not_split_over_the_processes_is_refused():
     assert ranks.share(12) == slice(4, 8)
     with pytest.raises(SystemExit, match="does not split evenly"):
         ranks.share(16)
+
+
+def test_precision_auto_is_bf16_only_where_the_hardware_multiplies_it(monkeypatch):
+    from comet_train import distributed
+
+    cpu, cuda = torch.device("cpu"), torch.device("cuda")
+    assert distributed.uses_bf16("bf16", cpu) and not distributed.uses_bf16("fp32", cpu)
+    assert distributed.uses_bf16("auto", cuda) and not distributed.uses_bf16("fp32", cuda)
+    for native in (False, True):
+        monkeypatch.setattr(distributed, "native_bf16_cpu", lambda: native)
+        assert distributed.uses_bf16("auto", cpu) is native
+
+
+def test_bf16_autocast_hands_back_float32_and_leaves_the_weights_alone():
+    from comet_train.distributed import autocast_bf16
+    from comet_train.model import Comet
+
+    torch.manual_seed(0)
+    model = Comet()
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    pose, delta, tokens = torch.randn(4, 265), torch.randn(4, 136), torch.randn(4, 7, 3)
+    mask = torch.ones(4, 7)
+    model.eval()
+    with torch.no_grad():
+        reference = model.decoder(pose, tokens, mask, torch.zeros(4, 64))
+    autocast_bf16(model.decoder, torch.device("cpu"))
+    with torch.no_grad():
+        out = model.decoder(pose, tokens, mask, torch.zeros(4, 64))
+    assert out.dtype == torch.float32
+    # bf16 keeps 8 bits of mantissa: the step agrees with float32 to about a hundredth of the output's spread.
+    assert (out - reference).abs().max() < 0.05 * reference.std()
+    assert all(torch.equal(before[k], v) for k, v in model.state_dict().items())
