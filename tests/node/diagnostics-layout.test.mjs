@@ -185,10 +185,12 @@ test('on the build, the intention gain magnifies a near goal in the tokens, leav
   assert.ok(far > 1 && far < 1.02, `far ratio ${far}`);
   const s = studio();
   assert.equal(s.intentionGain(), 2, "the engine's default (engine.rs DEFAULT_INTENTION_GAIN)");
-  s.setIntentionGain(Number.NaN);
-  assert.equal(s.intentionGain(), 1, "non-finite is the paper's");
   s.setIntentionGain(99);
   assert.equal(s.intentionGain(), 10);
+  s.setIntentionGain(Number.NaN);
+  assert.equal(s.intentionGain(), 2, 'non-finite is the default');
+  s.setIntentionGain(0.5);
+  assert.equal(s.intentionGain(), 1, "below the paper's is the paper's");
 });
 
 test('on the build, the pull toward a captured style has its own alpha, clamped, kept by setFeedback', (t) => {

@@ -122,7 +122,7 @@ impl Engine {
     ) -> Result<Engine, GmmError> {
         let config = EngineConfig {
             onset: config.onset.sanitised(),
-            intention_gain: intention::sanitised_gain(config.intention_gain),
+            intention_gain: intention::sanitised_gain(config.intention_gain, DEFAULT_INTENTION_GAIN),
             ..config
         };
         let feedback = Feedback::new(config.feedback, reference)?;
@@ -209,9 +209,9 @@ impl Engine {
     }
 
     /// The intention gain ([`EngineConfig::intention_gain`]), clamped to the paper's 1…[`intention::MAX_GAIN`]
-    /// (non-finite counts as 1).
+    /// (non-finite is [`DEFAULT_INTENTION_GAIN`]).
     pub fn set_intention_gain(&mut self, gain: f32) {
-        self.config.intention_gain = intention::sanitised_gain(gain);
+        self.config.intention_gain = intention::sanitised_gain(gain, DEFAULT_INTENTION_GAIN);
     }
 
     /// Swaps the feedback reference (a style GMM, a keyframe or none).

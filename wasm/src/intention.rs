@@ -98,12 +98,12 @@ pub const PAPER_GAIN: f32 = 1.0;
 /// The largest intention gain [`sanitised_gain`] lets through.
 pub const MAX_GAIN: f32 = 10.0;
 
-/// An intention gain clamped to [`PAPER_GAIN`]…[`MAX_GAIN`]; non-finite is the paper's.
-pub fn sanitised_gain(gain: f32) -> f32 {
+/// An intention gain clamped to [`PAPER_GAIN`]…[`MAX_GAIN`]; non-finite is `fallback` (the caller's default).
+pub fn sanitised_gain(gain: f32, fallback: f32) -> f32 {
     if gain.is_finite() {
         gain.clamp(PAPER_GAIN, MAX_GAIN)
     } else {
-        PAPER_GAIN
+        fallback.clamp(PAPER_GAIN, MAX_GAIN)
     }
 }
 
@@ -272,9 +272,10 @@ mod tests {
         assert!(forward(0.05, 3.0) > 2.5 * forward(0.05, PAPER_GAIN));
         // …while 4 m away reads within 2 % of the paper's feature.
         assert!((forward(4.0, 3.0) - forward(4.0, PAPER_GAIN)).abs() < 0.02);
-        assert_eq!(sanitised_gain(f32::NAN), PAPER_GAIN);
-        assert_eq!(sanitised_gain(0.2), PAPER_GAIN);
-        assert_eq!(sanitised_gain(1e9), MAX_GAIN);
+        assert_eq!(sanitised_gain(f32::NAN, 2.0), 2.0);
+        assert_eq!(sanitised_gain(f32::INFINITY, PAPER_GAIN), PAPER_GAIN);
+        assert_eq!(sanitised_gain(0.2, 2.0), PAPER_GAIN);
+        assert_eq!(sanitised_gain(1e9, 2.0), MAX_GAIN);
     }
 
     #[test]

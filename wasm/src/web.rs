@@ -494,7 +494,7 @@ impl Studio {
 
     /// The intention gain (`intention.rs`): each joint's offset to its goal is scaled by it before the intention's
     /// saturating feature; 1 is the paper's, larger closes the last centimetres to a goal. Clamped to 1…10,
-    /// non-finite counts as 1.
+    /// non-finite is the default (`engine::DEFAULT_INTENTION_GAIN`).
     #[wasm_bindgen(js_name = setIntentionGain)]
     pub fn set_intention_gain(&mut self, gain: f32) {
         self.engine.set_intention_gain(gain);

@@ -185,7 +185,7 @@ impl GuidanceArgs {
 
     /// The intention gain as the engine uses it.
     pub(crate) fn intention_gain(self) -> f32 {
-        comet::intention::sanitised_gain(self.intention_gain)
+        comet::intention::sanitised_gain(self.intention_gain, comet::engine::DEFAULT_INTENTION_GAIN)
     }
 }
 
