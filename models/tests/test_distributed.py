@@ -120,7 +120,7 @@ def test_bf16_autocast_hands_back_float32_and_leaves_the_weights_alone():
     torch.manual_seed(0)
     model = Comet()
     before = {k: v.clone() for k, v in model.state_dict().items()}
-    pose, delta, tokens = torch.randn(4, 265), torch.randn(4, 136), torch.randn(4, 7, 3)
+    pose, tokens = torch.randn(4, 265), torch.randn(4, 7, 3)
     mask = torch.ones(4, 7)
     model.eval()
     with torch.no_grad():
