@@ -167,3 +167,9 @@ def autocast_bf16(module: torch.nn.Module, device: torch.device):
         return out.float()
 
     module.forward = forward
+
+
+def autocast_networks(model: torch.nn.Module, device: torch.device):
+    """Both networks of a `Comet` under `autocast_bf16`."""
+    autocast_bf16(model.encoder, device)
+    autocast_bf16(model.decoder, device)

@@ -71,7 +71,7 @@ def equal_loss(runs: dict[str, list[dict]]) -> tuple[list[str], dict]:
 def main(argv=None):
     from . import train
     from .data import Dataset
-    from .distributed import autocast_bf16
+    from .distributed import autocast_networks
     from .model import Comet
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -97,8 +97,7 @@ def main(argv=None):
         model = Comet(ck["cfg"])
         model.load_state_dict(ck["model"])
         if a.precision == "bf16":
-            autocast_bf16(model.encoder, torch.device("cpu"))
-            autocast_bf16(model.decoder, torch.device("cpu"))
+            autocast_networks(model, torch.device("cpu"))
         gen = torch.Generator().manual_seed(args.seed)
         record = train.validate(model, ds, val, args, gen)
         if a.prior_z_frac >= 1.0:

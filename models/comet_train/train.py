@@ -21,7 +21,7 @@ import torch
 
 from . import features as F
 from .data import FEET, SPLITS, STATS_KEYS, Dataset, sample_goals
-from .distributed import Ranks, autocast_bf16, uses_bf16
+from .distributed import Ranks, autocast_networks, uses_bf16
 from .foot_skate import one_step_foot_skate, walking_rows
 from .model import DEFAULT_CONFIG, Comet, parameter_count
 from .rollout import Feedback
@@ -1241,8 +1241,7 @@ def train(args) -> dict:
         torch.manual_seed(ranks.seed(args.seed))
     bf16 = uses_bf16(args.precision, device)
     if bf16:
-        autocast_bf16(model.encoder, device)
-        autocast_bf16(model.decoder, device)
+        autocast_networks(model, device)
     if ranks.main:
         print(f"networks in {'bf16 autocast' if bf16 else 'float32'} on {device.type}", flush=True)
     # One fused kernel for the whole step (11 ms against the for-each version's 51–80 on two CPU cores).

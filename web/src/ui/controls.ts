@@ -1,5 +1,6 @@
-// The settings panel: the feedback (RGF) sliders (α, and α toward a captured style), intention and onset guidance, the intention gain, latent scale,
-// seed, the style fit's K, the click mode and in-betweening toward a keyframe. Each slider shows its value beside it.
+// The settings panel: the feedback (RGF) sliders (α, and α toward a captured style), intention and onset
+// guidance, the intention gain, latent scale, seed, the style fit's K, the click mode and in-betweening toward a
+// keyframe. Each slider shows its value beside it.
 import { framesToSecs } from '../app/clock';
 import type { Session } from '../app/session';
 import { byId, errorMessage, inputNumber, setStatus } from './dom';
