@@ -119,14 +119,6 @@ def parse_args(argv=None):
         "ask for these); the walker goes onto the pelvis goal and the reach loss charges the other five joints",
     )
     p.add_argument(
-        "--drift-pose-subset-frac",
-        type=float,
-        default=0.0,
-        help="share of the whole-pose goals that control only some of the six joints: a count of 1-5 drawn "
-        "uniformly, then that many joints at random (the multi-joint protocol's subsets); the walker still walks "
-        "onto the pose's pelvis, which the network is not shown, and the reach loss charges the controlled joints",
-    )
-    p.add_argument(
         "--drift-pose-reach-frac",
         type=float,
         default=0.0,
@@ -791,9 +783,6 @@ class DriftPool:
     walkers: torch.Tensor  # [P] bool: this rollout carries goals
     rgf: torch.Tensor | None = None  # [P] bool: this rollout runs with feedback (--drift-rgf)
     rgf_active: torch.Tensor | None = None  # [P] bool: Algorithm 1's feedback_active (set on new goals)
-    # [P] bool: the goal is a whole pose (all or some of its joints controlled); goals[:, 0] holds its pelvis
-    # even where the mask hides it, for the walking losses.
-    posed: torch.Tensor | None = None
 
     @staticmethod
     def start(ds, rows: torch.Tensor, goal_frac: float, rng: np.random.Generator, rgf_frac: float = 0.0) -> "DriftPool":
@@ -809,11 +798,10 @@ class DriftPool:
             walkers,
             rgf,
             torch.ones(p, dtype=torch.bool, device=device),
-            torch.zeros(p, dtype=torch.bool, device=device),
         )
 
 
-POOL_FIELDS = ("pose", "root", "goals", "goal_mask", "goal_frames_left", "walkers", "rgf", "rgf_active", "posed")
+POOL_FIELDS = ("pose", "root", "goals", "goal_mask", "goal_frames_left", "walkers", "rgf", "rgf_active")
 
 
 def pool_state(pool: DriftPool, goal_frac: float, rgf_frac: float) -> dict:
@@ -832,9 +820,6 @@ def restore_pool(fresh: DriftPool, saved: dict | None, goal_frac: float, rgf_fra
         return fresh, f"new (the saved pool holds {saved['pose'].shape[0]} rollouts)"
     device = fresh.pose.device
     if saved["goal_frac"] == goal_frac and saved["rgf_frac"] == rgf_frac and (saved["rgf"] is None) == (fresh.rgf is None):
-        # A pool saved before `posed` existed: its whole-pose goals control all six joints, pelvis first.
-        posed = saved.get("posed", (saved["goal_mask"] > 0).all(-1))
-        saved = {**saved, "posed": posed}
         return DriftPool(**{k: None if saved[k] is None else saved[k].to(device) for k in POOL_FIELDS}), "restored"
     return replace(fresh, pose=saved["pose"].to(device), root=saved["root"].to(device)), "restored poses (new shares)"
 
@@ -847,15 +832,13 @@ def new_goals(
     pose_frac: float = 0.0,
     draw_poses=None,
     pelvis_only: torch.Tensor | None = None,
-    subset_frac: float = 0.0,
 ) -> DriftPool:
     """Gives each goal-carrying rollout whose goal has run out one goal in a random direction: a pelvis goal 1-3 m
     away at its current pelvis height (as the long-run test and the app's clicks do), or with probability
     `wrist_frac` a left- or right-wrist goal 0.5-3 m away at 0.5-1.8 m height (the single-joint protocol's range),
     or with probability `pose_frac` a whole pose: the six controllable joints of `draw_poses(n)` ([n, 6, 3], in
-    their heading frame) set down with the pelvis 0-2 m away, facing a random way (an in-betweening keyframe),
-    of which a share `subset_frac` controls 1-5 of the six joints (count uniform, then the joints). Rows flagged
-    in `pelvis_only` [P] get a pelvis goal."""
+    their heading frame) set down with the pelvis 0-2 m away, facing a random way (an in-betweening keyframe).
+    Rows flagged in `pelvis_only` [P] get a pelvis goal."""
     due = pool.walkers & (pool.goal_frames_left <= 0)
     if not due.any():
         return pool
@@ -878,8 +861,6 @@ def new_goals(
     goals, mask, left = pool.goals.clone(), pool.goal_mask.clone(), pool.goal_frames_left.clone()
     goals[due] = 0.0
     mask[due] = 0.0
-    posed = pool.posed.clone() if pool.posed is not None else torch.zeros_like(due)
-    posed[due] = False
     goals[rows, slot_t, 0] = pool.root[due, 0] + torch.from_numpy((dist * np.cos(angle)).astype(np.float32)).to(device)
     goals[rows, slot_t, 1] = pool.root[due, 1] + torch.from_numpy((dist * np.sin(angle)).astype(np.float32)).to(device)
     goals[rows, slot_t, 2] = height
@@ -896,19 +877,12 @@ def new_goals(
         placed[..., :2] += at[:, None, :]
         goals[picked] = placed
         mask[picked] = 1.0
-        posed[picked] = True
-        if subset_frac > 0:
-            # Each chosen row keeps the `count` joints of lowest random rank.
-            count = torch.from_numpy(rng.integers(1, 6, m)).to(device)
-            rank = torch.from_numpy(rng.random((m, 6)).argsort(-1).argsort(-1)).to(device)
-            some = torch.from_numpy(rng.random(m) < subset_frac).to(device)
-            mask[picked] = torch.where(some[:, None], (rank < count[:, None]).float(), 1.0)
     left[due] = every_frames
     active = pool.rgf_active
     if active is not None:
         active = active.clone()
         active[due] = True
-    return replace(pool, goals=goals, goal_mask=mask, goal_frames_left=left, rgf_active=active, posed=posed)
+    return replace(pool, goals=goals, goal_mask=mask, goal_frames_left=left, rgf_active=active)
 
 
 def turn_shortfall(yaw0: torch.Tensor, yaw1: torch.Tensor, to_goal: torch.Tensor, rps: float, fps: float = 30.0):
@@ -1000,10 +974,8 @@ def drift_losses(
     # The rollouts without feedback, whose ground loss is also reported alone.
     free = ~pool.rgf if rgf_rows is not None else torch.ones(p, dtype=torch.bool, device=pose.device)
     ground_weighted = ground_free = 0.0
-    # Each walker has one goal (new_goals): its joint's slot and point; goal-free rows get slot 0, unused. A whole
-    # pose's is its pelvis, also where only some of its joints are controlled.
-    posed = pool.posed if pool.posed is not None else torch.zeros(p, dtype=torch.bool, device=pose.device)
-    slot = torch.where(posed, 0, pool.goal_mask.argmax(-1))
+    # Each walker has one goal (new_goals): its joint's slot and point; goal-free rows get slot 0, unused.
+    slot = pool.goal_mask.argmax(-1)
     rows = torch.arange(p, device=pose.device)
     goal_point = pool.goals[rows, slot]
     goal_joint = torch.tensor(F.CONTROLLABLE_JOINTS, device=pose.device)[slot]
@@ -1022,11 +994,6 @@ def drift_losses(
     within_m = getattr(args, "reach_within_m", SUCCESS_RADIUS_M)
     pace_until_m = torch.where(wrist_goal, getattr(args, "wrist_reach_m", 0.5), within_m if arrive else 1.0)
     stand_within_m = torch.where(wrist_goal, 0.3, within_m if arrive else 0.3)
-    # A pose whose pelvis is hidden asks for its pelvis within the success radius: the visible joints place it no
-    # closer.
-    hidden_pelvis = posed & (pool.goal_mask[:, 0] == 0)
-    pace_until_m = torch.where(hidden_pelvis, max(within_m, SUCCESS_RADIUS_M), pace_until_m)
-    stand_within_m = torch.where(hidden_pelvis, max(within_m, SUCCESS_RADIUS_M), stand_within_m)
     # The reach loss's joints: each walker's goal joints but the pelvis (slot 0).
     charged = pool.goal_mask * (torch.arange(len(F.CONTROLLABLE_JOINTS), device=pose.device) > 0)
     for _ in range(args.drift_steps):
@@ -1139,7 +1106,6 @@ def refresh_pool(
     pose_rows_frac: float = 0.0,
     reach_starts: np.ndarray | None = None,
     reach_frac: float = 0.0,
-    pose_subset_frac: float = 0.0,
 ) -> DriftPool:
     """Restarts each pool rollout from a random training row with probability steps / life_frames (the first
     `long_frac` of the rows: steps / long_life_frames), and any that went non-finite or whose lowest foot joint
@@ -1147,7 +1113,7 @@ def refresh_pool(
     restarts begins at one of `rest_starts` instead, and a share `reach_frac` at one of `reach_starts` (a walker
     there with a pelvis goal). A restarted walker gets a new goal, as does one whose goal ran
     out; with `pose_frac`, a share of the new goals is the six controllable joints of a random training row (with
-    `pose_rows_frac`, of one of `pose_rows` instead; with `pose_subset_frac`, some of its joints)."""
+    `pose_rows_frac`, of one of `pose_rows` instead)."""
     pose, root, left = pool.pose, pool.root, pool.goal_frames_left
     n_rows = pose.shape[0]
     reach_walker = None
@@ -1189,14 +1155,7 @@ def refresh_pool(
 
     moved = replace(pool, pose=pose, root=root, goal_frames_left=left)
     return new_goals(
-        moved,
-        rng,
-        goal_every_frames,
-        wrist_frac,
-        pose_frac,
-        draw_poses if pose_frac > 0 else None,
-        reach_walker,
-        pose_subset_frac,
+        moved, rng, goal_every_frames, wrist_frac, pose_frac, draw_poses if pose_frac > 0 else None, reach_walker
     )
 
 
@@ -1427,7 +1386,6 @@ def train(args) -> dict:
                 getattr(args, "drift_pose_reach_frac", 0.0),
                 pool_reach_rows,
                 getattr(args, "drift_reach_start_frac", 0.0),
-                getattr(args, "drift_pose_subset_frac", 0.0),
             )
             drift, pool = drift_losses(model, ds, pool, args, gen, bounds, feedback, bank, walk_bank)
             losses["ground"], losses["drift_floor"], losses["progress"] = drift["ground"], drift["floor"], drift["progress"]

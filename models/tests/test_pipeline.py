@@ -1080,59 +1080,6 @@ def test_drift_walkers_can_get_a_whole_pose_set_down_near_them(trained):
     assert losses["reach"] > 0
 
 
-def test_whole_pose_goals_can_control_some_of_their_joints_and_keep_the_pelvis_for_the_walk(trained):
-    from comet_train.data import Dataset
-
-    data, ckpt, _ = trained
-    ds = Dataset(data)
-    starts, _ = ds.starts("train", 4)
-    pool = train.DriftPool.start(ds, torch.from_numpy(starts[:200]), 1.0, np.random.default_rng(0))
-    full = train.refresh_pool(ds, pool, starts, np.random.default_rng(4), 1e9, 1, pose_frac=1.0)
-    some = train.refresh_pool(ds, pool, starts, np.random.default_rng(4), 1e9, 1, pose_frac=1.0, pose_subset_frac=1.0)
-    assert bool(full.posed.all()) and bool(some.posed.all()) and bool((full.goal_mask == 1).all())
-    # The same poses, 1-5 joints of each controlled, every count and every joint drawn.
-    assert torch.equal(some.goals, full.goals)
-    counts = some.goal_mask.sum(-1)
-    assert set(counts.long().tolist()) == {1, 2, 3, 4, 5}
-    assert bool((some.goal_mask.sum(0) > 0).all())
-    hidden = some.goal_mask[:, 0] == 0
-    assert 50 < int(hidden.sum()) < 200
-    # The network sees only the controlled joints: a hidden pelvis's point changes no token.
-    from comet_train import features as F
-
-    pos = F.world_positions(some.pose, some.root)
-    moved = some.goals.clone()
-    moved[:, 0] += torch.tensor([5.0, -3.0, 1.0])
-    a = F.intention(pos, some.root, some.goals, some.goal_mask)
-    b = F.intention(pos, some.root, moved, some.goal_mask)
-    assert torch.equal(a[0][hidden], b[0][hidden]) and torch.equal(a[1], b[1])
-    # A walker whose hidden pelvis lies 3 m ahead is asked to walk there (the progress loss); on it, it is not.
-    model = _eval_model(ckpt)
-    args = train.parse_args(["--data", str(data), "--out", "unused", "--drift-steps", "1", "--w-progress", "1",
-                             "--progress-mps", "1.0", "--progress-arrive", *SMALL])  # fmt: skip
-    bounds = {"foot": (-10.0, 10.0), "pelvis": (-10.0, 10.0)}
-    rows = torch.nonzero(hidden).squeeze(1)[:4]
-
-    def progress(ahead_m):
-        sub = train.replace(
-            some,
-            **{k: getattr(some, k)[rows] for k in train.POOL_FIELDS if getattr(some, k) is not None},
-        )
-        goals = sub.goals.clone()
-        yaw = sub.root[:, 2]
-        goals[:, 0, 0] = sub.root[:, 0] + ahead_m * torch.cos(yaw)
-        goals[:, 0, 1] = sub.root[:, 1] + ahead_m * torch.sin(yaw)
-        sub = train.replace(sub, goals=goals)
-        return float(train.drift_losses(model, ds, sub, args, torch.Generator().manual_seed(0), bounds)[0]["progress"].detach())
-
-    assert progress(3.0) > 0.1 and progress(0.0) == 0.0
-    # A pool saved before whole poses were flagged: those controlling all six joints are its whole poses.
-    saved = train.pool_state(full, 1.0, 0.0)
-    del saved["posed"]
-    restored, how = train.restore_pool(pool, saved, 1.0, 0.0)
-    assert how == "restored" and torch.equal(restored.posed, full.goal_mask.sum(-1) == 6)
-
-
 def test_the_reach_loss_charges_walkers_near_a_goal_their_joint_misses(trained):
     from comet_train import features as F
     from comet_train.data import Dataset
