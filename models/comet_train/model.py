@@ -65,7 +65,9 @@ class Attention(nn.Module):
         q = self.q(x_q).reshape(b, nq, h, hd).transpose(1, 2)
         k = self.k(x_kv).reshape(b, nk, h, hd).transpose(1, 2)
         v = self.v(x_kv).reshape(b, nk, h, hd).transpose(1, 2)
-        scores = (q @ k.transpose(-1, -2)) * (1.0 / math.sqrt(hd)) + key_bias[:, None, None, :]
+        # The softmax in float32 also under bf16 autocast: on the CPU its element-wise steps run several times
+        # slower in bf16 (the division 3.5x), and the products around it keep their bf16.
+        scores = (q @ k.transpose(-1, -2)).float() * (1.0 / math.sqrt(hd)) + key_bias[:, None, None, :]
         if torch.onnx.is_in_onnx_export():
             a = torch.softmax(scores, dim=-1)
         else:
@@ -73,7 +75,7 @@ class Attention(nn.Module):
             # masked keys' −1e9 off exp's slow path (7x slower there); e^−80 is zero beside the row's e^0.
             e = torch.exp((scores - scores.amax(-1, keepdim=True).detach()).clamp_min(-80.0))
             a = e / e.sum(-1, keepdim=True)
-        return self.out((a @ v).transpose(1, 2).reshape(b, nq, d))
+        return self.out((a.to(v.dtype) @ v).transpose(1, 2).reshape(b, nq, d))
 
 
 class Layer(nn.Module):
