@@ -26,7 +26,7 @@ if [ -e "$out/a" ] || [ -e "$out/b" ]; then
   exit 2
 fi
 mkdir -p "$out"
-printf '%s\n' "A: the other trainer" "B: this trainer ${*:-}" > "$out/variants.txt"
+printf '%s\n' "A: the other trainer" "B: this trainer${*:+ $*}" > "$out/variants.txt"
 plan=(--iters 1000000 -- --max-minutes 480 --stop-minutes "$minutes" --lr 4e-4 --decay-from 0.7 --keep-snapshots
   --log-every 5)
 "$py" "$root/bench/train-iteration.py" --data "$data" --recipe stage --out "$out/a" --models "$other" "${plan[@]}" \
